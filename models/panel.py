@@ -1,0 +1,211 @@
+"""The panel: a flat plate with threaded holes, given in the workpiece frame {F}.
+
+{F} has its origin at the plate corner that the three-point method uses as point a, X along
+the long edge, Y along the short edge and Z out of the working face. All lengths are in mm.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import yaml
+
+from .errors import InputError
+from .screw_sizes import SCREW_SIZES, ScrewSize, screw_size
+
+# A hole's countersink must keep this much material to the plate edge (mm).
+EDGE_CLEARANCE_MM = 0.5
+
+
+@dataclass(frozen=True)
+class Hole:
+    id: str
+    x_mm: float
+    y_mm: float
+    size: str
+    countersink_mm: float
+
+    @property
+    def screw(self) -> ScrewSize:
+        return SCREW_SIZES[self.size]
+
+    @property
+    def bore_mm(self) -> float:
+        return self.screw.bore_mm
+
+
+@dataclass(frozen=True)
+class Panel:
+    name: str
+    width_mm: float
+    height_mm: float
+    thickness_mm: float
+    holes: tuple[Hole, ...] = field(default_factory=tuple)
+
+    def hole(self, hole_id: str) -> Hole:
+        for h in self.holes:
+            if h.id == hole_id:
+                return h
+        raise KeyError(hole_id)
+
+    @property
+    def hole_ids(self) -> list[str]:
+        return [h.id for h in self.holes]
+
+    def xy(self):
+        """(N, 2) array of hole centres in mm."""
+        import numpy as np
+
+        return np.array([[h.x_mm, h.y_mm] for h in self.holes], dtype=float).reshape(-1, 2)
+
+    def with_holes(self, holes) -> "Panel":
+        return replace(self, holes=tuple(holes))
+
+
+def _number(value, source, fieldname, positive=False) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(source, fieldname, f"expected a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise InputError(source, fieldname, f"must be finite, got {value!r}")
+    if positive and x <= 0:
+        raise InputError(source, fieldname, f"must be > 0, got {value!r}")
+    return x
+
+
+def make_hole(raw: dict, source: str, where: str) -> Hole:
+    if not isinstance(raw, dict):
+        raise InputError(source, where, "each hole must be a mapping with id, x_mm, y_mm, size")
+    allowed = {"id", "x_mm", "y_mm", "size", "countersink_mm"}
+    unknown = set(raw) - allowed
+    if unknown:
+        raise InputError(source, f"{where}.{sorted(unknown)[0]}", f"unknown key (allowed: {', '.join(sorted(allowed))})")
+    for key in ("id", "x_mm", "y_mm", "size"):
+        if key not in raw or raw[key] is None or str(raw[key]).strip() == "":
+            raise InputError(source, f"{where}.{key}", "missing")
+    size = screw_size(raw["size"], source, f"{where}.size")
+    cs = raw.get("countersink_mm")
+    cs = size.countersink_mm if cs is None else _number(cs, source, f"{where}.countersink_mm", positive=True)
+    if cs <= size.bore_mm:
+        raise InputError(source, f"{where}.countersink_mm", f"{cs} mm must exceed the {size.name} bore {size.bore_mm} mm")
+    return Hole(
+        id=str(raw["id"]).strip(),
+        x_mm=_number(raw["x_mm"], source, f"{where}.x_mm"),
+        y_mm=_number(raw["y_mm"], source, f"{where}.y_mm"),
+        size=size.name,
+        countersink_mm=cs,
+    )
+
+
+def validate_panel(panel: Panel, source: str) -> Panel:
+    """Reject holes off the plate, duplicate ids and overlapping countersinks."""
+    import numpy as np
+
+    seen = {}
+    for i, h in enumerate(panel.holes):
+        where = f"holes[{i}]"
+        if h.id in seen:
+            raise InputError(source, f"{where}.id", f"duplicate hole id {h.id!r} (also holes[{seen[h.id]}])")
+        seen[h.id] = i
+        r = 0.5 * h.countersink_mm + EDGE_CLEARANCE_MM
+        if not (r <= h.x_mm <= panel.width_mm - r and r <= h.y_mm <= panel.height_mm - r):
+            raise InputError(
+                source, f"{where} ({h.id})",
+                f"hole at ({h.x_mm}, {h.y_mm}) mm with countersink {h.countersink_mm} mm is off the "
+                f"{panel.width_mm} x {panel.height_mm} mm plate",
+            )
+    if len(panel.holes) > 1:
+        xy = panel.xy()
+        rad = np.array([0.5 * h.countersink_mm for h in panel.holes])
+        d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+        gap = d - rad[:, None] - rad[None, :]
+        np.fill_diagonal(gap, np.inf)
+        i, j = np.unravel_index(np.argmin(gap), gap.shape)
+        if gap[i, j] < 0:
+            a, b = sorted((i, j))
+            raise InputError(
+                source, f"holes[{b}] ({panel.holes[b].id})",
+                f"countersink overlaps hole {panel.holes[a].id!r} (centres {d[i, j]:.2f} mm apart)",
+            )
+    return panel
+
+
+def panel_from_dict(data, source: str) -> Panel:
+    if not isinstance(data, dict) or "panel" not in data or not isinstance(data["panel"], dict):
+        raise InputError(source, "panel", "the file must have a top-level 'panel:' mapping")
+    p = data["panel"]
+    allowed = {"name", "width_mm", "height_mm", "thickness_mm", "holes", "holes_csv"}
+    unknown = set(p) - allowed
+    if unknown:
+        raise InputError(source, f"panel.{sorted(unknown)[0]}", f"unknown key (allowed: {', '.join(sorted(allowed))})")
+    for key in ("width_mm", "height_mm", "thickness_mm"):
+        if key not in p:
+            raise InputError(source, f"panel.{key}", "missing")
+    width = _number(p["width_mm"], source, "panel.width_mm", positive=True)
+    height = _number(p["height_mm"], source, "panel.height_mm", positive=True)
+    thick = _number(p["thickness_mm"], source, "panel.thickness_mm", positive=True)
+    holes_raw = p.get("holes") or []
+    if not isinstance(holes_raw, list):
+        raise InputError(source, "panel.holes", "must be a list")
+    holes = [make_hole(h, source, f"holes[{i}]") for i, h in enumerate(holes_raw)]
+    if p.get("holes_csv"):
+        csv_path = Path(p["holes_csv"])
+        if not csv_path.is_absolute():
+            csv_path = Path(source).parent / csv_path
+        holes += list(load_holes_csv(csv_path))
+    panel = Panel(str(p.get("name", Path(source).stem)), width, height, thick, tuple(holes))
+    return validate_panel(panel, source)
+
+
+def load_panel(path) -> Panel:
+    """Load a panel from YAML (``panel: {...}``); a ``.csv`` path is read as a bare hole list."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(str(path), None, "no such file")
+    if path.suffix.lower() == ".csv":
+        raise InputError(str(path), None, "a CSV holds only holes: use load_holes_csv, or a YAML panel with holes_csv:")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark else None
+        raise InputError(str(path), where, f"malformed YAML: {getattr(e, 'problem', e)}") from None
+    return panel_from_dict(data, str(path))
+
+
+def load_holes_csv(path) -> tuple[Hole, ...]:
+    """Read ``id,x_mm,y_mm,size[,countersink_mm]`` rows."""
+    path = Path(path)
+    src = str(path)
+    if not path.is_file():
+        raise InputError(src, None, "no such file")
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        header = [c.strip() for c in (reader.fieldnames or [])]
+        missing = [c for c in ("id", "x_mm", "y_mm", "size") if c not in header]
+        if missing:
+            raise InputError(src, "header", f"missing column(s) {', '.join(missing)}; need id,x_mm,y_mm,size")
+        holes = []
+        for n, row in enumerate(reader, start=2):
+            row = {k.strip(): (v.strip() if isinstance(v, str) else v) for k, v in row.items() if k is not None}
+            if None in row.values() and any(row.values()):
+                raise InputError(src, f"line {n}", "too few fields")
+            if not any(row.values()):
+                continue
+            raw = {k: row[k] for k in ("id", "x_mm", "y_mm", "size")}
+            if row.get("countersink_mm"):
+                raw["countersink_mm"] = row["countersink_mm"]
+            holes.append(make_hole(raw, src, f"line {n}"))
+    if not holes:
+        raise InputError(src, None, "no holes")
+    return tuple(holes)
+
+
+def panel_from_csv(path, width_mm: float, height_mm: float, thickness_mm: float, name: str | None = None) -> Panel:
+    """A panel whose holes come from a CSV, with the plate size given separately."""
+    holes = load_holes_csv(path)
+    panel = Panel(name or Path(path).stem, float(width_mm), float(height_mm), float(thickness_mm), holes)
+    return validate_panel(panel, str(path))
