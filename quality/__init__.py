@@ -1,0 +1,1 @@
+"""screwcell quality."""
