@@ -1,0 +1,303 @@
+"""Calibration maths of paper section 2.2: the three-point workpiece frame (Eqs. 1-4), the
+nine-point pixel -> workpiece affine (Eqs. 5-7) and the camera displacement of Eq. 10.
+
+Pure functions on measured numbers; the in-cell procedures that gather those numbers live in
+``cell/``. Bad or degenerate input raises ``models.errors.InputError`` (source ``None``; the CLI
+re-raises it with the file name), and degeneracy is reported as a condition number so the user
+can see *how* degenerate the points are, not only that they are.
+
+Conventions
+-----------
+* Pixels are (u, v) = (row, column), pixel (0, 0)'s centre at (0.0, 0.0), as in the paper's
+  Table 1 (u = Row, v = Column).
+* The nine-point matrix A (2x3) maps [u, v, 1] to (x, y) in mm, Eq. 6.
+* In the paper's procedure the *camera* moves over a fixed marker and the recorded (x, y) is the
+  flange position. A then maps "the pixel where the fixed marker appears" to "where the flange
+  is", so moving the flange by A_lin @ (centre - pixel) brings whatever is at ``pixel`` to the
+  image centre: that is exactly Eq. 10's sign, ``(u0/2 - u, v0/2 - v)``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from models.errors import InputError
+
+# Above this condition number the points are treated as collinear / coincident.
+MAX_CONDITION = 1e4
+
+
+# --------------------------------------------------------------------------- three-point frame
+
+def _as_points(points, name: str, ncols: int) -> np.ndarray:
+    try:
+        P = np.asarray(points, dtype=float)
+    except (TypeError, ValueError) as e:
+        raise InputError(None, name, f"not numeric: {e}") from None
+    if P.ndim != 2 or P.shape[1] != ncols:
+        raise InputError(None, name, f"expected an (N, {ncols}) array, got shape {P.shape}")
+    bad = np.argwhere(~np.isfinite(P))
+    if bad.size:
+        i, j = bad[0]
+        raise InputError(None, name, f"row {i} column {j} is not finite ({P[i, j]})")
+    return P
+
+
+def _check_duplicates(P: np.ndarray, name: str) -> None:
+    _, first, counts = np.unique(P, axis=0, return_index=True, return_counts=True)
+    if np.any(counts > 1):
+        dup = [int(i) for i in np.flatnonzero(np.all(P == P[first[counts > 1][0]], axis=1))]
+        raise InputError(None, name, f"duplicate points at rows {dup}")
+
+
+def _condition(M: np.ndarray) -> float:
+    s = np.linalg.svd(M, compute_uv=False)
+    return math.inf if s[-1] <= s[0] * 1e-15 else float(s[0] / s[-1])
+
+
+def _frame(origin, x_dir, z_dir):
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    x = x_dir / np.linalg.norm(x_dir)
+    z = z_dir - x * (z_dir @ x)        # exact for three points; cleans round-off for LSQ
+    z /= np.linalg.norm(z)
+    y = np.cross(z, x)                 # Eq. 3: Y = Z x X (unit, since Z is unit and orthogonal to X)
+    R = np.column_stack([x, y, z])     # Eq. 4
+    return RigidTransform(RotationMatrix(R), np.asarray(origin, dtype=float))
+
+
+def three_point_frame(a, b, c, max_condition: float = MAX_CONDITION):
+    """{F} in {B} from three surface points (Eqs. 1-4): origin a, X along ab, Z = ab x ac.
+
+    Raises InputError when a, b, c are collinear or near-coincident, naming the condition
+    number of [ab, ac] (the ratio of its singular values: 1 for an isosceles right angle,
+    infinite when the points are collinear or two coincide).
+    """
+    P = _as_points([a, b, c], "points", 3)
+    a, b, c = P
+    ab, ac = b - a, c - a                       # Eq. 1
+    cond = _condition(np.column_stack([ab, ac]))
+    if not cond <= max_condition:
+        raise InputError(None, "points", f"a, b, c are collinear or near-coincident: condition "
+                                         f"number of [ab, ac] is {cond:.3g} (limit {max_condition:.3g})")
+    return _frame(a, ab, np.cross(ab, ac))      # Eq. 2
+
+
+def three_point_frame_lsq(points, n_edge: int = 2, max_condition: float = MAX_CONDITION):
+    """{F} in {B} from N >= 3 surface points: least-squares plane plus edge direction.
+
+    ``points[0]`` is a (the origin) and ``points[:n_edge]`` lie along the X edge, in order from a;
+    every point lies on the working plane. Z is the plane normal (SVD of the centred points),
+    signed like ab x ac of the three-point method so both agree exactly for N = 3; X is the
+    edge line (least squares through the edge points) projected into the plane; the origin is
+    a projected onto the plane (and onto the edge line). Raises InputError when the points do not
+    span a plane or the edge, naming the condition number.
+    """
+    P = _as_points(points, "points", 3)
+    n = len(P)
+    if n < 3:
+        raise InputError(None, "points", f"need at least 3 points, got {n}")
+    if not 2 <= n_edge <= n - 1:
+        raise InputError(None, "n_edge", f"must be 2..{n - 1}, got {n_edge}")
+    _check_duplicates(P, "points")
+    centroid = P.mean(axis=0)
+    _, s, Vt = np.linalg.svd(P - centroid)
+    cond = math.inf if s[1] <= s[0] * 1e-15 else float(s[0] / s[1])
+    if not cond <= max_condition:
+        raise InputError(None, "points", f"points are collinear or near-coincident: condition "
+                                         f"number of the plane fit is {cond:.3g} (limit {max_condition:.3g})")
+    normal = Vt[2]
+    edge = P[:n_edge]
+    if n_edge == 2:
+        x_dir = edge[1] - edge[0]
+    else:
+        _, _, Ve = np.linalg.svd(edge - edge.mean(axis=0))
+        x_dir = Ve[0] * np.sign(Ve[0] @ (edge[-1] - edge[0]))
+    x_dir = x_dir - normal * (x_dir @ normal)
+    c = P[n_edge]                               # first off-edge point, plays c of Eq. 1
+    if normal @ np.cross(x_dir, c - P[0]) < 0:
+        normal = -normal
+    origin = P[0] - normal * ((P[0] - centroid) @ normal)
+    if n_edge > 2:
+        e0 = edge.mean(axis=0) - normal * ((edge.mean(axis=0) - centroid) @ normal)
+        xu = x_dir / np.linalg.norm(x_dir)
+        origin = e0 + xu * ((origin - e0) @ xu)
+    return _frame(origin, x_dir, normal)
+
+
+# --------------------------------------------------------------------------- nine-point affine
+
+@dataclass(frozen=True)
+class AffineDecomposition:
+    """Eq. 5's factors: H = T(tx, ty) . R(rotation) . Shear(shear) . S(scale_x, scale_y)."""
+    scale_x: float
+    scale_y: float
+    rotation_deg: float
+    shear_deg: float
+    tx_mm: float
+    ty_mm: float
+
+    def as_dict(self) -> dict:
+        return {k: float(getattr(self, k)) for k in
+                ("scale_x", "scale_y", "rotation_deg", "shear_deg", "tx_mm", "ty_mm")}
+
+
+@dataclass(frozen=True)
+class AffineCalibration:
+    """Result of ``nine_point_affine``: the Eq. 7 least-squares matrix on *all* points and its
+    quality. ``outliers`` are row indices the robust cross-check rejects; ``inlier_matrix`` is
+    the least-squares refit without them (equal to ``matrix`` when there are none)."""
+    matrix: np.ndarray              # 2x3
+    residuals_mm: np.ndarray        # per point, |A [u v 1] - (x, y)|
+    rms_mm: float
+    max_mm: float
+    decomposition: AffineDecomposition
+    outliers: list[int]
+    inlier_matrix: np.ndarray
+    condition_number: float
+    outlier_threshold_mm: float | None
+    robust_matrix: np.ndarray | None = field(default=None)   # cv2 LMedS model, for reference
+
+    def to_json(self) -> dict:
+        return {
+            "matrix": self.matrix.tolist(),
+            "rms_mm": float(self.rms_mm),
+            "max_mm": float(self.max_mm),
+            "residuals_mm": [float(r) for r in self.residuals_mm],
+            "decomposition": self.decomposition.as_dict(),
+            "outliers": list(self.outliers),
+            "inlier_matrix": self.inlier_matrix.tolist(),
+            "condition_number": float(self.condition_number),
+            "outlier_threshold_mm": self.outlier_threshold_mm,
+        }
+
+
+def decompose_affine(matrix) -> AffineDecomposition:
+    """Split a 2x3 affine into Eq. 5's terms.
+
+    The linear part is R(a) @ [[1, -sin t], [0, cos t]] @ diag(Sx, Sy) = R(a) @ U with U upper
+    triangular, i.e. a QR factorisation: Sx = |first column|, a = its angle, and U's second column
+    gives Sy and the shear t. A mirrored mapping (det < 0) shows as Sy < 0.
+    """
+    A = np.asarray(matrix, dtype=float)
+    M = A[:, :2]
+    sx = float(np.hypot(M[0, 0], M[1, 0]))
+    alpha = math.atan2(M[1, 0], M[0, 0])
+    c, s = math.cos(alpha), math.sin(alpha)
+    u12 = c * M[0, 1] + s * M[1, 1]          # R(-a) @ second column
+    u22 = -s * M[0, 1] + c * M[1, 1]
+    sy = math.copysign(math.hypot(u12, u22), u22)
+    theta = math.atan2(-u12 / sy, u22 / sy)
+    return AffineDecomposition(sx, sy, math.degrees(alpha), math.degrees(theta),
+                               float(A[0, 2]), float(A[1, 2]))
+
+
+def compose_affine(scale_x, scale_y, rotation_deg, shear_deg, tx_mm, ty_mm) -> np.ndarray:
+    """Eq. 5 as written: the 2x3 matrix T . R . Shear . S (inverse of ``decompose_affine``)."""
+    a, t = math.radians(rotation_deg), math.radians(shear_deg)
+    R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    Sh = np.array([[1.0, -math.sin(t)], [0.0, math.cos(t)]])
+    M = R @ Sh @ np.diag([scale_x, scale_y])
+    return np.column_stack([M, [tx_mm, ty_mm]])
+
+
+def _lsq_affine(uv: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Eq. 7: minimise sum |(x, y) - A [u v 1]|^2; the two rows decouple into two linear LSQ."""
+    D = np.column_stack([uv, np.ones(len(uv))])
+    sol, *_ = np.linalg.lstsq(D, xy, rcond=None)
+    return sol.T
+
+
+def apply_affine(matrix, pixels) -> np.ndarray:
+    A = np.asarray(matrix, dtype=float)
+    uv = np.atleast_2d(np.asarray(pixels, dtype=float))
+    return uv @ A[:, :2].T + A[:, 2]
+
+
+def nine_point_affine(pixels, points, outlier_threshold_mm: float | None = None,
+                      min_outlier_threshold_mm: float = 0.02,
+                      max_condition: float = MAX_CONDITION) -> AffineCalibration:
+    """Overdetermined least-squares pixel -> mm affine (Eqs. 6-7), with residuals, Eq. 5
+    decomposition and an outlier cross-check against OpenCV's robust estimators.
+
+    ``pixels`` are (N, 2) (row, col), ``points`` (N, 2) (x, y) mm, N >= 3. Outliers (N >= 5 only;
+    with fewer points a single bad one cannot be told apart) are the points that both
+    ``cv2.estimateAffine2D`` LMedS and RANSAC reject at a threshold of
+    ``outlier_threshold_mm`` or, by default, max(6 robust sigma of the LMedS residuals,
+    ``min_outlier_threshold_mm``).
+    """
+    uv = _as_points(pixels, "pixels", 2)
+    xy = _as_points(points, "points", 2)
+    if len(uv) != len(xy):
+        raise InputError(None, "points", f"{len(uv)} pixels but {len(xy)} points")
+    n = len(uv)
+    if n < 3:
+        raise InputError(None, "pixels", f"need at least 3 point pairs, got {n}")
+    _check_duplicates(uv, "pixels")
+    _check_duplicates(xy, "points")
+    centred = uv - uv.mean(axis=0)
+    cond = _condition(centred / max(np.abs(centred).max(), 1e-300))
+    if not cond <= max_condition:
+        raise InputError(None, "pixels", f"pixels are collinear or near-coincident: condition "
+                                         f"number {cond:.3g} (limit {max_condition:.3g})")
+    cond_xy = _condition(xy - xy.mean(axis=0))
+    if not cond_xy <= max_condition:
+        raise InputError(None, "points", f"points are collinear or near-coincident: condition "
+                                         f"number {cond_xy:.3g} (limit {max_condition:.3g})")
+
+    A = _lsq_affine(uv, xy)
+    res = np.linalg.norm(apply_affine(A, uv) - xy, axis=1)
+
+    outliers: list[int] = []
+    thr = None
+    robust = None
+    if n >= 5:
+        import cv2
+
+        src, dst = uv.astype(np.float64), xy.astype(np.float64)
+        robust, _ = cv2.estimateAffine2D(src, dst, method=cv2.LMEDS)
+        if robust is not None:
+            r_l = np.linalg.norm(apply_affine(robust, uv) - xy, axis=1)
+            # LMedS scale estimate (Rousseeuw & Leroy) from the median residual.
+            sigma = 1.4826 * (1 + 5.0 / (n - 3)) * float(np.median(r_l))
+            thr = float(outlier_threshold_mm) if outlier_threshold_mm is not None \
+                else max(6.0 * sigma, min_outlier_threshold_mm)
+            _, mask = cv2.estimateAffine2D(src, dst, method=cv2.RANSAC,
+                                           ransacReprojThreshold=thr, maxIters=2000,
+                                           confidence=0.999, refineIters=10)
+            ransac_out = np.ones(n, bool) if mask is None else mask.ravel() == 0
+            outliers = [int(i) for i in np.flatnonzero((r_l > thr) & ransac_out)]
+    keep = np.setdiff1d(np.arange(n), outliers)
+    A_in = _lsq_affine(uv[keep], xy[keep]) if outliers and len(keep) >= 3 else A.copy()
+    return AffineCalibration(
+        matrix=A, residuals_mm=res, rms_mm=float(np.sqrt(np.mean(res ** 2))),
+        max_mm=float(res.max()), decomposition=decompose_affine(A), outliers=outliers,
+        inlier_matrix=A_in, condition_number=cond, outlier_threshold_mm=thr, robust_matrix=robust)
+
+
+# --------------------------------------------------------------------------- Eq. 10
+
+def pixel_displacement_to_mm(matrix, pixel_offset) -> np.ndarray:
+    """A pixel offset (du, dv) as a displacement in {F} mm: the affine's linear part only."""
+    A = np.asarray(matrix, dtype=float)
+    return A[:, :2] @ np.asarray(pixel_offset, dtype=float)
+
+
+def image_centre(image_size) -> tuple[float, float]:
+    """(row, col) of the image centre for a (rows, cols) image in this project's convention
+    (pixel (0, 0)'s centre at 0.0): ((rows - 1) / 2, (cols - 1) / 2). The paper writes u0/2,
+    the same point in the convention where pixel (0, 0)'s centre is at 0.5."""
+    rows, cols = image_size
+    return (rows - 1) / 2.0, (cols - 1) / 2.0
+
+
+def eq10_displacement(matrix, u, v, image_size, centre=None) -> np.ndarray:
+    """Eq. 10: the camera move (x0, y0) in {F} mm that brings the feature seen at pixel (u, v)
+    to the image centre: A_lin @ (u_c - u, v_c - v), with (u_c, v_c) = ``centre`` or
+    ``image_centre(image_size)``. ``matrix`` is a nine-point affine calibrated as in the paper
+    (camera moved over a fixed marker, flange positions recorded)."""
+    uc, vc = image_centre(image_size) if centre is None else centre
+    return pixel_displacement_to_mm(matrix, (uc - u, vc - v))
+

@@ -1,0 +1,192 @@
+"""Perception verbs of ``screwcell``: ``calibrate nine-point``, ``calibrate three-point``, ``detect``.
+
+Every kind of bad input (unreadable file, missing column, NaN, duplicate or collinear points)
+becomes an InputError naming the file and the field, which ``cell/cli.py`` prints as one line.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import InputError
+
+
+def register(subparsers) -> None:
+    cal = subparsers.add_parser("calibrate", help="calibration maths on measured data (paper 2.2)")
+    cal_sub = cal.add_subparsers(dest="calibration", metavar="METHOD")
+    cal_sub.required = True
+
+    nine = cal_sub.add_parser("nine-point", help="pixel -> mm affine from a row_px,col_px,x_mm,y_mm CSV")
+    nine.add_argument("table", metavar="TABLE.csv")
+    nine.add_argument("--json", action="store_true", help="print JSON instead of text")
+    nine.add_argument("--outlier-threshold-mm", type=float, default=None,
+                      help="residual above which a point is an outlier (default: robust, >= 0.02 mm)")
+    nine.set_defaults(func=_nine_point)
+
+    three = cal_sub.add_parser("three-point", help="workpiece frame {F} in {B} from an x_mm,y_mm,z_mm CSV")
+    three.add_argument("points", metavar="POINTS.csv")
+    three.add_argument("--json", action="store_true", help="print JSON instead of text")
+    three.add_argument("--edge-points", type=int, default=2,
+                       help="how many leading rows lie on the X edge (least-squares variant, default 2)")
+    three.set_defaults(func=_three_point)
+
+    det = subparsers.add_parser("detect", help="find threaded holes in an image (paper 2.3)")
+    det.add_argument("image", metavar="IMAGE")
+    det.add_argument("--mm-per-px", type=float, default=None, help="scale, to name the size M2..M5")
+    det.add_argument("--json", action="store_true", help="print JSON instead of text")
+    det.set_defaults(func=_detect)
+
+
+# --------------------------------------------------------------------------- CSV input
+
+def read_csv_columns(path, columns) -> np.ndarray:
+    """The named columns of a CSV as an (N, len(columns)) float array, or an InputError that
+    names the file, the field and the row (rows counted from 0 after the header)."""
+    path = str(path)
+    try:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            header = [h.strip() for h in (reader.fieldnames or [])]
+            if not header:
+                raise InputError(path, "header", f"empty file; expected columns {','.join(columns)}")
+            missing = [c for c in columns if c not in header]
+            if missing:
+                raise InputError(path, "header", f"missing column(s) {','.join(missing)} "
+                                                 f"(found {','.join(header)})")
+            reader.fieldnames = header
+            rows = []
+            for i, rec in enumerate(reader):
+                if all((v is None or str(v).strip() == "") for v in rec.values()):
+                    continue
+                vals = []
+                for c in columns:
+                    raw = rec.get(c)
+                    try:
+                        x = float(raw)
+                    except (TypeError, ValueError):
+                        raise InputError(path, f"{c} (row {i})", f"expected a number, got {raw!r}") from None
+                    if not math.isfinite(x):
+                        raise InputError(path, f"{c} (row {i})", f"must be finite, got {raw!r}")
+                    vals.append(x)
+                rows.append(vals)
+    except OSError as e:
+        raise InputError(path, "file", e.strerror or str(e)) from None
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise InputError(path, "file", f"not a readable CSV: {e}") from None
+    return np.array(rows, dtype=float).reshape(-1, len(columns))
+
+
+def _with_source(e: InputError, path: str, field_names: dict) -> InputError:
+    """Re-raise a maths-level InputError with the file name and the CSV column names."""
+    return InputError(path, field_names.get(e.field, e.field), e.message)
+
+
+# --------------------------------------------------------------------------- calibrate
+
+def _fmt_matrix(M, fmt="{:>14.7g}") -> str:
+    return "\n".join("  [" + " ".join(fmt.format(x) for x in row) + " ]" for row in np.asarray(M))
+
+
+def _nine_point(args) -> int:
+    from .calibration import nine_point_affine
+
+    data = read_csv_columns(args.table, ("row_px", "col_px", "x_mm", "y_mm"))
+    try:
+        res = nine_point_affine(data[:, :2], data[:, 2:], outlier_threshold_mm=args.outlier_threshold_mm)
+    except InputError as e:
+        raise _with_source(e, args.table, {"pixels": "row_px,col_px", "points": "x_mm,y_mm"}) from None
+    if args.json:
+        print(json.dumps(res.to_json(), indent=2))
+        return 0
+    d = res.decomposition
+    print(f"nine-point affine from {len(data)} points ({args.table}), [x y]^T = A [row col 1]^T:")
+    print(_fmt_matrix(res.matrix))
+    print("decomposition (Eq. 5: T . R . shear . S):")
+    print(f"  scale_x {d.scale_x:.7g} mm/px   scale_y {d.scale_y:.7g} mm/px")
+    print(f"  rotation {d.rotation_deg:.5f} deg   shear {d.shear_deg:.5f} deg")
+    print(f"  translation ({d.tx_mm:.4f}, {d.ty_mm:.4f}) mm")
+    print("residuals (mm): " + " ".join(f"{r:.5f}" for r in res.residuals_mm))
+    print(f"rms {res.rms_mm:.5f} mm   max {res.max_mm:.5f} mm   pixel condition number {res.condition_number:.3g}")
+    if res.outliers:
+        print(f"outliers (row indices): {res.outliers}  (threshold {res.outlier_threshold_mm:.4g} mm); "
+              "matrix without them:")
+        print(_fmt_matrix(res.inlier_matrix))
+    else:
+        print("outliers: none")
+    return 0
+
+
+def _three_point(args) -> int:
+    from pydrake.math import RollPitchYaw
+
+    from .calibration import three_point_frame, three_point_frame_lsq
+
+    P = read_csv_columns(args.points, ("x_mm", "y_mm", "z_mm"))
+    try:
+        if len(P) < 3:
+            raise InputError(None, "points", f"need at least 3 rows (a, b, c), got {len(P)}")
+        if len(P) == 3 and args.edge_points == 2:
+            if len(np.unique(P, axis=0)) < 3:
+                raise InputError(None, "points", "duplicate points")
+            X = three_point_frame(*P)
+            method = "three-point (Eqs. 1-4)"
+        else:
+            X = three_point_frame_lsq(P, n_edge=args.edge_points)
+            method = f"least-squares plane + edge through {args.edge_points} points"
+    except InputError as e:
+        raise _with_source(e, args.points, {"points": "x_mm,y_mm,z_mm", "n_edge": "--edge-points"}) from None
+    M = X.GetAsMatrix4()
+    rpy = np.degrees(RollPitchYaw(X.rotation()).vector())
+    normal = M[:3, 2]
+    plane_res = (P - M[:3, 3]) @ normal
+    if args.json:
+        print(json.dumps({"matrix": M.tolist(), "xyz_mm": M[:3, 3].tolist(), "rpy_deg": rpy.tolist(),
+                          "method": method, "plane_residuals_mm": plane_res.tolist()}, indent=2))
+        return 0
+    print(f"workpiece frame {{F}} in {{B}}, {method}, from {len(P)} points ({args.points}):")
+    print(_fmt_matrix(M, "{:>12.6f}"))
+    print(f"xyz {M[0, 3]:.4f} {M[1, 3]:.4f} {M[2, 3]:.4f} mm   "
+          f"rpy {rpy[0]:.5f} {rpy[1]:.5f} {rpy[2]:.5f} deg")
+    print("distance of each point from the plane (mm): " + " ".join(f"{r:.4f}" for r in plane_res))
+    return 0
+
+
+# --------------------------------------------------------------------------- detect
+
+def read_image(path):
+    """An image file as a numpy array, or an InputError naming the file."""
+    import cv2
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(str(path), "image", "no such file")
+    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if img is None or img.size == 0:
+        raise InputError(str(path), "image", "not a readable image (OpenCV could not decode it)")
+    return img
+
+
+def _detect(args) -> int:
+    from .holes import detect_holes
+
+    if args.mm_per_px is not None and not (math.isfinite(args.mm_per_px) and args.mm_per_px > 0):
+        raise InputError(None, "--mm-per-px", f"must be a positive number, got {args.mm_per_px}")
+    img = read_image(args.image)
+    try:
+        holes = detect_holes(img, mm_per_px=args.mm_per_px)
+    except ValueError as e:
+        raise InputError(args.image, "image", str(e)) from None
+    if args.json:
+        print(json.dumps({"holes": [h.to_json() for h in holes]}, indent=2))
+        return 0
+    print(f"{len(holes)} hole(s) in {args.image} ({img.shape[1]}x{img.shape[0]} px)")
+    if holes:
+        print(f"{'row_px':>10} {'col_px':>10} {'bore_px':>8} {'csk_px':>8} {'complete':>8} {'size':>5} {'conf':>5}")
+    for h in holes:
+        print(f"{h.row_px:10.2f} {h.col_px:10.2f} {h.bore_px:8.2f} {h.countersink_px:8.2f} "
+              f"{str(h.complete):>8} {str(h.size or '-'):>5} {h.confidence:5.2f}")
+    return 0
