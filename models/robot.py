@@ -14,7 +14,7 @@ import numpy as np
 from .arm import UR5E_DH, arm_urdf
 from .end_effector import end_effector_urdf
 
-TABLE_SIZE = (1.4, 1.2, 0.05)      # m; its top face is the world z = 0 plane
+TABLE_SIZE = (1.4, 1.2, 0.05)      # m; its top face is the world z = 0 plane, centred at x = -0.35
 FIXTURE_HEIGHT = 0.020             # m; fixture block under the plate
 
 
@@ -54,7 +54,7 @@ def add_table_and_fixture(plant, X_WF, width_m: float, height_m: float, thicknes
     inst = plant.AddModelInstance("work")
     # table: static, in world
     table = plant.AddRigidBody("table", inst, SpatialInertia(100.0, np.zeros(3), UnitInertia.SolidBox(*TABLE_SIZE)))
-    plant.WeldFrames(plant.world_frame(), table.body_frame(), RigidTransform([0.35, 0.0, -TABLE_SIZE[2] / 2]))
+    plant.WeldFrames(plant.world_frame(), table.body_frame(), RigidTransform([-0.35, 0.0, -TABLE_SIZE[2] / 2]))
     table_shape = Box(*TABLE_SIZE)
     plant.RegisterVisualGeometry(table, RigidTransform(), table_shape, "table_visual", np.array([0.32, 0.30, 0.28, 1.0]))
     plant.RegisterCollisionGeometry(table, RigidTransform(), table_shape, "table_collision", _friction())
@@ -85,12 +85,13 @@ def _friction():
 
 
 def default_plate_pose(width_m: float, height_m: float, thickness_m: float,
-                       reach_x: float = 0.55, yaw: float = 0.0):
-    """A nominal {F} in the world: plate long edge along world +Y, centred on the robot's
-    Y = 0 line, the near edge at ``reach_x - height``; working face on top of the fixture."""
+                       reach_m: float = 0.55, yaw: float = 0.0):
+    """A nominal {F} in the world (= robot base frame). The UR-class arm reaches out along
+    its base -X axis at q1 = 0, so the work sits there: the plate's long edge along world -Y,
+    centred on the Y = 0 line, its far edge ``reach_m`` from the base; working face on top of
+    the fixture. X_F = -Y_W, Y_F = +X_W, Z_F = +Z_W (yaw -90 deg)."""
     from pydrake.math import RigidTransform, RollPitchYaw
 
     z = FIXTURE_HEIGHT + thickness_m
-    # X_F = +Y_W, Y_F = -X_W, Z_F = +Z_W; corner a at the far-left corner seen from the robot.
-    R = RollPitchYaw(0, 0, np.pi / 2 + yaw).ToRotationMatrix()
-    return RigidTransform(R, [reach_x, -width_m / 2, z])
+    R = RollPitchYaw(0, 0, -np.pi / 2 + yaw).ToRotationMatrix()
+    return RigidTransform(R, [-reach_m, width_m / 2, z])

@@ -1,0 +1,96 @@
+"""Small LeafSystems that make the simulated arm and slide behave like the real hardware."""
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+class RepeatabilityNoise(LeafSystem):
+    """Adds the arm's repeatability scatter to its joint set-point.
+
+    A real arm approaching one commanded pose twice lands a few micrometres apart. The offset
+    is redrawn while the command moves and frozen once it is still, so each approach gets
+    one fresh, constant offset. ``sigma_rad`` is the per-joint 1-sigma offset.
+    """
+
+    def __init__(self, nq: int, sigma_rad: float, seed: int, period_s: float = 0.01):
+        super().__init__()
+        self._nq = nq
+        self._sigma = float(sigma_rad)
+        self._seed = int(seed)
+        self._cmd = self.DeclareVectorInputPort("position_commanded", nq)
+        # state = [offset (nq), last command (nq), draw counter]
+        self._state = self.DeclareDiscreteState(2 * nq + 1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        self.DeclareVectorOutputPort("position_noisy", nq, self._calc)
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._state).get_value().copy()
+        q = self._cmd.Eval(context)
+        moved = np.max(np.abs(q - x[self._nq:2 * self._nq])) > 1e-9
+        if moved or x[-1] == 0:
+            n = int(x[-1]) + 1
+            rng = np.random.default_rng([self._seed, n])
+            x[:self._nq] = rng.normal(0.0, self._sigma, self._nq)
+            x[-1] = n
+        x[self._nq:2 * self._nq] = q
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _calc(self, context, output):
+        x = context.get_discrete_state(self._state).get_value()
+        output.SetFromVector(self._cmd.Eval(context) + x[:self._nq])
+
+
+class GravityCompensation(LeafSystem):
+    """Feed-forward gravity torques from the true arm model.
+
+    A real arm's joint servos integrate away any static load, so its encoders settle on the
+    commanded angles; a PD actuator alone would sag. Using the *true* model here represents
+    that integral action -- it is hardware behaviour, not controller knowledge.
+    """
+
+    def __init__(self, plant):
+        super().__init__()
+        self._plant = plant
+        self._ctx = plant.CreateDefaultContext()
+        nx = plant.num_multibody_states()
+        self._state = self.DeclareVectorInputPort("state", nx)
+        self._B_inv = np.linalg.pinv(plant.MakeActuationMatrix())
+        self.DeclareVectorOutputPort("actuation", plant.num_actuators(), self._calc)
+
+    def _calc(self, context, output):
+        self._plant.SetPositionsAndVelocities(self._ctx, self._state.Eval(context))
+        tau_g = self._plant.CalcGravityGeneralizedForces(self._ctx)
+        output.SetFromVector(-self._B_inv @ tau_g)
+
+
+class SlideCylinder(LeafSystem):
+    """The screwdriver's pneumatic slide: a binary extend command, constant-speed travel.
+
+    Output ``desired_state`` [position, velocity] goes to the slide's PD actuator.
+    """
+
+    def __init__(self, stroke_m: float, speed_m_s: float, period_s: float = 0.002):
+        super().__init__()
+        self._stroke = stroke_m
+        self._step = speed_m_s * period_s
+        self._speed = speed_m_s
+        self._extend = self.DeclareVectorInputPort("extend", 1)
+        self._pos = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        self.DeclareVectorOutputPort("desired_state", 2, self._calc)
+
+    def _target(self, context):
+        return self._stroke if self._extend.Eval(context)[0] > 0.5 else 0.0
+
+    def _update(self, context, discrete_state):
+        p = context.get_discrete_state(self._pos).get_value()[0]
+        t = self._target(context)
+        p = p + np.clip(t - p, -self._step, self._step)
+        discrete_state.get_mutable_vector(self._pos).SetFromVector([p])
+
+    def _calc(self, context, output):
+        p = context.get_discrete_state(self._pos).get_value()[0]
+        t = self._target(context)
+        v = 0.0 if abs(t - p) < 1e-12 else np.sign(t - p) * self._speed
+        output.SetFromVector([p, v])

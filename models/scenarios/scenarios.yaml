@@ -1,0 +1,34 @@
+# Named scenarios for `screwcell simulate --scenario NAME`. Each is a cell.scenario.Scenario;
+# unset fields keep their defaults (see cell/scenario.py for every field and its meaning).
+
+# The paper's 500 x 200 mm plate with the paper's 10 MP camera, sigma 0.5 mm / 0.1 deg arm
+# errors (about 2 mm absolute error), +-3 mm / +-1 deg plate placement, 0.02 mm repeatability.
+default:
+  panel: paper_plate
+  random_seed: 1
+
+# Same cell with a quarter-resolution camera (916 x 687, 0.07 mm/px): fast tests and sweeps.
+fast:
+  panel: paper_plate
+  camera: {name: camera, width: 916, height: 687, focal: !FocalLength {x: 2142.857, y: 2142.857}, renderer_name: vtk}
+  random_seed: 1
+
+# The 40-hole dense panel (countersink gaps down to 3 mm).
+dense40:
+  panel: dense40
+  plate: {nominal_xyz_m: [-0.5, 0.054, 0.026]}
+  random_seed: 2
+
+# The 160-hole dense panel.
+dense_panel:
+  panel: dense_panel
+  plate: {nominal_xyz_m: [-0.52, 0.1045, 0.026]}
+  random_seed: 3
+
+# A perfect arm and placement: isolates the perception and servo errors.
+ideal:
+  panel: paper_plate
+  camera: {name: camera, width: 916, height: 687, focal: !FocalLength {x: 2142.857, y: 2142.857}, renderer_name: vtk}
+  arm_errors: {sigma_length_mm: 0.0, sigma_twist_deg: 0.0, sigma_encoder_deg: 0.0, repeatability_mm: 0.0}
+  plate: {max_xy_error_mm: 0.0, max_yaw_error_deg: 0.0}
+  random_seed: 0
