@@ -1,0 +1,289 @@
+"""Curve templates: least-squares polynomial fits (paper Eqs. 11-12) per class and per phase.
+
+One template per (label, number of phases reached): a class whose runs stop in different phases
+(an aborted run never has a final rise) gets one template per stopping phase, because a single
+polynomial through both would describe neither. Within a template, each phase is a polynomial
+torque(angle) fitted to the pooled points of its reference curves. The degree is chosen per
+phase by leave-curves-out validation (held-out sum of squared residuals, Eq. 12), never fixed.
+Rising phases can be fitted with a shape constraint (torque non-decreasing in angle), solved as a
+QP with OSQP.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from models.errors import InputError
+
+from .curve import Curve
+from .normalise import Normaliser, _resample, curve_phases, fit_normaliser, phase_frechet
+
+FORMAT = "screwcell.quality.templates/1"
+MAX_DEGREE = 10
+
+
+def _vander(u: np.ndarray, deg: int) -> np.ndarray:
+    return np.polynomial.legendre.legvander(2.0 * u - 1.0, deg)
+
+
+def _fit_free(u, y, deg):
+    V = _vander(u, deg)
+    c, *_ = np.linalg.lstsq(V, y, rcond=None)
+    return c
+
+
+def _fit_monotone(u, y, deg, grid: int = 64):
+    """min ||V c - y||^2 s.t. d/du poly(u) >= 0 on a grid: a QP solved with OSQP."""
+    import osqp
+    from scipy import sparse
+
+    V = _vander(u, deg)
+    g = np.linspace(0.0, 1.0, grid)
+    # derivative of Legendre series in x = 2u - 1, times dx/du = 2
+    D = np.zeros((grid, deg + 1))
+    for k in range(deg + 1):
+        e = np.zeros(deg + 1)
+        e[k] = 1.0
+        D[:, k] = 2.0 * np.polynomial.legendre.legval(2.0 * g - 1.0, np.polynomial.legendre.legder(e))
+    scale = max(1.0, float(np.sqrt(len(y))))
+    P = sparse.csc_matrix(V.T @ V / scale**2 + 1e-10 * np.eye(deg + 1))
+    q = -(V.T @ y) / scale**2
+    solver = osqp.OSQP()
+    solver.setup(P, q, sparse.csc_matrix(D), np.zeros(grid), np.full(grid, np.inf),
+                 verbose=False, eps_abs=1e-9, eps_rel=1e-9, max_iter=20000, polishing=False)
+    res = solver.solve()
+    c = np.asarray(res.x, dtype=float)
+    if c.shape != (deg + 1,) or not np.all(np.isfinite(c)):
+        return _fit_free(u, y, deg)
+    return c
+
+
+def _fit(u, y, deg, monotone):
+    return _fit_monotone(u, y, deg) if monotone else _fit_free(u, y, deg)
+
+
+def choose_degree(groups: list[tuple[np.ndarray, np.ndarray]], monotone: bool, max_degree: int = MAX_DEGREE,
+                  folds: int = 5) -> int:
+    """Degree with the lowest held-out SSE (Eq. 12) when whole reference curves are left out.
+    With a single curve, alternate samples are held out instead."""
+    if len(groups) >= 2:
+        k = min(folds, len(groups))
+        splits = [([g for i, g in enumerate(groups) if i % k != f], [g for i, g in enumerate(groups) if i % k == f])
+                  for f in range(k)]
+    else:
+        u, y = groups[0]
+        splits = [([(u[0::2], y[0::2])], [(u[1::2], y[1::2])]), ([(u[1::2], y[1::2])], [(u[0::2], y[0::2])])]
+    npts = min(sum(g[0].size for g in tr) for tr, _ in splits)
+    best, best_deg = np.inf, 1
+    for deg in range(1, max_degree + 1):
+        if deg + 1 > npts:
+            break
+        sse = 0.0
+        for tr, te in splits:
+            u = np.concatenate([g[0] for g in tr])
+            y = np.concatenate([g[1] for g in tr])
+            c = _fit(u, y, deg, monotone)
+            for uu, yy in te:
+                sse += float(np.sum((_vander(uu, deg) @ c - yy) ** 2))
+        if sse < best * (1 - 1e-9):
+            best, best_deg = sse, deg
+    return best_deg
+
+
+@dataclass
+class Template:
+    label: str
+    n_phases: int
+    phases: list[np.ndarray]            # normalised, resampled points per phase
+    degrees: list[int]
+    coeffs: list[list[float]]           # Legendre coefficients per phase, in u = x / extent
+    extents: list[float]                # normalised angle extent per phase
+    monotone: list[bool]
+    n_train: int
+    reject_radius: float = np.inf       # beyond this distance the curve is not this class
+
+    def to_json(self) -> dict:
+        return {"label": self.label, "n_phases": self.n_phases, "degrees": self.degrees,
+                "coeffs": self.coeffs, "extents": self.extents, "monotone": self.monotone,
+                "n_train": self.n_train, "reject_radius": self.reject_radius,
+                "phases": [p.round(9).tolist() for p in self.phases]}
+
+    @staticmethod
+    def from_json(d: dict) -> "Template":
+        return Template(str(d["label"]), int(d["n_phases"]), [np.asarray(p, dtype=float).reshape(-1, 2) for p in d["phases"]],
+                        [int(x) for x in d["degrees"]], [list(map(float, c)) for c in d["coeffs"]],
+                        [float(x) for x in d["extents"]], [bool(x) for x in d["monotone"]], int(d["n_train"]),
+                        float(d.get("reject_radius", np.inf)))
+
+
+def fit_template(label: str, curves_phases: list[list[np.ndarray]], degree="auto", shape: str = "monotone",
+                 points: int = 64) -> Template:
+    """Polynomial template from normalised reference curves that all reached the same phases."""
+    nph = len(curves_phases[0])
+    phases, degrees, coeffs, extents, mono = [], [], [], [], []
+    for s in range(nph):
+        groups, ext = [], []
+        for P in curves_phases:
+            X = P[s]
+            e = float(X[-1, 0] - X[0, 0])
+            ext.append(e)
+        extent = float(np.median(ext))
+        for P, e in zip(curves_phases, ext):
+            X = P[s]
+            # each reference curve is stretched onto u in [0, 1] over its own phase extent, so the
+            # phase ends line up; the template then spans the median extent
+            u = (X[:, 0] - X[0, 0]) / (e if e > 1e-9 else 1.0)
+            groups.append((u, X[:, 1]))
+        rise = np.median([g[1][-1] - g[1][0] for g in groups]) > 0.25
+        monotone = bool(shape == "monotone" and rise)
+        if extent <= 1e-9 or sum(g[0].size for g in groups) < 3:
+            y0 = float(np.median(np.concatenate([g[1] for g in groups])))
+            phases.append(np.array([[0.0, y0]]))
+            degrees.append(0); coeffs.append([y0]); extents.append(0.0); mono.append(False)
+            continue
+        deg = choose_degree(groups, monotone) if degree == "auto" else int(degree)
+        u = np.concatenate([g[0] for g in groups])
+        y = np.concatenate([g[1] for g in groups])
+        deg = min(deg, max(0, u.size - 1))
+        c = _fit(u, y, deg, monotone)
+        uu = np.linspace(0.0, 1.0, 8 * points)
+        X = np.column_stack([uu * extent, _vander(uu, deg) @ c])
+        phases.append(_resample(X, points))
+        degrees.append(int(deg)); coeffs.append([float(v) for v in c]); extents.append(extent); mono.append(monotone)
+    return Template(label, nph, phases, degrees, coeffs, extents, mono, len(curves_phases))
+
+
+@dataclass
+class TemplateSet:
+    """Everything needed to judge one screw type: normalisation, templates, teaching windows."""
+    normaliser: Normaliser
+    templates: list[Template]
+    screw_type: str = "default"
+    ok_label: str = "ok"
+    reject_factor: float = 2.0
+    teaching: dict | None = None
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def labels(self) -> list[str]:
+        return sorted({t.label for t in self.templates})
+
+    def to_json(self) -> dict:
+        return {"format": FORMAT, "screw_type": self.screw_type, "ok_label": self.ok_label,
+                "reject_factor": self.reject_factor, "normaliser": self.normaliser.to_json(),
+                "templates": [t.to_json() for t in self.templates], "teaching": self.teaching, "meta": self.meta}
+
+    @staticmethod
+    def from_json(d: dict, source: str = "templates") -> "TemplateSet":
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            raise InputError(source, "format", f"not a screwcell templates file (expected format {FORMAT!r})")
+        try:
+            return TemplateSet(Normaliser.from_json(d["normaliser"]), [Template.from_json(t) for t in d["templates"]],
+                               str(d.get("screw_type", "default")), str(d.get("ok_label", "ok")),
+                               float(d.get("reject_factor", 2.0)), d.get("teaching"), dict(d.get("meta", {})))
+        except (KeyError, TypeError, ValueError) as e:
+            raise InputError(source, "templates", f"malformed templates file ({e})") from None
+
+    def save(self, path) -> None:
+        path = Path(path)
+        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(self.to_json(), fh, indent=1)
+        os.replace(tmp, path)
+
+    @staticmethod
+    def load(path) -> "TemplateSet":
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text(encoding="utf-8"))
+        except OSError as e:
+            raise InputError(str(path), "file", f"cannot read: {e}") from None
+        except json.JSONDecodeError as e:
+            raise InputError(str(path), "json", f"invalid JSON ({e.msg} at line {e.lineno})") from None
+        return TemplateSet.from_json(d, str(path))
+
+    def distances(self, curve: Curve) -> dict[str, float]:
+        """Distance to each label = the nearest of that label's templates."""
+        X = self.normaliser.transform(curve)
+        out: dict[str, float] = {}
+        for t in self.templates:
+            d = phase_frechet(X, t.phases)
+            if d < out.get(t.label, np.inf):
+                out[t.label] = d
+        return out
+
+    def template_distances(self, curve: Curve) -> list[float]:
+        X = self.normaliser.transform(curve)
+        return [phase_frechet(X, t.phases) for t in self.templates]
+
+
+def cluster_references(X: list[list[np.ndarray]], k: int) -> list[list[int]]:
+    """Split one class's reference curves into at most k groups (greedy k-centre on the
+    phase-aligned Fréchet distance, then nearest-centre assignment). Groups of spread-out
+    curves (prevailing torque, head-contact angle) each get their own template."""
+    n = len(X)
+    if n <= 1 or k <= 1:
+        return [list(range(n))]
+    D = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1, n):
+            D[i, j] = D[j, i] = phase_frechet(X[i], X[j])
+    centres = [int(np.argmin(D.sum(axis=1)))]
+    while len(centres) < min(k, n):
+        far = D[:, centres].min(axis=1)
+        centres.append(int(np.argmax(far)))
+    assign = np.argmin(D[:, centres], axis=1)
+    return [list(np.nonzero(assign == c)[0]) for c in range(len(centres)) if np.any(assign == c)]
+
+
+def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", mode: str = "phase",
+                  points_per_phase: int = 64, reject_factor: float = 2.0, ok_label: str = "ok",
+                  screw_type: str = "default", max_per_class: int = 8) -> TemplateSet:
+    """Templates for one screw type from labelled reference curves (needs an ``ok`` class)."""
+    from .teaching import fit_teaching
+
+    if not curves:
+        raise InputError("fit", "input", "no reference curves")
+    labels = sorted({c.label for c in curves if c.label})
+    if ok_label not in labels:
+        raise InputError("fit", "label", f"no {ok_label!r} reference curves among labels {labels}")
+    if degree != "auto":
+        try:
+            degree = int(degree)
+        except (TypeError, ValueError):
+            raise InputError("fit", "degree", f"expected 'auto' or an integer, got {degree!r}") from None
+        if not 0 <= degree <= 20:
+            raise InputError("fit", "degree", "degree must be between 0 and 20")
+    norm = fit_normaliser(curves, mode=mode, points_per_phase=points_per_phase, ok_label=ok_label)
+    X = [norm.transform(c) for c in curves]
+    by_stop: dict[tuple[str, int], list[int]] = {}
+    for i, c in enumerate(curves):
+        by_stop.setdefault((c.label, len(X[i])), []).append(i)
+    templates, members = [], []
+    for (label, nph), idx in sorted(by_stop.items()):
+        for cl in cluster_references([X[i] for i in idx], max_per_class):
+            members.append([idx[j] for j in cl])
+            templates.append(fit_template(label, [X[idx[j]] for j in cl], degree, shape, points_per_phase))
+    ts = TemplateSet(norm, templates, screw_type, ok_label, reject_factor)
+    # reject radius per label: reject_factor x the largest leave-one-out nearest-neighbour
+    # distance among that label's reference curves -- how far a new curve of the class may
+    # plausibly lie from what was seen (its own template is fitted to it, so it cannot tell)
+    for label in labels:
+        idx = [i for i, c in enumerate(curves) if c.label == label]
+        loo = []
+        for i in idx:
+            others = [phase_frechet(X[i], X[j]) for j in idx if j != i]
+            own = min(phase_frechet(X[i], t.phases) for t in templates if t.label == label)
+            loo.append(max(min(others), own) if others else own)
+        r = float(reject_factor * max(max(loo), 0.05))
+        for t in templates:
+            if t.label == label:
+                t.reject_radius = r
+    ts.teaching = fit_teaching([c for c in curves if c.label == ok_label], norm)
+    ts.meta = {"n_train": len(curves), "labels": {lab: sum(c.label == lab for c in curves) for lab in labels},
+               "degree": degree, "shape": shape, "max_per_class": max_per_class}
+    return ts
