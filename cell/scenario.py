@@ -132,7 +132,8 @@ FAULT_KINDS = ("missing_screw", "cross_thread", "occluded_hole", "missing_hole",
 def scenario_names() -> list[str]:
     import yaml
 
-    return list(yaml.safe_load(SCENARIOS_FILE.read_text()).keys())
+    node = yaml.compose(SCENARIOS_FILE.read_text())  # compose: Drake's !tags need no constructor
+    return [key.value for key, _ in node.value]
 
 
 def load_scenario(spec: str) -> Scenario:

@@ -128,6 +128,19 @@ def camera_intrinsics(scenario: Scenario) -> CameraInfo:
     return color.core().intrinsics()
 
 
+def project_to_pixel(intrinsics: CameraInfo, p_C) -> tuple[float, float]:
+    """(row, col) of a point in the camera frame, in screwcell's pixel convention (pixel
+    (0, 0)'s centre at 0.0). Drake's intrinsics put the top-left pixel's *corner* at 0."""
+    col = intrinsics.focal_x() * p_C[0] / p_C[2] + intrinsics.center_x() - 0.5
+    row = intrinsics.focal_y() * p_C[1] / p_C[2] + intrinsics.center_y() - 0.5
+    return row, col
+
+
+def image_centre(intrinsics: CameraInfo) -> tuple[float, float]:
+    """The principal point (row, col) in screwcell's pixel convention."""
+    return intrinsics.center_y() - 0.5, intrinsics.center_x() - 0.5
+
+
 def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = None, mesh_dir: str | None = None):
     """Build the station Diagram for ``scenario``. See the module docstring for its ports."""
     truth = truth or sample_truth(scenario)

@@ -93,6 +93,9 @@ def _trans(x, y, z):
     return T
 
 
+_T = _trans
+
+
 def dh_fixed_part(row: DhRow) -> np.ndarray:
     """Tz(d) Tx(a) Rx(alpha): the constant part of one DH link transform."""
     return _trans(row.a, 0.0, row.d) @ _rx(row.alpha)
@@ -124,36 +127,62 @@ def _origin(T) -> str:
     return f'<origin xyz="{x:.9g} {yy:.9g} {z:.9g}" rpy="{r:.12g} {p:.12g} {y:.12g}"/>'
 
 
-def _cylinder_inertia(m, r, h):
-    ixx = m * (3 * r * r + h * h) / 12.0
-    izz = 0.5 * m * r * r
-    return ixx, izz
+def link_inertia(row: DhRow, i: int):
+    """(mass, centre of mass in the link frame, Ixx = Iyy, Izz): a solid cylinder per link."""
+    m = UR5E_MASSES[i]
+    r = LINK_RADIUS[i]
+    h = max(abs(row.a), abs(row.d), 0.05)
+    return m, np.array([row.a / 2, 0.0, row.d / 2]), m * (3 * r * r + h * h) / 12.0, 0.5 * m * r * r
 
 
-def _segment_visuals(row: DhRow, radius: float, color: str, collision: bool) -> str:
-    """Primitive shapes along the link: a cylinder up d (joint-axis direction) and one along a."""
-    out = []
+LINK_RGBA = {"arm_grey": (0.75, 0.77, 0.80, 1.0), "arm_blue": (0.25, 0.45, 0.75, 1.0)}
+
+
+@dataclass(frozen=True)
+class Shape:
+    """A primitive on a link: ``kind`` is "cylinder" (dims = radius, length; axis = local Z)
+    or "box" (dims = x, y, z); ``X`` is its 4x4 pose in the link frame."""
+    name: str
+    kind: str
+    dims: tuple
+    X: np.ndarray
+    color: str
+    collision: bool = False
+
+
+def link_shapes(row: DhRow, i: int) -> list[Shape]:
+    """Primitive shapes along DH link i: a cylinder up d (joint-axis direction), one along a,
+    and a joint housing. Collision cylinders are slimmer and shorter, so neighbours never touch."""
+    radius = LINK_RADIUS[i]
+    color = "arm_blue" if i % 2 else "arm_grey"
     pieces = []
     if abs(row.d) > 1e-6:
-        T = _trans(0, 0, row.d / 2)
-        pieces.append((T, abs(row.d)))
+        pieces.append((_trans(0, 0, row.d / 2), abs(row.d)))
     if abs(row.a) > 1e-6:
         T = _trans(row.a / 2, 0, row.d) @ np.array([[0, 0, 1, 0], [0, 1, 0, 0], [-1, 0, 0, 0], [0, 0, 0, 1.0]])
         pieces.append((T, abs(row.a)))
-    # a joint housing at the joint itself
-    pieces.append((_trans(0, 0, 0), 2.2 * radius))
+    shapes = []
     for k, (T, length) in enumerate(pieces):
-        geom = f'<geometry><cylinder radius="{radius:.4f}" length="{length:.6f}"/></geometry>'
-        out.append(f'<visual name="v{k}">{_origin(T)}{geom}<material name="{color}"/></visual>')
-        if collision and k < len(pieces) - 1:
-            cr = 0.8 * radius
-            cgeom = f'<geometry><cylinder radius="{cr:.4f}" length="{max(length - 2 * radius, 0.01):.6f}"/></geometry>'
-            out.append(f'<collision name="c{k}">{_origin(T)}{cgeom}</collision>')
-    return "\n      ".join(out)
+        shapes.append(Shape(f"v{k}", "cylinder", (radius, length), T, color))
+        if i >= 1 and length > 2 * radius + 0.01:
+            shapes.append(Shape(f"c{k}", "cylinder", (0.8 * radius, length - 2 * radius), T, color, collision=True))
+    shapes.append(Shape(f"v{len(pieces)}", "cylinder", (radius, 2.2 * radius), np.eye(4), color))
+    return shapes
+
+
+def _shape_xml(shape: Shape) -> str:
+    if shape.kind == "cylinder":
+        geom = f'<geometry><cylinder radius="{shape.dims[0]:.5f}" length="{shape.dims[1]:.6f}"/></geometry>'
+    else:
+        geom = '<geometry><box size="{:.5f} {:.5f} {:.5f}"/></geometry>'.format(*shape.dims)
+    if shape.collision:
+        return f'<collision name="{shape.name}">{_origin(shape.X)}{geom}</collision>'
+    return f'<visual name="{shape.name}">{_origin(shape.X)}{geom}<material name="{shape.color}"/></visual>'
 
 
 def arm_urdf(dh=UR5E_DH, name: str = "arm", limits: JointLimits = UR5E_LIMITS) -> str:
-    """URDF text for the arm. Link i's frame is DH frame i-1 rotated by joint i; the joint's
+    """URDF text for the arm (for other tools; the plant itself is built by
+    ``models.robot.add_arm_and_tool`` from the same tables). Link i's frame is DH frame i-1 rotated by joint i; the joint's
     fixed origin is the previous link's Tz(d) Tx(a) Rx(alpha) followed by Rz(encoder offset).
     The `flange` link carries the tool flange frame (Z out of the flange)."""
     parts = [f'<?xml version="1.0"?>\n<robot name="{name}">',
@@ -166,16 +195,11 @@ def arm_urdf(dh=UR5E_DH, name: str = "arm", limits: JointLimits = UR5E_LIMITS) -
     prev_fixed = np.eye(4)
     for i, row in enumerate(dh):
         link = LINK_NAMES[i + 1]
-        m = UR5E_MASSES[i]
-        r = LINK_RADIUS[i]
-        length = max(abs(row.a), abs(row.d), 0.05)
-        ixx, izz = _cylinder_inertia(m, r, length)
-        com = (row.a / 2, 0.0, row.d / 2)
-        color = "arm_blue" if i % 2 else "arm_grey"
+        m, com, ixx, izz = link_inertia(row, i)
         parts.append(
             f'<link name="{link}"><inertial><origin xyz="{com[0]:.6g} {com[1]:.6g} {com[2]:.6g}" rpy="0 0 0"/>'
             f'<mass value="{m}"/><inertia ixx="{ixx:.6g}" ixy="0" ixz="0" iyy="{ixx:.6g}" iyz="0" izz="{izz:.6g}"/></inertial>\n      '
-            + _segment_visuals(row, r, color, collision=i >= 1) + "\n</link>")
+            + "\n      ".join(_shape_xml(sh) for sh in link_shapes(row, i)) + "\n</link>")
         origin = prev_fixed @ _rz(row.theta_offset)
         parts.append(
             f'<joint name="{JOINT_NAMES[i]}" type="revolute"><parent link="{prev}"/><child link="{link}"/>'

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .arm import Shape
+
 CAMERA_OFFSET = np.array([0.0, 0.040, 0.060])
 LASER_OFFSET = np.array([-0.055, 0.0, 0.050])
 DRIVER_XY = np.array([0.0, -0.030])
@@ -34,57 +36,82 @@ WORKING_HEIGHT = CAMERA_OFFSET[2] + WORKING_DISTANCE   # flange to plate surface
 LASER_NOMINAL_RANGE = WORKING_HEIGHT - LASER_OFFSET[2]  # 0.16 m
 TOOL_MASS = 1.2
 SLIDE_MASS = 0.35
+SLIDE_VELOCITY_LIMIT = 0.2
+SLIDE_EFFORT = 200.0
 
 FRAME_NAMES = ("camera_optical", "laser_beam", "driver_axis", "bit_tip")
+TOOL_RGBA = {"black": (0.08, 0.08, 0.09, 1.0), "alu": (0.70, 0.71, 0.72, 1.0), "light": (0.95, 0.95, 0.85, 1.0),
+             "laser_red": (0.75, 0.1, 0.1, 1.0), "driver_blue": (0.15, 0.3, 0.6, 1.0)}
+
+
+def _T(x, y, z):
+    M = np.eye(4)
+    M[:3, 3] = (x, y, z)
+    return M
 
 
 def tool_frame_offsets() -> dict[str, np.ndarray]:
     """4x4 pose of each fixed tool frame in {f} (all axes parallel to the flange axes)."""
-    def T(p):
-        M = np.eye(4)
-        M[:3, 3] = p
-        return M
     return {
-        "camera_optical": T(CAMERA_OFFSET),
-        "laser_beam": T(LASER_OFFSET),
-        "driver_axis": T([DRIVER_XY[0], DRIVER_XY[1], SLIDE_EXTENDED_Z]),
+        "camera_optical": _T(*CAMERA_OFFSET),
+        "laser_beam": _T(*LASER_OFFSET),
+        "driver_axis": _T(DRIVER_XY[0], DRIVER_XY[1], SLIDE_EXTENDED_Z),
     }
 
 
-def end_effector_urdf(name: str = "tool") -> str:
-    """URDF of the end effector; its root link `tool_flange` is welded to the arm's flange."""
+def tool_shapes() -> list[Shape]:
+    """Primitives on the tool body (frame = {f})."""
     cx, cy, cz = CAMERA_OFFSET
     lx, ly, lz = LASER_OFFSET
     dx, dy = DRIVER_XY
+    return [
+        Shape("plate", "box", (0.16, 0.14, 0.01), _T(0, 0, 0.005), "alu"),
+        Shape("camera_body", "box", (0.03, 0.03, 0.07), _T(cx, cy, cz - 0.045), "black"),
+        Shape("lens", "cylinder", (0.012, 0.008), _T(cx, cy, cz - 0.004), "black"),
+        Shape("ring_light", "cylinder", (0.022, 0.004), _T(cx, cy, cz - 0.002), "light"),
+        Shape("laser_body", "box", (0.025, 0.02, 0.044), _T(lx, ly, lz - 0.022), "laser_red"),
+        Shape("slide_rail", "box", (0.03, 0.02, 0.1), _T(dx, dy, 0.06), "alu"),
+        Shape("tool_block", "box", (0.16, 0.14, 0.10), _T(0, 0, 0.06), "alu", collision=True),
+    ]
+
+
+def driver_shapes() -> list[Shape]:
+    """Primitives on the sliding screwdriver body (frame = {f} when retracted)."""
+    dx, dy = DRIVER_XY
+    bit_len = SLIDE_RETRACTED_Z - 0.16
+    return [
+        Shape("motor", "cylinder", (0.014, 0.08), _T(dx, dy, 0.12), "driver_blue"),
+        Shape("bit", "cylinder", (0.0015, bit_len), _T(dx, dy, 0.16 + bit_len / 2), "black"),
+    ]
+
+
+def end_effector_urdf(name: str = "tool") -> str:
+    """URDF of the end effector (for other tools); its root link `tool_flange` is welded to
+    the arm's flange. The plant is built by ``models.robot`` from the same tables."""
+    from .arm import _shape_xml
+
+    dx, dy = DRIVER_XY
+    mats = "\n  ".join(f'<material name="{k}"><color rgba="{" ".join(map(str, v))}"/></material>' for k, v in TOOL_RGBA.items())
+    tool = "\n    ".join(_shape_xml(s) for s in tool_shapes())
+    drv = "\n    ".join(_shape_xml(s) for s in driver_shapes())
+    frames = "\n  ".join(f'<frame name="{n}" link="tool_flange" xyz="{X[0, 3]} {X[1, 3]} {X[2, 3]}" rpy="0 0 0"/>'
+                         for n, X in tool_frame_offsets().items())
     return f"""<?xml version="1.0"?>
 <robot name="{name}">
-  <material name="black"><color rgba="0.08 0.08 0.09 1"/></material>
-  <material name="alu"><color rgba="0.70 0.71 0.72 1"/></material>
-  <material name="light"><color rgba="0.95 0.95 0.85 1"/></material>
-  <material name="laser_red"><color rgba="0.75 0.1 0.1 1"/></material>
-  <material name="driver_blue"><color rgba="0.15 0.3 0.6 1"/></material>
+  {mats}
   <link name="tool_flange">
     <inertial><origin xyz="0 0 0.05"/><mass value="{TOOL_MASS}"/><inertia ixx="0.004" ixy="0" ixz="0" iyy="0.004" iyz="0" izz="0.004"/></inertial>
-    <visual name="plate"><origin xyz="0 0 0.005"/><geometry><box size="0.16 0.14 0.01"/></geometry><material name="alu"/></visual>
-    <visual name="camera_body"><origin xyz="{cx} {cy} {cz - 0.045}"/><geometry><box size="0.03 0.03 0.07"/></geometry><material name="black"/></visual>
-    <visual name="lens"><origin xyz="{cx} {cy} {cz - 0.004}"/><geometry><cylinder radius="0.012" length="0.008"/></geometry><material name="black"/></visual>
-    <visual name="ring_light"><origin xyz="{cx} {cy} {cz - 0.002}"/><geometry><cylinder radius="0.022" length="0.004"/></geometry><material name="light"/></visual>
-    <visual name="laser_body"><origin xyz="{lx} {ly} {lz - 0.022}"/><geometry><box size="0.025 0.02 0.044"/></geometry><material name="laser_red"/></visual>
-    <visual name="slide_rail"><origin xyz="{dx} {dy} 0.06"/><geometry><box size="0.03 0.02 0.1"/></geometry><material name="alu"/></visual>
-    <collision name="tool_block"><origin xyz="0 0.0 0.06"/><geometry><box size="0.16 0.14 0.10"/></geometry></collision>
+    {tool}
   </link>
-  <frame name="camera_optical" link="tool_flange" xyz="{cx} {cy} {cz}" rpy="0 0 0"/>
-  <frame name="laser_beam" link="tool_flange" xyz="{lx} {ly} {lz}" rpy="0 0 0"/>
-  <frame name="driver_axis" link="tool_flange" xyz="{dx} {dy} {SLIDE_EXTENDED_Z}" rpy="0 0 0"/>
+  {frames}
   <link name="driver">
     <inertial><origin xyz="{dx} {dy} 0.12"/><mass value="{SLIDE_MASS}"/><inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0001"/></inertial>
-    <visual name="motor"><origin xyz="{dx} {dy} 0.12"/><geometry><cylinder radius="0.014" length="0.08"/></geometry><material name="driver_blue"/></visual>
-    <visual name="bit"><origin xyz="{dx} {dy} {(0.16 + SLIDE_RETRACTED_Z) / 2}"/><geometry><cylinder radius="0.0015" length="{SLIDE_RETRACTED_Z - 0.16}"/></geometry><material name="black"/></visual>
+    {drv}
   </link>
   <frame name="bit_tip" link="driver" xyz="{dx} {dy} {SLIDE_RETRACTED_Z}" rpy="0 0 0"/>
   <joint name="slide" type="prismatic">
     <parent link="tool_flange"/><child link="driver"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
-    <limit lower="0" upper="{SLIDE_STROKE}" velocity="0.2" effort="200"/>
+    <limit lower="0" upper="{SLIDE_STROKE}" velocity="{SLIDE_VELOCITY_LIMIT}" effort="{SLIDE_EFFORT}"/>
     <dynamics damping="5"/>
   </joint>
   <transmission name="slide_t"><type>transmission_interface/SimpleTransmission</type>

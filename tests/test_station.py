@@ -1,0 +1,162 @@
+"""The cell station: scenarios build and run, ports exist, sensors agree with the truth."""
+import math
+
+import cv2
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from cell.scenario import load_scenario, scenario_names
+from cell.station import MakeCellStation, MakeControllerPlant, camera_intrinsics, project_to_pixel, sample_truth
+from models.end_effector import WORKING_DISTANCE, LASER_OFFSET
+from station_helpers import settle, tool_down_ik
+
+INPUTS = {"arm.position_commanded", "slide.extend", "camera.trigger", "laser.trigger"}
+OUTPUTS = {"arm.position_measured", "arm.velocity_estimated", "slide.position", "camera.rgb_image",
+           "laser.distance", "sim.plant_state", "sim.body_poses", "sim.query_object", "sim.camera_rgb_clean"}
+
+
+@pytest.mark.parametrize("name", scenario_names())
+def test_every_scenario_builds_and_smoke_runs(name):
+    scenario = load_scenario(name)
+    station = MakeCellStation(scenario)
+    assert station.get_name() == "screwcell_station"
+    inputs = {station.get_input_port(i).get_name() for i in range(station.num_input_ports())}
+    outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
+    assert INPUTS <= inputs and OUTPUTS <= outputs
+    for port in inputs | outputs:  # every port is <instance>.<signal>
+        assert "." in port
+    for sub in ("plant", "scene_graph", "camera.sensor", "camera.model", "laser.sensor", "slide.cylinder"):
+        station.GetSubsystemByName(sub)
+    sim = settle(station, np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0]), duration=0.05)
+    assert sim.get_context().get_time() == pytest.approx(0.05)
+
+
+@pytest.fixture(scope="module")
+def fast():
+    scenario = load_scenario("fast")
+    truth = sample_truth(scenario)
+    return scenario, truth, MakeCellStation(scenario, truth=truth), MakeControllerPlant()
+
+
+def _true_frame(station, sim, name):
+    plant = station.GetSubsystemByName("plant")
+    pctx = plant.GetMyContextFromRoot(sim.get_context())
+    return plant.CalcRelativeTransform(pctx, plant.world_frame(), plant.GetFrameByName(name))
+
+
+def test_rendered_holes_appear_where_intrinsics_and_true_poses_put_them(fast):
+    scenario, truth, station, cplant = fast
+    R_WF = truth.X_WF_nominal.rotation()
+    intr = camera_intrinsics(scenario)
+    checked = 0
+    for hole in truth.panel.holes[::7]:
+        p_W = truth.X_WF_nominal @ (np.array([hole.x_mm, hole.y_mm, 0.0]) * 1e-3)
+        q = tool_down_ik(cplant, "camera_optical", p_W + [0, 0, WORKING_DISTANCE], R_WF)
+        sim = settle(station, q)
+        X_WC = _true_frame(station, sim, "camera_optical")
+        img = station.GetOutputPort("sim.camera_rgb_clean").Eval(sim.get_context()).data[:, :, 0].astype(np.uint8)
+        for other in truth.panel.holes:
+            p_C = X_WC.inverse() @ truth.hole_xyz_W[other.id]
+            row, col = project_to_pixel(intr, p_C)
+            r_px = intr.focal_x() * other.countersink_mm * 1e-3 / p_C[2] / 2
+            if not (r_px + 2 < col < img.shape[1] - r_px - 2 and r_px + 2 < row < img.shape[0] - r_px - 2):
+                continue
+            # Independent check: centroid of the thresholded hole (chamfer + bore, darker than the
+            # face). Its outline is the countersink rim, which lies in the working face, so its
+            # centroid is the hole centre's projection; the bore alone is deeper and would shift
+            # off-axis (parallax, the paper's Figs. 8-9).
+            r0, c0 = int(row - r_px - 3), int(col - r_px - 3)
+            win = img[r0:int(row + r_px + 4), c0:int(col + r_px + 4)]
+            rr, cc = np.mgrid[0:win.shape[0], 0:win.shape[1]]
+            outside = np.hypot(rr + r0 - row, cc + c0 - col) > r_px + 1.5
+            face = np.median(win[outside])
+            mask = (win < 0.93 * face).astype(np.uint8)  # the chamfer is <= 0.83 of the face up to 30 mm off-axis
+            n, lab, stats, cents = cv2.connectedComponentsWithStats(mask)
+            k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+            c_row, c_col = cents[k][1] + r0, cents[k][0] + c0
+            assert math.hypot(c_row - row, c_col - col) < 1.0, (other.id, c_row, row, c_col, col)
+            # and the hole's size matches the countersink
+            d_px = 2 * math.sqrt(stats[k, cv2.CC_STAT_AREA] / math.pi)
+            assert abs(d_px - 2 * r_px) < 1.5
+            checked += 1
+    assert checked >= 4
+
+
+def test_laser_reads_true_distance_and_no_return_off_the_plate(fast):
+    scenario, truth, station, cplant = fast
+    R_WF = truth.X_WF_nominal.rotation()
+    sigma = scenario.laser.noise_sigma_mm * 1e-3
+    # on the plate, between holes
+    p_W = truth.X_WF_nominal @ np.array([0.050, 0.070, 0.0])
+    q = tool_down_ik(cplant, "laser_beam", p_W + [0, 0, 0.16], R_WF)
+    sim = settle(station, q)
+    X_WL = _true_frame(station, sim, "laser_beam")
+    n_F = truth.X_WF_true.rotation().col(2)
+    # true range: along the beam (-Z_F direction of the laser's Z axis) to the true plate plane
+    beam = X_WL.rotation().col(2)
+    true_range = float(np.dot(truth.X_WF_true.translation() - X_WL.translation(), n_F) / np.dot(beam, n_F))
+    readings = []
+    for k in range(1, 41):
+        station.GetInputPort("laser.trigger").FixValue(sim.get_mutable_context(), [k])
+        readings.append(station.GetOutputPort("laser.distance").Eval(sim.get_context())[0])
+    readings = np.array(readings)
+    assert abs(readings.mean() - true_range) < 3 * sigma / math.sqrt(len(readings)) + 2e-6
+    assert 0.5 * sigma < readings.std() < 1.5 * sigma
+    # off the plate: beyond its far edge
+    p_off = truth.X_WF_nominal @ np.array([0.2, -0.05, 0.0])
+    q = tool_down_ik(cplant, "laser_beam", p_off + [0, 0, 0.16], R_WF)
+    sim = settle(station, q)
+    assert station.GetOutputPort("laser.distance").Eval(sim.get_context())[0] == scenario.laser.no_return
+
+
+def test_laser_into_a_bore_gives_no_return(fast):
+    scenario, truth, station, cplant = fast
+    hole = max(truth.panel.holes, key=lambda h: h.bore_mm)
+    # aim the true beam at the true hole centre: correct the nominal aim by the measured miss
+    p_W = truth.hole_xyz_W[hole.id].copy()
+    R_WF = truth.X_WF_nominal.rotation()
+    aim = p_W.copy()
+    for _ in range(3):
+        q = tool_down_ik(cplant, "laser_beam", aim + [0, 0, 0.16], R_WF)
+        sim = settle(station, q)
+        X_WL = _true_frame(station, sim, "laser_beam")
+        miss = X_WL.translation()[:2] - p_W[:2]
+        aim[:2] -= miss
+    assert np.linalg.norm(miss) < 0.2e-3
+    assert station.GetOutputPort("laser.distance").Eval(sim.get_context())[0] == scenario.laser.no_return
+
+
+def test_arm_tracks_a_joint_set_point(fast):
+    scenario, truth, station, cplant = fast
+    q0 = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+    sim = settle(station, q0, duration=0.2)
+    q1 = q0 + np.array([0.05, -0.04, 0.03, 0.05, -0.05, 0.1])
+    sim = settle(station, q1, duration=1.5, simulator=sim)
+    q_meas = station.GetOutputPort("arm.position_measured").Eval(sim.get_context())
+    # repeatability scatter is ~1e-5 rad; tracking must be that good once settled
+    assert np.max(np.abs(q_meas - q1)) < 1e-4
+    settle(station, q1, slide=1.0, duration=0.5, simulator=sim)
+    assert station.GetOutputPort("slide.position").Eval(sim.get_context())[0] == pytest.approx(0.03, abs=2e-4)
+
+
+def test_absolute_error_is_millimetres_and_repeatability_is_microns():
+    scenario = load_scenario("default")
+    truth = sample_truth(scenario)
+    station = MakeCellStation(scenario, truth=truth)
+    cplant = MakeControllerPlant()
+    R_WF = truth.X_WF_nominal.rotation()
+    p_W = truth.X_WF_nominal @ np.array([0.25, 0.1, 0.0]) + [0, 0, WORKING_DISTANCE]
+    q = tool_down_ik(cplant, "camera_optical", p_W, R_WF)
+    sim = settle(station, q)
+    err = np.linalg.norm(_true_frame(station, sim, "camera_optical").translation() - p_W)
+    assert 1e-3 <= err <= 5e-3, err
+    q_away = q + np.array([0.2, 0.1, -0.1, 0.1, 0.1, 0.1])
+    positions = []
+    for _ in range(20):
+        settle(station, q_away, duration=0.3, simulator=sim)
+        settle(station, q, duration=0.8, simulator=sim)
+        positions.append(_true_frame(station, sim, "camera_optical").translation())
+    positions = np.array(positions)
+    scatter = np.linalg.norm(positions - positions.mean(axis=0), axis=1).max()
+    assert 1e-7 < scatter <= 0.02e-3, scatter
