@@ -67,6 +67,7 @@ def edge_radii(profiles: np.ndarray, radii: np.ndarray, polarity: float, floor_f
     g0 = np.where(np.isnan(g), -np.inf, g)
     k = np.argmax(g0, axis=1)
     peak = g0[np.arange(len(g)), k]
+    peak = np.where(np.isfinite(peak), peak, 0.0)
     w = int(round(half_width / h))
     idx = k[:, None] + np.arange(-w, w + 1)[None, :]
     valid_idx = (idx >= 0) & (idx < g.shape[1])
@@ -77,7 +78,7 @@ def edge_radii(profiles: np.ndarray, radii: np.ndarray, polarity: float, floor_f
     s = gw.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
         r_edge = (gw * rm[idx]).sum(axis=1) / s
-    ok = np.isfinite(peak) & (s > 0) & ~np.isnan(g).any(axis=1)
+    ok = (peak > 0) & (s > 0) & ~np.isnan(g).any(axis=1)
     # An edge found at the end of the search window is not the edge looked for.
     ok &= (k >= 1) & (k <= g.shape[1] - 2)
     r_edge[~ok] = np.nan

@@ -93,6 +93,7 @@ def dark_blobs(grey: np.ndarray, factor: int, min_radius_px: float, max_radius_p
     coarse = downsample(grey, factor)
     env = plate_brightness(coarse, 2.2 * max_radius_px / factor + 2)
     mask = ((coarse < ratio_threshold * env) & (env > min_level)).astype(np.uint8)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))   # drop speckle
     n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
     h, w = coarse.shape
     out = []
