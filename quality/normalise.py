@@ -60,13 +60,25 @@ def _resample(X: np.ndarray, n: int) -> np.ndarray:
     return np.column_stack([np.interp(u, L, X[:, 0]), np.interp(u, L, X[:, 1])])
 
 
+RELEASE_TOL_DEG = 1.0
+
+
+def release_end(a: np.ndarray, t: np.ndarray) -> int:
+    """Index one past the last sample worth keeping: samples after the peak torque during which
+    the spindle no longer turns (angle within RELEASE_TOL_DEG of the peak's) are the tool
+    letting go, not the joint; a tail that keeps turning (stripping) is kept."""
+    k = int(np.argmax(t))
+    turning = np.nonzero(a[k + 1:] > a[k] + RELEASE_TOL_DEG)[0]
+    return k + 1 + (int(turning[-1]) + 1 if turning.size else 0)
+
+
 def curve_phases(curve: Curve, trim_release: bool = True) -> list[tuple[np.ndarray, np.ndarray]]:
     """Raw (angle, torque) per phase; angle relative to the phase start."""
     a, t = curve.angle_deg, curve.torque_Nm
     step = curve.step if curve.step is not None else detect_phases(t)
     if trim_release:
-        k = int(np.argmax(t))
-        a, t, step = a[: k + 1], t[: k + 1], step[: k + 1]
+        e = release_end(a, t)
+        a, t, step = a[:e], t[:e], step[:e]
     out = []
     for s in range(int(step.max()) + 1):
         idx = np.nonzero(step == s)[0]
@@ -103,8 +115,8 @@ class Normaliser:
         if self.mode == "global":
             a, t = curve.angle_deg, curve.torque_Nm
             if self.trim_release:
-                k = int(np.argmax(t))
-                a, t = a[: k + 1], t[: k + 1]
+                e = release_end(a, t)
+                a, t = a[:e], t[:e]
             X = np.column_stack([(a - a[0]) / self.global_angle_scale_deg, t / self.torque_scale_Nm])
             return [_resample(X, self.points_per_phase * max(1, len(self.phase_angle_scale_deg)))]
         out = []

@@ -287,3 +287,15 @@ def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", m
     ts.meta = {"n_train": len(curves), "labels": {lab: sum(c.label == lab for c in curves) for lab in labels},
                "degree": degree, "shape": shape, "max_per_class": max_per_class}
     return ts
+
+
+def default_synthetic_templates(sizes=("M2", "M3", "M4", "M5"), seed: int = 0, per_class: int = 8) -> dict[str, TemplateSet]:
+    """Templates per screw size fitted to process-model curves (8 per class, as in the paper),
+    so a simulated cell can judge screws without user data. Deterministic in seed; nothing cached."""
+    from .process_model import synthetic_curves
+
+    out = {}
+    for k, size in enumerate(sizes):
+        rng = np.random.default_rng([seed, k])
+        out[size] = fit_templates(synthetic_curves(size, per_class, rng), screw_type=size)
+    return out
