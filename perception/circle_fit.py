@@ -124,7 +124,7 @@ def fit_circle(rows, cols, iterations: int = 4, min_tol: float = 0.25):
             d[d == 0] = 1e-12
             J = np.column_stack([-dx / d, -dy / d, -np.ones_like(d)])
             res = d - r
-            step, *_ = np.linalg.lstsq(J, -res, rcond=None)
+            step = np.linalg.solve(J.T @ J, -(J.T @ res))      # 3x3 normal equations
             cx, cy, r = cx + step[0], cy + step[1], r + step[2]
         res_all = np.hypot(xx - cx, yy - cy) - r
         if it >= iterations:
