@@ -55,7 +55,8 @@ def _fit_monotone(u, y, deg, grid: int = 64):
     solver = osqp.OSQP()
     solver.setup(P, q, sparse.csc_matrix(D), np.zeros(grid), np.full(grid, np.inf),
                  verbose=False, eps_abs=1e-9, eps_rel=1e-9, max_iter=20000, polishing=False)
-    res = solver.solve()
+    res = solver.solve(raise_error=False)
+
     c = np.asarray(res.x, dtype=float)
     if c.shape != (deg + 1,) or not np.all(np.isfinite(c)):
         return _fit_free(u, y, deg)

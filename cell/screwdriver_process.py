@@ -1,0 +1,89 @@
+"""``ScrewdriverProcess``: the screw-locking device while it tightens, as a Drake LeafSystem.
+
+Wraps ``quality.process_model.TighteningProcess`` (VDI 2230 torque model, two-step controller,
+encoder sampling, sensor noise) in a periodic unrestricted update. A new ``hole_id`` on the
+``screw_case`` input starts a new screw. ``lateral_error_mm`` is simulation-only truth (bit axis
+to true hole centre) and decides cross-threading against ``cross_thread_limit_mm(size)``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from quality.process_model import ProcessParams, ScrewCase, TighteningProcess
+
+
+@dataclass(frozen=True)
+class ProcessStatus:
+    phase: str               # idle, rundown, final, done, reversing
+    finished: bool
+    outcome: str | None      # true outcome class (simulation truth, for scoring only)
+    hole_id: str
+    angle_deg: float
+    torque_Nm: float
+
+
+class _Slot:
+    """Holds the live process; cloned by Drake when the context is copied."""
+
+    def __init__(self, proc=None, hole_id=None):
+        self.proc = proc
+        self.hole_id = hole_id
+
+
+class ScrewdriverProcess(LeafSystem):
+    def __init__(self, params: ProcessParams | None = None, seed: int = 0, period_s: float = 0.002):
+        super().__init__()
+        self._params = params or ProcessParams()
+        self._seed = int(seed)
+        self._period = float(period_s)
+        self.DeclareVectorInputPort("spindle_command", 1)
+        self.DeclareVectorInputPort("lateral_error_mm", 1)
+        self.DeclareAbstractInputPort("screw_case", AbstractValue.Make(ScrewCase()))
+        self._slot = self.DeclareAbstractState(AbstractValue.Make(_Slot()))
+        self._out = self.DeclareDiscreteState(3)  # torque, angle, controller step
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._update)
+        self.DeclareVectorOutputPort("torque_Nm", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._out).GetAtIndex(0)),
+                                     {self.xd_ticket()})
+        self.DeclareVectorOutputPort("angle_deg", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._out).GetAtIndex(1)),
+                                     {self.xd_ticket()})
+        self.DeclareVectorOutputPort("controller_step", 1,
+                                     lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._out).GetAtIndex(2)),
+                                     {self.xd_ticket()})
+        self.DeclareAbstractOutputPort("status", lambda: AbstractValue.Make(ProcessStatus("idle", False, None, "", 0.0, 0.0)),
+                                       self._status, {self.all_state_ticket()})
+
+    def _rng(self, hole_id: str) -> np.random.Generator:
+        h = int.from_bytes(hole_id.encode("utf-8")[:32].ljust(8, b"\0")[:8], "little") ^ len(hole_id)
+        return np.random.default_rng([self._seed, h & 0xFFFFFFFF, (h >> 32) & 0xFFFFFFFF])
+
+    def _update(self, context, state):
+        import copy
+
+        case = self.get_input_port(2).Eval(context)
+        cmd = float(self.get_input_port(0).Eval(context)[0])
+        lat = float(self.get_input_port(1).Eval(context)[0])
+        old = context.get_abstract_state(0).get_value()
+        slot = _Slot(copy.deepcopy(old.proc), old.hole_id)
+        if slot.proc is None or case.hole_id != slot.hole_id:
+            slot.proc = TighteningProcess(case, lat, self._rng(case.hole_id), self._params)
+            slot.hole_id = case.hole_id
+        elif slot.proc.st.phase == "idle" and cmd > 0:
+            # the plant's misalignment at the moment the thread starts decides cross-threading
+            slot.proc = TighteningProcess(case, lat, self._rng(case.hole_id), self._params)
+        torque, angle = slot.proc.advance(self._period, cmd)
+        state.get_mutable_abstract_state(0).set_value(slot)
+        step = float(slot.proc.st.samples_s[-1]) if slot.proc.st.samples_s else 0.0
+        state.get_mutable_discrete_state().get_mutable_vector(0).SetFromVector([torque, angle, step])
+
+    def _status(self, context, out):
+        slot = context.get_abstract_state(0).get_value()
+        xd = context.get_discrete_state(self._out).get_value()
+        if slot.proc is None:
+            out.set_value(ProcessStatus("idle", False, None, "", float(xd[0]), float(xd[1])))
+            return
+        st = slot.proc.st
+        out.set_value(ProcessStatus(st.phase, bool(st.finished), st.outcome, str(slot.hole_id), float(xd[0]), float(xd[1])))

@@ -1,0 +1,90 @@
+"""``TorqueCurveObserver``: records the angle-torque curve and publishes the verdict.
+
+Samples (angle, torque) while ``spindle_command`` > 0; when the command drops to 0 after a run,
+the recorded curve (copied, never a reference into Drake's cache) is classified against the
+templates and ``verdict`` is published with a new sequence number. A failed screw is then
+reversed out by the caller and its hole marked (``ObserverVerdict.reverse_out``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from quality.curve import Curve
+from quality.templates import TemplateSet
+from quality.verdict import classify_curve
+
+
+@dataclass(frozen=True)
+class ObserverVerdict:
+    label: str | None = None
+    distances: dict = field(default_factory=dict)
+    curve: Curve | None = None
+    done: bool = False
+    sequence: int = 0
+
+    @property
+    def reverse_out(self) -> bool:
+        """Not ok (including unknown): back the screw out and mark the hole, as in the paper."""
+        return self.done and self.label != "ok"
+
+
+@dataclass
+class _Rec:
+    running: bool = False
+    angle: tuple = ()
+    torque: tuple = ()
+    step: tuple = ()
+    verdict: ObserverVerdict = ObserverVerdict()
+
+
+class TorqueCurveObserver(LeafSystem):
+    """templates: a TemplateSet, or {screw size: TemplateSet} with ``size`` picking one."""
+
+    def __init__(self, templates, size: str | None = None, period_s: float = 0.002, guard: bool = False):
+        super().__init__()
+        if isinstance(templates, dict):
+            if size is None:
+                size = sorted(templates)[0]
+            templates = templates[size]
+        if not isinstance(templates, TemplateSet):
+            raise TypeError("templates must be a TemplateSet or a dict of them")
+        self._ts = templates
+        self._guard = guard
+        self.DeclareVectorInputPort("torque_Nm", 1)
+        self.DeclareVectorInputPort("angle_deg", 1)
+        self.DeclareVectorInputPort("spindle_command", 1)
+        # optional: the controller's own step (0 rundown, 1 final), a phase boundary as in CS351
+        self.DeclareVectorInputPort("controller_step", 1)
+        self.DeclareAbstractState(AbstractValue.Make(_Rec()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
+        self.DeclareAbstractOutputPort("verdict", lambda: AbstractValue.Make(ObserverVerdict()), self._out,
+                                       {self.all_state_ticket()})
+
+    def _update(self, context, state):
+        rec = context.get_abstract_state(0).get_value()
+        cmd = float(self.get_input_port(2).Eval(context)[0])
+        tq = float(self.get_input_port(0).Eval(context)[0])
+        an = float(self.get_input_port(1).Eval(context)[0])
+        stp = self.get_input_port(3)
+        sv = float(stp.Eval(context)[0]) if stp.HasValue(context) else -1.0
+        if cmd > 0:
+            if rec.running:
+                new = _Rec(True, rec.angle + (an,), rec.torque + (tq,), rec.step + (sv,), rec.verdict)
+            else:  # this tick still sees the idle output of the tool: start empty
+                new = _Rec(True, (), (), (), rec.verdict)
+        elif rec.running:
+            a, t, s_ = rec.angle + (an,), rec.torque + (tq,), rec.step + (sv,)
+            step = None if min(s_) < 0 else np.array(s_, dtype=np.int64)
+            curve = Curve(np.array(a), np.array(t), step=step, source="observer")
+            v = classify_curve(curve, self._ts, guard=self._guard)
+            new = _Rec(False, (), (), (), ObserverVerdict(v.label, dict(v.distances), curve, True, rec.verdict.sequence + 1))
+        else:
+            return
+        state.get_mutable_abstract_state(0).set_value(new)
+
+    def _out(self, context, out):
+        out.set_value(context.get_abstract_state(0).get_value().verdict)
