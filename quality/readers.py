@@ -74,6 +74,7 @@ def read_csv_curve(path, label: str | None = None) -> Curve:
         raise InputError(src, "header", f"expected columns angle_deg,torque_Nm, got {header}")
     ia, it = lower.index("angle_deg"), lower.index("torque_nm")
     itm = lower.index("time_s") if "time_s" in lower else None
+    ist = lower.index("step") if "step" in lower else None  # controller step (phase boundary)
     body = [r for r in rows[1:] if any(c.strip() for c in r)]
     if not body:
         raise InputError(src, "file", "no samples after the header")
@@ -81,10 +82,11 @@ def read_csv_curve(path, label: str | None = None) -> Curve:
         angle = _floats([r[ia] for r in body], src, "angle_deg")
         torque = _floats([r[it] for r in body], src, "torque_Nm")
         tm = _floats([r[itm] for r in body], src, "time_s") if itm is not None else None
+        st = _floats([r[ist] for r in body], src, "step").astype(np.int64) if ist is not None else None
     except IndexError:
         raise InputError(src, "file", "a row has fewer columns than the header") from None
     _check_angle(angle, src, "angle_deg", ANGLE_BACKSTEP_TOL_DEG)
-    return Curve(angle, torque, tm, label=label, source=src, meta={"format": "csv"})
+    return Curve(angle, torque, tm, st, label=label, source=src, meta={"format": "csv"})
 
 
 # ------------------------------------------------------------------------- Atlas Copco trace
@@ -252,16 +254,16 @@ def load_curves(inputs, need_label: bool = False) -> list[Curve]:
 
 
 def write_csv_curve(path, curve: Curve) -> None:
-    """Atomic CSV writer (angle_deg,torque_Nm[,time_s])."""
+    """Atomic CSV writer (angle_deg,torque_Nm[,time_s][,step])."""
     path = Path(path)
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    cols = [("angle_deg", curve.angle_deg), ("torque_Nm", curve.torque_Nm)]
+    if curve.time_s is not None:
+        cols.append(("time_s", curve.time_s))
+    if curve.step is not None:
+        cols.append(("step", curve.step))
     with open(tmp, "w", encoding="utf-8") as fh:
-        if curve.time_s is not None:
-            fh.write("angle_deg,torque_Nm,time_s\n")
-            for a, t, s in zip(curve.angle_deg, curve.torque_Nm, curve.time_s):
-                fh.write(f"{a:.6g},{t:.6g},{s:.6g}\n")
-        else:
-            fh.write("angle_deg,torque_Nm\n")
-            for a, t in zip(curve.angle_deg, curve.torque_Nm):
-                fh.write(f"{a:.6g},{t:.6g}\n")
+        fh.write(",".join(n for n, _ in cols) + "\n")
+        for row in zip(*(v for _, v in cols)):
+            fh.write(",".join(f"{x:.6g}" for x in row) + "\n")
     os.replace(tmp, path)
