@@ -3,17 +3,22 @@ screw-locking device on a cylinder-driven prismatic slide.
 
 All frames are given in the flange frame {f} (Z_f out of the flange, towards the work).
 Every tool axis is parallel to Z_f, as in the paper's fixture design, and the three axes are
-offset from each other in the flange plane:
+offset from each other in the flange plane. The camera and driver axes sit diametrically
+opposite about the flange (joint 6) axis, at the same radius: the "offset move" from the
+camera over a hole to the driver over it is then a half turn of joint 6 alone. Joints 1-5 do
+not move, so the arm's absolute error -- millimetres, and different at every configuration --
+is the same before and after the move and cancels; only the tool's own (calibrated) geometry
+remains.
 
 =================  =============================  ==========================================
 frame              position in {f} (m)            meaning
 =================  =============================  ==========================================
-camera_optical     (0, +0.040, 0.060)             optical centre; +Z = optical axis, +X = image
+camera_optical     (0, +0.035, 0.060)             optical centre; +Z = optical axis, +X = image
                                                   column direction, +Y = image row direction
 laser_beam         (-0.055, 0, 0.050)             beam origin; the beam runs along +Z
-driver_axis        (0, -0.030, SLIDE_EXTENDED_Z)  bit tip with the slide extended (fixed frame)
+driver_axis        (0, -0.035, SLIDE_EXTENDED_Z)  bit tip with the slide extended (fixed frame)
 slide joint        along +Z_f, 0 (retracted) .. SLIDE_STROKE (extended)
-bit_tip            on the slide body, at (0, -0.030, SLIDE_RETRACTED_Z) when retracted
+bit_tip            on the slide body, at (0, -0.035, SLIDE_RETRACTED_Z) when retracted
 =================  =============================  ==========================================
 
 With the flange WORKING_HEIGHT above the plate the camera is WORKING_DISTANCE from it, the
@@ -25,9 +30,9 @@ import numpy as np
 
 from .arm import Shape
 
-CAMERA_OFFSET = np.array([0.0, 0.040, 0.060])
+CAMERA_OFFSET = np.array([0.0, 0.035, 0.060])
 LASER_OFFSET = np.array([-0.055, 0.0, 0.050])
-DRIVER_XY = np.array([0.0, -0.030])
+DRIVER_XY = np.array([0.0, -0.035])
 SLIDE_STROKE = 0.030
 SLIDE_RETRACTED_Z = 0.180
 SLIDE_EXTENDED_Z = SLIDE_RETRACTED_Z + SLIDE_STROKE
@@ -50,13 +55,21 @@ def _T(x, y, z):
     return M
 
 
-def tool_frame_offsets() -> dict[str, np.ndarray]:
-    """4x4 pose of each fixed tool frame in {f} (all axes parallel to the flange axes)."""
-    return {
+def tool_frame_offsets(errors_m=None) -> dict[str, np.ndarray]:
+    """4x4 pose of each fixed tool frame in {f} (all axes parallel to the flange axes).
+
+    ``errors_m`` optionally maps a frame name (camera_optical, laser_beam, driver_axis) to an
+    xyz mounting error: the true tool of a simulated cell is never exactly the drawing."""
+    errors_m = errors_m or {}
+    frames = {
         "camera_optical": _T(*CAMERA_OFFSET),
         "laser_beam": _T(*LASER_OFFSET),
         "driver_axis": _T(DRIVER_XY[0], DRIVER_XY[1], SLIDE_EXTENDED_Z),
     }
+    for name, e in errors_m.items():
+        frames[name] = frames[name].copy()
+        frames[name][:3, 3] += np.asarray(e, dtype=float)
+    return frames
 
 
 def tool_shapes() -> list[Shape]:

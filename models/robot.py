@@ -43,7 +43,7 @@ def _register_shapes(plant, body, shapes, palette, prefix):
 
 
 def add_arm_and_tool(plant, dh=UR5E_DH, name: str = "arm", X_WBase=None,
-                     limits: JointLimits = UR5E_LIMITS) -> RobotInstances:
+                     limits: JointLimits = UR5E_LIMITS, tool_errors_m=None) -> RobotInstances:
     """Add the arm (nominal or perturbed DH table) and the end effector, built straight from
     the DH and tool tables with the MultibodyPlant API. (Drake's Parser registers the remote
     ``drake_models`` package on construction, which fails fast when DRAKE_ALLOW_NETWORK
@@ -80,13 +80,14 @@ def add_arm_and_tool(plant, dh=UR5E_DH, name: str = "arm", X_WBase=None,
     tool_body = plant.AddRigidBody("tool_flange", tool, SpatialInertia.MakeFromCentralInertia(TOOL_MASS, [0, 0, 0.05], RotationalInertia(0.004, 0.004, 0.004)))
     plant.AddJoint(WeldJoint("tool_weld", flange, tool_body.body_frame(), RigidTransform()))
     _register_shapes(plant, tool_body, tool_shapes(), TOOL_RGBA, "tool")
-    for fname, X in tool_frame_offsets().items():
+    for fname, X in tool_frame_offsets(tool_errors_m).items():
         plant.AddFrame(FixedOffsetFrame(fname, tool_body.body_frame(), RigidTransform(X)))
+    e_drv = np.asarray((tool_errors_m or {}).get("driver_axis", np.zeros(3)), dtype=float)
     driver = plant.AddRigidBody("driver", tool, SpatialInertia.MakeFromCentralInertia(
         SLIDE_MASS, [DRIVER_XY[0], DRIVER_XY[1], 0.12], RotationalInertia(5e-4, 5e-4, 1e-4)))
     _register_shapes(plant, driver, driver_shapes(), TOOL_RGBA, "driver")
     plant.AddFrame(FixedOffsetFrame("bit_tip", driver.body_frame(),
-                                    RigidTransform([DRIVER_XY[0], DRIVER_XY[1], SLIDE_RETRACTED_Z])))
+                                    RigidTransform([DRIVER_XY[0] + e_drv[0], DRIVER_XY[1] + e_drv[1], SLIDE_RETRACTED_Z])))
     slide = plant.AddJoint(PrismaticJoint("slide", tool_body.body_frame(), driver.body_frame(), [0, 0, 1], 0.0, SLIDE_STROKE, 5.0))
     slide.set_velocity_limits([-SLIDE_VELOCITY_LIMIT], [SLIDE_VELOCITY_LIMIT])
     plant.AddJointActuator("slide_cylinder", slide, SLIDE_EFFORT)
