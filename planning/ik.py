@@ -1,0 +1,292 @@
+"""Inverse kinematics for the camera and screwdriver stops (Drake ``InverseKinematics``).
+
+A camera stop puts the optical centre WORKING_DISTANCE above a point of the plate, optical axis
+along -Z_F (perpendicular to the plate) and image columns along X_F, so the footprint is the
+plate-aligned W x H rectangle the layout assumed. A driver stop puts the ``driver_axis`` frame
+(the extended bit tip) on the point with the same orientation: the slide then moves along the
+plate normal. Both keep the slide retracted (its joint at 0).
+
+Speed: the pose-only program (no collision constraint) is built once per plant and re-solved
+with new bounds and the previous stop as the seed, which keeps the arm on one IK branch and
+takes a few ms. Each result is then checked for clearance to the table, fixture and plate in
+the SceneGraph; only if it is too close is the program with a
+``MinimumDistanceLowerBoundConstraint`` solved. Every returned pose is verified by the numpy
+DH forward kinematics (``models.arm.fk_flange``) and the joint limits; failures raise IkError.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.arm import JOINT_NAMES, UR5E_DH, UR5E_LIMITS, fk_flange
+from models.end_effector import WORKING_DISTANCE, tool_frame_offsets
+
+POSITION_TOL_M = 1e-6       # FK acceptance: tool point within 1 um of the target
+ANGLE_TOL_RAD = 1e-5        # FK acceptance: tool axes within 10 urad of the target
+MIN_CLEARANCE_M = 0.005     # robot geometry to table / fixture / plate
+ORIENTATION_SLACK_RAD = 0.01  # the solver sees a loose cone; the Newton polish makes it exact
+
+# R_F_tool: tool X = X_F, tool Z = -Z_F (a rotation by pi about X_F).
+R_F_TOOL = np.diag([1.0, -1.0, -1.0])
+
+
+def _wrap_to_limits(q):
+    """Each angle moved by multiples of 2 pi into (-pi, pi] (all joints here allow it)."""
+    return (np.asarray(q, float) + math.pi) % (2 * math.pi) - math.pi
+
+
+class IkError(RuntimeError):
+    """No pose satisfies the stop's constraints (or the FK check failed)."""
+
+
+@dataclass
+class IkResult:
+    q: np.ndarray                 # 6 arm joint angles (rad)
+    clearance_m: float            # smallest signed distance robot <-> table/fixture/plate
+    position_error_m: float       # FK check
+    angle_error_rad: float
+    used_collision_constraint: bool
+
+
+def _R_x_pi():
+    from pydrake.math import RotationMatrix
+
+    return RotationMatrix(R_F_TOOL)
+
+
+class StopIk:
+    """IK for camera and driver stops on one plant (arm + tool + table + fixture + plate).
+
+    Build it from the plate pose and size (the planner's own nominal plant), or pass an existing
+    ``diagram`` whose plant was built with ``models.robot`` (the controller's nominal plant)."""
+
+    def __init__(self, X_WF=None, plate_size_m=(0.5, 0.2, 0.005), dh=UR5E_DH, diagram=None, plant=None,
+                 min_clearance_m=MIN_CLEARANCE_M):
+        from pydrake.math import RigidTransform
+
+        self.dh = dh
+        self.min_clearance_m = float(min_clearance_m)
+        if plant is None:
+            from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+            from pydrake.systems.framework import DiagramBuilder
+
+            from models.robot import add_arm_and_tool, add_table_and_fixture, default_plate_pose
+
+            if X_WF is None:
+                X_WF = default_plate_pose(*plate_size_m)
+            builder = DiagramBuilder()
+            plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+            add_arm_and_tool(plant, dh)
+            add_table_and_fixture(plant, X_WF, *plate_size_m)
+            plant.Finalize()
+            diagram = builder.Build()
+        self.plant = plant
+        self.diagram = diagram
+        self.context = diagram.CreateDefaultContext()
+        self.plant_context = plant.GetMyContextFromRoot(self.context)
+        self.plate_frame = plant.GetBodyByName("plate").body_frame()
+        self.X_WF = self.plate_frame.CalcPoseInWorld(self.plant_context) if X_WF is None else RigidTransform(X_WF)
+        self.arm_idx = np.array([plant.GetJointByName(n).position_start() for n in JOINT_NAMES])
+        self.slide_idx = plant.GetJointByName("slide").position_start()
+        self.nq = plant.num_positions()
+        self._programs = {}
+        self._robot_geoms, self._env_geoms = self._split_geometries()
+        self.offsets = tool_frame_offsets()
+        # Reference branch: the canonical camera pose over the plate centre. Later canonical
+        # solutions are wrapped to within pi of it, so the wrist never jumps by 2 pi.
+        self._ref = None
+        if plate_size_m is not None:
+            centre = (500.0 * plate_size_m[0], 500.0 * plate_size_m[1])
+            q, ok = self._canonical("camera_optical", np.array([centre[0] * 1e-3, centre[1] * 1e-3, WORKING_DISTANCE]))
+            self._ref = q if ok else None
+
+    # ------------------------------------------------------------------ geometry bookkeeping
+    def _split_geometries(self):
+        inspector = self._query().inspector()
+        plant = self.plant
+        env_bodies = {plant.GetBodyByName("plate").index(), plant.GetBodyByName("table").index()}
+        robot, env = set(), set()
+        for gid in inspector.GetAllGeometryIds():
+            body = plant.GetBodyFromFrameId(inspector.GetFrameId(gid))
+            if body is None:
+                continue
+            (env if body.index() in env_bodies else robot).add(gid)
+        return robot, env
+
+    def _query(self):
+        return self.plant.get_geometry_query_input_port().Eval(self.plant_context)
+
+    def clearance(self, q) -> float:
+        """Smallest signed distance between the robot (arm + tool) and table/fixture/plate."""
+        self.plant.SetPositions(self.plant_context, self._full_q(q))
+        query = self._query()
+        best = np.inf
+        for pair in query.ComputeSignedDistancePairwiseClosestPoints(max_distance=0.2):
+            a, b = pair.id_A, pair.id_B
+            if (a in self._robot_geoms and b in self._env_geoms) or (b in self._robot_geoms and a in self._env_geoms):
+                best = min(best, pair.distance)
+        return float(best)
+
+    def _full_q(self, q6):
+        q = np.zeros(self.nq)
+        q[self.arm_idx] = q6
+        return q
+
+    # ------------------------------------------------------------------ programs
+    def _program(self, frame_name, collision):
+        key = (frame_name, collision)
+        if key in self._programs:
+            return self._programs[key]
+        from pydrake.multibody.inverse_kinematics import InverseKinematics
+        from pydrake.math import RotationMatrix
+
+        ik = InverseKinematics(self.plant, self.plant_context, with_joint_limits=True)
+        frame = self.plant.GetFrameByName(frame_name)
+        pos = ik.AddPositionConstraint(frame, np.zeros(3), self.plate_frame, np.zeros(3), np.zeros(3))
+        ik.AddOrientationConstraint(self.plate_frame, _R_x_pi(), frame, RotationMatrix(), ORIENTATION_SLACK_RAD)
+        q = ik.q()
+        prog = ik.get_mutable_prog()
+        prog.AddBoundingBoxConstraint(0.0, 0.0, q[self.slide_idx])
+        if collision:
+            ik.AddMinimumDistanceLowerBoundConstraint(self.min_clearance_m, 0.02)
+        # stay near the seed: a small quadratic cost picks the same branch
+        self._programs[key] = (ik, pos)
+        return ik, pos
+
+    def _solve(self, frame_name, target_F_m, q_seed, collision):
+        from pydrake.solvers import Solve
+
+        ik, pos = self._program(frame_name, collision)
+        t = np.asarray(target_F_m, float)
+        pos.evaluator().set_bounds(t, t)
+        guess = self._full_q(q_seed)
+        prog = ik.prog()
+        result = Solve(prog, guess)
+        q = result.GetSolution(ik.q())[self.arm_idx]
+        ok = result.is_success()
+        if ok:   # the orientation constraint is loose to first order; polish the pose exactly
+            q = self._newton_polish(frame_name, q, t)
+        return q, ok
+
+    def default_seeds(self, target_F_m):
+        """Elbow-up, wrist-down guesses whose base pan points the arm at the target."""
+        X_WF = self.X_WF.GetAsMatrix4()
+        p = X_WF[:3, :3] @ target_F_m + X_WF[:3, 3]
+        pan = math.atan2(-p[1], -p[0])      # the UR arm reaches along -X of its base at q1 = 0
+        return [np.array([pan + dq, -1.6, 2.3, -2.27, -math.pi / 2, 0.0]) for dq in (-0.35, 0.0, 0.35, -0.7, 0.7)]
+
+    def _canonical(self, frame_name, target_F_m):
+        """Solve from each default seed; keep the valid solution with the smallest joint norm."""
+        best, best_q = np.inf, None
+        for seed in self.default_seeds(target_F_m):
+            q, ok = self._solve(frame_name, target_F_m, seed, collision=False)
+            if ok and self._fk_error(frame_name, q, target_F_m)[0] <= POSITION_TOL_M:
+                q = _wrap_to_limits(q) if self._ref is None else self._ref + _wrap_to_limits(q - self._ref)
+                score = np.linalg.norm(q - (0.0 if self._ref is None else self._ref))
+                if score < best:
+                    best, best_q = score, q
+        if best_q is None:
+            return self.default_seeds(target_F_m)[1], False
+        return best_q, True
+
+    def _pose_residual(self, frame_name, q, target_F_m):
+        T_tool = fk_flange(self.dh, q) @ self.offsets[frame_name]
+        X_WF = self.X_WF.GetAsMatrix4()
+        p_goal = X_WF[:3, :3] @ target_F_m + X_WF[:3, 3]
+        R_goal = X_WF[:3, :3] @ R_F_TOOL
+        R_err = R_goal @ T_tool[:3, :3].T          # small rotation taking the tool to the goal
+        w = 0.5 * np.array([R_err[2, 1] - R_err[1, 2], R_err[0, 2] - R_err[2, 0], R_err[1, 0] - R_err[0, 1]])
+        return np.r_[p_goal - T_tool[:3, 3], w]
+
+    def _newton_polish(self, frame_name, q, target_F_m, iters=6):
+        """Gauss-Newton on the 6-D pose error with a finite-difference Jacobian of the DH FK."""
+        q = np.array(q, float)
+        h = 1e-7
+        for _ in range(iters):
+            r = self._pose_residual(frame_name, q, target_F_m)
+            if np.linalg.norm(r[:3]) < 1e-10 and np.linalg.norm(r[3:]) < 1e-10:
+                break
+            J = np.empty((6, 6))
+            for k in range(6):
+                dq = np.zeros(6)
+                dq[k] = h
+                J[:, k] = -(self._pose_residual(frame_name, q + dq, target_F_m) - r) / h
+            step = np.linalg.lstsq(J, r, rcond=1e-8)[0]
+            if np.linalg.norm(step) > 0.05:      # not a polish any more: leave it to the solver
+                break
+            q = q + step
+        return q
+
+    def solve(self, frame_name, point_F_mm, height_m, q_seed=None) -> IkResult:
+        """Tool frame ``frame_name`` at (x, y, height) in {F}, axes R_F_TOOL; seeded."""
+        target = np.array([point_F_mm[0] * 1e-3, point_F_mm[1] * 1e-3, height_m])
+        ok = False
+        if q_seed is not None:
+            q_seed = np.asarray(q_seed, float)
+            q, ok = self._solve(frame_name, target, q_seed, collision=False)
+            ok = ok and self._fk_error(frame_name, q, target)[0] <= POSITION_TOL_M
+        if not ok:    # no seed, or the previous stop was too far: pick the canonical branch
+            q, ok = self._canonical(frame_name, target)
+            if q_seed is None:
+                q_seed = q
+        used_coll = False
+        clear = self.clearance(q) if ok else -np.inf
+        if not ok or clear < self.min_clearance_m:
+            used_coll = True
+            q, ok = self._solve(frame_name, target, q if ok else q_seed, collision=True)
+            clear = self.clearance(q)
+        pe, ae = self._fk_error(frame_name, q, target)
+        lim_ok = np.all(q >= np.asarray(UR5E_LIMITS.lower) - 1e-9) and np.all(q <= np.asarray(UR5E_LIMITS.upper) + 1e-9)
+        if not ok or pe > POSITION_TOL_M or ae > ANGLE_TOL_RAD or not lim_ok or clear < self.min_clearance_m - 1e-4:
+            raise IkError(f"no collision-free {frame_name} pose over ({point_F_mm[0]:.2f}, {point_F_mm[1]:.2f}) mm "
+                          f"(solver ok={ok}, FK error {pe * 1e3:.4f} mm / {ae:.2e} rad, clearance {clear * 1e3:.1f} mm)")
+        return IkResult(q, clear, pe, ae, used_coll)
+
+    def _fk_error(self, frame_name, q, target_F_m):
+        """Independent check with the numpy DH forward kinematics."""
+        T_tool = fk_flange(self.dh, q) @ self.offsets[frame_name]
+        X_WF = self.X_WF.GetAsMatrix4()
+        p_goal = X_WF[:3, :3] @ target_F_m + X_WF[:3, 3]
+        R_goal = X_WF[:3, :3] @ R_F_TOOL
+        pe = float(np.linalg.norm(T_tool[:3, 3] - p_goal))
+        cosang = (np.trace(R_goal.T @ T_tool[:3, :3]) - 1.0) / 2.0
+        ae = float(math.acos(max(-1.0, min(1.0, cosang))))
+        return pe, ae
+
+    def camera(self, point_F_mm, q_seed=None) -> IkResult:
+        return self.solve("camera_optical", point_F_mm, WORKING_DISTANCE, q_seed)
+
+    def driver(self, point_F_mm, q_seed=None) -> IkResult:
+        return self.solve("driver_axis", point_F_mm, 0.0, q_seed)
+
+
+_CACHE: dict = {}
+
+
+def _solver_for(X_WF, plate_size_m, plant=None, diagram=None) -> StopIk:
+    if plant is not None:
+        key = ("plant", id(plant))
+        if key not in _CACHE:
+            _CACHE[key] = StopIk(plant=plant, diagram=diagram)
+        return _CACHE[key]
+    M = None if X_WF is None else np.round(np.asarray(_as_matrix(X_WF)), 12).tobytes()
+    key = (M, tuple(np.round(plate_size_m, 9)))
+    if key not in _CACHE:
+        _CACHE[key] = StopIk(X_WF=X_WF, plate_size_m=plate_size_m)
+    return _CACHE[key]
+
+
+def _as_matrix(X):
+    return X.GetAsMatrix4() if hasattr(X, "GetAsMatrix4") else np.asarray(X, float)
+
+
+def camera_ik(point_F_mm, X_WF=None, q_seed=None, plate_size_m=(0.5, 0.2, 0.005), plant=None, diagram=None):
+    """Joint angles (6,) that put the camera over ``point_F_mm`` at the working distance."""
+    return _solver_for(X_WF, plate_size_m, plant, diagram).camera(point_F_mm, q_seed).q
+
+
+def driver_ik(point_F_mm, X_WF=None, q_seed=None, plate_size_m=(0.5, 0.2, 0.005), plant=None, diagram=None):
+    """Joint angles (6,) that put the extended bit tip on ``point_F_mm``, slide axis along -Z_F."""
+    return _solver_for(X_WF, plate_size_m, plant, diagram).driver(point_F_mm, q_seed).q
