@@ -14,14 +14,24 @@ from pydrake.systems.sensors import ImageRgba8U
 
 
 class CameraModel(LeafSystem):
-    def __init__(self, width, height, noise, seed=0, dropped_frames=()):
+    """Optional decals: ``decals`` (list of world points, e.g. marks pressed by the bit) are
+    composited as dark dots of ``decal_radius_m`` through the true camera pose
+    ``camera_pose`` and ``intrinsics``, so marks made during the run show in later frames."""
+
+    def __init__(self, width, height, noise, seed=0, dropped_frames=(), intrinsics=None, decal_radius_m=0.4e-3):
         super().__init__()
+        from pydrake.math import RigidTransform
+
+        self._intr = intrinsics
+        self._decal_r = float(decal_radius_m)
         self._w, self._h = int(width), int(height)
         self._noise = noise
         self._seed = int(seed)
         self._dropped = set(int(i) for i in dropped_frames)
         self._in = self.DeclareAbstractInputPort("rgb_in", AbstractValue.Make(ImageRgba8U(self._w, self._h)))
         self._trigger = self.DeclareVectorInputPort("trigger", 1)
+        self._decals = self.DeclareAbstractInputPort("decals", AbstractValue.Make([]))
+        self._X_WC = self.DeclareAbstractInputPort("camera_pose", AbstractValue.Make(RigidTransform()))
         self.DeclareAbstractOutputPort("rgb_image", lambda: AbstractValue.Make(ImageRgba8U(self._w, self._h)), self._calc)
         self._gain = self._gain_map()
 
@@ -48,13 +58,44 @@ class CameraModel(LeafSystem):
             out.mutable_data[:, :, 3] = 255
             return
         # copy out of Drake's cache before changing it
-        rgb = np.array(self._in.Eval(context).data[:, :, :3], dtype=np.float32)
-        rgb *= self._gain[:, :, None]
+        # a monochrome sensor: one grey channel, written to R, G and B
+        src = self._in.Eval(context).data
+        grey = src[:, :, 0].astype(np.float32) * 0.299 + src[:, :, 1] * 0.587 + src[:, :, 2] * 0.114
+        self._composite_decals(context, grey)
+        grey *= self._gain
         nz = self._noise
         rng = np.random.default_rng([self._seed, 11, max(n, 0)])
         if nz.shot_noise or nz.read_noise_dn:
-            sigma = np.sqrt((nz.shot_noise * 255.0) ** 2 * (rgb / 255.0) + nz.read_noise_dn ** 2).astype(np.float32)
-            noise = rng.standard_normal((self._h, self._w, 1), dtype=np.float32)
-            rgb += sigma * noise
-        out.mutable_data[:, :, :3] = np.clip(rgb + 0.5, 0, 255).astype(np.uint8)
-        out.mutable_data[:, :, 3] = 255
+            sigma = np.sqrt((nz.shot_noise * 255.0) ** 2 * (grey / 255.0) + nz.read_noise_dn ** 2)
+            grey += sigma * rng.standard_normal(grey.shape, dtype=np.float32)
+        g8 = np.clip(grey + 0.5, 0, 255).astype(np.uint8)
+        data = out.mutable_data
+        data[:, :, 0] = g8
+        data[:, :, 1] = g8
+        data[:, :, 2] = g8
+        data[:, :, 3] = 255
+
+    def _composite_decals(self, context, grey):
+        decals = self._decals.Eval(context) if self._decals.HasValue(context) else []
+        if not decals or self._intr is None:
+            return
+        X_CW = self._X_WC.Eval(context).inverse()
+        fx, fy = self._intr.focal_x(), self._intr.focal_y()
+        cx, cy = self._intr.center_x() - 0.5, self._intr.center_y() - 0.5
+        for p_W in decals:
+            p = X_CW @ np.asarray(p_W, float)
+            if p[2] <= 0:
+                continue
+            col, row = fx * p[0] / p[2] + cx, fy * p[1] / p[2] + cy
+            r = fx * self._decal_r / p[2]
+            r0, r1 = int(max(0, row - r - 2)), int(min(self._h, row + r + 3))
+            c0, c1 = int(max(0, col - r - 2)), int(min(self._w, col + r + 3))
+            if r0 >= r1 or c0 >= c1:
+                continue
+            # area coverage by 4x4 supersampling, so the dot's centre is sub-pixel exact
+            ss = (np.arange(4) + 0.5) / 4 - 0.5
+            rr = np.arange(r0, r1)[:, None, None, None] + ss[None, None, :, None]
+            cc = np.arange(c0, c1)[None, :, None, None] + ss[None, None, None, :]
+            cover = ((rr - row) ** 2 + (cc - col) ** 2 <= r * r).mean(axis=(2, 3))
+            patch = grey[r0:r1, c0:c1]
+            grey[r0:r1, c0:c1] = patch * (1 - cover) + 12.0 * cover

@@ -42,6 +42,7 @@ class ArmErrors:
     sigma_twist_deg: float = 0.1
     sigma_encoder_deg: float = 0.1
     repeatability_mm: float = 0.02
+    sigma_tool_mm: float = 0.1        # tool frames' mounting error on the flange (camera, laser, driver)
 
 
 @dataclass

@@ -5,10 +5,15 @@ a Diagram named ``screwcell_station`` whose exported ports are named ``<instance
 Ports starting with ``sim.`` are simulation-only "cheat" ports (the truth, for scoring and for
 the physics of the screwdriver); a controller must never read them.
 
-Inputs:  arm.position_commanded (6), slide.extend (1), camera.trigger (1), laser.trigger (1)
+Inputs:  arm.position_commanded (6), slide.extend (1), camera.trigger (1), laser.trigger (1),
+         driver.spindle_command (1: +1 tighten, -1 reverse, 0 off)
 Outputs: arm.position_measured (6), arm.velocity_estimated (6), slide.position (1),
          camera.rgb_image (ImageRgba8U), laser.distance (1 m, or the no-return value),
-         sim.plant_state, sim.body_poses, sim.query_object, sim.camera_rgb_clean
+         driver.torque_Nm, driver.angle_deg, driver.controller_step, driver.done (1 when the
+         nutrunner has shut off)
+Simulation only: sim.plant_state, sim.body_poses, sim.query_object, sim.camera_rgb_clean,
+         sim.process_status (with the true outcome), sim.bit_hole (true hole under the bit and
+         the bit's error), sim.lateral_error_mm, sim.marks (marks pressed on the coupon)
 
 The *true* world is drawn once from the scenario's seed (``sample_truth``): a perturbed arm
 (DH lengths, twists, encoder zeros) and a plate pose off its nominal placement. The nominal
@@ -27,7 +32,8 @@ from pydrake.geometry import LightParameter
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Multiplexer, StateInterpolatorWithDiscreteDerivative
 from pydrake.geometry import Mesh
 from pydrake.systems.sensors import RgbdSensor, CameraInfo
@@ -61,6 +67,8 @@ class CellTruth:
     hole_xyz_W: dict          # hole id -> true centre on the working face, world, m
     drilled: frozenset        # ids of holes that exist in the plate (missing_hole removes)
     occluded: frozenset
+    tool_errors_m: dict       # true tool frame mounting errors (camera, laser, driver)
+    faults: dict              # hole id -> injected hole fault
 
     def hole_in_F_true(self, hole_id):
         return self.X_WF_true.inverse() @ self.hole_xyz_W[hole_id]
@@ -91,7 +99,57 @@ def sample_truth(scenario: Scenario, panel: Panel | None = None) -> CellTruth:
     missing = {f.hole_id for f in scenario.faults if f.kind == "missing_hole"}
     occluded = {f.hole_id for f in scenario.faults if f.kind == "occluded_hole"}
     drilled = frozenset(h.id for h in panel.holes if h.id not in missing)
-    return CellTruth(panel, UR5E_DH, dh_true, X_WF_nom, X_WF_true, holes, drilled, frozenset(occluded))
+    sig_tool = e.sigma_tool_mm * 1e-3
+    tool_errors = {name: np.r_[rng.normal(0.0, sig_tool, 2), 0.0] for name in ("camera_optical", "laser_beam", "driver_axis")}
+    hole_faults = {f.hole_id: f.kind for f in scenario.faults if f.hole_id}
+    unknown = [k for k in hole_faults if k not in holes]
+    if unknown:
+        from models.errors import InputError
+
+        raise InputError("scenario", "faults.hole_id", f"no hole {unknown[0]!r} on panel {panel.name!r}")
+    return CellTruth(panel, UR5E_DH, dh_true, X_WF_nom, X_WF_true, holes, drilled, frozenset(occluded),
+                     tool_errors, hole_faults)
+
+
+COUPON_F_MM = (-32.0, None)      # coupon centre in {F} (x, y); y None = the plate's mid height
+COUPON_HALF_MM = 18.0
+MARKER_OFFSET_MM = (0.0, 9.0)    # printed 6 mm disc for the nine-point calibration
+MARKER_RADIUS_MM = 3.0
+PRESS_OFFSET_MM = (0.0, -9.0)    # where the offset calibration presses its marks
+
+
+def coupon_layout_F(panel: Panel) -> dict:
+    """Nominal coupon geometry in {F} (mm): centre, marker centre, press point."""
+    cx = COUPON_F_MM[0]
+    cy = panel.height_mm / 2 if COUPON_F_MM[1] is None else COUPON_F_MM[1]
+    return {"centre": np.array([cx, cy]), "marker": np.array([cx + MARKER_OFFSET_MM[0], cy + MARKER_OFFSET_MM[1]]),
+            "press": np.array([cx + PRESS_OFFSET_MM[0], cy + PRESS_OFFSET_MM[1]]), "half": COUPON_HALF_MM,
+            "marker_radius": MARKER_RADIUS_MM}
+
+
+def _add_coupon(plant, truth: CellTruth):
+    """A white calibration coupon on a stand bolted to the table beside the plate, its face at
+    the plate's working height, with a printed dark disc (the nine-point marker)."""
+    from pydrake.geometry import Box
+    from models.robot import FIXTURE_HEIGHT
+
+    lay = coupon_layout_F(truth.panel)
+    X_WF = truth.X_WF_nominal
+    inst = plant.GetModelInstanceByName("work")
+    body = plant.AddRigidBody("coupon", inst, SpatialInertia(0.1, np.zeros(3), UnitInertia.SolidBox(0.04, 0.04, 0.04)))
+    c_W = X_WF @ np.r_[lay["centre"] * 1e-3, 0.0]
+    plant.WeldFrames(plant.world_frame(), body.body_frame(), RigidTransform(X_WF.rotation(), c_W))
+    height = c_W[2]
+    half = lay["half"] * 1e-3
+    plant.RegisterVisualGeometry(body, RigidTransform([0, 0, -height / 2]), Box(2 * half, 2 * half, height), "coupon_visual",
+                                 np.array([0.93, 0.93, 0.91, 1.0]))
+    m = (lay["marker"] - lay["centre"]) * 1e-3
+    plant.RegisterVisualGeometry(body, RigidTransform([m[0], m[1], 0.00005]), Cylinder(lay["marker_radius"] * 1e-3, 0.0001),
+                                 "marker_visual", np.array([0.02, 0.02, 0.02, 1.0]))
+    from .truth import Coupon
+
+    return Coupon(centre_W=c_W, half_size_m=half, marker_W=X_WF @ np.r_[lay["marker"] * 1e-3, 0.0],
+                  marker_radius_m=lay["marker_radius"] * 1e-3, surface_z=height)
 
 
 def _render_params() -> RenderEngineVtkParams:
@@ -148,8 +206,9 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name("plant")
-    robot = add_arm_and_tool(plant, truth.dh_true, name="arm")
+    robot = add_arm_and_tool(plant, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
     plate, bores = _add_plate_visuals(plant, truth, mesh_dir)
+    coupon = _add_coupon(plant, truth)
     for i, jn in enumerate(JOINT_NAMES):
         act = plant.GetJointActuatorByName(f"{jn}_motor", robot.arm)
         act.set_controller_gains(PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
@@ -167,7 +226,7 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
 
     # --- the true arm's servo integral action (gravity feed-forward from the true model)
     true_copy = MultibodyPlant(0.0)
-    add_arm_and_tool(true_copy, truth.dh_true, name="arm")
+    add_arm_and_tool(true_copy, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
     true_copy.Finalize()
     grav = builder.AddNamedSystem("arm.gravity_compensation", GravityCompensation(true_copy))
     # plant state is [arm q(6), slide q(1), arm v(6), slide v(1)] in model order
@@ -196,11 +255,13 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     intrinsics = camera_intrinsics(scenario)
     color_cam = ColorRenderCamera(RenderCameraCore("vtk", intrinsics, ClippingRange(0.01, 5.0), RigidTransform()), False)
     depth_cam = DepthRenderCamera(color_cam.core(), DepthRange(0.011, 4.9))
-    rgbd = builder.AddNamedSystem("camera.sensor", RgbdSensor(tool_fid, RigidTransform(CAMERA_OFFSET), color_cam, depth_cam))
+    X_TC = RigidTransform(CAMERA_OFFSET + truth.tool_errors_m["camera_optical"])
+    rgbd = builder.AddNamedSystem("camera.sensor", RgbdSensor(tool_fid, X_TC, color_cam, depth_cam))
     builder.Connect(scene_graph.get_query_output_port(), rgbd.query_object_input_port())
     dropped = [f.index for f in scenario.faults if f.kind == "dropped_frame"]
     cam = builder.AddNamedSystem("camera.model", CameraModel(scenario.camera.width, scenario.camera.height,
-                                                             scenario.camera_noise, scenario.random_seed, dropped))
+                                                             scenario.camera_noise, scenario.random_seed, dropped,
+                                                             intrinsics=intrinsics))
     builder.Connect(rgbd.color_image_output_port(), cam.get_input_port(0))
     builder.ExportInput(cam.get_input_port(1), "camera.trigger")
     builder.ExportOutput(cam.get_output_port(), "camera.rgb_image")
@@ -208,7 +269,7 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
 
     # --- laser: a single-beam depth + label render along the beam axis
     depth_cam = _beam_camera(scenario.laser.min_range_m, scenario.laser.max_range_m)
-    beam = builder.AddNamedSystem("laser.beam", RgbdSensor(tool_fid, RigidTransform(LASER_OFFSET),
+    beam = builder.AddNamedSystem("laser.beam", RgbdSensor(tool_fid, RigidTransform(LASER_OFFSET + truth.tool_errors_m["laser_beam"]),
                                                             ColorRenderCamera(depth_cam.core(), False), depth_cam))
     builder.Connect(scene_graph.get_query_output_port(), beam.query_object_input_port())
     dropouts = [f.index for f in scenario.faults if f.kind == "laser_dropout"]
@@ -222,6 +283,38 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     builder.ExportInput(laser.GetInputPort("trigger"), "laser.trigger")
     builder.ExportOutput(laser.get_output_port(), "laser.distance")
 
+    # --- the screw-locking device: process model and the truth it needs (what the bit is over)
+    from models.end_effector import tool_frame_offsets
+    from .screwdriver_process import ScrewdriverProcess
+    from .truth import BitTruth, MARK_RADIUS_M
+
+    X_TD = tool_frame_offsets(truth.tool_errors_m)["driver_axis"]
+    hole_ids = [h.id for h in truth.panel.holes if h.id in truth.drilled]
+    bit = builder.AddNamedSystem("sim.bit_truth", BitTruth(
+        plant, "tool_flange", X_TD, {k: truth.hole_xyz_W[k] for k in hole_ids},
+        {h.id: h.size for h in truth.panel.holes}, truth.faults, coupon, SLIDE_STROKE))
+    builder.Connect(plant.get_body_poses_output_port(), bit.GetInputPort("body_poses"))
+    builder.Connect(sdemux.get_output_port(0), bit.GetInputPort("slide_position"))
+    process = builder.AddNamedSystem("driver.process", ScrewdriverProcess(seed=scenario.random_seed))
+    builder.Connect(bit.GetOutputPort("lateral_error_mm"), process.GetInputPort("lateral_error_mm"))
+    builder.Connect(bit.GetOutputPort("screw_case"), process.GetInputPort("screw_case"))
+    builder.Connect(process.GetOutputPort("status"), bit.GetInputPort("process_status"))
+    builder.ExportInput(process.GetInputPort("spindle_command"), "driver.spindle_command")
+    for port in ("torque_Nm", "angle_deg", "controller_step"):
+        builder.ExportOutput(process.GetOutputPort(port), f"driver.{port}")
+    done = builder.AddNamedSystem("driver.done_signal", NutrunnerDone())
+    builder.Connect(process.GetOutputPort("status"), done.get_input_port())
+    builder.ExportOutput(done.get_output_port(), "driver.done")
+    builder.ExportOutput(process.GetOutputPort("status"), "sim.process_status")
+    builder.ExportOutput(bit.GetOutputPort("bit_hole"), "sim.bit_hole")
+    builder.ExportOutput(bit.GetOutputPort("lateral_error_mm"), "sim.lateral_error_mm")
+    builder.ExportOutput(bit.GetOutputPort("marks"), "sim.marks")
+    # marks pressed on the coupon appear in later camera frames
+    pose = builder.AddNamedSystem("camera.true_pose", BodyFramePose(int(tool_body.index()), X_TC))
+    builder.Connect(plant.get_body_poses_output_port(), pose.get_input_port())
+    builder.Connect(pose.get_output_port(), cam.GetInputPort("camera_pose"))
+    builder.Connect(bit.GetOutputPort("marks"), cam.GetInputPort("decals"))
+
     # --- simulation-only truth
     builder.ExportOutput(plant.get_state_output_port(), "sim.plant_state")
     builder.ExportOutput(plant.get_body_poses_output_port(), "sim.body_poses")
@@ -233,6 +326,34 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     diagram = builder.Build()
     diagram.set_name("screwcell_station")
     return diagram
+
+
+class NutrunnerDone(LeafSystem):
+    """The nutrunner's own "cycle complete" signal (1.0 once it has shut off), from its status.
+    The status also carries the true outcome; only this flag goes to the controller."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareAbstractInputPort("status", AbstractValue.Make(object()))
+        self.DeclareVectorOutputPort("done", 1, self._calc)
+
+    def _calc(self, context, out):
+        st = self.get_input_port().Eval(context)
+        out.SetAtIndex(0, 1.0 if getattr(st, "finished", False) else 0.0)
+
+
+class BodyFramePose(LeafSystem):
+    """World pose of a frame fixed on a body, from the plant's body poses."""
+
+    def __init__(self, body_index: int, X_BF: RigidTransform):
+        super().__init__()
+        self._i = body_index
+        self._X_BF = X_BF
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractOutputPort("pose", lambda: AbstractValue.Make(RigidTransform()), self._calc)
+
+    def _calc(self, context, out):
+        out.set_value(self.get_input_port().Eval(context)[self._i] @ self._X_BF)
 
 
 def _beam_camera(min_range, max_range) -> DepthRenderCamera:

@@ -37,5 +37,6 @@ def settle(station, q, slide=0.0, duration=0.6, frame=1, reading=1, simulator=No
     station.GetInputPort("slide.extend").FixValue(ctx, [slide])
     station.GetInputPort("camera.trigger").FixValue(ctx, [frame])
     station.GetInputPort("laser.trigger").FixValue(ctx, [reading])
+    station.GetInputPort("driver.spindle_command").FixValue(ctx, [0.0])
     simulator.AdvanceTo(ctx.get_time() + duration)
     return simulator

@@ -11,9 +11,11 @@ from cell.station import MakeCellStation, MakeControllerPlant, camera_intrinsics
 from models.end_effector import WORKING_DISTANCE, LASER_OFFSET
 from station_helpers import settle, tool_down_ik
 
-INPUTS = {"arm.position_commanded", "slide.extend", "camera.trigger", "laser.trigger"}
+INPUTS = {"arm.position_commanded", "slide.extend", "camera.trigger", "laser.trigger", "driver.spindle_command"}
 OUTPUTS = {"arm.position_measured", "arm.velocity_estimated", "slide.position", "camera.rgb_image",
-           "laser.distance", "sim.plant_state", "sim.body_poses", "sim.query_object", "sim.camera_rgb_clean"}
+           "laser.distance", "driver.torque_Nm", "driver.angle_deg", "driver.controller_step", "driver.done",
+           "sim.plant_state", "sim.body_poses", "sim.query_object", "sim.camera_rgb_clean", "sim.process_status",
+           "sim.bit_hole", "sim.lateral_error_mm", "sim.marks"}
 
 
 @pytest.mark.parametrize("name", scenario_names())

@@ -29,6 +29,6 @@ dense_panel:
 ideal:
   panel: paper_plate
   camera: {name: camera, width: 916, height: 687, focal: !FocalLength {x: 2142.857, y: 2142.857}, renderer_name: vtk}
-  arm_errors: {sigma_length_mm: 0.0, sigma_twist_deg: 0.0, sigma_encoder_deg: 0.0, repeatability_mm: 0.0}
+  arm_errors: {sigma_length_mm: 0.0, sigma_twist_deg: 0.0, sigma_encoder_deg: 0.0, repeatability_mm: 0.0, sigma_tool_mm: 0.0}
   plate: {max_xy_error_mm: 0.0, max_yaw_error_deg: 0.0}
   random_seed: 0

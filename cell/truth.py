@@ -1,0 +1,127 @@
+"""Simulation-only truth systems: what the bit really touches, and the marks it leaves.
+
+``BitTruth`` watches the true plant (body poses, slide) and answers what physics needs and the
+scorer wants: which true hole the bit axis is over and how far off it is, what screw case that
+hole presents to the screwdriver (size, injected fault, or already filled by an earlier screw),
+and where the bit has pressed a mark on the calibration coupon. Its outputs are ``sim.`` ports:
+a controller never reads them.
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from quality.process_model import ScrewCase
+
+MARK_RADIUS_M = 0.4e-3       # a pressed bit leaves a 0.8 mm dark dot on the coupon
+CROSS_THREAD_OFFSET_PITCHES = 1.2   # injected cross-threading: the screw tip lands this far off
+PRESS_DEPTH_M = 0.5e-3       # slide within this of full stroke counts as pressing
+
+
+@dataclass
+class Coupon:
+    """The calibration coupon on the fixture: a white square (centre, half size, in world)
+    with a printed dark disc marker for the nine-point calibration."""
+    centre_W: np.ndarray
+    half_size_m: float
+    marker_W: np.ndarray
+    marker_radius_m: float
+    surface_z: float
+
+
+@dataclass
+class BitState:
+    marks: list = field(default_factory=list)        # world xyz of pressed marks
+    filled: set = field(default_factory=set)         # holes that hold a tightened screw
+    pressing: bool = False
+
+    def __deepcopy__(self, memo):
+        return BitState(list(self.marks), set(self.filled), self.pressing)
+
+
+class BitTruth(LeafSystem):
+    def __init__(self, plant, tool_body_name, X_TD, hole_xyz_W: dict, hole_sizes: dict, faults: dict,
+                 coupon: Coupon, slide_stroke: float, period_s: float = 0.01):
+        super().__init__()
+        self._plant = plant
+        self._tool_index = plant.GetBodyByName(tool_body_name).index()
+        self._X_TD = RigidTransform(X_TD)                 # true driver-axis frame in the tool body
+        self._ids = list(hole_xyz_W)
+        self._xyz = np.array([hole_xyz_W[k] for k in self._ids]).reshape(-1, 3)
+        self._sizes = hole_sizes
+        self._faults = faults                             # hole id -> fault name
+        self._coupon = coupon
+        self._stroke = slide_stroke
+        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._slide = self.DeclareVectorInputPort("slide_position", 1)
+        self._status = self.DeclareAbstractInputPort("process_status", AbstractValue.Make(object()))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(BitState()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
+        self.DeclareVectorOutputPort("lateral_error_mm", 1, self._calc_lateral)
+        self.DeclareAbstractOutputPort("screw_case", lambda: AbstractValue.Make(ScrewCase()), self._calc_case)
+        self.DeclareAbstractOutputPort("marks", lambda: AbstractValue.Make([]), self._calc_marks)
+        self.DeclareAbstractOutputPort("bit_hole", lambda: AbstractValue.Make({}), self._calc_bit_hole)
+
+    # -- geometry
+    def bit_axis_W(self, context) -> RigidTransform:
+        X_WT = self._poses.Eval(context)[int(self._tool_index)]
+        return X_WT @ self._X_TD
+
+    def _nearest(self, context):
+        X = self.bit_axis_W(context)
+        p = X.translation()
+        if not len(self._ids):
+            return None, np.inf, np.zeros(2)
+        d = self._xyz[:, :2] - p[None, :2]
+        k = int(np.argmin(np.einsum("ij,ij->i", d, d)))
+        return self._ids[k], float(np.hypot(*d[k])), -d[k]
+
+    def _calc_lateral(self, context, out):
+        hid, dist, _ = self._nearest(context)
+        mm = dist * 1e3 if np.isfinite(dist) else 1e3
+        if hid is not None and self._faults.get(hid) == "cross_thread":
+            # an injected offset error (a bent bit, a screw hanging off the bit): physics decides
+            from models.screw_sizes import SCREW_SIZES
+
+            mm += CROSS_THREAD_OFFSET_PITCHES * SCREW_SIZES[self._sizes[hid]].pitch_mm
+        out.SetAtIndex(0, mm)
+
+    def _calc_case(self, context, out):
+        hid, _, _ = self._nearest(context)
+        st = context.get_abstract_state(self._state).get_value()
+        if hid is None:
+            out.set_value(ScrewCase())
+            return
+        fault = self._faults.get(hid)
+        if fault == "cross_thread":   # injected as a lateral offset: the process decides
+            fault = None
+        if hid in st.filled and fault not in ("missing_screw",):
+            fault = "already_filled"
+        out.set_value(ScrewCase(size=self._sizes[hid], fault=fault, hole_id=hid))
+
+    def _calc_marks(self, context, out):
+        out.set_value(list(context.get_abstract_state(self._state).get_value().marks))
+
+    def _calc_bit_hole(self, context, out):
+        hid, dist, vec = self._nearest(context)
+        out.set_value({"hole_id": hid, "error_mm": dist * 1e3, "error_xy_mm": (vec * 1e3).tolist()})
+
+    # -- events
+    def _update(self, context, state):
+        st = copy.deepcopy(context.get_abstract_state(self._state).get_value())
+        pressing = self._slide.Eval(context)[0] >= self._stroke - PRESS_DEPTH_M
+        if pressing and not st.pressing:
+            tip = self.bit_axis_W(context).translation()
+            c = self._coupon
+            if np.all(np.abs(tip[:2] - c.centre_W[:2]) <= c.half_size_m) and abs(tip[2] - c.surface_z) < 3e-3:
+                st.marks.append(np.array([tip[0], tip[1], c.surface_z]))
+        st.pressing = bool(pressing)
+        status = self._status.Eval(context)
+        if getattr(status, "finished", False) and getattr(status, "outcome", None) == "ok" and status.hole_id:
+            st.filled.add(status.hole_id)
+        state.get_mutable_abstract_state(self._state).set_value(st)
