@@ -27,11 +27,16 @@ class ProcessStatus:
 
 
 class _Slot:
-    """Holds the live process; cloned by Drake when the context is copied."""
+    """Holds the live process. Drake copies abstract state twice per update; the slot's copy
+    shares the one live process (a deep copy of its growing sample lists every 2 ms dominated
+    the simulation's run time), so there is one tightening timeline per context."""
 
     def __init__(self, proc=None, hole_id=None):
         self.proc = proc
         self.hole_id = hole_id
+
+    def __deepcopy__(self, memo):
+        return _Slot(self.proc, self.hole_id)
 
 
 class ScrewdriverProcess(LeafSystem):
@@ -67,7 +72,7 @@ class ScrewdriverProcess(LeafSystem):
         cmd = float(self.get_input_port(0).Eval(context)[0])
         lat = float(self.get_input_port(1).Eval(context)[0])
         old = context.get_abstract_state(0).get_value()
-        slot = _Slot(copy.deepcopy(old.proc), old.hole_id)
+        slot = _Slot(old.proc, old.hole_id)
         if slot.proc is None or case.hole_id != slot.hole_id:
             slot.proc = TighteningProcess(case, lat, self._rng(case.hole_id), self._params)
             slot.hole_id = case.hole_id
