@@ -3,8 +3,8 @@
 A camera stop puts the optical centre WORKING_DISTANCE above a point of the plate, optical axis
 along -Z_F (perpendicular to the plate) and image columns along X_F, so the footprint is the
 plate-aligned W x H rectangle the layout assumed. A driver stop puts the ``driver_axis`` frame
-(the extended bit tip) on the point with the same orientation: the slide then moves along the
-plate normal. Both keep the slide retracted (its joint at 0).
+(the extended bit tip) on the point, turned half a turn about the plate normal: the slide moves
+along the normal, and camera stop -> driver stop over one hole is a half turn of joint 6. Both keep the slide retracted (its joint at 0).
 
 Speed: the pose-only program (no collision constraint) is built once per plant and re-solved
 with new bounds and the previous stop as the seed, which keeps the arm on one IK branch and
@@ -26,10 +26,16 @@ from models.end_effector import WORKING_DISTANCE, tool_frame_offsets
 POSITION_TOL_M = 1e-6       # FK acceptance: tool point within 1 um of the target
 ANGLE_TOL_RAD = 1e-5        # FK acceptance: tool axes within 10 urad of the target
 MIN_CLEARANCE_M = 0.005     # robot geometry to table / fixture / plate
+BRANCH_JUMP_RAD = 0.6       # joints 1-5 moving more than this between neighbouring stops = branch change
 ORIENTATION_SLACK_RAD = 0.01  # the solver sees a loose cone; the Newton polish makes it exact
 
 # R_F_tool: tool X = X_F, tool Z = -Z_F (a rotation by pi about X_F).
 R_F_TOOL = np.diag([1.0, -1.0, -1.0])
+# The driver stop is the camera stop turned half a turn about the tool axis: camera and driver
+# sit opposite about joint 6, so going from one to the other over a hole turns joint 6 alone
+# and the arm's absolute error (same joints 1-5) cancels (models.end_effector).
+R_F_DRIVER = R_F_TOOL @ np.diag([-1.0, -1.0, 1.0])
+STOP_ORIENTATION = {"camera_optical": R_F_TOOL, "driver_axis": R_F_DRIVER}
 
 
 def _wrap_to_limits(q):
@@ -50,10 +56,10 @@ class IkResult:
     used_collision_constraint: bool
 
 
-def _R_x_pi():
+def _R_stop(frame_name):
     from pydrake.math import RotationMatrix
 
-    return RotationMatrix(R_F_TOOL)
+    return RotationMatrix(STOP_ORIENTATION[frame_name])
 
 
 class StopIk:
@@ -145,7 +151,7 @@ class StopIk:
         ik = InverseKinematics(self.plant, self.plant_context, with_joint_limits=True)
         frame = self.plant.GetFrameByName(frame_name)
         pos = ik.AddPositionConstraint(frame, np.zeros(3), self.plate_frame, np.zeros(3), np.zeros(3))
-        ik.AddOrientationConstraint(self.plate_frame, _R_x_pi(), frame, RotationMatrix(), ORIENTATION_SLACK_RAD)
+        ik.AddOrientationConstraint(self.plate_frame, _R_stop(frame_name), frame, RotationMatrix(), ORIENTATION_SLACK_RAD)
         q = ik.q()
         prog = ik.get_mutable_prog()
         prog.AddBoundingBoxConstraint(0.0, 0.0, q[self.slide_idx])
@@ -170,12 +176,33 @@ class StopIk:
             q = self._newton_polish(frame_name, q, t)
         return q, ok
 
+    def _seeded(self, frame_name, target_F_m, q_seed):
+        """Solve from the seed; if the answer left the seed's branch (a wrist flip or a jump of
+        joints 1-5), retry with joint 6 turned by +-pi and keep the solution nearest the seed."""
+        best, best_q = np.inf, None
+        for dq6 in (0.0, math.pi, -math.pi):
+            seed = q_seed.copy()
+            seed[5] += dq6
+            if abs(seed[5]) > 2 * math.pi:
+                continue
+            q, ok = self._solve(frame_name, target_F_m, seed, collision=False)
+            if not ok or self._fk_error(frame_name, q, target_F_m)[0] > POSITION_TOL_M:
+                continue
+            jump = float(np.max(np.abs(q[:5] - q_seed[:5])))
+            score = jump + 0.1 * abs(q[5] - q_seed[5])
+            if score < best:
+                best, best_q = score, q
+            if jump < BRANCH_JUMP_RAD:
+                break
+        return (best_q, True) if best_q is not None else (q_seed, False)
+
     def default_seeds(self, target_F_m):
         """Elbow-up, wrist-down guesses whose base pan points the arm at the target."""
         X_WF = self.X_WF.GetAsMatrix4()
         p = X_WF[:3, :3] @ target_F_m + X_WF[:3, 3]
         pan = math.atan2(-p[1], -p[0])      # the UR arm reaches along -X of its base at q1 = 0
-        return [np.array([pan + dq, -1.6, 2.3, -2.27, -math.pi / 2, 0.0]) for dq in (-0.35, 0.0, 0.35, -0.7, 0.7)]
+        return [np.array([pan + dq, -1.6, 2.3, -2.27, -math.pi / 2, w]) for dq in (-0.35, 0.0, 0.35, -0.7, 0.7)
+                for w in (0.0, math.pi)]
 
     def _canonical(self, frame_name, target_F_m):
         """Solve from each default seed; keep the valid solution with the smallest joint norm."""
@@ -195,7 +222,7 @@ class StopIk:
         T_tool = fk_flange(self.dh, q) @ self.offsets[frame_name]
         X_WF = self.X_WF.GetAsMatrix4()
         p_goal = X_WF[:3, :3] @ target_F_m + X_WF[:3, 3]
-        R_goal = X_WF[:3, :3] @ R_F_TOOL
+        R_goal = X_WF[:3, :3] @ STOP_ORIENTATION[frame_name]
         R_err = R_goal @ T_tool[:3, :3].T          # small rotation taking the tool to the goal
         w = 0.5 * np.array([R_err[2, 1] - R_err[1, 2], R_err[0, 2] - R_err[2, 0], R_err[1, 0] - R_err[0, 1]])
         return np.r_[p_goal - T_tool[:3, 3], w]
@@ -225,8 +252,7 @@ class StopIk:
         ok = False
         if q_seed is not None:
             q_seed = np.asarray(q_seed, float)
-            q, ok = self._solve(frame_name, target, q_seed, collision=False)
-            ok = ok and self._fk_error(frame_name, q, target)[0] <= POSITION_TOL_M
+            q, ok = self._seeded(frame_name, target, q_seed)
         if not ok:    # no seed, or the previous stop was too far: pick the canonical branch
             q, ok = self._canonical(frame_name, target)
             if q_seed is None:
@@ -249,7 +275,7 @@ class StopIk:
         T_tool = fk_flange(self.dh, q) @ self.offsets[frame_name]
         X_WF = self.X_WF.GetAsMatrix4()
         p_goal = X_WF[:3, :3] @ target_F_m + X_WF[:3, 3]
-        R_goal = X_WF[:3, :3] @ R_F_TOOL
+        R_goal = X_WF[:3, :3] @ STOP_ORIENTATION[frame_name]
         pe = float(np.linalg.norm(T_tool[:3, 3] - p_goal))
         cosang = (np.trace(R_goal.T @ T_tool[:3, :3]) - 1.0) / 2.0
         ae = float(math.acos(max(-1.0, min(1.0, cosang))))
