@@ -1,0 +1,451 @@
+"""Constellation registration: which drawing hole is each hole in the photo (paper Fig. 1, 2.3).
+
+The paper's Figure-1 failure: the arm lands a few mm off, the camera centre is nearer hole 2
+than hole 1, and hole 2 is taken for the target. Picking "the detection nearest to where the
+target should be" is exactly that failure, so identity is decided from the whole photo instead:
+the detected constellation is registered to the drawing's predicted constellation by one rigid
+2-D correction (translation + small rotation, scale fixed to 1), and the mapping is refused
+when another correction within the prior bound explains the photo (nearly) as well.
+
+Method:
+
+1. Hypotheses. For each rotation on a grid over +-max_rotation (fine enough that the grid error
+   over the constellation's extent stays within one gate) and each (complete detection, drawing
+   hole of the same size) pair, the translation that superimposes the pair. Translations beyond
+   the hard prior bound are dropped. Every hypothesis is scored optimistically with a lenient
+   gate (coarse score) and grouped by the mapping it implies.
+2. Refinement, best coarse first (branch and bound: a group is refined only while its coarse
+   score, an upper bound of its refined score, can still come within ``margin`` of the best
+   refined score): one-to-one assignment (scipy's linear_sum_assignment) inside the gate, a
+   weighted rigid least-squares fit (2-D Kabsch about the image centre), repeated.
+3. Score of a refined hypothesis: each complete detection on a same-size drawing hole earns up
+   to 1 (less as its residual approaches the gate); a complete detection on no hole costs
+   ``spurious_penalty``; one on a hole of another size costs ``size_conflict_penalty``; a drawing
+   hole that lands wholly inside the frame with no detection costs ``missing_penalty`` (holes can
+   be occluded or missing, so this is not fatal); a border-cut detection earns a little when it
+   matches and costs nothing when it does not (its centre and size are not trusted).
+4. Decision: the best hypothesis is accepted unless a *distinct* hypothesis (one that maps some
+   detection to a different hole, or shares no mapping) scores within ``margin`` of it, fewer
+   than ``min_matched`` complete holes match, or a complete hole sits on a drawing hole of
+   another size (a wrong drawing, a wrong size call or a wrong registration: never guess).
+
+The prior is used only as a hard bound, never as a preference: ranking hypotheses by how close
+they are to where the arm thinks it is would reintroduce the Figure-1 failure.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from models.screw_sizes import SCREW_SIZES
+
+_NO_SIZE = -1
+
+
+@dataclass
+class Registration:
+    """The result of ``register_constellation``.
+
+    ``mapping[i]`` is the drawing hole id of detection i (None: spurious, border-cut without a
+    partner, or everything when refused). The correction maps the caller's predicted pixel
+    positions to where the holes really are: p' = R(theta) (p - centre) + centre + translation.
+    """
+    mapping: list
+    refused: bool
+    reason: str
+    rotation_rad: float = 0.0
+    translation_px: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    centre_px: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    residuals_px: np.ndarray = field(default_factory=lambda: np.zeros(0))   # per detection, NaN if unmatched
+    rms_px: float = float("nan")
+    score: float = float("-inf")
+    second_score: float = float("-inf")     # best distinct alternative; -inf if none within the bound
+    n_matched: int = 0                      # all matched detections
+    n_matched_complete: int = 0
+    missing_ids: list = field(default_factory=list)     # drawing holes wholly in frame, not detected
+    unmatched_detections: list = field(default_factory=list)
+    size_conflicts: int = 0
+    n_hypotheses: int = 0
+    n_refined: int = 0
+    second_translation_px: np.ndarray | None = None
+    second_rotation_rad: float | None = None
+    proposed_mapping: list = field(default_factory=list)  # the best hypothesis even when refused
+
+    @property
+    def margin(self) -> float:
+        """Best minus second-best distinct score (inf when there is no alternative)."""
+        return float(self.score - self.second_score)
+
+    @property
+    def ratio(self) -> float:
+        """Second-best distinct score over the best (0: unique, near 1: ambiguous)."""
+        if not np.isfinite(self.second_score) or self.score <= 0:
+            return 0.0 if not np.isfinite(self.second_score) else float("nan")
+        return float(max(self.second_score, 0.0) / self.score)
+
+    def detection_for(self, hole_id) -> int | None:
+        """Index of the detection mapped to ``hole_id`` (None if unmatched or refused)."""
+        if self.refused:
+            return None
+        for i, h in enumerate(self.mapping):
+            if h == hole_id:
+                return i
+        return None
+
+    def correct(self, predicted_px) -> np.ndarray:
+        """Apply the correction to predicted pixel positions (N x 2, row/col)."""
+        p = np.asarray(predicted_px, dtype=float).reshape(-1, 2)
+        return _apply(p, self.rotation_rad, self.translation_px, self.centre_px)
+
+    def to_json(self) -> dict:
+        f = lambda v: None if v is None or not np.isfinite(v) else round(float(v), 4)
+        return {
+            "refused": self.refused, "reason": self.reason, "mapping": list(self.mapping),
+            "rotation_deg": f(math.degrees(self.rotation_rad)),
+            "translation_px": [f(v) for v in self.translation_px], "rms_px": f(self.rms_px),
+            "score": f(self.score), "second_score": f(self.second_score), "margin": f(self.margin),
+            "n_matched": self.n_matched, "n_matched_complete": self.n_matched_complete,
+            "missing_ids": list(self.missing_ids), "size_conflicts": self.size_conflicts,
+        }
+
+
+@dataclass(frozen=True)
+class TargetCheck:
+    ok: bool
+    detection_index: int | None
+    reason: str
+    complete: bool = False
+    offset_from_centre_px: np.ndarray | None = None   # target detection minus image centre (row, col)
+
+
+def _rot(theta):
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def _apply(p, theta, t, centre):
+    return (p - centre) @ _rot(theta).T + centre + t
+
+
+def _kabsch_2d(a, b, w):
+    """theta, t minimising sum w |R a + t - b|^2 (points already relative to the centre)."""
+    w = w / w.sum()
+    am, bm = w @ a, w @ b
+    a0, b0 = a - am, b - bm
+    cross = np.sum(w * (a0[:, 0] * b0[:, 1] - a0[:, 1] * b0[:, 0]))
+    dot = np.sum(w * np.sum(a0 * b0, axis=1))
+    theta = math.atan2(cross, dot) if len(a) >= 2 else 0.0
+    return theta, bm - _rot(theta) @ am
+
+
+def _size_codes(sizes, table):
+    out = np.empty(len(sizes), dtype=int)
+    for k, s in enumerate(sizes):
+        if s is None:
+            out[k] = _NO_SIZE
+        else:
+            out[k] = table.setdefault(str(s).strip().upper(), len(table))
+    return out
+
+
+def _det_centre(d):
+    """The rim centre when measured (it lies in the plate face, like the drawing), else the bore's."""
+    r, c = getattr(d, "countersink_row_px", float("nan")), getattr(d, "countersink_col_px", float("nan"))
+    if r is not None and c is not None and np.isfinite(r) and np.isfinite(c):
+        return (float(r), float(c)), True
+    return (float(d.row_px), float(d.col_px)), False
+
+
+def register_constellation(detections, drawing, predicted_px, mm_per_px, image_shape, *,
+                           max_offset_mm: float = 7.5, max_rotation_deg: float = 2.5,
+                           gate_mm: float = 0.35, margin: float = 1.5, min_matched: int = 1,
+                           spurious_penalty: float = 0.5, missing_penalty: float = 0.5,
+                           size_conflict_penalty: float = 1.0, incomplete_weight: float = 0.3,
+                           max_size_conflicts: int = 0) -> Registration:
+    """Map the holes detected in one photo to drawing holes with one rigid 2-D correction.
+
+    detections: DetectedHole-likes (row_px, col_px, size, complete; countersink_row_px/col_px
+        used when finite). Border-cut (``complete=False``) holes only support a hypothesis.
+    drawing: the drawing holes that could be in view (objects with ``.id`` and ``.size``, e.g.
+        ``models.panel.Hole``; ``.countersink_mm`` used when present). Pass every hole whose
+        predicted position may fall in the frame under the prior bound (the whole panel is fine):
+        a hole left out looks like an empty spot to this function.
+    predicted_px: N x 2 (row, col) predicted pixel positions of ``drawing`` from the caller's
+        pose estimate and the pixel<->mm affine.
+    mm_per_px: image scale at the plate face; image_shape: (rows, cols).
+    max_offset_mm: hard bound on the prediction's translation error at the image centre (arm
+        absolute error + framing + plate placement); max_rotation_deg: bound on its rotation.
+    gate_mm: how far a complete detection may lie from its corrected drawing hole (detection
+        noise + affine scale error + residual parallax); well below half the closest hole pitch.
+    margin: the best hypothesis must beat every distinct one by this score (about 1.5 holes).
+    """
+    H, W = int(image_shape[0]), int(image_shape[1])
+    centre = np.array([(H - 1) / 2.0, (W - 1) / 2.0])
+    n = len(detections)
+    ids = [h.id for h in drawing]
+    M = np.asarray(predicted_px, dtype=float).reshape(-1, 2)
+    if len(M) != len(ids):
+        raise ValueError(f"predicted_px has {len(M)} rows for {len(ids)} drawing holes")
+    table: dict = {}
+    msize = _size_codes([h.size for h in drawing], table)
+    dsize = _size_codes([d.size for d in detections], table)
+    cs_mm = np.array([getattr(h, "countersink_mm", None) or SCREW_SIZES[str(h.size).strip().upper()].countersink_mm
+                      for h in drawing], dtype=float)
+    m_rad = 0.5 * cs_mm / mm_per_px
+    gate = gate_mm / mm_per_px
+    bound = max_offset_mm / mm_per_px
+    tmax = math.radians(max_rotation_deg)
+    empty = Registration(mapping=[None] * n, refused=True, reason="", centre_px=centre,
+                         residuals_px=np.full(n, np.nan), proposed_mapping=[None] * n)
+
+    if n == 0:
+        empty.reason = "no holes detected"
+        return empty
+    D = np.empty((n, 2))
+    has_rim = np.zeros(n, bool)
+    for i, d in enumerate(detections):
+        D[i], has_rim[i] = _det_centre(d)
+    complete = np.array([bool(d.complete) for d in detections])
+    if not complete.any():
+        empty.reason = "no complete hole in the photo (all cut by the border)"
+        return empty
+    # Per-detection trust: weight of its evidence and its gate (bore-only centres carry parallax,
+    # border-cut centres are unreliable).
+    w = np.where(complete, np.where(has_rim, 1.0, 0.8), incomplete_weight)
+    g = np.where(complete, np.where(has_rim, 1.0, 2.0), 3.0) * gate
+
+    # Drawing holes that can reach the frame under the bound.
+    r_from_c = np.hypot(*(M - centre).T)
+    reach = bound + tmax * r_from_c + m_rad + 3 * gate
+    keep = ((M[:, 0] >= -reach) & (M[:, 0] <= H - 1 + reach) & (M[:, 1] >= -reach) & (M[:, 1] <= W - 1 + reach))
+    kidx = np.flatnonzero(keep)
+    if len(kidx) == 0:
+        empty.reason = "no drawing hole can be in view within the prior bound"
+        return empty
+    Mk, msk, mrk = M[kidx], msize[kidx], m_rad[kidx]
+    m = len(kidx)
+    # Same-size compatibility (a detection without a size is compatible with any hole).
+    compat = (dsize[:, None] == msk[None, :]) | (dsize[:, None] == _NO_SIZE)
+
+    # ---- 1. hypotheses on a rotation grid ------------------------------------------------
+    Dc = D[complete]
+    extent = float(np.max(np.hypot(*(Dc[:, None] - Dc[None]).transpose(2, 0, 1)))) if len(Dc) > 1 else 0.0
+    extent = max(extent, 1.0)
+    n_theta = 1 if tmax == 0 else max(3, 2 * int(math.ceil(tmax / (2 * gate / extent))) + 1)
+    thetas = np.linspace(-tmax, tmax, n_theta) if n_theta > 1 else np.zeros(1)
+    step = thetas[1] - thetas[0] if n_theta > 1 else 0.0
+    cgate = g + 0.5 * step * extent + 0.5 * gate          # lenient gate of the coarse stage
+    Mrel = Mk - centre
+    hyp_theta, hyp_t = [], []
+    ci = np.flatnonzero(complete)
+    pi, pj = np.nonzero(compat[ci])
+    pi = ci[pi]
+    for th in thetas:
+        Mth = Mrel @ _rot(th).T + centre
+        t = D[pi] - Mth[pj]
+        ok = np.hypot(t[:, 0], t[:, 1]) <= bound + gate
+        if not ok.any():
+            continue
+        q = np.unique(np.round(t[ok] / gate).astype(np.int64), axis=0)
+        hyp_t.append(q * gate)
+        hyp_theta.append(np.full(len(q), th))
+    if not hyp_t:
+        empty.reason = "no drawing hole of a detected size within the prior bound"
+        return empty
+    HT = np.concatenate(hyp_theta)
+    HTt = np.concatenate(hyp_t)
+    nh = len(HT)
+
+    # ---- coarse (optimistic) scores, vectorised over hypotheses ---------------------------
+    cs, ss = np.cos(HT), np.sin(HT)
+    Pr = np.stack([cs[:, None] * Mrel[None, :, 0] - ss[:, None] * Mrel[None, :, 1],
+                   ss[:, None] * Mrel[None, :, 0] + cs[:, None] * Mrel[None, :, 1]], axis=-1)
+    P = Pr + centre + HTt[:, None, :]                                  # (nh, m, 2)
+    dist = np.hypot(D[None, :, None, 0] - P[:, None, :, 0], D[None, :, None, 1] - P[:, None, :, 1])  # (nh, n, m)
+    near = (dist <= cgate[None, :, None]) & compat[None]
+    matched_any = near.any(axis=2)                                     # (nh, n)
+    nearest = np.where(matched_any, np.argmin(np.where(near, dist, np.inf), axis=2), -1)
+    det_hit = near.any(axis=1)                                         # (nh, m) hole has a detection
+    inside_c = _inside(P, mrk + 2 * gate, H, W)                       # optimistic: stricter "inside"
+    coarse = (np.where(matched_any, w, 0.0)
+              - np.where(~matched_any & complete[None], spurious_penalty * w, 0.0)).sum(1)
+    coarse -= missing_penalty * (inside_c & ~det_hit).sum(1)
+    # Group by implied mapping (complete detections only); keep the best of each group.
+    order = np.lexsort((np.abs(HT), -coarse))
+    groups: dict = {}
+    for h in order:
+        key = nearest[h, complete].tobytes()
+        if key not in groups:
+            groups[key] = h
+    reps = sorted(groups.values(), key=lambda h: (-coarse[h], abs(HT[h])))
+
+    # ---- 2./3. refine and score, branch and bound -----------------------------------------
+    ctx = (D, Mk, msk, mrk, compat, complete, w, g, centre, H, W, gate,
+           spurious_penalty, missing_penalty, size_conflict_penalty, cgate)
+    refined = []
+    best_fine = -np.inf
+    for h in reps:
+        if coarse[h] < best_fine - margin - 1e-9:
+            break
+        r = _refine(HT[h], HTt[h], ctx, bound, tmax)
+        if r is None:
+            continue
+        refined.append(r)
+        best_fine = max(best_fine, r["score"])
+    if not refined:
+        empty.reason = "no consistent correction within the prior bound"
+        empty.n_hypotheses = nh
+        return empty
+    refined.sort(key=lambda r: (-r["score"], abs(r["theta"])))
+    best = refined[0]
+    second = None
+    for r in refined[1:]:
+        if _distinct(best["assign"], r["assign"], complete):
+            second = r
+            break
+
+    assign = best["assign"]
+    mapping = [ids[kidx[j]] if j >= 0 else None for j in assign]
+    res = Registration(
+        mapping=mapping, refused=False, reason="ok", rotation_rad=float(best["theta"]),
+        translation_px=best["t"].copy(), centre_px=centre, residuals_px=best["resid"],
+        rms_px=float(np.sqrt(np.nanmean(best["resid"][complete & (assign >= 0)] ** 2)))
+        if np.any(complete & (assign >= 0)) else float("nan"),
+        score=float(best["score"]), second_score=float(second["score"]) if second else float("-inf"),
+        n_matched=int((assign >= 0).sum()), n_matched_complete=int((complete & (assign >= 0)).sum()),
+        missing_ids=[ids[kidx[j]] for j in best["missing"]],
+        unmatched_detections=[int(i) for i in np.flatnonzero(assign < 0)],
+        size_conflicts=int(best["conflicts"]), n_hypotheses=nh, n_refined=len(refined),
+        second_translation_px=second["t"].copy() if second else None,
+        second_rotation_rad=float(second["theta"]) if second else None, proposed_mapping=list(mapping))
+    reason = None
+    if res.n_matched_complete < min_matched:
+        reason = f"too few matched holes ({res.n_matched_complete} complete < {min_matched})"
+    elif res.size_conflicts > max_size_conflicts:
+        reason = f"size conflict: {res.size_conflicts} complete hole(s) lie on drawing holes of another size"
+    elif second is not None and res.margin < margin:
+        dt = np.asarray(second["t"]) - best["t"]
+        reason = (f"ambiguous: a correction {np.hypot(*dt) * mm_per_px:.2f} mm away explains the photo "
+                  f"about as well (score {second['score']:.2f} vs {best['score']:.2f}, margin < {margin})")
+    if reason is not None:
+        res.refused, res.reason = True, reason
+        res.mapping = [None] * n
+    return res
+
+
+def _inside(P, rad, H, W):
+    """Whole circle inside the frame (pixel centres 0..H-1, edges at -0.5 and H-0.5)."""
+    return ((P[..., 0] - rad >= -0.5) & (P[..., 0] + rad <= H - 0.5)
+            & (P[..., 1] - rad >= -0.5) & (P[..., 1] + rad <= W - 0.5))
+
+
+def _assign(theta, t, ctx, gates):
+    D, Mk, msk, mrk, compat, complete, w, g, centre = ctx[:9]
+    P = _apply(Mk, theta, t, centre)
+    dist = np.hypot(D[:, None, 0] - P[None, :, 0], D[:, None, 1] - P[None, :, 1])
+    gi = gates[:, None]
+    ok = compat & (dist <= gi)
+    n, m = dist.shape
+    big = 1e6
+    cost = np.full((n, m + n), big)
+    cost[:, :m] = np.where(ok, (dist / gi) ** 2, big)
+    cost[np.arange(n), m + np.arange(n)] = 1.0
+    r, c = linear_sum_assignment(cost)
+    assign = np.full(n, -1)
+    sel = c < m
+    sel &= cost[r, c] < 1.0
+    assign[r[sel]] = c[sel]
+    return assign, P, dist
+
+
+def _refine(theta, t, ctx, bound, tmax, iters=4):
+    D, Mk, msk, mrk, compat, complete, w, g, centre, H, W, gate, sp, mp, cp, cgate = ctx
+    t = np.asarray(t, float)
+    for k in range(iters):
+        # the first pass uses the coarse gate: the grid hypothesis is off by up to that much
+        assign, P, dist = _assign(theta, t, ctx, cgate if k == 0 else g)
+        sel = np.flatnonzero(assign >= 0)
+        if len(sel) == 0:
+            return None
+        if complete[sel].any():     # border-cut centres vote for a mapping but do not steer the fit
+            sel = sel[complete[sel]]
+        ww = w[sel]
+        a = Mk[assign[sel]] - centre
+        b = D[sel] - centre
+        if len(sel) >= 2:
+            theta_new, t_new = _kabsch_2d(a, b, ww)
+        else:
+            theta_new, t_new = theta, (b - a @ _rot(theta).T)[0]
+        if abs(theta_new) > 1.2 * tmax + 1e-12:
+            # rotation is poorly determined (e.g. collinear or close holes): keep the prior's bound
+            theta_new = float(np.clip(theta_new, -tmax, tmax))
+            t_new = ww @ (b - a @ _rot(theta_new).T) / ww.sum()
+        theta, t = theta_new, t_new
+    if np.hypot(*t) > bound + gate:
+        return None
+    assign, P, dist = _assign(theta, t, ctx, g)
+    n = len(D)
+    matched = assign >= 0
+    resid = np.full(n, np.nan)
+    resid[matched] = dist[np.flatnonzero(matched), assign[matched]]
+    rho = np.zeros(n)
+    rho[matched] = 1.0 - (resid[matched] / g[matched]) ** 2
+    score = 0.0
+    # complete detections: reward by fit, penalise when on no hole or on a hole of another size
+    c_m = complete & matched
+    score += np.sum(w[c_m] * ((1.0 + sp) * rho[c_m] - sp))
+    c_u = complete & ~matched
+    other_size = ((dist <= g[:, None]) & ~compat).any(axis=1)
+    conflicts = int(np.sum(c_u & other_size))
+    score -= cp * conflicts
+    score -= sp * np.sum(w[c_u & ~other_size])
+    # border-cut detections: support only
+    i_m = ~complete & matched
+    score += np.sum(w[i_m] * rho[i_m])
+    # drawing holes wholly in the frame with no detection at all
+    hit = np.zeros(len(Mk), bool)
+    hit[assign[matched]] = True
+    near_any = (dist <= g[:, None]).any(axis=0)
+    inside = _inside(P, mrk + gate, H, W)
+    missing = np.flatnonzero(inside & ~hit & ~near_any)
+    score -= mp * len(missing)
+    return dict(theta=float(theta), t=t, assign=assign, resid=resid, score=float(score),
+                conflicts=conflicts, missing=missing)
+
+
+def _distinct(a, b, complete):
+    """Two mappings are distinct when they map some detection to different holes, or share none."""
+    both = (a >= 0) & (b >= 0)
+    if np.any(both & (a != b)):
+        return True
+    return not np.any(both & (a == b) & complete)
+
+
+def target_identity_check(result: Registration, target_id, detections, image_centre_px,
+                          chosen_index: int | None = None) -> TargetCheck:
+    """Confirm which detection is ``target_id`` before servoing on it.
+
+    The target is the detection the registration mapped to ``target_id``, never "the hole nearest
+    the image centre". If the caller has chosen a detection (``chosen_index``, e.g. the one the
+    servo is tracking), it must be that one. A border-cut target is not ok (its centre is not
+    trustworthy): re-centre and photograph again.
+    """
+    if result.refused:
+        return TargetCheck(False, None, f"registration refused: {result.reason}")
+    k = result.detection_for(target_id)
+    if k is None:
+        why = "predicted in frame but not detected (occluded or missing)" if target_id in result.missing_ids \
+            else "not matched in this photo (out of view or not detected)"
+        return TargetCheck(False, None, f"target {target_id}: {why}")
+    d = detections[k]
+    off = np.array([d.row_px, d.col_px], float) - np.asarray(image_centre_px, float)
+    if chosen_index is not None and chosen_index != k:
+        other = result.mapping[chosen_index] if 0 <= chosen_index < len(result.mapping) else None
+        return TargetCheck(False, k, f"the chosen detection {chosen_index} is {other or 'no drawing hole'}, "
+                           f"not the target {target_id} (detection {k})", bool(d.complete), off)
+    if not d.complete:
+        return TargetCheck(False, k, f"target {target_id} is cut by the border: re-centre", False, off)
+    return TargetCheck(True, k, "ok", True, off)
