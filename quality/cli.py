@@ -76,8 +76,8 @@ def _evaluate(args) -> int:
     if missing:
         raise InputError(missing[0], "label", "evaluate needs labelled curves (sub-folder name or file label)")
     truth = [c.label for c in curves]
-    r = evaluate(truth, [v.label for v in verdicts], ts.ok_label)
-    tb = evaluate(truth, [teaching_label(c, ts) for c in curves], ts.ok_label)
+    r = evaluate(truth, [v.label for v in verdicts], ts.ok_label, ts.labels)
+    tb = evaluate(truth, [teaching_label(c, ts) for c in curves], ts.ok_label, ts.labels)
     r["teaching_baseline"] = {k: tb[k] for k in ("accuracy", "macro_f1", "false_accept_rate")}
     if args.json:
         json.dump(r, sys.stdout, indent=1)

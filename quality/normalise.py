@@ -137,9 +137,17 @@ class Normaliser:
                           int(d.get("points_per_phase", 64)), bool(d.get("trim_release", True)))
 
 
+# Percentile of the ok curves' phase extents used as that phase's angle scale. 90, not the
+# median: a phase whose length varies a lot between good runs (CS351 pre-tightening: 4-440 deg)
+# must not dominate the distance; measured on CS351 (docs/quality.md) 90 rejects fewer good runs.
+ANGLE_SCALE_QUANTILE = 90.0
+
+
 def fit_normaliser(curves: list[Curve], mode: str = "phase", points_per_phase: int = 64,
-                   ok_label: str = "ok") -> Normaliser:
-    """Scales from the reference (ok) curves: typical peak torque and per-phase angle extents."""
+                   ok_label: str = "ok", angle_quantile: float | None = None) -> Normaliser:
+    """Scales from the reference (ok) curves: typical peak torque and per-phase angle extents
+    (the ``angle_quantile`` percentile of the ok curves' extents of that phase)."""
+    q = ANGLE_SCALE_QUANTILE if angle_quantile is None else float(angle_quantile)
     ref = [c for c in curves if c.label == ok_label] or list(curves)
     torque = float(np.median([c.torque_Nm.max() for c in ref]))
     if not torque > 0:
@@ -149,7 +157,7 @@ def fit_normaliser(curves: list[Curve], mode: str = "phase", points_per_phase: i
     scales = []
     for s in range(nph):
         ext = [p[s][0][-1] - p[s][0][0] for p in ph if len(p) > s and p[s][0].size > 1]
-        v = float(np.median(ext)) if ext else (scales[-1] if scales else 1.0)
+        v = float(np.percentile(ext, q)) if ext else (scales[-1] if scales else 1.0)
         scales.append(v if v > 1e-6 else 1.0)
     glob = float(np.median([c.angle_deg[int(np.argmax(c.torque_Nm))] - c.angle_deg[0] for c in ref]))
     return Normaliser(torque, scales, mode, glob if glob > 1e-6 else 1.0, points_per_phase)

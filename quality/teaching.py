@@ -14,6 +14,15 @@ from .curve import Curve
 
 THRESHOLD_FRAC = 0.5   # threshold torque = this x the screw type's typical peak torque
 WINDOW_MARGIN = 0.10   # windows widened by this fraction of the taught spread on each side
+# Guard window on the shut-off (peak) torque. Asymmetric because the process is: a controller
+# shuts off once the target is reached, so good runs sit tightly just above the target and
+# scatter upwards (overshoot). Lower edge: taught minimum - GUARD_LOW_SPREADS x the lower spread
+# (median - 10th percentile); upper edge: median peak x (1 + GUARD_OVERSHOOT), independent of
+# the taught maximum (unless a taught run lies above) so one high good run cannot open the
+# window for an overshooting bad one.
+# Both constants were chosen on the CS351 development runs (docs/quality.md).
+GUARD_LOW_SPREADS = 3.0
+GUARD_OVERSHOOT = 0.12
 
 
 def window_features(curve: Curve, threshold_Nm: float) -> tuple[float, float]:
@@ -35,7 +44,19 @@ def fit_teaching(ok_curves: list[Curve], normaliser) -> dict | None:
         lo, hi = float(f[:, j].min()), float(f[:, j].max())
         m = WINDOW_MARGIN * (hi - lo) + 0.01 * abs(hi)
         out[name] = [lo - m, hi + m]
+    pk = f[:, 0]
+    med = float(np.median(pk))
+    low_spread = max(med - float(np.percentile(pk, 10)), 0.005 * med)
+    out["guard_torque_window_Nm"] = [float(pk.min()) - GUARD_LOW_SPREADS * low_spread,
+                                     max(float(pk.max()), (1.0 + GUARD_OVERSHOOT) * med)]
     return out
+
+
+def guard_ok(curve: Curve, teaching: dict) -> bool:
+    """The guard behind the templates: shut-off torque inside the asymmetric guard window
+    (falls back to the teaching torque window for template files written before it existed)."""
+    w = teaching.get("guard_torque_window_Nm", teaching["torque_window_Nm"])
+    return bool(w[0] <= float(np.max(curve.torque_Nm)) <= w[1])
 
 
 def teaching_ok(curve: Curve, teaching: dict) -> bool:

@@ -106,11 +106,16 @@ class Template:
     monotone: list[bool]
     n_train: int
     reject_radius: float = np.inf       # beyond this distance the curve is not this class
+    # False for a failure template that lies inside the ok acceptance region of an ok template
+    # with the same phases: its curves differ from good ones in level, not shape, so only the
+    # window guard can tell them apart and the template does not compete for the nearest.
+    shape_separable: bool = True
 
     def to_json(self) -> dict:
         return {"label": self.label, "n_phases": self.n_phases, "degrees": self.degrees,
                 "coeffs": self.coeffs, "extents": self.extents, "monotone": self.monotone,
                 "n_train": self.n_train, "reject_radius": self.reject_radius,
+                "shape_separable": self.shape_separable,
                 "phases": [p.round(9).tolist() for p in self.phases]}
 
     @staticmethod
@@ -118,7 +123,7 @@ class Template:
         return Template(str(d["label"]), int(d["n_phases"]), [np.asarray(p, dtype=float).reshape(-1, 2) for p in d["phases"]],
                         [int(x) for x in d["degrees"]], [list(map(float, c)) for c in d["coeffs"]],
                         [float(x) for x in d["extents"]], [bool(x) for x in d["monotone"]], int(d["n_train"]),
-                        float(d.get("reject_radius", np.inf)))
+                        float(d.get("reject_radius", np.inf)), bool(d.get("shape_separable", True)))
 
 
 def fit_template(label: str, curves_phases: list[list[np.ndarray]], degree="auto", shape: str = "monotone",
@@ -168,6 +173,7 @@ class TemplateSet:
     reject_factor: float = 2.0
     teaching: dict | None = None
     meta: dict = field(default_factory=dict)
+    window_guard: bool = False          # set when a failure class is shape-inseparable from ok
 
     @property
     def labels(self) -> list[str]:
@@ -176,7 +182,8 @@ class TemplateSet:
     def to_json(self) -> dict:
         return {"format": FORMAT, "screw_type": self.screw_type, "ok_label": self.ok_label,
                 "reject_factor": self.reject_factor, "normaliser": self.normaliser.to_json(),
-                "templates": [t.to_json() for t in self.templates], "teaching": self.teaching, "meta": self.meta}
+                "templates": [t.to_json() for t in self.templates], "teaching": self.teaching, "meta": self.meta,
+                "window_guard": self.window_guard}
 
     @staticmethod
     def from_json(d: dict, source: str = "templates") -> "TemplateSet":
@@ -185,7 +192,8 @@ class TemplateSet:
         try:
             return TemplateSet(Normaliser.from_json(d["normaliser"]), [Template.from_json(t) for t in d["templates"]],
                                str(d.get("screw_type", "default")), str(d.get("ok_label", "ok")),
-                               float(d.get("reject_factor", 2.0)), d.get("teaching"), dict(d.get("meta", {})))
+                               float(d.get("reject_factor", 2.0)), d.get("teaching"), dict(d.get("meta", {})),
+                               bool(d.get("window_guard", False)))
         except (KeyError, TypeError, ValueError) as e:
             raise InputError(source, "templates", f"malformed templates file ({e})") from None
 
@@ -218,8 +226,12 @@ class TemplateSet:
         return out
 
     def template_distances(self, curve: Curve) -> list[float]:
+        return self.phases_and_distances(curve)[1]
+
+    def phases_and_distances(self, curve: Curve) -> tuple[int, list[float]]:
+        """(number of phases the curve reached, distance to every template)."""
         X = self.normaliser.transform(curve)
-        return [phase_frechet(X, t.phases) for t in self.templates]
+        return len(X), [phase_frechet(X, t.phases) for t in self.templates]
 
 
 def cluster_references(X: list[list[np.ndarray]], k: int) -> list[list[int]]:
@@ -284,6 +296,19 @@ def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", m
         for t in templates:
             if t.label == label:
                 t.reject_radius = r
+    # failure templates inside an ok template's acceptance region (same phases) differ from good
+    # runs only in level (CS351: shut-off torque outside the window); the window guard judges those
+    # (or that claims an ok reference curve: nearer to it than that curve's own ok template)
+    oks = [t for t in templates if t.label == ok_label]
+    ok_refs = [i for i, c in enumerate(curves) if c.label == ok_label]
+    own = {i: min((phase_frechet(X[i], o.phases) for o in oks if o.n_phases == len(X[i])), default=np.inf)
+           for i in ok_refs}
+    for t in templates:
+        if t.label != ok_label:
+            inside = any(o.n_phases == t.n_phases and phase_frechet(t.phases, o.phases) <= o.reject_radius for o in oks)
+            claims = any(len(X[i]) == t.n_phases and phase_frechet(X[i], t.phases) < own[i] for i in ok_refs)
+            t.shape_separable = not (inside or claims)
+    ts.window_guard = any(not t.shape_separable for t in templates)
     ts.teaching = fit_teaching([c for c in curves if c.label == ok_label], norm)
     ts.meta = {"n_train": len(curves), "labels": {lab: sum(c.label == lab for c in curves) for lab in labels},
                "degree": degree, "shape": shape, "max_per_class": max_per_class}

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .curve import Curve
-from .teaching import teaching_ok
+from .teaching import guard_ok, teaching_ok
 from .templates import TemplateSet
 
 UNKNOWN = "unknown"
@@ -34,20 +34,28 @@ class Verdict:
 
 
 def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True) -> Verdict:
-    dt = ts.template_distances(curve)
+    """Nearest shape-separable template among those that stopped after as many phases as the
+    curve; ``unknown`` beyond its reject radius or when no template stopped there; ok also needs
+    the guard window when ``guard`` is on or the template set demands it (``ts.window_guard``)."""
+    nph, dt = ts.phases_and_distances(curve)
     distances: dict[str, float] = {}
     for t, d in zip(ts.templates, dt):
         distances[t.label] = min(distances.get(t.label, np.inf), d)
-    k = int(np.argmin(dt))
+    # like with like: only templates that stopped in the same controller step compete
+    sep = [k for k, t in enumerate(ts.templates) if t.shape_separable] or list(range(len(ts.templates)))
+    same = [k for k in sep if ts.templates[k].n_phases == nph]
+    k = min(same or sep, key=lambda j: dt[j])
     near = ts.templates[k]
     label, reason = near.label, "nearest template"
-    if dt[k] > near.reject_radius:
+    if not same:
+        label, reason = UNKNOWN, f"stopped after {nph} phases, no template did"
+    elif dt[k] > near.reject_radius:
         label, reason = UNKNOWN, f"{dt[k]:.3g} beyond reject radius {near.reject_radius:.3g} of {near.label!r}"
     tok = teaching_ok(curve, ts.teaching) if ts.teaching else None
-    if guard and label == ts.ok_label and tok is False:
+    if (guard or ts.window_guard) and label == ts.ok_label and ts.teaching and not guard_ok(curve, ts.teaching):
         fails = [lab for lab in ts.labels if lab != ts.ok_label]
         label = fails[0] if len(fails) == 1 else UNKNOWN
-        reason = "teaching window guard"
+        reason = "shut-off torque outside the guard window"
     return Verdict(label, distances, near.label, float(dt[k]), tok, reason)
 
 
@@ -59,22 +67,39 @@ def teaching_label(curve: Curve, ts: TemplateSet) -> str:
     return fails[0] if len(fails) == 1 else "not_ok"
 
 
-def evaluate(truth: list[str], pred: list[str], ok_label: str = "ok") -> dict:
+def evaluate(truth: list[str], pred: list[str], ok_label: str = "ok", labels=None) -> dict:
     """Confusion matrix, accuracy, macro-F1 (over the true classes) and false-accept rate
-    (truly not-ok judged ok)."""
+    (truly not-ok judged ok).
+
+    ``unknown`` is never ok. When the label space is binary -- ok plus exactly one failure class
+    among ``labels`` (the template set's labels) and the true labels -- an ``unknown`` verdict is a
+    rejection: it scores as that failure class (a correct reject for a bad run, a false reject
+    for a good one). With several failure classes ``unknown`` names none of them and is an
+    error. The confusion matrix always keeps the raw ``unknown`` column; ``accuracy_strict``
+    counts every ``unknown`` as an error, ``unknown_rate`` is its share."""
     n = len(truth)
-    labels = sorted(set(truth) | set(pred))
-    conf = {t: {p: 0 for p in labels} for t in sorted(set(truth))}
+    truth = [str(t) for t in truth]
+    pred = [str(p) for p in pred]
+    fails = (set(truth) | set(labels or ())) - {ok_label, UNKNOWN}
+    binary = len(fails) == 1
+    scored = [next(iter(fails)) if binary and p == UNKNOWN else p for p in pred]
+    plabels = sorted(set(truth) | set(pred))
+    conf = {t: {p: 0 for p in plabels} for t in sorted(set(truth))}
     for t, p in zip(truth, pred):
         conf[t][p] += 1
-    acc = sum(t == p for t, p in zip(truth, pred)) / n if n else float("nan")
+    acc = sum(t == p for t, p in zip(truth, scored)) / n if n else float("nan")
+    strict = sum(t == p for t, p in zip(truth, pred)) / n if n else float("nan")
     f1s = []
     for c in sorted(set(truth)):
-        tp = conf[c][c]
-        fp = sum(conf[t].get(c, 0) for t in conf if t != c)
-        fn = sum(v for p, v in conf[c].items() if p != c)
+        tp = sum(t == c and p == c for t, p in zip(truth, scored))
+        fp = sum(t != c and p == c for t, p in zip(truth, scored))
+        fn = sum(t == c and p != c for t, p in zip(truth, scored))
         f1s.append(2 * tp / (2 * tp + fp + fn) if tp + fp + fn else 1.0)
     bad = [i for i, t in enumerate(truth) if t != ok_label]
     far = sum(pred[i] == ok_label for i in bad) / len(bad) if bad else 0.0
+    good = [i for i, t in enumerate(truth) if t == ok_label]
+    frr = sum(pred[i] != ok_label for i in good) / len(good) if good else 0.0
     return {"n": n, "accuracy": acc, "macro_f1": float(np.mean(f1s)) if f1s else float("nan"),
-            "false_accept_rate": far, "confusion": conf}
+            "false_accept_rate": far, "confusion": conf, "false_reject_rate": frr,
+            "accuracy_strict": strict, "unknown_rate": sum(p == UNKNOWN for p in pred) / n if n else 0.0,
+            "unknown_scored_as": next(iter(fails)) if binary else None}
