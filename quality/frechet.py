@@ -184,6 +184,91 @@ def _sweep_sq_bounded(px, py, qrx, qry, ub2):
 
 
 @_jit
+def _rows_bounded_sq(a, b, ub2):
+    """Squared distance if <= ub2 else +inf, by rows over the band of cells still <= ub2.
+
+    A threshold DP ("is F <= eps?") touches only cells that a coupling within eps can reach:
+    row i starts at the first live cell of row i-1 and stops one past its last live cell once
+    nothing feeds from the left. With a tight eps that band is a few cells wide, so a scalar row
+    loop beats the vectorised sweep, whose per-anti-diagonal setup then dominates."""
+    m = a.shape[0]
+    n = b.shape[0]
+    inf = np.inf
+    prev = np.empty(n)
+    cur = np.empty(n)
+    ax = a[0, 0]
+    ay = a[0, 1]
+    hi_p = -1
+    left = 0.0
+    for j in range(n):
+        ex = ax - b[j, 0]
+        ey = ay - b[j, 1]
+        c = ex * ex + ey * ey
+        v = c if c > left else left
+        if v > ub2:
+            break
+        prev[j] = v
+        left = v
+        hi_p = j
+    if hi_p < 0:
+        return inf
+    lo_p = 0
+    for i in range(1, m):
+        ax = a[i, 0]
+        ay = a[i, 1]
+        lo = -1
+        hi = -1
+        left = inf
+        for j in range(lo_p, n):
+            best = left
+            if j <= hi_p:
+                u = prev[j]
+                if u < best:
+                    best = u
+            if j - 1 >= lo_p and j - 1 <= hi_p:
+                u = prev[j - 1]
+                if u < best:
+                    best = u
+            elif best == inf:
+                break  # past the live band of the previous row and nothing from the left
+            ex = ax - b[j, 0]
+            ey = ay - b[j, 1]
+            c = ex * ex + ey * ey
+            v = c if c > best else best
+            if v > ub2:
+                v = inf
+            else:
+                if lo < 0:
+                    lo = j
+                hi = j
+            cur[j] = v
+            left = v
+        if lo < 0:
+            return inf
+        prev, cur = cur, prev
+        lo_p = lo
+        hi_p = hi
+    if hi_p == n - 1:
+        return prev[n - 1]
+    return inf
+
+
+@_jit
+def _finite_points(a):
+    s = 0.0
+    for i in range(a.shape[0]):
+        s += a[i, 0] * 0.0 + a[i, 1] * 0.0
+    return s == 0.0
+
+
+@_jit
+def _rows_bounded_checked(a, b, ub2):
+    if not (_finite_points(a) and _finite_points(b)):
+        return -1.0
+    return _rows_bounded_sq(a, b, ub2)
+
+
+@_jit
 def _split(a, b):
     """Shorter curve forwards, longer one reversed, as contiguous coordinate arrays; ok=False
     when any coordinate is not finite (checked here so the fast path needs no numpy calls)."""
@@ -283,7 +368,7 @@ def frechet_distance_bounded(P, Q, ub: float) -> float:
         a = _as_points(P, "P")
     if b is None:
         b = _as_points(Q, "Q")
-    r = _frechet_sq_points_bounded(a, b, float(ub) * float(ub))
+    r = _rows_bounded_checked(a, b, float(ub) * float(ub))
     if r < 0.0:
         raise ValueError("frechet_distance: points must be finite")
     return math.sqrt(r) if r < _INF else _INF
@@ -355,13 +440,76 @@ def _box_lower_bound_sq(A, B):
     return best
 
 
+@_jit
+def _diagonal_coupling_sq(a, b):
+    """Squared cost of the proportional-index coupling (index j of the longer curve with
+    floor(j (m-1)/(n-1)) of the shorter): a valid monotone coupling, so an upper bound."""
+    if a.shape[0] > b.shape[0]:
+        a, b = b, a
+    m = a.shape[0]
+    n = b.shape[0]
+    best = 0.0
+    for j in range(n):
+        i = (j * (m - 1)) // (n - 1) if n > 1 else 0
+        ex = a[i, 0] - b[j, 0]
+        ey = a[i, 1] - b[j, 1]
+        c = ex * ex + ey * ey
+        if c > best:
+            best = c
+    return best
+
+
+@_jit
+def _search(q, qbox, pts, poff, boxes, boff, lb2):
+    """Exact nearest template. lb2[k] <- squared lower bound of template k (endpoints, chunked
+    boxes). Templates in increasing bound order; the first gets a threshold DP whose eps starts
+    at 1.25 x its bound and grows x1.6 up to the proportional-coupling upper bound (a pass there
+    cannot fail); each later one runs at the best distance so far and abandons early."""
+    K = poff.shape[0] - 1
+    m = q.shape[0]
+    for k in range(K):
+        T = pts[poff[k]:poff[k + 1]]
+        e0 = (q[0, 0] - T[0, 0]) ** 2 + (q[0, 1] - T[0, 1]) ** 2
+        nt = T.shape[0]
+        e1 = (q[m - 1, 0] - T[nt - 1, 0]) ** 2 + (q[m - 1, 1] - T[nt - 1, 1]) ** 2
+        v = e0 if e0 > e1 else e1
+        bb = _box_lower_bound_sq(qbox, boxes[boff[k]:boff[k + 1]])
+        lb2[k] = v if v > bb else bb
+    order = np.argsort(lb2, kind="mergesort")
+    best_k = -1
+    best = np.inf
+    for r in range(K):
+        k = order[r]
+        if lb2[k] > best:
+            break
+        T = pts[poff[k]:poff[k + 1]]
+        if best_k < 0:
+            ub = _diagonal_coupling_sq(q, T)
+            eps = lb2[k] * 1.5625 + 1e-24  # (1.25 x bound)^2
+            while True:
+                if eps >= ub:
+                    d = _rows_bounded_sq(q, T, ub)
+                    break
+                d = _rows_bounded_sq(q, T, eps)
+                if d < np.inf:
+                    break
+                eps *= 2.56  # eps x 1.6
+        else:
+            d = _rows_bounded_sq(q, T, best)
+        if d < best or (d == best and k < best_k):
+            best_k = k
+            best = d
+    return best_k, best
+
+
 class TemplateIndex:
     """Exact nearest-template search over a fixed set of planar template curves.
 
     Cheap lower bounds first (endpoint distances and a chunked bounding-box bound), templates
     visited in increasing bound order, then a pruned threshold DP per candidate whose threshold
-    is raised geometrically from the bound until it passes (the first pass is the exact value);
-    later candidates run with the best distance so far as threshold and abandon early.
+    is raised geometrically from the bound (capped by the proportional-index coupling, an upper
+    bound) until it passes; later candidates run with the best distance so far as threshold and
+    abandon early. The whole search is one compiled call.
     """
 
     def __init__(self, templates, chunk: int = 32):
@@ -369,18 +517,27 @@ class TemplateIndex:
         self._pts = []
         self._boxes = []
         for k, T in enumerate(templates):
-            a = _as_points(T, f"template[{k}]")
+            a = np.ascontiguousarray(_as_points(T, f"template[{k}]"))
             self._pts.append(a)
             self._boxes.append(_chunk_boxes(np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1]), self.chunk))
         if not self._pts:
             raise ValueError("TemplateIndex needs at least one template")
+        self._cat = np.ascontiguousarray(np.concatenate(self._pts))
+        self._off = np.concatenate([[0], np.cumsum([len(p) for p in self._pts])]).astype(np.int64)
+        self._bcat = np.ascontiguousarray(np.concatenate(self._boxes))
+        self._boff = np.concatenate([[0], np.cumsum([len(b) for b in self._boxes])]).astype(np.int64)
 
     def __len__(self):
         return len(self._pts)
 
+    def _query(self, P):
+        a = _fast(P)
+        if a is None or not a.flags.c_contiguous or not np.all(np.isfinite(a)):
+            a = np.ascontiguousarray(_as_points(P, "P"))
+        return a, _chunk_boxes(np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1]), self.chunk)
+
     def lower_bounds(self, P) -> np.ndarray:
-        a = _as_points(P, "P")
-        box = _chunk_boxes(np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1]), self.chunk)
+        a, box = self._query(P)
         out = np.empty(len(self._pts))
         for k, (T, B) in enumerate(zip(self._pts, self._boxes)):
             e0 = float(np.sum((a[0] - T[0]) ** 2))
@@ -391,25 +548,10 @@ class TemplateIndex:
     def nearest(self, P, want=()):
         """(index, distance, distances) with distances = {k: exact d} for the nearest template
         and for every index in ``want`` (all exact)."""
-        a = _as_points(P, "P")
-        lb = self.lower_bounds(a)
-        order = np.argsort(lb, kind="stable")
-        best_k, best = -1, _INF
-        for k in order:
-            if lb[k] > best or (lb[k] == best and best_k >= 0):
-                break
-            T = self._pts[k]
-            if best_k < 0:
-                eps = max(lb[k], 1e-12) * 1.25 + 1e-12
-                while True:
-                    d = frechet_distance_bounded(a, T, eps)
-                    if d < _INF:
-                        break
-                    eps *= 1.6
-            else:
-                d = frechet_distance_bounded(a, T, best)
-            if d < best or (d == best and k < best_k):
-                best_k, best = int(k), d
+        a, box = self._query(P)
+        lb2 = np.empty(len(self._pts))
+        best_k, best2 = _search(a, box, self._cat, self._off, self._bcat, self._boff, lb2)
+        best_k, best = int(best_k), math.sqrt(best2)
         dist = {best_k: best}
         for k in want:
             k = int(k)
