@@ -16,8 +16,8 @@ Outcomes follow the physical state:
   target is reached early with little clamp force (false tightening);
 - ``free_spin`` (missing screw): only spindle drag; stops at the rundown angle limit;
 - ``rehit`` (already tightened hole): the head is seated, torque reaches target within degrees;
-- ``stripped`` (worn thread): normal rundown and contact, torque peaks below target, collapses,
-  and the run stops at the angle limit after contact.
+- ``stripped`` (worn thread): normal rundown and contact, torque peaks below target, falls over
+  ``strip_shear_deg`` to a rubbing level, and the run stops at the angle limit after contact.
 """
 from __future__ import annotations
 
@@ -61,6 +61,7 @@ class ProcessParams:
     free_spin_limit_deg: float = 3600.0  # controller rundown angle limit (no head contact by then)
     strip_limit_deg: float = 360.0      # final-step angle limit after the switch
     strip_peak_frac: float = 0.55       # worn thread: peak torque / target before it strips
+    strip_shear_deg: float = 30.0       # angle over which the worn flanks shear off
     cross_frac: float = 0.35            # cross-thread friction torque / target at engagement
     cross_growth_per_turn: float = 0.25
     reverse_rpm: float = 200.0
@@ -96,6 +97,7 @@ class TighteningState:
     switch_deg: float | None = None
     peak: float = 0.0
     stripped: bool = False
+    strip_deg: float = 0.0
     samples_a: list = field(default_factory=list)
     samples_t: list = field(default_factory=list)
     samples_s: list = field(default_factory=list)
@@ -145,9 +147,14 @@ class TighteningProcess:
         if st.outcome == "stripped":
             strip = p.strip_peak_frac * tgt
             if st.stripped or M >= strip:
-                st.stripped = True
-                # the thread flanks shear off: torque collapses to a rubbing level
-                return self.prevailing + 0.15 * tgt * (1.0 + 0.3 * math.sin(math.radians(rise) * 3))
+                if not st.stripped:
+                    st.stripped = True
+                    st.strip_deg = rise
+                # the thread flanks shear off over strip_shear_deg: torque falls from the peak to
+                # a rubbing level (a sudden drop would hide between two samples at high speed)
+                rub = self.prevailing + 0.15 * tgt * (1.0 + 0.3 * math.sin(math.radians(rise) * 3))
+                f = min(1.0, (rise - st.strip_deg) / p.strip_shear_deg)
+                return (1.0 - f) * strip + f * rub
         return M
 
     def advance(self, dt: float, command: float) -> tuple[float, float]:

@@ -42,6 +42,7 @@ def _fit_monotone(u, y, deg, grid: int = 64):
     from scipy import sparse
 
     V = _vander(u, deg)
+    c_free = _fit_free(u, y, deg)
     g = np.linspace(0.0, 1.0, grid)
     # derivative of Legendre series in x = 2u - 1, times dx/du = 2
     D = np.zeros((grid, deg + 1))
@@ -49,6 +50,8 @@ def _fit_monotone(u, y, deg, grid: int = 64):
         e = np.zeros(deg + 1)
         e[k] = 1.0
         D[:, k] = 2.0 * np.polynomial.legendre.legval(2.0 * g - 1.0, np.polynomial.legendre.legder(e))
+    if np.all(D @ c_free >= 0.0):
+        return c_free  # the unconstrained optimum is feasible, hence the QP's optimum: no solve
     scale = max(1.0, float(np.sqrt(len(y))))
     P = sparse.csc_matrix(V.T @ V / scale**2 + 1e-10 * np.eye(deg + 1))
     q = -(V.T @ y) / scale**2
@@ -254,7 +257,7 @@ def cluster_references(X: list[list[np.ndarray]], k: int) -> list[list[int]]:
 
 
 def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", mode: str = "phase",
-                  points_per_phase: int = 64, reject_factor: float = 2.0, ok_label: str = "ok",
+                  points_per_phase: int = 64, reject_factor: float = 3.0, ok_label: str = "ok",
                   screw_type: str = "default", max_per_class: int = 8) -> TemplateSet:
     """Templates for one screw type from labelled reference curves (needs an ``ok`` class)."""
     from .teaching import fit_teaching
@@ -296,7 +299,8 @@ def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", m
         for t in templates:
             if t.label == label:
                 t.reject_radius = r
-    # failure templates inside an ok template's acceptance region (same phases) differ from good
+    # failure templates as close to an ok template (same phases) as good runs are to each other
+    # (the ok class's leave-one-out spacing, radius / reject_factor) differ from good
     # runs only in level (CS351: shut-off torque outside the window); the window guard judges those
     # (or that claims an ok reference curve: nearer to it than that curve's own ok template)
     oks = [t for t in templates if t.label == ok_label]
@@ -305,7 +309,8 @@ def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", m
            for i in ok_refs}
     for t in templates:
         if t.label != ok_label:
-            inside = any(o.n_phases == t.n_phases and phase_frechet(t.phases, o.phases) <= o.reject_radius for o in oks)
+            inside = any(o.n_phases == t.n_phases and phase_frechet(t.phases, o.phases) <= o.reject_radius / reject_factor
+                         for o in oks)
             claims = any(len(X[i]) == t.n_phases and phase_frechet(X[i], t.phases) < own[i] for i in ok_refs)
             t.shape_separable = not (inside or claims)
     ts.window_guard = any(not t.shape_separable for t in templates)
@@ -315,13 +320,58 @@ def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", m
     return ts
 
 
-def default_synthetic_templates(sizes=("M2", "M3", "M4", "M5"), seed: int = 0, per_class: int = 8) -> dict[str, TemplateSet]:
+def _cache_dir() -> Path:
+    env = os.environ.get("SCREWCELL_CACHE_DIR")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "screwcell"
+
+
+def synthetic_cache_key(size: str, seed: int, per_class: int, k: int) -> str:
+    """Hash of everything the synthetic templates depend on: the process-model parameters, the
+    call's arguments and the source of the modules that simulate, normalise and fit."""
+    import hashlib
+    from dataclasses import asdict
+
+    from . import frechet, normalise, process_model, teaching
+    from .process_model import ProcessParams
+
+    h = hashlib.sha256()
+    h.update(json.dumps([FORMAT, size, int(seed), int(per_class), int(k), asdict(ProcessParams())], sort_keys=True).encode())
+    from models import screw_sizes
+    for mod in (process_model, normalise, frechet, teaching, screw_sizes):
+        h.update(Path(mod.__file__).read_bytes())
+    h.update(Path(__file__).read_bytes())
+    return h.hexdigest()[:24]
+
+
+def default_synthetic_templates(sizes=("M2", "M3", "M4", "M5"), seed: int = 0, per_class: int = 8,
+                                cache: bool = True) -> dict[str, TemplateSet]:
     """Templates per screw size fitted to process-model curves (8 per class, as in the paper),
-    so a simulated cell can judge screws without user data. Deterministic in seed; nothing cached."""
+    so a simulated cell can judge screws without user data. Deterministic in seed.
+
+    Fitting takes about a second per size, so results are cached in the user cache directory
+    ($SCREWCELL_CACHE_DIR, else $XDG_CACHE_HOME/screwcell or ~/.cache/screwcell), one file per
+    size keyed by a hash of the process-model parameters and the code; written atomically; an
+    unreadable or unwritable cache just means computing."""
     from .process_model import synthetic_curves
 
     out = {}
     for k, size in enumerate(sizes):
+        path = _cache_dir() / f"synthetic-{size}-{synthetic_cache_key(size, seed, per_class, k)}.json" if cache else None
+        if path is not None:
+            try:
+                out[size] = TemplateSet.from_json(json.loads(path.read_text(encoding="utf-8")), str(path))
+                continue
+            except (OSError, ValueError, InputError):
+                pass
         rng = np.random.default_rng([seed, k])
         out[size] = fit_templates(synthetic_curves(size, per_class, rng), screw_type=size)
+        if path is not None:
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                out[size].save(path)
+            except OSError:
+                pass
     return out

@@ -85,7 +85,7 @@ def test_cli_fit_classify_evaluate_contracts(tmp_path, capsys):
     assert "screwcell: error:" in capsys.readouterr().err
 
 
-def test_folder_labels_and_synthetic_accuracy(tmp_path, capsys):
+def test_folder_labels_fit_via_cli(tmp_path, capsys):
     rng = np.random.default_rng(21)
     for c in synthetic_curves("M4", 8, rng):
         d = tmp_path / "train" / c.label
@@ -96,10 +96,54 @@ def test_folder_labels_and_synthetic_accuracy(tmp_path, capsys):
     from quality.templates import TemplateSet
     ts = TemplateSet.load(tmp_path / "t.json")
     assert ts.labels == ["cross_thread", "free_spin", "ok", "rehit", "stripped"]
-    test = synthetic_curves("M4", 12, np.random.default_rng(22))
-    r = evaluate([c.label for c in test], [classify_curve(Curve(c.angle_deg, c.torque_Nm, step=c.step), ts).label for c in test])
+    test = synthetic_curves("M4", 6, np.random.default_rng(22))
+    r = evaluate([c.label for c in test], [classify_curve(Curve(c.angle_deg, c.torque_Nm, step=c.step), ts).label for c in test],
+                 labels=ts.labels)
+    assert r["false_accept_rate"] == 0.0 and r["accuracy"] >= 29 / 30
+
+
+def test_synthetic_target_all_sizes_every_class():
+    """The issue's synthetic target: six sizes, every class, 8 training curves per class,
+    fresh curves of varied rundown length, sampling step and noise: >= 99 % and 0 false accepts."""
+    truth, pred = [], []
+    for k, size in enumerate(("M2", "M2.5", "M3", "M3.5", "M4", "M5")):
+        ts = fit_templates(synthetic_curves(size, 8, np.random.default_rng([31, k])), screw_type=size)
+        for c in synthetic_curves(size, 10, np.random.default_rng([32, k])):
+            truth.append(c.label)
+            pred.append(classify_curve(Curve(c.angle_deg, c.torque_Nm, step=c.step), ts, guard=False).label)
+    r = evaluate(truth, pred)
+    assert r["n"] == 300 and r["unknown_scored_as"] is None  # five classes: unknown is an error here
     assert r["false_accept_rate"] == 0.0
-    assert r["accuracy"] >= 0.95  # the full 99 % figure is in bench/bench_quality_real.py --synthetic
+    assert r["accuracy"] >= 0.99
+
+
+def test_evaluate_scores_unknown_as_reject_only_in_a_binary_label_space():
+    truth = ["ok", "ok", "nok", "nok"]
+    r = evaluate(truth, ["ok", "unknown", "unknown", "nok"], labels=["ok", "nok"])
+    # hand count: unknown on a nok run is a correct rejection, on an ok run a false reject
+    assert r["accuracy"] == 0.75 and r["accuracy_strict"] == 0.5 and r["false_reject_rate"] == 0.5
+    assert r["false_accept_rate"] == 0.0 and r["confusion"]["nok"]["unknown"] == 1
+    m = evaluate(["ok", "rehit", "stripped"], ["ok", "unknown", "stripped"])
+    assert m["accuracy"] == pytest.approx(2 / 3) and m["unknown_scored_as"] is None
+
+
+def test_synthetic_templates_cache(tmp_path, monkeypatch):
+    from quality.templates import default_synthetic_templates
+    monkeypatch.setenv("SCREWCELL_CACHE_DIR", str(tmp_path / "cache"))
+    a = default_synthetic_templates(("M2",), seed=3, per_class=3)
+    files = list((tmp_path / "cache").glob("synthetic-M2-*.json"))
+    assert len(files) == 1 and not list((tmp_path / "cache").glob("*.tmp*"))
+    b = default_synthetic_templates(("M2",), seed=3, per_class=3)
+    assert b["M2"].to_json() == a["M2"].to_json()
+    # another seed is another key
+    default_synthetic_templates(("M2",), seed=4, per_class=3)
+    assert len(list((tmp_path / "cache").glob("synthetic-M2-*.json"))) == 2
+    # an unwritable cache location (a plain file) falls back to computing
+    blocker = tmp_path / "blocker"
+    blocker.write_text("x")
+    monkeypatch.setenv("SCREWCELL_CACHE_DIR", str(blocker / "sub"))
+    c = default_synthetic_templates(("M2",), seed=3, per_class=3)
+    assert c["M2"].to_json() == a["M2"].to_json()
 
 
 def test_vdi2230_torque_hand_calculation():

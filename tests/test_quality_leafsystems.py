@@ -14,7 +14,7 @@ from quality.templates import default_synthetic_templates
 
 @pytest.fixture(scope="module")
 def templates():
-    return default_synthetic_templates(("M3",), seed=1)
+    return default_synthetic_templates(("M3",), seed=1, cache=False)
 
 
 def _run(templates, fault, lateral):
