@@ -486,6 +486,8 @@ def _search(q, qbox, pts, poff, boxes, boff, lb2):
         if best_k < 0:
             ub = _diagonal_coupling_sq(q, T)
             eps = lb2[k] * 1.5625 + 1e-24  # (1.25 x bound)^2
+            if eps < ub * 0.390625:
+                eps = ub * 0.390625  # start no lower than the upper bound / 1.6: fewer failing passes
             while True:
                 if eps >= ub:
                     d = _rows_bounded_sq(q, T, ub)
