@@ -1,9 +1,10 @@
-"""The verdict: nearest template with a reject option, optionally guarded by teaching windows.
+"""The verdict: nearest template with a reject option, optionally guarded by a shut-off window.
 
-A curve farther from its nearest template than that template's reject radius is ``unknown``;
-``unknown`` is never ok. With the guard on, an ok verdict also needs the teaching windows
-(torque, angle) to pass; a curve the guard stops becomes the only failure class when there is
-exactly one (CS351: ``nok``), else ``unknown``.
+Only templates that stopped after as many controller steps as the curve compete. A curve farther
+from its nearest template than that template's reject radius is ``unknown``; ``unknown`` is never
+ok. With the guard on (or forced by ``TemplateSet.window_guard``) an ok verdict also needs the
+shut-off torque inside the taught guard window; a curve the guard stops becomes the only failure
+class when there is exactly one (CS351: ``nok``), else ``unknown``.
 """
 from __future__ import annotations
 
