@@ -161,7 +161,7 @@ def _det_centre(d):
 
 def register_constellation(detections, drawing, predicted_px, mm_per_px, image_shape, *,
                            max_offset_mm: float = 7.5, max_rotation_deg: float = 2.5,
-                           gate_mm: float = 0.35, margin: float = 1.5, min_matched: int = 1,
+                           gate_mm: float = 0.35, margin: float = 2.0, min_matched: int = 1, min_score: float = 0.5,
                            spurious_penalty: float = 0.5, missing_penalty: float = 0.5,
                            size_conflict_penalty: float = 1.0, incomplete_weight: float = 0.3,
                            max_size_conflicts: int = 0) -> Registration:
@@ -180,7 +180,10 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
         absolute error + framing + plate placement); max_rotation_deg: bound on its rotation.
     gate_mm: how far a complete detection may lie from its corrected drawing hole (detection
         noise + affine scale error + residual parallax); well below half the closest hole pitch.
-    margin: the best hypothesis must beat every distinct one by this score (about 1.5 holes).
+    margin: the best hypothesis must beat every distinct one by this score: about two holes'
+        worth, so that up to three undetected holes (``missing_penalty`` each) cannot make a
+        shifted lattice win.
+    min_score: the net evidence (matches minus penalties) the accepted mapping needs.
     """
     H, W = int(image_shape[0]), int(image_shape[1])
     centre = np.array([(H - 1) / 2.0, (W - 1) / 2.0])
@@ -324,6 +327,9 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
     reason = None
     if res.n_matched_complete < min_matched:
         reason = f"too few matched holes ({res.n_matched_complete} complete < {min_matched})"
+    elif res.score < min_score:
+        reason = (f"weak evidence: score {res.score:.2f} < {min_score} ({res.n_matched_complete} matched, "
+                  f"{len(res.missing_ids)} missing, {len(res.unmatched_detections)} unmatched)")
     elif res.size_conflicts > max_size_conflicts:
         reason = f"size conflict: {res.size_conflicts} complete hole(s) lie on drawing holes of another size"
     elif second is not None and res.margin < margin:
@@ -384,7 +390,7 @@ def _refine(theta, t, ctx, bound, tmax, iters=4):
             theta_new = float(np.clip(theta_new, -tmax, tmax))
             t_new = ww @ (b - a @ _rot(theta_new).T) / ww.sum()
         theta, t = theta_new, t_new
-    if np.hypot(*t) > bound + gate:
+    if np.hypot(*t) > bound:       # the bound is hard: the caller's promise
         return None
     assign, P, dist = _assign(theta, t, ctx, g)
     n = len(D)

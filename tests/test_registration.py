@@ -252,7 +252,7 @@ def test_regular_same_size_grid_interior_is_refused(pitch):
         tr = make_trial(rng, holes, centre_mm, np.array([dx, 0.4]), math.radians(0.5), 0.2)
         res = register(tr)
         assert res.refused and res.reason.startswith("ambiguous"), res.reason
-        assert res.margin < 1.5
+        assert res.margin < 2.0
         # the alternative is one pitch away (independent: the lattice)
         assert abs(np.hypot(*(res.second_translation_px - res.translation_px)) * S - pitch) < 0.2
 
