@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 
 from models.screw_sizes import SCREW_SIZES
 
@@ -242,40 +243,39 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
     step = thetas[1] - thetas[0] if n_theta > 1 else 0.0
     cgate = g + 0.5 * step * extent + 0.5 * gate          # lenient gate of the coarse stage
     Mrel = Mk - centre
-    hyp_theta, hyp_t = [], []
     ci = np.flatnonzero(complete)
     pi, pj = np.nonzero(compat[ci])
     pi = ci[pi]
+    K = min(3, m)          # countersinks never overlap, so a gate holds one hole; 3 is ample
+    g_max = float(cgate.max())
+    HT, HTt, coarse, nearest = [], [], [], []
     for th in thetas:
         Mth = Mrel @ _rot(th).T + centre
         t = D[pi] - Mth[pj]
         ok = np.hypot(t[:, 0], t[:, 1]) <= bound + gate
         if not ok.any():
             continue
-        q = np.unique(np.round(t[ok] / gate).astype(np.int64), axis=0)
-        hyp_t.append(q * gate)
-        hyp_theta.append(np.full(len(q), th))
-    if not hyp_t:
+        T = np.unique(np.round(t[ok] / gate).astype(np.int64), axis=0) * gate     # (nk, 2)
+        nk = len(T)
+        # coarse (optimistic) score of each translation: detections near a compatible hole
+        dd, jj = cKDTree(Mth).query((D[None] - T[:, None]).reshape(-1, 2), k=K, distance_upper_bound=g_max)
+        dd, jj = dd.reshape(nk, n, K), jj.reshape(nk, n, K)
+        jc = np.minimum(jj, m - 1)
+        near = (dd <= cgate[None, :, None]) & compat[np.arange(n)[None, :, None], jc] & (jj < m)
+        first = np.argmax(near, axis=2)
+        hit_det = near.any(axis=2)                                        # (nk, n)
+        near_j = np.where(hit_det, np.take_along_axis(jc, first[..., None], 2)[..., 0], -1)
+        hole_hit = np.zeros((nk, m + 1), bool)
+        hole_hit[np.repeat(np.arange(nk), n), np.where(near_j >= 0, near_j, m).ravel()] = True
+        inside_c = _inside(Mth[None] + T[:, None], mrk + 2 * gate, H, W)   # optimistic: stricter "inside"
+        sc = (np.where(hit_det, w, 0.0) - np.where(~hit_det & complete, spurious_penalty * w, 0.0)).sum(1)
+        sc -= missing_penalty * (inside_c & ~hole_hit[:, :m]).sum(1)
+        HT.append(np.full(nk, th)); HTt.append(T); coarse.append(sc); nearest.append(near_j)
+    if not HT:
         empty.reason = "no drawing hole of a detected size within the prior bound"
         return empty
-    HT = np.concatenate(hyp_theta)
-    HTt = np.concatenate(hyp_t)
+    HT, HTt, coarse, nearest = map(np.concatenate, (HT, HTt, coarse, nearest))
     nh = len(HT)
-
-    # ---- coarse (optimistic) scores, vectorised over hypotheses ---------------------------
-    cs, ss = np.cos(HT), np.sin(HT)
-    Pr = np.stack([cs[:, None] * Mrel[None, :, 0] - ss[:, None] * Mrel[None, :, 1],
-                   ss[:, None] * Mrel[None, :, 0] + cs[:, None] * Mrel[None, :, 1]], axis=-1)
-    P = Pr + centre + HTt[:, None, :]                                  # (nh, m, 2)
-    dist = np.hypot(D[None, :, None, 0] - P[:, None, :, 0], D[None, :, None, 1] - P[:, None, :, 1])  # (nh, n, m)
-    near = (dist <= cgate[None, :, None]) & compat[None]
-    matched_any = near.any(axis=2)                                     # (nh, n)
-    nearest = np.where(matched_any, np.argmin(np.where(near, dist, np.inf), axis=2), -1)
-    det_hit = near.any(axis=1)                                         # (nh, m) hole has a detection
-    inside_c = _inside(P, mrk + 2 * gate, H, W)                       # optimistic: stricter "inside"
-    coarse = (np.where(matched_any, w, 0.0)
-              - np.where(~matched_any & complete[None], spurious_penalty * w, 0.0)).sum(1)
-    coarse -= missing_penalty * (inside_c & ~det_hit).sum(1)
     # Group by implied mapping (complete detections only); keep the best of each group.
     order = np.lexsort((np.abs(HT), -coarse))
     groups: dict = {}

@@ -339,3 +339,86 @@ def test_thousand_random_trials_never_wrong(record_property):
     # non-degenerate layouts: refusals are rare
     assert all(stats[k]["refusal_rate"] <= 0.03 for k in KINDS), stats
     assert all(s["target_ok"][0] == s["target_ok"][1] for s in stats.values()), stats
+
+
+def test_same_size_grid_refused_exactly_when_a_lattice_shift_fits_the_bound():
+    # Interior of a same-size 10 mm grid (pitch < 2 x bound). Independent expectation from the
+    # lattice: another correction explains the photo equally iff some lattice vector v != 0 has
+    # |true offset + v| <= bound; then the call must refuse, otherwise it must map correctly.
+    pitch = 10.0
+    holes = grid_layout(np.random.default_rng(0), 26, 18, pitch, ["M3"])
+    rng = np.random.default_rng(11)
+    lattice = pitch * np.array([(i, j) for i in range(-2, 3) for j in range(-2, 3) if (i, j) != (0, 0)])
+    n_amb = n_unique = 0
+    for _ in range(120):
+        off = rng.uniform(-5, 5, 2)
+        d_alt = np.hypot(*(off[None] - lattice).T)
+        if np.min(np.abs(d_alt - BOUND_MM)) < 0.25:
+            continue                 # too close to the bound's edge to call
+        cam = np.array([10 + 15 * pitch, 10 + 11 * pitch]) + rng.uniform(-pitch, pitch, 2)
+        tr = make_trial(rng, holes, cam, off, 0.0, 0.2)
+        res = register(tr)
+        assert wrong(tr, res) == 0
+        if np.any(d_alt <= BOUND_MM):
+            n_amb += 1
+            assert res.refused and res.reason.startswith("ambiguous"), (off, res.reason)
+        else:
+            n_unique += 1
+            assert all_complete_right(tr, res), (off, res.reason)
+    assert n_amb > 20 and n_unique > 5
+
+
+def test_one_missing_one_spurious_and_absent_target_together():
+    rng = np.random.default_rng(12)
+    n_ref = n = 0
+    for layout in (DENSE, layout_pool("random_mixed")[1], layout_pool("grid_mixed")[0]):
+        xy = np.array([[h.x_mm, h.y_mm] for h in layout])
+        for _ in range(40):
+            cam = xy[rng.integers(len(xy))]
+            tr = make_trial(rng, layout, cam, rng.uniform(-5, 5, 2), math.radians(rng.uniform(-2, 2)),
+                            rng.uniform(0.1, 0.5), missing=1, spurious=1, target_absent=True)
+            res = register(tr)
+            n += 1
+            assert wrong(tr, res) == 0 and spurious_named(tr, res) == 0
+            assert res.detection_for(tr.target) is None
+            if res.refused:
+                n_ref += 1
+            else:
+                assert all_complete_right(tr, res)
+                assert tr.target in res.missing_ids
+    assert n_ref <= 0.05 * n, n_ref
+
+
+def test_bore_only_centres_with_parallax_and_unknown_sizes():
+    # No rim measured: the bore centre, 2 mm deep at 150 mm working distance, is pulled toward the
+    # image centre by r * 2 / 152 (0.5 mm at the frame corner); no sizes either (no scale given).
+    rng = np.random.default_rng(13)
+    n_ok = 0
+    for _ in range(30):
+        cam = np.array([40.0, 40.0]) + rng.uniform(-25, 25, 2)
+        tr = make_trial(rng, DENSE, cam, rng.uniform(-5, 5, 2), math.radians(rng.uniform(-2, 2)), 0.3)
+        for d in tr.detections:
+            v = np.array([d.row_px, d.col_px]) - CENTRE
+            d.row_px, d.col_px = CENTRE + v * (1 - 2.0 / 152.0)
+            d.countersink_row_px = d.countersink_col_px = float("nan")
+        with_sizes = register(tr)
+        assert wrong(tr, with_sizes) == 0
+        n_ok += all_complete_right(tr, with_sizes)
+        for d in tr.detections:
+            d.size = None
+        assert wrong(tr, register(tr)) == 0
+    assert n_ok >= 27
+
+
+def test_json_and_correct_round_trip():
+    rng = np.random.default_rng(14)
+    tr = make_trial(rng, DENSE, np.array([100.0, 70.0]), np.array([-2.0, 1.0]), 0.01, 0.2)
+    res = register(tr)
+    js = res.to_json()
+    assert js["refused"] is False and js["mapping"] == res.mapping and js["n_matched"] == res.n_matched
+    # corrected predictions of the matched holes sit on their detections (within the noise)
+    ids = [h.id for h in DENSE]
+    for i, hid in enumerate(res.mapping):
+        if hid is not None and tr.detections[i].complete:
+            p = res.correct(tr.predicted[ids.index(hid)])[0]
+            assert math.hypot(*(p - [tr.detections[i].row_px, tr.detections[i].col_px])) < 2.0
