@@ -65,32 +65,35 @@ class GravityCompensation(LeafSystem):
 
 
 class SlideCylinder(LeafSystem):
-    """The screwdriver's pneumatic slide: a binary extend command, constant-speed travel.
+    """The screwdriver's pneumatic slide: a binary extend command; travel at constant speed
+    with cushioned ends (a finite acceleration, as the cylinder's end cushions give), so the
+    stop does not hammer the arm.
 
     Output ``desired_state`` [position, velocity] goes to the slide's PD actuator.
     """
 
-    def __init__(self, stroke_m: float, speed_m_s: float, period_s: float = 0.002):
+    def __init__(self, stroke_m: float, speed_m_s: float, accel_m_s2: float = 1.5, period_s: float = 0.002):
         super().__init__()
         self._stroke = stroke_m
-        self._step = speed_m_s * period_s
-        self._speed = speed_m_s
+        self._vmax = speed_m_s
+        self._amax = accel_m_s2
+        self._dt = period_s
         self._extend = self.DeclareVectorInputPort("extend", 1)
-        self._pos = self.DeclareDiscreteState(1)
+        self._x = self.DeclareDiscreteState(2)           # position, velocity
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         self.DeclareVectorOutputPort("desired_state", 2, self._calc)
 
-    def _target(self, context):
-        return self._stroke if self._extend.Eval(context)[0] > 0.5 else 0.0
-
     def _update(self, context, discrete_state):
-        p = context.get_discrete_state(self._pos).get_value()[0]
-        t = self._target(context)
-        p = p + np.clip(t - p, -self._step, self._step)
-        discrete_state.get_mutable_vector(self._pos).SetFromVector([p])
+        p, v = context.get_discrete_state(self._x).get_value()
+        target = self._stroke if self._extend.Eval(context)[0] > 0.5 else 0.0
+        d = target - p
+        # the fastest speed from which the cushion still stops on the target
+        v_stop = np.sign(d) * min(self._vmax, np.sqrt(2 * self._amax * abs(d)))
+        v_new = v + np.clip(v_stop - v, -self._amax * self._dt, self._amax * self._dt)
+        p_new = p + 0.5 * (v + v_new) * self._dt
+        if abs(target - p_new) < 1e-7 and abs(v_new) < self._amax * self._dt:
+            p_new, v_new = target, 0.0
+        discrete_state.get_mutable_vector(self._x).SetFromVector([p_new, v_new])
 
     def _calc(self, context, output):
-        p = context.get_discrete_state(self._pos).get_value()[0]
-        t = self._target(context)
-        v = 0.0 if abs(t - p) < 1e-12 else np.sign(t - p) * self._speed
-        output.SetFromVector([p, v])
+        output.SetFromVector(context.get_discrete_state(self._x).get_value())

@@ -66,8 +66,10 @@ class Laser:
 
 @dataclass
 class Feeder:
-    name: str = "M3"                  # the screw size it presents
-    xyz_m: typing.List[float] = field(default_factory=lambda: [0.3, 0.35, 0.1])
+    """A presenter feeder: the screw size it presents and its pick point in {F} (mm), at the
+    plate-surface height (beside the plate, reachable)."""
+    size: str = "M3"
+    position_mm: typing.List[float] = field(default_factory=lambda: [-40.0, 20.0])
 
 
 @dataclass
@@ -91,7 +93,8 @@ class Fault:
 
 @dataclass
 class Servo:
-    tolerance_mm: float = 0.01        # stop precise positioning below this measured error
+    tolerance_mm: float = 0.015       # stop precise positioning below this measured error
+    accept_mm: float = 0.03           # after max_iterations, still screw if below this
     max_iterations: int = 4
     max_retries: int = 1              # re-centred photos before a hole is given up
     settle_s: float = 0.15            # wait after a move before a photo

@@ -313,6 +313,7 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     pose = builder.AddNamedSystem("camera.true_pose", BodyFramePose(int(tool_body.index()), X_TC))
     builder.Connect(plant.get_body_poses_output_port(), pose.get_input_port())
     builder.Connect(pose.get_output_port(), cam.GetInputPort("camera_pose"))
+    builder.ExportOutput(pose.get_output_port(), "sim.camera_pose")
     builder.Connect(bit.GetOutputPort("marks"), cam.GetInputPort("decals"))
 
     # --- simulation-only truth

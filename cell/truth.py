@@ -115,11 +115,16 @@ class BitTruth(LeafSystem):
     def _update(self, context, state):
         st = copy.deepcopy(context.get_abstract_state(self._state).get_value())
         pressing = self._slide.Eval(context)[0] >= self._stroke - PRESS_DEPTH_M
-        if pressing and not st.pressing:
+        if pressing:
+            # the mark is where the bit rests at the end of the press: follow it while pressed
             tip = self.bit_axis_W(context).translation()
             c = self._coupon
             if np.all(np.abs(tip[:2] - c.centre_W[:2]) <= c.half_size_m) and abs(tip[2] - c.surface_z) < 3e-3:
-                st.marks.append(np.array([tip[0], tip[1], c.surface_z]))
+                mark = np.array([tip[0], tip[1], c.surface_z])
+                if st.pressing and st.marks:
+                    st.marks[-1] = mark
+                else:
+                    st.marks.append(mark)
         st.pressing = bool(pressing)
         status = self._status.Eval(context)
         if getattr(status, "finished", False) and getattr(status, "outcome", None) == "ok" and status.hole_id:

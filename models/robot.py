@@ -110,7 +110,8 @@ def add_table_and_fixture(plant, X_WF, width_m: float, height_m: float, thicknes
     has_geometry = plant.geometry_source_is_registered()
     # table: static, in world
     table = plant.AddRigidBody("table", inst, SpatialInertia(100.0, np.zeros(3), UnitInertia.SolidBox(*TABLE_SIZE)))
-    plant.WeldFrames(plant.world_frame(), table.body_frame(), RigidTransform([-0.35, 0.0, -TABLE_SIZE[2] / 2]))
+    X_WT = RigidTransform([-0.35, 0.0, -TABLE_SIZE[2] / 2])
+    plant.WeldFrames(plant.world_frame(), table.body_frame(), X_WT)
     plate = plant.AddRigidBody("plate", inst, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(width_m, height_m, thickness_m)))
     plant.WeldFrames(plant.world_frame(), plate.body_frame(), X_WF)
     if not has_geometry:  # kinematics only: the frames are all a controller plant needs
@@ -127,11 +128,13 @@ def add_table_and_fixture(plant, X_WF, width_m: float, height_m: float, thicknes
         plant.RegisterVisualGeometry(plate, centre, plate_box, "plate_visual", np.array([0.78, 0.79, 0.80, 1.0]))
     for name, (X_PG, shape, rgba) in (extra_visuals or {}).items():
         plant.RegisterVisualGeometry(plate, X_PG, shape, name, np.asarray(rgba, dtype=float))
+    # the fixture block under the plate belongs to the table (a laser beam that misses the
+    # plate must not read it as plate)
     fixture = Box(width_m + 0.04, height_m + 0.04, FIXTURE_HEIGHT)
-    plant.RegisterVisualGeometry(plate, RigidTransform([width_m / 2, height_m / 2, -thickness_m - FIXTURE_HEIGHT / 2]),
-                                 fixture, "fixture_visual", np.array([0.2, 0.22, 0.25, 1.0]))
-    plant.RegisterCollisionGeometry(plate, RigidTransform([width_m / 2, height_m / 2, -thickness_m - FIXTURE_HEIGHT / 2]),
-                                    fixture, "fixture_collision", _friction())
+    X_W_fix = X_WF @ RigidTransform([width_m / 2, height_m / 2, -thickness_m - FIXTURE_HEIGHT / 2])
+    X_T_fix = X_WT.inverse() @ X_W_fix
+    plant.RegisterVisualGeometry(table, X_T_fix, fixture, "fixture_visual", np.array([0.2, 0.22, 0.25, 1.0]))
+    plant.RegisterCollisionGeometry(table, X_T_fix, fixture, "fixture_collision", _friction())
     return plate
 
 

@@ -1,0 +1,279 @@
+"""The cell controller: a discrete LeafSystem that runs the screw program on the real signals.
+
+It reads only what a real cell controller has -- joint encoders, camera frames, laser
+readings, the slide position, the nutrunner's done flag and the torque observer's verdicts --
+and commands the arm (ruckig trajectories), the slide, the camera and laser triggers and the
+spindle. Its knowledge of the arm is the *nominal* model.
+
+The program itself (framing, calibration, servo, screwing; ``cell.program``) is a sequential
+robot program written as a Python generator that yields *actions* (move, photo, laser
+reading, slide, tighten, ...). Each periodic unrestricted update advances the running action;
+when it completes, its result is sent back into the program, which yields the next action.
+The mode (the running action, its outputs and the trajectory) lives in abstract state.
+
+Drake copies abstract state on every unrestricted update. ``ControllerState`` copies
+shallowly on purpose: the copies share the one running program and its logs, exactly as one
+physical controller runs one program; a context clone does not fork a robot.
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.sensors import ImageRgba8U
+
+from models.end_effector import SLIDE_STROKE
+
+import os
+_DEBUG = bool(os.environ.get('SCREWCELL_DEBUG'))
+PERIOD_S = 0.02              # 50 Hz task level; the trajectory itself is evaluated continuously
+IN_POSITION_RAD = 2e-4       # joint tracking window for "in position"
+STILL_RAD_S = 2e-4           # and every joint slower than this: settled to a few micrometres
+SLIDE_WINDOW_M = 2e-4
+EXPOSURE_S = 0.0             # the frame is read at the next tick (one period later)
+
+
+# ---------------------------------------------------------------------------- actions
+@dataclass
+class Move:
+    q: np.ndarray
+    settle_s: float = 0.1
+    label: str = ""
+
+
+@dataclass
+class Photo:
+    label: str = ""
+
+
+@dataclass
+class LaserReading:
+    pass
+
+
+@dataclass
+class Slide:
+    extend: bool
+
+
+@dataclass
+class Tighten:
+    size: str
+    timeout_s: float = 6.0
+
+
+@dataclass
+class Reverse:
+    duration_s: float = 1.2
+
+
+@dataclass
+class Wait:
+    duration_s: float
+
+
+@dataclass
+class Emit:
+    """Publish a record on ``controller.events`` (finished holes, calibration results, ...)."""
+    record: dict
+
+
+@dataclass
+class Probe:
+    """Ask the simulation-only scorer to record the truth now (tag + context)."""
+    tag: str
+    info: dict
+
+
+@dataclass
+class ControllerState:
+    mode: str = "start"
+    program: object = None            # the running generator (shared, see module docstring)
+    action: object = None
+    action_t0: float = 0.0
+    stage: int = 0                    # sub-step of the running action
+    result: object = None
+    traj: object = None               # PiecewisePolynomial of the current move
+    traj_t0: float = 0.0
+    traj_t1: float = 0.0
+    q_hold: np.ndarray = None
+    slide_extend: float = 0.0
+    spindle: float = 0.0
+    frame: int = 0
+    reading: int = 0
+    screw_size: str = ""
+    verdict_seq: dict = field(default_factory=dict)
+    events: list = field(default_factory=list)      # shared, append-only
+    probe: tuple = (0, "", {})
+    finished: bool = False
+    error: str | None = None
+
+    def __deepcopy__(self, memo):
+        return copy.copy(self)
+
+
+class CellController(LeafSystem):
+    """``program_factory(controller)`` returns the generator to run (see ``cell.program``)."""
+
+    def __init__(self, program_factory, q_start, image_size, sizes, plan_move, period_s: float = PERIOD_S):
+        super().__init__()
+        self._factory = program_factory
+        self._plan_move = plan_move
+        self._q_start = np.asarray(q_start, float)
+        w, h = image_size
+        self.image_size = (h, w)          # rows, cols
+        self.sizes = list(sizes)
+        self._q = self.DeclareVectorInputPort("arm.position_measured", 6)
+        self._v = self.DeclareVectorInputPort("arm.velocity_estimated", 6)
+        self._img = self.DeclareAbstractInputPort("camera.rgb_image", AbstractValue.Make(ImageRgba8U(w, h)))
+        self._laser = self.DeclareVectorInputPort("laser.distance", 1)
+        self._slide = self.DeclareVectorInputPort("slide.position", 1)
+        self._done = self.DeclareVectorInputPort("driver.done", 1)
+        from .torque_observer import ObserverVerdict
+
+        self._verdicts = {s: self.DeclareAbstractInputPort(f"verdict.{s}", AbstractValue.Make(ObserverVerdict())) for s in self.sizes}
+        self._state = self.DeclareAbstractState(AbstractValue.Make(ControllerState(q_hold=self._q_start.copy())))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
+        self.DeclareVectorOutputPort("arm.position_commanded", 6, self._calc_q, {self.all_state_ticket(), self.time_ticket()})
+        self.DeclareVectorOutputPort("slide.extend", 1, lambda c, o: o.SetAtIndex(0, self._st(c).slide_extend), {self.all_state_ticket()})
+        self.DeclareVectorOutputPort("camera.trigger", 1, lambda c, o: o.SetAtIndex(0, self._st(c).frame), {self.all_state_ticket()})
+        self.DeclareVectorOutputPort("laser.trigger", 1, lambda c, o: o.SetAtIndex(0, self._st(c).reading), {self.all_state_ticket()})
+        self.DeclareVectorOutputPort("driver.spindle_command", 1, lambda c, o: o.SetAtIndex(0, self._st(c).spindle), {self.all_state_ticket()})
+        self.DeclareAbstractOutputPort("driver.screw_size", lambda: AbstractValue.Make(""), lambda c, o: o.set_value(self._st(c).screw_size),
+                                       {self.all_state_ticket()})
+        self.DeclareAbstractOutputPort("controller.events", lambda: AbstractValue.Make([]), lambda c, o: o.set_value(self._st(c).events),
+                                       {self.all_state_ticket()})
+        self.DeclareAbstractOutputPort("controller.probe", lambda: AbstractValue.Make((0, "", {})), lambda c, o: o.set_value(self._st(c).probe),
+                                       {self.all_state_ticket()})
+        self.DeclareAbstractOutputPort("controller.mode", lambda: AbstractValue.Make(""),
+                                       lambda c, o: o.set_value("done" if self._st(c).finished else self._st(c).mode), {self.all_state_ticket()})
+
+    def _st(self, context) -> ControllerState:
+        return context.get_abstract_state(self._state).get_value()
+
+    # ------------------------------------------------------------------ outputs
+    def _calc_q(self, context, out):
+        s = self._st(context)
+        if s.traj is not None and s.traj_t0 <= context.get_time():
+            t = min(context.get_time(), s.traj_t1)
+            out.SetFromVector(s.traj.value(t).ravel())
+        else:
+            out.SetFromVector(s.q_hold)
+
+    def commanded(self, s: ControllerState) -> np.ndarray:
+        """Where the arm is commanded to be at the end of the current move."""
+        return s.q_hold
+
+    # ------------------------------------------------------------------ update
+    def _update(self, context, state):
+        s = state.get_mutable_abstract_state(self._state).get_mutable_value()
+        if s.finished:
+            return
+        t = context.get_time()
+        if s.program is None:
+            s.program = self._factory(self)
+            s.mode = "running"
+        for _ in range(64):   # start as many instantaneous actions as are ready this tick
+            if s.action is None:
+                try:
+                    s.action = next(s.program) if s.result is None else s.program.send(s.result)
+                except StopIteration:
+                    s.finished = True
+                    s.mode = "done"
+                    s.spindle = 0.0
+                    return
+                s.result = None
+                s.action_t0 = t
+                s.stage = 0
+                self._start(s, context, t)
+            done, result = self._poll(s, context, t)
+            if not done:
+                s.mode = type(s.action).__name__.lower()
+                return
+            s.action = None
+            s.result = result if result is not None else _NONE
+
+    def _start(self, s, context, t):
+        a = s.action
+        if isinstance(a, Move):
+            q0 = s.q_hold
+            traj, duration = self._plan_move(q0, a.q, t0=t)
+            s.traj, s.traj_t0, s.traj_t1 = traj, t, t + duration
+            s.q_hold = np.asarray(a.q, float).copy()
+        elif isinstance(a, Photo):
+            s.frame += 1
+        elif isinstance(a, LaserReading):
+            s.reading += 1
+        elif isinstance(a, Slide):
+            s.slide_extend = 1.0 if a.extend else 0.0
+        elif isinstance(a, Tighten):
+            s.screw_size = a.size
+            s.verdict_seq[a.size] = self._verdicts[a.size].Eval(context).sequence
+            s.spindle = 1.0
+        elif isinstance(a, Reverse):
+            s.spindle = -1.0
+        elif isinstance(a, Emit):
+            s.events.append(a.record)
+        elif isinstance(a, Probe):
+            s.probe = (s.probe[0] + 1, a.tag, dict(a.info))
+
+    def _poll(self, s, context, t):
+        """(done, result) of the running action."""
+        a = s.action
+        if isinstance(a, Move):
+            if t < s.traj_t1 + a.settle_s:
+                return False, None
+            err = np.max(np.abs(self._q.Eval(context) - s.q_hold))
+            still = np.max(np.abs(self._v.Eval(context))) < STILL_RAD_S
+            if (err > IN_POSITION_RAD or not still) and t < s.traj_t1 + a.settle_s + 2.0:
+                return False, None
+            s.traj = None
+            if _DEBUG: print("move", a.label, "track", err, "dur", s.traj_t1 - s.action_t0)
+            return True, {"duration_s": s.traj_t1 - s.action_t0, "tracking_rad": float(err)}
+        if isinstance(a, Photo):
+            if t <= s.action_t0 + EXPOSURE_S + 1e-9 and s.stage == 0:
+                s.stage = 1
+                return False, None
+            img = self._img.Eval(context).data
+            return True, np.array(img[:, :, 0], dtype=np.uint8, copy=True)   # copy out of Drake's cache
+        if isinstance(a, LaserReading):
+            if s.stage == 0:
+                s.stage = 1
+                return False, None
+            return True, float(self._laser.Eval(context)[0])
+        if isinstance(a, Slide):
+            target = SLIDE_STROKE if a.extend else 0.0
+            return abs(self._slide.Eval(context)[0] - target) < SLIDE_WINDOW_M, None
+        if isinstance(a, Tighten):
+            if s.stage == 0:
+                if self._done.Eval(context)[0] > 0.5 or t > s.action_t0 + a.timeout_s:
+                    s.spindle = 0.0
+                    s.stage = 1
+                return False, None
+            v = self._verdicts[a.size].Eval(context)
+            if v.sequence != s.verdict_seq[a.size]:
+                return True, v
+            if t > s.action_t0 + a.timeout_s + 1.0:
+                return True, None
+            return False, None
+        if isinstance(a, Reverse):
+            if t < s.action_t0 + a.duration_s:
+                return False, None
+            s.spindle = 0.0
+            return True, None
+        if isinstance(a, Wait):
+            return t >= s.action_t0 + a.duration_s, None
+        return True, None   # Emit, Probe: instantaneous
+
+
+class _NoneResult:
+    """Sent into the program for actions without a result (so ``send`` always has a value)."""
+
+    def __repr__(self):
+        return "<no result>"
+
+
+_NONE = _NoneResult()
