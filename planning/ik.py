@@ -176,6 +176,24 @@ class StopIk:
             q = self._newton_polish(frame_name, q, t)
         return q, ok
 
+    def _wrap_joint6(self, frame_name, q):
+        """Joint 6 is only defined mod 2 pi here: keep camera stops within pi of the reference
+        pose's joint 6 (r) and driver stops in the half-turn window beside it, (r - 2 pi, r] for
+        r >= 0 else (r, r + 2 pi], so neither drifts off its +-2 pi limit along a sequence and
+        camera -> driver is always the same half turn."""
+        if self._ref is None:
+            return q
+        q = np.array(q, float)
+        r = float(self._ref[5])
+        if frame_name == "driver_axis":
+            lo = r - 2 * math.pi if r >= 0 else r
+        else:
+            lo = r - math.pi
+        q[5] = lo + ((q[5] - lo) % (2 * math.pi))
+        if q[5] <= lo:
+            q[5] += 2 * math.pi
+        return q
+
     def _seeded(self, frame_name, target_F_m, q_seed):
         """Solve from the seed; if the answer left the seed's branch (a wrist flip or a jump of
         joints 1-5), retry with joint 6 turned by +-pi and keep the solution nearest the seed."""
@@ -263,6 +281,7 @@ class StopIk:
             used_coll = True
             q, ok = self._solve(frame_name, target, q if ok else q_seed, collision=True)
             clear = self.clearance(q)
+        q = self._wrap_joint6(frame_name, q)
         pe, ae = self._fk_error(frame_name, q, target)
         lim_ok = np.all(q >= np.asarray(UR5E_LIMITS.lower) - 1e-9) and np.all(q <= np.asarray(UR5E_LIMITS.upper) + 1e-9)
         if not ok or pe > POSITION_TOL_M or ae > ANGLE_TOL_RAD or not lim_ok or clear < self.min_clearance_m - 1e-4:

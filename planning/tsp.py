@@ -348,13 +348,17 @@ def _path_local_search(C, t):
     """First-improvement 2-opt (asymmetric, prefix-sum reversal cost) and Or-opt (1-3 nodes,
     both orientations) on a path whose first and last nodes stay fixed."""
     n = t.shape[0]
-    eps = 1e-10
+    eps = 1e-9
     pf = np.zeros(n)
     pb = np.zeros(n)
     improved = True
-    while improved:
+    passes = 0
+    while improved and passes < 100000:
         improved = False
-        for k in range(n - 1):
+        passes += 1
+        # prefix sums over the interior edges only (from position 1): the fixed end edges may
+        # carry large sentinel costs whose rounding would fake improvements
+        for k in range(1, n - 1):
             pf[k + 1] = pf[k] + C[t[k], t[k + 1]]
             pb[k + 1] = pb[k] + C[t[k + 1], t[k]]
         for i in range(1, n - 1):
