@@ -216,6 +216,7 @@ class CellController(LeafSystem):
         elif isinstance(a, Reverse):
             s.spindle = -1.0
         elif isinstance(a, Emit):
+            a.record.setdefault("t_emit", t)
             s.events.append(a.record)
         elif isinstance(a, Probe):
             s.probe = (s.probe[0] + 1, a.tag, dict(a.info))

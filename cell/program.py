@@ -54,6 +54,8 @@ class Knowledge:
     offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # driver lands here, rel. camera axis
     offset_check_mm: float = float("nan")
     plan: object = None
+    cal_pixels: list = field(default_factory=list)     # the nine-point data, kept to save and refit
+    cal_points: list = field(default_factory=list)
 
 
 def flip_j6(q) -> np.ndarray:
@@ -321,6 +323,7 @@ class CellProgram:
                 pixels.append(rc)
                 points.append(c)
         self.k.affine = nine_point_affine(np.array(pixels), np.array(points))
+        self.k.cal_pixels, self.k.cal_points = [list(map(float, p)) for p in pixels], [list(map(float, p)) for p in points]
 
     def _A(self):
         return np.asarray(self.k.affine.matrix, float)
@@ -455,6 +458,8 @@ class CellProgram:
         target = None
         if chk.ok:
             target = self.position_of(dets[chk.detection_index], c_photo)
+            # where the hole would appear if the camera were sent to its drawing coordinates
+            rec["approx_error_mm"] = float(np.hypot(*(target - [hole.x_mm, hole.y_mm])))
         else:
             # re-centred photo over where the registration (or the drawing) says the hole is
             guess = np.array([hole.x_mm, hole.y_mm])

@@ -1,0 +1,129 @@
+"""The run's figures: what engineers look at first (PNG, written atomically to DIR/plots)."""
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+
+def _save(fig, path: Path):
+    from .simulate import atomic_write
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    atomic_write(path, buf.getvalue())
+
+
+def write_plots(out, cell, report, records, events):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = Path(out) / "plots"
+    d.mkdir(parents=True, exist_ok=True)
+    _curves(plt, d, out, records)
+    _frechet(plt, d, records)
+    _positioning(plt, d, records)
+    _plan_map(plt, d, cell, report, records)
+    plt.close("all")
+
+
+def _curves(plt, d, out, records):
+    """Angle-torque curves of every screwed hole, per size, coloured by verdict (Figs. 17-18)."""
+    from quality.readers import read_csv_curve
+
+    sizes = sorted({r["size"] for r in records if r.get("curve_file")}, key=lambda s: float(s[1:]))
+    if not sizes:
+        return
+    fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.6), squeeze=False)
+    colours = {"ok": "tab:green"}
+    for ax, size in zip(axes[0], sizes):
+        for r in records:
+            if r["size"] != size or not r.get("curve_file"):
+                continue
+            c = read_csv_curve(Path(out) / r["curve_file"])
+            label = (r.get("verdict") or {}).get("label") or "?"
+            ax.plot(c.angle_deg, c.torque_Nm, lw=0.8, color=colours.get(label, "tab:red"), alpha=0.8)
+        ax.set_title(f"{size}: angle-torque (green ok, red not ok)", fontsize=9)
+        ax.set_xlabel("angle (deg)")
+        ax.set_ylabel("torque (Nm)")
+        ax.grid(alpha=0.3)
+    _save(fig, d / "curves.png")
+
+
+def _frechet(plt, d, records):
+    """Frechet distance of each screw to every template (the paper's Fig. 19)."""
+    rs = [r for r in records if (r.get("verdict") or {}).get("distances")]
+    if not rs:
+        return
+    labels = sorted({k for r in rs for k in r["verdict"]["distances"]})
+    fig, ax = plt.subplots(figsize=(max(6, 0.25 * len(rs) + 3), 3.8))
+    x = np.arange(len(rs))
+    for lab in labels:
+        y = [r["verdict"]["distances"].get(lab, np.nan) for r in rs]
+        ax.plot(x, y, "o-" if lab == "ok" else "s--", ms=3, lw=1, label=lab)
+    ax.set_yscale("log")
+    ax.set_xticks(x)
+    ax.set_xticklabels([r["hole_id"] for r in rs], rotation=90, fontsize=6)
+    ax.set_ylabel("Frechet distance to template")
+    ax.legend(fontsize=7, ncol=3)
+    ax.grid(alpha=0.3)
+    _save(fig, d / "frechet.png")
+
+
+def _positioning(plt, d, records):
+    """True and measured positioning error per precise iteration (the paper's Fig. 26)."""
+    rs = [r for r in records if r.get("iterations")]
+    if not rs:
+        return
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for r in rs:
+        it = r["iterations"]
+        ax.plot(range(len(it)), [i["true_mm"] if i["true_mm"] is not None else np.nan for i in it], "-", color="tab:blue", alpha=0.35, lw=0.8)
+        ax.plot(range(len(it)), [i["measured_mm"] for i in it], ":", color="tab:orange", alpha=0.35, lw=0.8)
+    fe = [r["final_error_mm"] for r in rs if r.get("final_error_mm") is not None]
+    if fe:
+        ax.plot(np.full(len(fe), max(len(r["iterations"]) for r in rs)), fe, "k.", ms=4, label="screwdriver axis (true)")
+    ax.plot([], [], "-", color="tab:blue", label="camera, true")
+    ax.plot([], [], ":", color="tab:orange", label="camera, measured")
+    ax.axhline(0.05, color="tab:red", lw=0.8, ls="--", label="0.05 mm")
+    ax.set_yscale("log")
+    ax.set_xlabel("precise positioning photo")
+    ax.set_ylabel("error (mm)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    _save(fig, d / "positioning.png")
+
+
+def _plan_map(plt, d, cell, report, records):
+    """The plate, photos and route, with each hole's result."""
+    from matplotlib.patches import Circle, Rectangle
+
+    panel = cell.truth.panel
+    plan = report.get("plan") or {}
+    fig, ax = plt.subplots(figsize=(11, 11 * panel.height_mm / panel.width_mm + 1.0))
+    ax.add_patch(Rectangle((0, 0), panel.width_mm, panel.height_mm, fill=False, lw=1.2, color="0.2"))
+    prog = cell.program
+    fov = (prog.cols * prog.mm_per_px_nominal, prog.rows * prog.mm_per_px_nominal)
+    for k, ph in enumerate(plan.get("photos", [])):
+        cx, cy = ph["center_mm"]
+        ax.add_patch(Rectangle((cx - fov[0] / 2, cy - fov[1] / 2), *fov, fill=False, lw=0.5, color="tab:blue", alpha=0.5))
+    res = {r["hole_id"]: r for r in records}
+    for h in panel.holes:
+        r = res.get(h.id)
+        colour = "0.6" if r is None else ("tab:green" if r["result"] == "ok" else "tab:red")
+        ax.add_patch(Circle((h.x_mm, h.y_mm), h.countersink_mm / 2, color=colour, alpha=0.8))
+    seq = [s for s in plan.get("sequence", []) if s in res]
+    if seq:
+        xy = np.array([[panel.hole(s).x_mm, panel.hole(s).y_mm] for s in seq])
+        ax.plot(xy[:, 0], xy[:, 1], "-", lw=0.6, color="k", alpha=0.6)
+    ax.set_xlim(-5, panel.width_mm + 5)
+    ax.set_ylim(-5, panel.height_mm + 5)
+    ax.set_aspect("equal")
+    s = report["summary"]
+    ax.set_title(f"{panel.name}: {s['ok']} ok (green), {s['failed']} failed (red), grey not done", fontsize=10)
+    ax.set_xlabel("X_F (mm)")
+    ax.set_ylabel("Y_F (mm)")
+    _save(fig, d / "plan_map.png")
