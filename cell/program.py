@@ -32,7 +32,7 @@ from models.end_effector import LASER_NOMINAL_RANGE, WORKING_DISTANCE, tool_fram
 from models.panel import Panel
 from perception.calibration import eq10_displacement, nine_point_affine, three_point_frame
 from perception.holes import detect_holes
-from perception.marker import MarkerNotFoundError, find_marker_center
+from perception.marker import MarkerNotFoundError, find_dot_center, find_marker_center
 from perception.registration import register_constellation, target_identity_check
 
 from .controller import Emit, LaserReading, Move, Photo, Probe, Reverse, Slide, Tighten, Wait
@@ -54,8 +54,13 @@ class Knowledge:
     offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # driver lands here, rel. camera axis
     offset_check_mm: float = float("nan")
     plan: object = None
+    cal_q_centre: object = None                        # camera over the marker (nine-point centre)
     cal_pixels: list = field(default_factory=list)     # the nine-point data, kept to save and refit
     cal_points: list = field(default_factory=list)
+
+
+class ProgramError(RuntimeError):
+    """The program cannot go on (a calibration step failed): the run stops with this reason."""
 
 
 def flip_j6(q) -> np.ndarray:
@@ -175,7 +180,7 @@ class CellProgram:
                 if best is None or abs(dx) < abs(best[0] - target[0]):
                     best = p
         if best is None:
-            raise RuntimeError(f"no hole-free laser probe point near {target}")
+            raise ProgramError(f"no hole-free laser probe point near {target}")
         return best
 
     def _laser_at(self, solver, p_F_mm, q_seed):
@@ -205,7 +210,7 @@ class CellProgram:
             for p in plane_pts:
                 hit, q = yield from self._laser_at(solver, p, q)
                 if hit is None:
-                    raise RuntimeError(f"three-point framing: no laser return at {p} mm")
+                    raise ProgramError(f"three-point framing: no laser return at {p} mm")
                 P.append(hit)
             P = np.array(P)
             n = np.cross(P[1] - P[0], P[2] - P[0])
@@ -270,7 +275,7 @@ class CellProgram:
             hit, q = yield from self._laser_at(solver, p, q)
             hit = hit if self._on_face(solver, hit) else None
             if (hit is not None) != (s == inside):
-                raise RuntimeError(f"edge probe: the edge is not within +-{EDGE_BRACKET_MM} mm of {p0} (check the plate placement)")
+                raise ProgramError(f"edge probe: the edge is not within +-{EDGE_BRACKET_MM} mm of {p0} (check the plate placement)")
             if hit is not None:
                 hit_in = hit
         while inside - outside > EDGE_RESOLUTION_MM:
@@ -311,33 +316,38 @@ class CellProgram:
                 c = m + np.array([ox, oy]) * fov
                 q = solver.camera(tuple(c), q).q
                 yield Move(q, label="nine-point")
-                for attempt in range(2):
+                for attempt in range(2):   # a dropped frame is retaken once
                     img = yield Photo("nine-point")
                     try:
-                        rc = find_marker_center(img, self.mm_per_px_nominal)
+                        rc = self.find_dot(img, 6.0, f"nine-point calibration, camera at {c.round(2)} mm")
                         break
-                    except MarkerNotFoundError:
-                        rc = None
-                if rc is None:
-                    raise RuntimeError(f"nine-point calibration: marker not found with the camera at {c.round(2)} mm")
+                    except ProgramError:
+                        if attempt:
+                            raise
                 pixels.append(rc)
                 points.append(c)
+                if ox == 0.0 and oy == 0.0:
+                    self.k.cal_q_centre = np.array(q)
         self.k.affine = nine_point_affine(np.array(pixels), np.array(points))
         self.k.cal_pixels, self.k.cal_points = [list(map(float, p)) for p in pixels], [list(map(float, p)) for p in points]
 
     def _A(self):
         return np.asarray(self.k.affine.matrix, float)
 
-    def measured_offset(self, img, disc_mm, near_px=None):
-        """Eq. 10 move (mm) that would centre a dark dot seen in ``img``."""
+    def find_dot(self, img, disc_mm, what, search=None):
+        """Sub-pixel centre of a dark disc: the 6 mm printed marker (edge fit) or a 0.8 mm
+        pressed mark (weighted centroid)."""
         try:
-            rc = find_marker_center(img, self.mm_per_px_nominal, disc_mm=disc_mm)
+            if disc_mm < 2.0:
+                return find_dot_center(img, 0.5 * disc_mm / self.mm_per_px_nominal, search)
+            return find_marker_center(img, self.mm_per_px_nominal, disc_mm=disc_mm)
         except MarkerNotFoundError:
-            import os
-            if os.environ.get("SCREWCELL_DEBUG"):
-                import cv2
-                cv2.imwrite("/tmp/mark_fail.png", img)
-            raise
+            raise ProgramError(f"{what}: no dark {disc_mm} mm disc found in the frame") from None
+
+    def measured_offset(self, img, disc_mm):
+        """Eq. 10 move (mm) that would centre a dark dot seen in ``img``."""
+        half = 3.0 / self.mm_per_px_nominal     # the mark lands within the tool's build tolerance
+        rc = self.find_dot(img, disc_mm, "offset calibration", search=(self.centre[0], self.centre[1], half))
         return eq10_displacement(self._A(), rc[0], rc[1], (self.rows, self.cols)), rc
 
     # ------------------------------------------------------------------ 3. offset calibration
@@ -372,19 +382,10 @@ class CellProgram:
         self.k.offset_check_mm = float(np.linalg.norm(d2))
 
     def _nearest_dot(self, img):
-        """Eq. 10 offset of the dark dot nearest the image centre (by masking the others)."""
-        import cv2
-
-        dark = (img < 0.5 * np.median(img)).astype(np.uint8)
-        n, lab, stats, cent = cv2.connectedComponentsWithStats(dark)
-        if n < 2:
-            raise RuntimeError("offset check: no mark visible")
-        k = 1 + int(np.argmin(np.hypot(cent[1:, 1] - self.centre[0], cent[1:, 0] - self.centre[1])))
-        r = int(MARK_DISC_MM / self.mm_per_px_nominal * 1.5) + 4
-        r0, c0 = int(cent[k, 1]) - r, int(cent[k, 0]) - r
-        win = img[max(r0, 0):r0 + 2 * r + 1, max(c0, 0):c0 + 2 * r + 1].copy()
-        rc = find_marker_center(win, self.mm_per_px_nominal, disc_mm=MARK_DISC_MM)
-        return eq10_displacement(self._A(), rc[0] + max(r0, 0), rc[1] + max(c0, 0), (self.rows, self.cols))
+        """Eq. 10 offset of the mark near the image centre (the first mark is 4 mm away)."""
+        half = 1.5 / self.mm_per_px_nominal
+        rc = self.find_dot(img, MARK_DISC_MM, "offset check", search=(self.centre[0], self.centre[1], half))
+        return eq10_displacement(self._A(), rc[0], rc[1], (self.rows, self.cols))
 
     # ------------------------------------------------------------------ 4. plan
     def make_plan(self):

@@ -391,7 +391,7 @@ def calibration_figures(cell, events) -> dict:
 
 def true_affine(cell):
     """The affine a perfect nine-point calibration would give: camera move per pixel, from the
-    true camera pose over the plate (at the start pose) and its intrinsics."""
+    true camera pose at the calibration's centre pose (over the marker) and its intrinsics."""
     from .station import camera_intrinsics
 
     truth = cell.truth
@@ -402,7 +402,10 @@ def true_affine(cell):
     add_arm_and_tool(plant, truth.dh_true, tool_errors_m=truth.tool_errors_m)
     plant.Finalize()
     c = plant.CreateDefaultContext()
-    plant.SetPositions(c, plant.GetModelInstanceByName("arm"), cell.controller._q_start)
+    q = cell.program.k.cal_q_centre
+    if q is None:
+        return None
+    plant.SetPositions(c, plant.GetModelInstanceByName("arm"), q)
     X_FC = truth.X_WF_true.inverse() @ plant.CalcRelativeTransform(c, plant.world_frame(), plant.GetFrameByName("camera_optical"))
     intr = camera_intrinsics(cell.program.sc)
     Z = X_FC.translation()[2]

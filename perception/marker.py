@@ -51,3 +51,40 @@ def find_marker_center(image, mm_per_px=None, disc_mm: float = MARKER_DISC_MM):
     if best is None:
         raise MarkerNotFoundError("no calibration marker (dark disc on a bright square) in the image")
     return float(best.row), float(best.col)
+
+
+def find_dot_center(image, radius_px: float, search=None):
+    """(row, col) sub-pixel centre of a small dark dot (a mark pressed by the bit) of about
+    ``radius_px`` on a bright, even background; ``search`` = (row, col, half_size) limits the
+    search window. The dot is located as the darkest blob (matched box filter), then its
+    centre is the darkness-weighted centroid over a disc of twice its radius, with the
+    background level taken from the ring around it: unbiased for a symmetric dot, and not
+    limited by the pixel grid. Raises MarkerNotFoundError when no dot stands out."""
+    import cv2
+
+    grey = to_grey(image).astype(np.float32)
+    r0 = c0 = 0
+    if search is not None:
+        sr, sc, half = search
+        r0, c0 = max(int(sr - half), 0), max(int(sc - half), 0)
+        grey = grey[r0:int(sr + half) + 1, c0:int(sc + half) + 1]
+    k = max(3, int(2 * radius_px) | 1)
+    smooth = cv2.blur(grey, (k, k))
+    br, bc = np.unravel_index(int(np.argmin(smooth)), smooth.shape)
+    R = 2.0 * radius_px
+    rr, cc = np.mgrid[0:grey.shape[0], 0:grey.shape[1]]
+    d = np.hypot(rr - br, cc - bc)
+    ring = (d > R + 1) & (d < R + 1 + max(3.0, radius_px))
+    inner = d <= R
+    if ring.sum() < 8 or inner.sum() < 4:
+        raise MarkerNotFoundError("dot too close to the frame border")
+    bg = float(np.median(grey[ring]))
+    w = np.clip(bg - grey, 0, None) * inner
+    if w.sum() <= 0 or float(grey[br, bc]) > 0.6 * bg:
+        raise MarkerNotFoundError("no dark dot in the image")
+    # refine once about the weighted centre (the first window was centred on a pixel)
+    cr, ccol = (w * rr).sum() / w.sum(), (w * cc).sum() / w.sum()
+    d = np.hypot(rr - cr, cc - ccol)
+    w = np.clip(bg - grey, 0, None) * (d <= R)
+    cr, ccol = (w * rr).sum() / w.sum(), (w * cc).sum() / w.sum()
+    return float(cr + r0), float(ccol + c0)
