@@ -86,6 +86,8 @@ class CellProgram:
         self.log = log or (lambda *a: None)
         self._solvers = {}
         self.offsets = tool_frame_offsets()
+        self.laser_dropouts = 0          # single readings without a return, recovered by a re-read
+        self.notes = []                  # what happened to the current hole besides the plan
         self.size_m = (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3)
 
     # ------------------------------------------------------------------ models
@@ -192,6 +194,7 @@ class CellProgram:
             r = yield LaserReading()
             if r <= 0:
                 return None, res.q
+            self.laser_dropouts += 1
         T = self.tool_pose_W("laser_beam", res.q)
         return T[:3, 3] + r * T[:3, 2], res.q
 
@@ -254,7 +257,7 @@ class CellProgram:
         c = P[2]
         X_est = three_point_frame(a, b, c)
         self.k.X_WF = X_est
-        self.k.framing = {"a_W": a.tolist(), "b_W": b.tolist(), "c_W": c.tolist(), "level_iterations": len(readings),
+        self.k.framing = {"laser_dropouts_recovered": self.laser_dropouts, "a_W": a.tolist(), "b_W": b.tolist(), "c_W": c.tolist(), "level_iterations": len(readings),
                           "height_spread_mm": [float((max(z) - min(z)) * 1e3) for z in readings],
                           "X_WF": X_est.GetAsMatrix4().tolist()}
         return q
@@ -420,6 +423,7 @@ class CellProgram:
             img = yield Photo()
             if img.max() > 0:
                 break
+            self.notes.append("camera frame dropped: retaken")
             self.log("camera frame dropped: retaking")
         holes = self.in_view(camera_F_mm, bound_mm)
         dets = detect_holes(img, self.mm_per_px_nominal)
@@ -441,16 +445,21 @@ class CellProgram:
         plan = self.k.plan
         c = np.asarray(photo.center_mm, float)
         yield Move(plan.photo_q[pi] if plan.photo_q is not None else solver.camera(tuple(c)).q, label="photo")
+        self.notes = []
         dets, reg, holes = yield from self.look(c, bound_mm=7.5)
+        carry = [f"sub-area photo {pi}: {n}" for n in self.notes]
+        if reg.refused:
+            carry.append(f"sub-area photo {pi}: registration refused ({reg.reason}); holes re-centred one by one")
         yield Probe("subarea_photo", {"photo": int(pi), "camera_F_mm": c.tolist()})
         for hid in members:
-            rec = yield from self.screw_hole(solver, pi, hid, c, dets, reg)
+            rec = yield from self.screw_hole(solver, pi, hid, c, dets, reg, carry)
+            carry = []
             yield Emit(rec)
 
-    def screw_hole(self, solver, pi, hid, c_photo, dets, reg):
+    def screw_hole(self, solver, pi, hid, c_photo, dets, reg, carry=()):
         hole = self.panel.hole(hid)
-        t_start = None
-        rec = {"type": "hole", "id": hid, "size": hole.size, "photo": int(pi), "iterations": [],
+        self.notes = list(carry)
+        rec = {"notes": self.notes, "type": "hole", "id": hid, "size": hole.size, "photo": int(pi), "iterations": [],
                "precise_iterations": 0, "result": "failed", "reason": "", "verdict": None, "distances": {},
                "final_measured_mm": None}
         timing = {}

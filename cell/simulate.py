@@ -321,7 +321,7 @@ def _hole_record(e, scorer_records, out, t_prev, wall_prev) -> dict:
         "screwed_hole_id": screwed, "wrong_hole": bool(screwed is not None and screwed != hid),
         "curve_file": curve_file,
         "verdict": {"label": e.get("verdict"), "distances": e.get("distances", {})},
-        "approx_error_mm": e.get("approx_error_mm"),
+        "approx_error_mm": e.get("approx_error_mm"), "notes": list(e.get("notes", [])),
         "timings": {"t_end_s": t_end, "cycle_s": (t_end - t_prev) if (t_end is not None and t_prev is not None) else None,
                     "wall_s": time.perf_counter() - wall_prev},
         "logged_at": time.strftime("%Y-%m-%dT%H:%M:%S"),

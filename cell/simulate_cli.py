@@ -14,6 +14,7 @@ def register(subparsers):
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_simulate)
+    register_sweep(subparsers)
 
 
 def _simulate(args) -> int:
@@ -28,3 +29,16 @@ def _simulate(args) -> int:
     report = run_simulation(args.scenario, out, resume=bool(args.resume), progress=not args.quiet,
                             playback=not args.no_playback, plots=not args.no_plots, max_holes=args.max_holes)
     return 0 if not report["summary"].get("error") else 1
+
+
+def register_sweep(subparsers):
+    try:
+        from . import sweep
+    except ImportError as e:   # the sweep module has not landed in this checkout
+        if "sweep" not in str(e):
+            raise
+        return
+
+    p = subparsers.add_parser("sweep", help="success rate, iterations and errors over arm and plate placement errors")
+    sweep.add_arguments(p)
+    p.set_defaults(func=sweep.run)

@@ -19,6 +19,7 @@ from pydrake.systems.framework import LeafSystem
 from quality.process_model import ScrewCase
 
 MARK_RADIUS_M = 0.4e-3       # a pressed bit leaves a 0.8 mm dark dot on the coupon
+PROCESS_FAULTS = ("missing_screw", "already_filled", "worn_thread")
 CROSS_THREAD_OFFSET_PITCHES = 1.2   # injected cross-threading: the screw tip lands this far off
 PRESS_DEPTH_M = 0.5e-3       # slide within this of full stroke counts as pressing
 
@@ -98,8 +99,8 @@ class BitTruth(LeafSystem):
             out.set_value(ScrewCase())
             return
         fault = self._faults.get(hid)
-        if fault == "cross_thread":   # injected as a lateral offset: the process decides
-            fault = None
+        if fault not in PROCESS_FAULTS:   # cross_thread is injected as a lateral offset, the rest
+            fault = None                  # (occluded, missing hole) never reach the screwdriver
         if hid in st.filled and fault not in ("missing_screw",):
             fault = "already_filled"
         out.set_value(ScrewCase(size=self._sizes[hid], fault=fault, hole_id=hid))
