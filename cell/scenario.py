@@ -93,7 +93,7 @@ class Fault:
 
 @dataclass
 class Servo:
-    tolerance_mm: float = 0.015       # stop precise positioning below this measured error
+    tolerance_mm: float = 0.02        # stop precise positioning below this measured error (repeatability floor ~0.01)
     accept_mm: float = 0.03           # after max_iterations, still screw if below this
     max_iterations: int = 4
     max_retries: int = 1              # re-centred photos before a hole is given up

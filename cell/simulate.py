@@ -161,6 +161,11 @@ def run_simulation(scenario_spec: str, out_dir, resume: bool = False, progress: 
         max_holes = meta.get("max_holes")
     out.mkdir(parents=True, exist_ok=True)
     scenario = load_scenario(scenario_spec)
+    from models.panel import load_panel
+    from .scenario import panel_path
+    from .station import sample_truth
+
+    sample_truth(scenario, load_panel(panel_path(scenario)))   # bad panels and faults fail here, before any work
     if max_holes:
         scenario.max_holes = int(max_holes)
     prior = read_log(out / LOG, warn=lambda m: print(m, file=stream)) if resume else []
