@@ -355,6 +355,7 @@ def write_plot(agg: dict, path: Path, title: str) -> None:
     axes[0].grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     axes[1].axhline(0.05, color="k", lw=0.8, ls=":", label="0.05 mm target")
+    axes[1].set_xlim(axes[0].get_xlim())   # same arm-error axis, even where no hole was screwed
     axes[1].set_xlabel("arm absolute error (mm, measured)")
     axes[1].set_ylabel("true screwdriver-axis error (mm)")
     axes[1].grid(alpha=0.3)
