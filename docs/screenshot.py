@@ -1,6 +1,10 @@
 """Screenshot a finished run's Meshcat playback and copy one plot, for the README.
 
     python docs/screenshot.py RUN_DIR [--out docs/img] [--time SECONDS] [--camera X,Y,Z] [--target X,Y,Z]
+                                      [--plot plan_map.png] [--no-closeup]
+
+Writes OUT/playback.png (the whole cell), OUT/playback_closeup.png (the plate, screws
+visible) and OUT/<plot> (a copy of RUN_DIR/plots/<plot>, downscaled to <= 1200 px wide).
 
 Why a script: the README images must come from the project itself, and be regenerable from
 any run (``make demo``'s full run, or a short ``--max-holes`` one).
@@ -40,6 +44,9 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-back
 # plate towards the arm base: table, plate, tool and the whole arm in view (checked by eye).
 CAMERA_OFFSET_M = (-0.52, -0.64, 0.69)      # camera - plate centre, world frame
 TARGET_OFFSET_M = (0.08, 0.0, 0.11)         # look-at point - plate centre
+# Close-up of the plate (looking at its centre) where the placed screws (gold) and failed-hole
+# marks (red) are visible; in the overview they are only a few pixels.
+CLOSEUP_CAMERA_OFFSET_M = (-0.20, -0.21, 0.19)
 
 VIEW_SCRIPT = """
 <script>
@@ -137,23 +144,20 @@ def plate_centre_in_world(run_dir: Path):
     """The plate centre in the world, from the run's framed {F} and the panel size (None if unknown)."""
     import numpy as np
 
+    sys.path.insert(0, str(ROOT))
+    from cell.scenario import load_scenario, panel_path
+    from models.errors import InputError
+    from models.panel import load_panel
+
     try:
         report = json.loads((run_dir / "report.json").read_text())
         X_WF = np.array(report["framing"]["X_WF"], float)
         meta = json.loads((run_dir / "run.json").read_text())
-        sys.path.insert(0, str(ROOT))
-        from cell.scenario import load_scenario, panel_path
-        from models.panel import load_panel
-
         panel = load_panel(panel_path(load_scenario(meta["scenario"])))
-        p_F = np.array([panel.width_mm / 2e3, panel.height_mm / 2e3, 0.0, 1.0])
-        return (X_WF @ p_F)[:3]
-    except (OSError, KeyError, ValueError, TypeError, ImportError):
-        return None
-    except Exception as e:  # InputError from a scenario that moved: fall back to the default view
-        if type(e).__name__ == "InputError":
-            return None
-        raise
+    except (OSError, KeyError, ValueError, TypeError, InputError):
+        return None  # an unfinished run or a scenario file that moved: the default view
+    p_F = np.array([panel.width_mm / 2e3, panel.height_mm / 2e3, 0.0, 1.0])
+    return (X_WF @ p_F)[:3]
 
 
 def last_hole_time(run_dir: Path):
@@ -175,10 +179,7 @@ def last_hole_time(run_dir: Path):
 
 def optimise_png(src: Path, dst: Path, max_width: int = 1200) -> Path:
     """Copy a plot, downscaled to ``max_width`` and palette-quantised, so it stays small in git."""
-    import matplotlib
-    matplotlib.use("Agg")
     import cv2
-    import numpy as np
 
     img = cv2.imread(str(src), cv2.IMREAD_COLOR)
     if img is None:
@@ -207,6 +208,7 @@ def main(argv=None) -> int:
     ap.add_argument("--time", type=float, default=None, help="animation time in s (default: end of last hole)")
     ap.add_argument("--camera", type=parse_xyz, default=None, help="camera position in world, m")
     ap.add_argument("--target", type=parse_xyz, default=None, help="look-at point in world, m")
+    ap.add_argument("--no-closeup", action="store_true", help="skip playback_closeup.png")
     ap.add_argument("--plot", default="plan_map.png", help="which plots/*.png to copy")
     ap.add_argument("--budget-ms", type=int, default=6000, help="Chromium virtual time budget")
     ap.add_argument("--size", default="1280,800")
@@ -217,23 +219,24 @@ def main(argv=None) -> int:
     if not html.is_file():
         print(f"screenshot: {html}: no playback (run without --no-playback)", file=sys.stderr)
         return 2
-    target = args.target
-    if target is None:
-        c = plate_centre_in_world(run)
-        c = list(map(float, c)) if c is not None else [-0.45, 0.0, 0.03]
-        target = [c[i] + TARGET_OFFSET_M[i] for i in range(3)]
-    else:
-        c = [target[i] - TARGET_OFFSET_M[i] for i in range(3)]
+    c = plate_centre_in_world(run)
+    c = list(map(float, c)) if c is not None else [-0.45, 0.0, 0.03]
+    target = args.target or [c[i] + TARGET_OFFSET_M[i] for i in range(3)]
     camera = args.camera or [c[i] + CAMERA_OFFSET_M[i] for i in range(3)]
+    views = [("playback.png", camera, target)]
+    if not args.no_closeup:
+        views.append(("playback_closeup.png", [c[i] + CLOSEUP_CAMERA_OFFSET_M[i] for i in range(3)], c))
     t = args.time if args.time is not None else last_hole_time(run)
     size = tuple(int(x) for x in args.size.split(","))
 
     args.out.mkdir(parents=True, exist_ok=True)
+    page = html.read_text()
     with tempfile.TemporaryDirectory(prefix="screwcell-shot-") as d:
-        view = Path(d) / "playback_view.html"
-        view.write_text(with_view(html.read_text(), camera, target, t))
-        png = screenshot_html(view, args.out / "playback.png", budget_ms=args.budget_ms, size=size)
-    print(f"{png}  (t = {t} s, camera {[round(x, 3) for x in camera]}, target {[round(x, 3) for x in target]})")
+        for name, cam, tgt in views:
+            view = Path(d) / "playback_view.html"
+            view.write_text(with_view(page, cam, tgt, t))
+            png = screenshot_html(view, args.out / name, budget_ms=args.budget_ms, size=size)
+            print(f"{png}  (t = {t} s, camera {[round(x, 3) for x in cam]}, target {[round(x, 3) for x in tgt]})")
     plot = run / "plots" / args.plot
     if plot.is_file():
         print(optimise_png(plot, args.out / args.plot))
