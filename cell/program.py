@@ -52,6 +52,7 @@ class Knowledge:
     framing: dict = field(default_factory=dict)
     affine: object = None             # perception.calibration.AffineCalibration
     offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # driver lands here, rel. camera axis
+    offset_flipped_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # the same, camera half-turned
     offset_check_mm: float = float("nan")
     plan: object = None
     cal_q_centre: object = None                        # camera over the marker (nine-point centre)
@@ -88,6 +89,10 @@ class CellProgram:
         self.offsets = tool_frame_offsets()
         self.laser_dropouts = 0          # single readings without a return, recovered by a re-read
         self.notes = []                  # what happened to the current hole besides the plan
+        # +1: camera in its calibrated orientation; -1: half a turn of J6 away. After each screw
+        # the tool stays where the offset move left it, so holes alternate (one half turn per
+        # hole instead of two)
+        self.orient = 1
         self.size_m = (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3)
 
     # ------------------------------------------------------------------ models
@@ -141,8 +146,8 @@ class CellProgram:
         yield Emit({"type": "framing", **self.k.framing})
         yield from self.nine_point_calibration()
         yield from self.offset_calibration()
-        yield Emit({"type": "calibration", "affine": self.k.affine.to_json(),
-                    "offset_mm": self.k.offset_mm.tolist(), "offset_check_mm": self.k.offset_check_mm})
+        yield Emit({"type": "calibration", "affine": self.k.affine.to_json(), "offset_mm": self.k.offset_mm.tolist(),
+                    "offset_flipped_mm": self.k.offset_flipped_mm.tolist(), "offset_check_mm": self.k.offset_check_mm})
         plan = self.make_plan()
         yield Emit({"type": "plan", "photos": [{"center_mm": list(p.center_mm), "holes": list(p.hole_ids),
                                                  "ambiguity": float(p.ambiguity)} for p in plan.photos],
@@ -335,7 +340,23 @@ class CellProgram:
         self.k.cal_pixels, self.k.cal_points = [list(map(float, p)) for p in pixels], [list(map(float, p)) for p in points]
 
     def _A(self):
-        return np.asarray(self.k.affine.matrix, float)
+        """The pixel -> {F} affine for the camera's current orientation: turned half a turn,
+        the image is rotated by pi, so the linear part changes sign."""
+        A = np.array(self.k.affine.matrix, float)
+        A[:, :2] *= self.orient
+        return A
+
+    def camera_q(self, solver, p_F_mm, q_seed=None, orient=None):
+        """Camera over p (prior-free IK on the nominal model) in the given orientation. The
+        half-turned camera pose is the driver-over-p pose turned back by J6."""
+        o = self.orient if orient is None else orient
+        if o > 0:
+            return solver.camera(tuple(p_F_mm), q_seed).q
+        seed = None if q_seed is None else flip_j6(q_seed)
+        return flip_j6(solver.solve("camera_optical", *self.camera_target_for("driver_axis", p_F_mm, 0.0), seed).q)
+
+    def offset_for(self, orient):
+        return self.k.offset_mm if orient > 0 else self.k.offset_flipped_mm
 
     def find_dot(self, img, disc_mm, what, search=None):
         """Sub-pixel centre of a dark disc: the 6 mm printed marker (edge fit) or a 0.8 mm
@@ -355,7 +376,7 @@ class CellProgram:
 
     # ------------------------------------------------------------------ 3. offset calibration
     def press_mark(self, solver, p_F, correction_mm):
-        q_c = solver.camera(tuple(p_F)).q
+        q_c = self.camera_q(solver, p_F)
         yield Move(q_c, label="offset")
         q_d = flip_j6(q_c)
         if np.any(correction_mm):
@@ -368,21 +389,28 @@ class CellProgram:
         return q_c
 
     def offset_calibration(self):
+        """Mark-and-look, in both camera orientations (the offset move is a J6 half turn from
+        either): press, turn back, measure the mark; then a check mark pressed with the
+        correction must land on the servo pixel."""
         if self.sc.calibration.offset == "nominal":
             return
         solver = self.solver(self.k.X_WF)
         p = self.coupon_F("press")
-        yield from self.press_mark(solver, p, np.zeros(2))
-        img = yield Photo("offset")
-        d1, _ = self.measured_offset(img, MARK_DISC_MM)
-        self.k.offset_mm = np.asarray(d1, float)
-        # check: a second mark 4 mm away, pressed with the correction, must land on the axis
-        p2 = p + np.array([4.0, 0.0])
-        yield from self.press_mark(solver, p2, self.k.offset_mm)
-        img = yield Photo("offset-check")
-        # both marks are in view; take the one nearer the centre (the new one, 4 mm from the old)
-        d2 = self._nearest_dot(img)
-        self.k.offset_check_mm = float(np.linalg.norm(d2))
+        checks = []
+        for orient, spot in ((1, np.zeros(2)), (-1, np.array([0.0, -4.5]))):
+            self.orient = orient
+            yield from self.press_mark(solver, p + spot, np.zeros(2))
+            img = yield Photo("offset")
+            d1, _ = self.measured_offset(img, MARK_DISC_MM)
+            if orient > 0:
+                self.k.offset_mm = np.asarray(d1, float)
+            else:
+                self.k.offset_flipped_mm = np.asarray(d1, float)
+            yield from self.press_mark(solver, p + spot + np.array([4.0, 0.0]), d1)
+            img = yield Photo("offset-check")
+            checks.append(float(np.linalg.norm(self._nearest_dot(img))))
+        self.orient = 1
+        self.k.offset_check_mm = max(checks)
 
     def _nearest_dot(self, img):
         """Eq. 10 offset of the mark near the image centre (the first mark is 4 mm away)."""
@@ -433,24 +461,30 @@ class CellProgram:
         reg = register_constellation(dets, holes, pred, self.mm_per_px_nominal, (self.rows, self.cols), max_offset_mm=bound_mm)
         return dets, reg, holes
 
-    def position_of(self, det, camera_F_mm):
-        """A detection's {F} position by Eq. 10 (the rim centre, which has no parallax)."""
+    def position_of(self, det, camera_F_mm, orient=None):
+        """A detection's {F} position by Eq. 10 (the rim centre, which has no parallax), for a
+        photo taken in camera orientation ``orient`` (default: the current one)."""
         r, c = det.countersink_row_px, det.countersink_col_px
         if not (np.isfinite(r) and np.isfinite(c)):
             r, c = det.row_px, det.col_px
-        return np.asarray(camera_F_mm) + eq10_displacement(self._A(), r, c, (self.rows, self.cols))
+        A = self._A()
+        if orient is not None and orient != self.orient:
+            A[:, :2] *= -1
+        return np.asarray(camera_F_mm) + eq10_displacement(A, r, c, (self.rows, self.cols))
 
     def work_photo(self, pi, photo, members):
         solver = self.solver(self.k.X_WF)
         plan = self.k.plan
         c = np.asarray(photo.center_mm, float)
-        yield Move(plan.photo_q[pi] if plan.photo_q is not None else solver.camera(tuple(c)).q, label="photo")
+        self._q = self.camera_q(solver, c, getattr(self, "_q", None))
+        yield Move(self._q, label="photo")
         self.notes = []
         dets, reg, holes = yield from self.look(c, bound_mm=7.5)
         carry = [f"sub-area photo {pi}: {n}" for n in self.notes]
         if reg.refused:
             carry.append(f"sub-area photo {pi}: registration refused ({reg.reason}); holes re-centred one by one")
         yield Probe("subarea_photo", {"photo": int(pi), "camera_F_mm": c.tolist()})
+        self._photo_orient = self.orient
         for hid in members:
             rec = yield from self.screw_hole(solver, pi, hid, c, dets, reg, carry)
             carry = []
@@ -467,16 +501,19 @@ class CellProgram:
         chk = target_identity_check(reg, hid, dets, self.centre)
         target = None
         if chk.ok:
-            target = self.position_of(dets[chk.detection_index], c_photo)
+            target = self.position_of(dets[chk.detection_index], c_photo, self._photo_orient)
             # where the hole would appear if the camera were sent to its drawing coordinates
             rec["approx_error_mm"] = float(np.hypot(*(target - [hole.x_mm, hole.y_mm])))
         else:
             # re-centred photo over where the registration (or the drawing) says the hole is
             guess = np.array([hole.x_mm, hole.y_mm])
             if not reg.refused:
+                o = self.orient
+                self.orient = self._photo_orient      # the sub-area photo's geometry
                 px = reg.correct(self.predicted_px(c_photo, [hole]))[0]
                 guess = c_photo + eq10_displacement(self._A(), px[0], px[1], (self.rows, self.cols))
-            yield Move(solver.camera(tuple(guess)).q, label="recentre")
+                self.orient = o
+            yield Move(self.camera_q(solver, guess, self._q), label="recentre")
             d2, reg2, _ = yield from self.look(guess, bound_mm=7.5)
             chk2 = target_identity_check(reg2, hid, d2, self.centre)
             if not chk2.ok:
@@ -484,11 +521,11 @@ class CellProgram:
                 return rec
             target = self.position_of(d2[chk2.detection_index], guess)
         # -- precise positioning: photo -> pixel error -> Eq. 10 -> short move
-        q = None
+        q = self._q
         tol = self.sc.servo.tolerance_mm
         correction = None
         for it in range(self.sc.servo.max_iterations + 1):
-            q = solver.camera(tuple(target), q).q
+            q = self.camera_q(solver, target, q)
             yield Move(q, settle_s=self.sc.servo.settle_s, label="precise")
             dets_p, reg_p, holes_p = yield from self.look(target, bound_mm=2.0)
             chk = target_identity_check(reg_p, hid, dets_p, self.centre)
@@ -519,16 +556,19 @@ class CellProgram:
             if f is None:
                 rec["reason"] = f"no presenter feeder for {hole.size}"
                 return rec
-            qf = flip_j6(solver.camera(tuple(f.position_mm), q).q)
+            qf = flip_j6(self.camera_q(solver, f.position_mm, q))
             yield Move(qf, label="feeder")
             yield Slide(True)
             yield Slide(False)
             yield Move(q, settle_s=self.sc.servo.settle_s, label="precise")
         # -- offset move: J6 half turn, tool-geometry correction from the offset calibration
         q_d = flip_j6(q)
-        if np.any(self.k.offset_mm):
-            q_d = self.shift_q(q_d, "driver_axis", -self.k.offset_mm, self.k.X_WF)
+        off = self.offset_for(self.orient)
+        if np.any(off):
+            q_d = self.shift_q(q_d, "driver_axis", -off, self.k.X_WF)
         yield Move(q_d, settle_s=0.1, label="offset")
+        self._q = q_d
+        self.orient = -self.orient        # the camera now looks the other way round: keep it
         yield Slide(True)
         yield Wait(0.1)   # the screw sits in the countersink; let the arm settle from the slide's stop
         yield Probe("tighten", {"hole": hid})

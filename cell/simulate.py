@@ -40,6 +40,7 @@ def atomic_write(path: Path, text: str | bytes) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     mode = "wb" if isinstance(text, bytes) else "w"
     try:
+        os.fchmod(fd, 0o644)
         with os.fdopen(fd, mode) as f:
             f.write(text)
             f.flush()
@@ -284,6 +285,9 @@ def _run(scenario, spec, out, prior, done_ids, saved_cal, show_progress, playbac
     if visualizer is not None:
         visualizer.StopRecording()
         visualizer.PublishRecording()
+        # look at the plate from the front-left, above: the whole cell, the holes still visible
+        c = truth.X_WF_true @ (np.array([panel.width_mm / 2, panel.height_mm / 2, 0.0]) * 1e-3)
+        meshcat.SetCameraPose(c + np.array([-0.52, -0.64, 0.69]), c + np.array([0.08, 0.0, 0.11]))
         atomic_write(out / "playback.html", meshcat.StaticHtml())
     print_summary(report, stream=sys.stdout)
     return report
@@ -339,13 +343,13 @@ def _add_screw_objects(meshcat, truth):
     for h in truth.panel.holes:
         p = truth.hole_xyz_W[h.id]
         base = f"/results/{h.id}"
-        meshcat.SetObject(f"{base}/screw", Cylinder(0.45e-3 * h.countersink_mm, 0.0012), Rgba(0.85, 0.7, 0.25, 1.0))
-        meshcat.SetObject(f"{base}/failed", Cylinder(0.7e-3 * h.countersink_mm, 0.0004), Rgba(0.9, 0.1, 0.1, 1.0))
+        meshcat.SetObject(f"{base}/screw", Cylinder(0.5e-3 * h.countersink_mm, 0.004), Rgba(0.85, 0.7, 0.25, 1.0))
+        meshcat.SetObject(f"{base}/failed", Cylinder(0.9e-3 * h.countersink_mm, 0.003), Rgba(0.9, 0.1, 0.1, 1.0))
         from pydrake.math import RigidTransform, RotationMatrix
 
-        X = RigidTransform(truth.X_WF_true.rotation(), p + truth.X_WF_true.rotation().col(2) * 0.0006)
-        meshcat.SetTransform(f"{base}/screw", X)
-        meshcat.SetTransform(f"{base}/failed", RigidTransform(truth.X_WF_true.rotation(), p + truth.X_WF_true.rotation().col(2) * 0.0003))
+        up = truth.X_WF_true.rotation().col(2)
+        meshcat.SetTransform(f"{base}/screw", RigidTransform(truth.X_WF_true.rotation(), p + up * 0.002))
+        meshcat.SetTransform(f"{base}/failed", RigidTransform(truth.X_WF_true.rotation(), p + up * 0.0015))
         meshcat.SetProperty(f"{base}/screw", "visible", False)
         meshcat.SetProperty(f"{base}/failed", "visible", False)
 
@@ -390,7 +394,8 @@ def calibration_figures(cell, events) -> dict:
             fig["affine"].update({"scale_mm_per_px": s_est, "true_scale_mm_per_px": s_true,
                                   "scale_error_pct": 100.0 * (s_est / s_true - 1.0),
                                   "rotation_error_deg": float(math.degrees(math.atan2(Rrel[1, 0] - Rrel[0, 1], Rrel[0, 0] + Rrel[1, 1])))})
-    fig["offset"] = {"correction_mm": np.asarray(k.offset_mm).tolist(), "check_residual_mm": k.offset_check_mm}
+    fig["offset"] = {"correction_mm": np.asarray(k.offset_mm).tolist(), "correction_flipped_mm": np.asarray(k.offset_flipped_mm).tolist(),
+                     "check_residual_mm": k.offset_check_mm}
     return fig
 
 
