@@ -59,6 +59,8 @@ def profile_run(scenario: str, max_holes: int, out: Path, top: int = 15) -> str:
     st.sort_stats("cumulative").print_stats(top)
     text.write("\n--- by own time (tottime) ---\n")
     st.sort_stats("tottime").print_stats(10)
+    text.write("\n--- who calls the top 3 by own time ---\n")
+    st.print_callers(3)
     lines = [ln for ln in text.getvalue().splitlines() if ln.strip() and not ln.startswith("   Ordered by")]
     return "\n".join(lines)
 
