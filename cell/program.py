@@ -38,11 +38,13 @@ from perception.registration import register_constellation, target_identity_chec
 from .controller import Emit, LaserReading, Move, Photo, Probe, Reverse, Slide, Tighten, Wait
 
 MARK_DISC_MM = 0.8
-EDGE_BRACKET_MM = 7.0        # edge probes search +- this around the drawing's edge
+EDGE_BRACKET_MM = 7.0        # edge probes start +- this around the drawing's edge ...
+EDGE_SEARCH_MM = 21.0        # ... and widen in bracket steps up to this (arm + placement error)
 EDGE_RESOLUTION_MM = 0.01
 PLANE_INSET_MM = 12.0
 LASER_CLEARANCE_MM = 2.5     # probe points keep this far from any countersink
-FACE_BAND_M = 0.3e-3         # a laser return within this of the levelled face is "on the face"
+FACE_BAND_M = 1.5e-3         # a laser return within this of the levelled face is "on the face" (the
+                             # nominal model's height error varies by tenths of a mm over the plate)
 
 
 @dataclass
@@ -190,6 +192,30 @@ class CellProgram:
             raise ProgramError(f"no hole-free laser probe point near {target}")
         return best
 
+    def _clear_point_near(self, target, inset_mm=4.0):
+        """The point of the face nearest ``target`` that is clear of every countersink."""
+        W, H = self.panel.width_mm, self.panel.height_mm
+        gx, gy = np.meshgrid(np.arange(inset_mm, W - inset_mm + 0.01, 0.5), np.arange(inset_mm, H - inset_mm + 0.01, 0.5))
+        P = np.column_stack([gx.ravel(), gy.ravel()])
+        xy = self.panel.xy()
+        if len(xy):
+            r = np.array([h.countersink_mm / 2 for h in self.panel.holes])
+            ok = np.ones(len(P), bool)
+            for (hx, hy), hr in zip(xy, r):
+                ok &= np.hypot(P[:, 0] - hx, P[:, 1] - hy) - hr > LASER_CLEARANCE_MM
+            P = P[ok]
+        if not len(P):
+            raise ProgramError("no hole-free point on the plate face for the laser")
+        return P[int(np.argmin(np.hypot(P[:, 0] - target[0], P[:, 1] - target[1])))]
+
+    def _probe_point_y(self, target, search, H):
+        p0 = np.asarray(target, float)
+        for dy in sorted(np.arange(-0.3 * H, 0.3 * H, 2.0), key=abs):
+            p = p0 + [0.0, dy]
+            if len(self._clear_points([p + s for s in search])) == len(search):
+                return p
+        raise ProgramError(f"no hole-free laser probe point near {target}")
+
     def _laser_at(self, solver, p_F_mm, q_seed):
         """Move the laser over p (prior {F} mm), read it; returns (hit point in world or None, reading)."""
         res = solver.solve("camera_optical", *self.camera_target_for("laser_beam", p_F_mm, LASER_NOMINAL_RANGE), q_seed)
@@ -210,7 +236,7 @@ class CellProgram:
         sigma = self.sc.laser.noise_sigma_mm * 1e-3
         X = self.X_WF_prior
         ins = PLANE_INSET_MM
-        plane_pts = [self._probe_point(p, [np.zeros(2)]) for p in ((ins + 8, ins), (W - ins - 8, ins), (W / 2, H - ins))]
+        plane_pts = [self._clear_point_near(p) for p in ((ins + 8, ins), (W - ins - 8, ins), (W / 2, H - ins))]
         readings = []
         for it in range(4):
             solver = self.solver(X)
@@ -237,21 +263,26 @@ class CellProgram:
             if spread <= 4 * sigma and it > 0:
                 break
         solver = self.solver(X)
-        # edge probes: bisection on laser return / no return across the a-b edge and the x = 0 edge
-        span = np.arange(-EDGE_BRACKET_MM, EDGE_BRACKET_MM + 0.01, 1.0)
+        # edge probes: bisection on laser return / no return across the a-b edge and the x = 0 edge.
+        # The probe line must be clear of holes from EDGE_SEARCH_MM outside the edge to a few mm
+        # inside it (less on panels whose holes come close to the edge).
         e_pts = []
         for target, axis in (((0.2 * W, 0.0), 1), ((0.8 * W, 0.0), 1), ((0.0, 0.5 * H), 0)):
-            search = [np.array([0.0, s]) if axis == 1 else np.array([s, 0.0]) for s in span]
-            if axis == 1:
-                p0 = self._probe_point(target, search)
-            else:
-                p0 = np.array(target, float)
-                for dy in sorted(np.arange(-0.3 * H, 0.3 * H, 2.0), key=abs):
-                    p = p0 + [0.0, dy]
-                    if len(self._clear_points([p + s for s in search])) == len(search):
-                        p0 = p
-                        break
-            edge, q = yield from self._find_edge(solver, p0, axis, q)
+            p0 = None
+            for inner in (EDGE_BRACKET_MM, 5.0, 3.5):
+                span = np.arange(-EDGE_SEARCH_MM, inner + 0.01, 0.5)
+                search = [np.array([0.0, s]) if axis == 1 else np.array([s, 0.0]) for s in span]
+                try:
+                    if axis == 1:
+                        p0 = self._probe_point(target, search)
+                    else:
+                        p0 = self._probe_point_y(target, search, H)
+                    break
+                except ProgramError:
+                    continue
+            if p0 is None:
+                raise ProgramError(f"no hole-free laser probe line across the edge near {target} mm")
+            edge, q = yield from self._find_edge(solver, p0, axis, q, inner)
             e_pts.append(edge)
         e1, e2, e3 = e_pts
         d = e2 - e1
@@ -271,21 +302,36 @@ class CellProgram:
         """A return from the working face (not the plate's side, grazed at the edge)."""
         return hit is not None and abs((solver.X_WF.inverse() @ hit)[2]) < FACE_BAND_M
 
-    def _find_edge(self, solver, p0, axis, q):
+    def _find_edge(self, solver, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
         """Bisection across an edge (``axis`` 1: the y = 0 edge, 0: the x = 0 edge) by laser
         return from the face (on the plate) / no return or a return from below the face (off
         it, or grazing its side). Returns the last on-face hit point."""
-        inside, outside = EDGE_BRACKET_MM, -EDGE_BRACKET_MM
-        hit_in = None
-        for s in (inside, outside):
+        def probe(s):
             p = p0.copy()
             p[axis] = s
-            hit, q = yield from self._laser_at(solver, p, q)
-            hit = hit if self._on_face(solver, hit) else None
-            if (hit is not None) != (s == inside):
-                raise ProgramError(f"edge probe: the edge is not within +-{EDGE_BRACKET_MM} mm of {p0} (check the plate placement)")
-            if hit is not None:
-                hit_in = hit
+            hit, q2 = yield from self._laser_at(solver, p, q_box[0])
+            q_box[0] = q2
+            return hit if self._on_face(solver, hit) else None
+
+        q_box = [q]
+        # bracket the edge: inwards (as far as the probe line is clear of holes) until the face
+        # answers, then outwards in bracket steps until it does not
+        inside = inner_mm
+        hit_in = yield from probe(inside)
+        steps = [s for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_SEARCH_MM + 0.01, EDGE_BRACKET_MM)
+                 if len(self._clear_points([p0 + (np.array([0.0, s]) if axis == 1 else np.array([s, 0.0]))])) == 1]
+        while hit_in is None and steps:
+            inside = steps.pop(0)
+            hit_in = yield from probe(inside)
+        outside = -EDGE_BRACKET_MM
+        hit_out = yield from probe(outside)
+        while hit_out is not None and outside > -EDGE_SEARCH_MM:
+            inside, hit_in = outside, hit_out
+            outside -= EDGE_BRACKET_MM
+            hit_out = yield from probe(outside)
+        if hit_in is None or hit_out is not None:
+            raise ProgramError(f"edge probe: no plate edge within +-{EDGE_SEARCH_MM} mm of {p0} mm (check the plate placement)")
+        q = q_box[0]
         while inside - outside > EDGE_RESOLUTION_MM:
             mid = 0.5 * (inside + outside)
             p = p0.copy()
@@ -317,8 +363,24 @@ class CellProgram:
         solver = self.solver(self.k.X_WF)
         m = self.coupon_F("marker")
         fov = np.array([self.cols, self.rows]) * self.mm_per_px_nominal
+        # first find the marker from above it: the coupon sits on the table, not on the plate,
+        # so the arm's whole absolute error is between where it is drawn and where it is seen.
+        # The nominal affine of the camera mounting (columns along X_F, rows along -Y_F) is
+        # enough to centre the grid on it.
+        s = self.mm_per_px_nominal
+        A0 = np.array([[0.0, -s, 0.0], [s, 0.0, 0.0]])
+        q = solver.camera(tuple(m)).q
+        yield Move(q, label="nine-point")
+        for attempt in range(2):
+            img = yield Photo("nine-point")
+            try:
+                rc = self.find_dot(img, 6.0, f"nine-point calibration, camera at {m.round(2)} mm")
+                break
+            except ProgramError:
+                if attempt:
+                    raise
+        m = m + eq10_displacement(A0, rc[0], rc[1], (self.rows, self.cols))
         pixels, points = [], []
-        q = None
         for oy in (-0.36, 0.0, 0.36):
             for ox in (-0.38, 0.0, 0.38):
                 c = m + np.array([ox, oy]) * fov

@@ -111,7 +111,7 @@ def sample_truth(scenario: Scenario, panel: Panel | None = None) -> CellTruth:
                      tool_errors, hole_faults)
 
 
-COUPON_F_MM = (-32.0, None)      # coupon centre in {F} (x, y); y None = the plate's mid height
+COUPON_F_MM = (-45.0, None)      # coupon centre in {F} (x, y), clear of the edge probes; y None = mid height
 COUPON_HALF_MM = 18.0
 MARKER_OFFSET_MM = (0.0, 9.0)    # printed 6 mm disc for the nine-point calibration
 MARKER_RADIUS_MM = 3.0
