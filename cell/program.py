@@ -38,6 +38,7 @@ from perception.registration import register_constellation, target_identity_chec
 from .controller import Emit, LaserReading, Move, Photo, Probe, Reverse, Slide, Tighten, Wait
 
 MARK_DISC_MM = 0.8
+OFFSET_PRESSES = 4           # marks per camera orientation in the offset calibration
 EDGE_BRACKET_MM = 7.0        # edge probes start +- this around the drawing's edge ...
 EDGE_SEARCH_MM = 21.0        # ... and widen in bracket steps up to this (arm + placement error)
 EDGE_RESOLUTION_MM = 0.01
@@ -452,27 +453,36 @@ class CellProgram:
 
     def offset_calibration(self):
         """Mark-and-look, in both camera orientations (the offset move is a J6 half turn from
-        either): press, turn back, measure the mark; then a check mark pressed with the
-        correction must land on the servo pixel."""
+        either): press a mark, turn back, measure it. Every approach scatters by the arm's
+        repeatability, so OFFSET_PRESSES marks are pressed per orientation, each with the
+        correction learnt so far (it must land on the servo pixel; what it misses by refines the
+        estimate), and the estimates are averaged. ``offset_check_mm`` is the largest miss of a
+        corrected press."""
         if self.sc.calibration.offset == "nominal":
             return
         solver = self.solver(self.k.X_WF)
         p = self.coupon_F("press")
-        checks = []
-        for orient, spot in ((1, np.zeros(2)), (-1, np.array([0.0, -4.5]))):
+        misses = []
+        for orient, row in ((1, 0.0), (-1, -5.0)):
             self.orient = orient
-            yield from self.press_mark(solver, p + spot, np.zeros(2))
-            img = yield Photo("offset")
-            d1, _ = self.measured_offset(img, MARK_DISC_MM)
+            estimates = []
+            for k in range(OFFSET_PRESSES):
+                spot = p + np.array([5.0 * k, row])
+                correction = np.mean(estimates, axis=0) if estimates else np.zeros(2)
+                yield from self.press_mark(solver, spot, correction)
+                img = yield Photo("offset")
+                half = (3.0 if not estimates else 1.5) / self.mm_per_px_nominal
+                rc = self.find_dot(img, MARK_DISC_MM, "offset calibration", search=(self.centre[0], self.centre[1], half))
+                miss = eq10_displacement(self._A(), rc[0], rc[1], (self.rows, self.cols))
+                if estimates:
+                    misses.append(float(np.hypot(*miss)))
+                estimates.append(correction + miss)
             if orient > 0:
-                self.k.offset_mm = np.asarray(d1, float)
+                self.k.offset_mm = np.mean(estimates, axis=0)
             else:
-                self.k.offset_flipped_mm = np.asarray(d1, float)
-            yield from self.press_mark(solver, p + spot + np.array([4.0, 0.0]), d1)
-            img = yield Photo("offset-check")
-            checks.append(float(np.linalg.norm(self._nearest_dot(img))))
+                self.k.offset_flipped_mm = np.mean(estimates, axis=0)
         self.orient = 1
-        self.k.offset_check_mm = max(checks)
+        self.k.offset_check_mm = max(misses) if misses else float("nan")
 
     def _nearest_dot(self, img):
         """Eq. 10 offset of the mark near the image centre (the first mark is 4 mm away)."""

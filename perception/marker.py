@@ -55,11 +55,12 @@ def find_marker_center(image, mm_per_px=None, disc_mm: float = MARKER_DISC_MM):
 
 def find_dot_center(image, radius_px: float, search=None):
     """(row, col) sub-pixel centre of a small dark dot (a mark pressed by the bit) of about
-    ``radius_px`` on a bright, even background; ``search`` = (row, col, half_size) limits the
-    search window. The dot is located as the darkest blob (matched box filter), then its
-    centre is the darkness-weighted centroid over a disc of twice its radius, with the
-    background level taken from the ring around it: unbiased for a symmetric dot, and not
-    limited by the pixel grid. Raises MarkerNotFoundError when no dot stands out."""
+    ``radius_px`` on a bright background; ``search`` = (row, col, half_size) limits the search
+    window. The dot is located as the darkest blob (matched box filter); its centre is then the
+    centroid of its coverage over a disc of 1.4 radii -- coverage from the image divided by a
+    background plane fitted to the ring around it, so a ring light's fall-off does not pull the
+    centroid -- refined twice about the new centre. Unbiased for a symmetric dot, not limited by the pixel
+    grid. Raises MarkerNotFoundError when no dot stands out."""
     import cv2
 
     grey = to_grey(image).astype(np.float32)
@@ -70,21 +71,25 @@ def find_dot_center(image, radius_px: float, search=None):
         grey = grey[r0:int(sr + half) + 1, c0:int(sc + half) + 1]
     k = max(3, int(2 * radius_px) | 1)
     smooth = cv2.blur(grey, (k, k))
-    br, bc = np.unravel_index(int(np.argmin(smooth)), smooth.shape)
-    R = 2.0 * radius_px
-    rr, cc = np.mgrid[0:grey.shape[0], 0:grey.shape[1]]
-    d = np.hypot(rr - br, cc - bc)
-    ring = (d > R + 1) & (d < R + 1 + max(3.0, radius_px))
-    inner = d <= R
-    if ring.sum() < 8 or inner.sum() < 4:
-        raise MarkerNotFoundError("dot too close to the frame border")
-    bg = float(np.median(grey[ring]))
-    w = np.clip(bg - grey, 0, None) * inner
-    if w.sum() <= 0 or float(grey[br, bc]) > 0.6 * bg:
-        raise MarkerNotFoundError("no dark dot in the image")
-    # refine once about the weighted centre (the first window was centred on a pixel)
-    cr, ccol = (w * rr).sum() / w.sum(), (w * cc).sum() / w.sum()
-    d = np.hypot(rr - cr, cc - ccol)
-    w = np.clip(bg - grey, 0, None) * (d <= R)
-    cr, ccol = (w * rr).sum() / w.sum(), (w * cc).sum() / w.sum()
-    return float(cr + r0), float(ccol + c0)
+    cr, cc_ = np.unravel_index(int(np.argmin(smooth)), smooth.shape)
+    cr, cc_ = float(cr), float(cc_)
+    rr, cc = np.mgrid[0:grey.shape[0], 0:grey.shape[1]].astype(np.float64)
+    for _ in range(3):
+        d = np.hypot(rr - cr, cc - cc_)
+        ring = (d > 1.6 * radius_px + 1) & (d < 2.6 * radius_px + 3)
+        inner = d <= 1.4 * radius_px
+        if ring.sum() < 12 or inner.sum() < 4:
+            raise MarkerNotFoundError("dot too close to the frame border")
+        M = np.column_stack([np.ones(ring.sum()), rr[ring], cc[ring]])
+        coef, *_ = np.linalg.lstsq(M, grey[ring].astype(np.float64), rcond=None)
+        bg = np.maximum(coef[0] + coef[1] * rr + coef[2] * cc, 1e-3)
+        # coverage from the image relative to its local background: illumination multiplies
+        # dot and background alike, so a darkness weight (bg - I) would lean to the bright side
+        rel = grey / bg
+        core = d <= 0.5 * radius_px
+        dark = float(np.median(rel[core])) if core.any() else float(rel.min())
+        if dark > 0.6:
+            raise MarkerNotFoundError("no dark dot in the image")
+        w = np.clip((1.0 - rel) / (1.0 - dark), 0.0, 1.0) * inner
+        cr, cc_ = float((w * rr).sum() / w.sum()), float((w * cc).sum() / w.sum())
+    return cr + r0, cc_ + c0

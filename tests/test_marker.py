@@ -45,3 +45,30 @@ def test_no_marker_raises():
         find_marker_center(img)
     with pytest.raises(MarkerNotFoundError):
         find_marker_center(np.zeros(FAST_SHAPE, np.uint8))
+
+
+def test_find_dot_center_is_exact_on_a_supersampled_dot_under_a_light_ramp():
+    """A pressed mark (0.8 mm dot) drawn at 8x supersampling on a background with a strong
+    brightness ramp and noise: the centre must be found to a few hundredths of a pixel."""
+    import cv2
+    import numpy as np
+
+    from perception.marker import find_dot_center
+
+    rng = np.random.default_rng(3)
+    errs = []
+    for trial in range(12):
+        H, W, S = 120, 140, 8
+        r_true, c_true = 60 + rng.uniform(-5, 5), 70 + rng.uniform(-5, 5)
+        radius = rng.uniform(5.0, 23.0)
+        hi = np.full((H * S, W * S), 255, np.uint8)
+        cv2.circle(hi, (int(round(((c_true + 0.5) * S - 0.5) * 16)), int(round(((r_true + 0.5) * S - 0.5) * 16))),
+                   int(round(radius * S * 16)), 0, -1,
+                   lineType=cv2.LINE_8, shift=4)
+        cover = 1.0 - cv2.resize(hi, (W, H), interpolation=cv2.INTER_AREA).astype(float) / 255.0
+        rows, cols = np.mgrid[0:H, 0:W]
+        bg = 200.0 * (1.0 - 0.004 * cols + 0.002 * rows)          # ~40 % ramp over 100 px
+        img = bg * (1 - cover) + 12.0 * cover + rng.normal(0, 1.5, (H, W))
+        r, c = find_dot_center(np.clip(img, 0, 255).astype(np.uint8), radius)
+        errs.append(np.hypot(r - r_true, c - c_true))
+    assert max(errs) < 0.06, errs
