@@ -59,21 +59,37 @@ class CameraModel(LeafSystem):
             return
         # copy out of Drake's cache before changing it
         # a monochrome sensor: one grey channel, written to R, G and B
+        import cv2
+
         src = self._in.Eval(context).data
-        grey = src[:, :, 0].astype(np.float32) * 0.299 + src[:, :, 1] * 0.587 + src[:, :, 2] * 0.114
+        grey = cv2.cvtColor(src, cv2.COLOR_RGBA2GRAY).astype(np.float32)   # copies out of Drake's cache
         self._composite_decals(context, grey)
         grey *= self._gain
         nz = self._noise
-        rng = np.random.default_rng([self._seed, 11, max(n, 0)])
         if nz.shot_noise or nz.read_noise_dn:
-            sigma = np.sqrt((nz.shot_noise * 255.0) ** 2 * (grey / 255.0) + nz.read_noise_dn ** 2)
-            grey += sigma * rng.standard_normal(grey.shape, dtype=np.float32)
+            rng = np.random.default_rng([self._seed, 11, max(n, 0)])
+            sigma = cv2.sqrt(grey * np.float32((nz.shot_noise * 255.0) ** 2 / 255.0) + np.float32(nz.read_noise_dn ** 2))
+            grey += sigma * self._noise_field(rng)
         g8 = np.clip(grey + 0.5, 0, 255).astype(np.uint8)
         data = out.mutable_data
         data[:, :, 0] = g8
         data[:, :, 1] = g8
         data[:, :, 2] = g8
         data[:, :, 3] = 255
+
+    def _noise_field(self, rng):
+        """Unit Gaussian noise for one frame: a fixed field drawn once, shifted and flipped by a
+        random amount per frame (pixel noise stays independent of the scene and of the previous
+        frame, and a 10 MP frame costs a roll instead of ten million fresh draws)."""
+        if getattr(self, "_field", None) is None:
+            self._field = np.random.default_rng([self._seed, 13]).standard_normal((self._h, self._w), dtype=np.float32)
+        f = np.roll(self._field, (int(rng.integers(self._h)), int(rng.integers(self._w))), axis=(0, 1))
+        k = int(rng.integers(4))
+        if k & 1:
+            f = f[::-1]
+        if k & 2:
+            f = f[:, ::-1]
+        return f
 
     def _composite_decals(self, context, grey):
         decals = self._decals.Eval(context) if self._decals.HasValue(context) else []

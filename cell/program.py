@@ -58,6 +58,7 @@ class Knowledge:
     offset_flipped_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # the same, camera half-turned
     offset_check_mm: float = float("nan")
     plan: object = None
+    coupon_shift_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # coupon seen vs drawn
     cal_q_centre: object = None                        # camera over the marker (nine-point centre)
     cal_pixels: list = field(default_factory=list)     # the nine-point data, kept to save and refit
     cal_points: list = field(default_factory=list)
@@ -355,7 +356,8 @@ class CellProgram:
 
         p_nom = np.r_[coupon_layout_F(self.panel)[key] * 1e-3, 0.0]
         p = self.k.X_WF.inverse() @ (self.X_WF_prior @ p_nom)
-        return p[:2] * 1e3
+        # once the marker has been seen, the whole coupon is where the marker was found
+        return p[:2] * 1e3 + self.k.coupon_shift_mm
 
     def nine_point_calibration(self):
         if self.saved is not None:
@@ -380,7 +382,9 @@ class CellProgram:
             except ProgramError:
                 if attempt:
                     raise
-        m = m + eq10_displacement(A0, rc[0], rc[1], (self.rows, self.cols))
+        m_seen = m + eq10_displacement(A0, rc[0], rc[1], (self.rows, self.cols))
+        self.k.coupon_shift_mm = m_seen - m
+        m = m_seen
         pixels, points = [], []
         for oy in (-0.36, 0.0, 0.36):
             for ox in (-0.38, 0.0, 0.38):
@@ -517,8 +521,9 @@ class CellProgram:
         return [h for h in self.panel.holes if abs(h.x_mm - camera_F_mm[0]) < half and abs(h.y_mm - camera_F_mm[1]) < half]
 
     def look(self, camera_F_mm, bound_mm, correction=None):
-        """Photograph and register. Retakes a dropped (black) frame once. Returns
-        (detections, registration, holes in view)."""
+        """Photograph and register. Retakes a dropped (black) frame once. ``correction`` (mm in
+        {F}) is what an earlier photo found the drawing to be off by here, so ``bound_mm`` bounds
+        only what is still unknown. Returns (detections, registration, holes in view)."""
         for attempt in range(2):
             img = yield Photo()
             if img.max() > 0:
@@ -527,9 +532,8 @@ class CellProgram:
             self.log("camera frame dropped: retaking")
         holes = self.in_view(camera_F_mm, bound_mm)
         dets = detect_holes(img, self.mm_per_px_nominal)
-        pred = self.predicted_px(camera_F_mm, holes)
-        if correction is not None:
-            pred = pred + correction
+        shift = np.zeros(2) if correction is None else np.asarray(correction, float)
+        pred = self.predicted_px(np.asarray(camera_F_mm) - shift, holes)
         reg = register_constellation(dets, holes, pred, self.mm_per_px_nominal, (self.rows, self.cols), max_offset_mm=bound_mm)
         return dets, reg, holes
 
@@ -592,14 +596,16 @@ class CellProgram:
                 rec["reason"] = f"hole not found: {chk2.reason} (first photo: {chk.reason})"
                 return rec
             target = self.position_of(d2[chk2.detection_index], guess)
-        # -- precise positioning: photo -> pixel error -> Eq. 10 -> short move
+        # -- precise positioning: photo -> pixel error -> Eq. 10 -> short move. Neighbours are
+        # predicted where the drawing puts them, moved by what the target was measured off by.
+        drawing_offset = target - np.array([hole.x_mm, hole.y_mm])
         q = self._q
         tol = self.sc.servo.tolerance_mm
         correction = None
         for it in range(self.sc.servo.max_iterations + 1):
             q = self.camera_q(solver, target, q)
             yield Move(q, settle_s=self.sc.servo.settle_s, label="precise")
-            dets_p, reg_p, holes_p = yield from self.look(target, bound_mm=2.0)
+            dets_p, reg_p, holes_p = yield from self.look(target, bound_mm=2.0, correction=drawing_offset)
             chk = target_identity_check(reg_p, hid, dets_p, self.centre)
             if not chk.ok:
                 rec["reason"] = f"precise positioning: {chk.reason}"

@@ -40,6 +40,12 @@ class _Rec:
     step: tuple = ()
     verdict: ObserverVerdict = ObserverVerdict()
 
+    def __deepcopy__(self, memo):
+        # Drake copies abstract state on every update; every field is immutable (tuples and a
+        # frozen verdict), so a shallow copy is a true copy -- and it does not copy the last
+        # verdict's curve 500 times a second
+        return _Rec(self.running, self.angle, self.torque, self.step, self.verdict)
+
 
 class TorqueCurveObserver(LeafSystem):
     """templates: a TemplateSet, or {screw size: TemplateSet} with ``size`` picking one."""
