@@ -18,7 +18,9 @@ from quality.readers import read_cs351_json
 from quality.templates import fit_templates
 from quality.verdict import classify_curve, evaluate, teaching_label
 
-DATA = "/work/shared/data/tightening/hicss-s01-dev"
+from models import tightening_data_dir
+
+DATA = str(tightening_data_dir() or "../shared/data/tightening/hicss-s01-dev")
 
 
 def training_runs(y: np.ndarray, n: int, rep: int, rule: str) -> np.ndarray:

@@ -22,7 +22,6 @@ arm and plate pose are what the controller's own plant uses (``MakeControllerPla
 from __future__ import annotations
 
 import math
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,7 +41,7 @@ from pydrake.geometry import ClippingRange, ColorRenderCamera, DepthRange, Depth
 from models.arm import UR5E_DH, perturb_dh, JOINT_NAMES
 from models.end_effector import SLIDE_STROKE, CAMERA_OFFSET, LASER_OFFSET
 from models.panel import Panel, load_panel
-from models.plate_mesh import write_plate_meshes
+from models.plate_mesh import cached_plate_meshes, write_plate_meshes
 from models.robot import add_arm_and_tool, add_table_and_fixture
 
 from .arm_systems import GravityCompensation, RepeatabilityNoise, SlideCylinder
@@ -166,7 +165,10 @@ def _add_plate_visuals(plant, truth: CellTruth, mesh_dir: str):
     laser's label render can tell a bore from the face) and covers on occluded holes."""
     panel = truth.panel
     drilled_panel = panel.with_holes([h for h in panel.holes if h.id in truth.drilled])
-    plate_obj, bores_obj = write_plate_meshes(drilled_panel, mesh_dir, name="plate")
+    if mesh_dir is None:
+        plate_obj, bores_obj = cached_plate_meshes(drilled_panel)
+    else:
+        plate_obj, bores_obj = write_plate_meshes(drilled_panel, mesh_dir, name="plate")
     covers = {}
     for h in panel.holes:
         if h.id in truth.occluded:
@@ -202,7 +204,6 @@ def image_centre(intrinsics: CameraInfo) -> tuple[float, float]:
 def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = None, mesh_dir: str | None = None):
     """Build the station Diagram for ``scenario``. See the module docstring for its ports."""
     truth = truth or sample_truth(scenario)
-    mesh_dir = mesh_dir or tempfile.mkdtemp(prefix="screwcell_mesh_")
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name("plant")

@@ -147,3 +147,25 @@ def write_plate_meshes(panel: Panel, out_dir, name: str | None = None) -> tuple[
     plate.write(p_plate)
     bores.write(p_bores)
     return str(p_plate), str(p_bores)
+
+
+def cached_plate_meshes(panel: Panel) -> tuple[str, str]:
+    """The plate's meshes from a cache keyed by the panel geometry and this generator's source
+    (``$SCREWCELL_CACHE_DIR`` or ``~/.cache/screwcell``), so repeated runs neither regenerate
+    them nor leave temporary folders behind. Falls back to a temporary folder if the cache is
+    not writable."""
+    import hashlib
+    import json
+
+    spec = {"w": panel.width_mm, "h": panel.height_mm, "t": panel.thickness_mm,
+            "holes": [[h.x_mm, h.y_mm, h.bore_mm, h.countersink_mm] for h in panel.holes],
+            "code": hashlib.sha256(Path(__file__).read_bytes()).hexdigest()}
+    key = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
+    root = Path(os.environ.get("SCREWCELL_CACHE_DIR") or Path.home() / ".cache" / "screwcell") / "meshes" / key
+    plate, bores = root / "plate_plate.obj", root / "plate_bores.obj"
+    if plate.is_file() and bores.is_file():
+        return str(plate), str(bores)
+    try:
+        return write_plate_meshes(panel, root, name="plate")
+    except OSError:
+        return write_plate_meshes(panel, tempfile.mkdtemp(prefix="screwcell_mesh_"), name="plate")

@@ -13,8 +13,10 @@ from quality.process_model import synthetic_curves, vdi2230_torque_Nm
 from quality.readers import cs351_curve
 from quality.verdict import classify_curve, evaluate
 
-DATA = Path("/work/shared/data/tightening/hicss-s01-dev")
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="real CS351 data not present")
+from models import tightening_data_dir
+
+DATA = tightening_data_dir() or Path("/nonexistent")
+needs_data = pytest.mark.skipif(not DATA.is_dir(), reason="real CS351 data not present (../shared/data/tightening)")
 
 
 def _files(n_ok, n_nok):
