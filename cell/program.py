@@ -92,6 +92,7 @@ class CellProgram:
         self._solvers = {}
         self.offsets = tool_frame_offsets()
         self.laser_dropouts = 0          # single readings without a return, recovered by a re-read
+        self.dropped_frames = 0          # black frames, recognised and retaken
         self.notes = []                  # what happened to the current hole besides the plan
         # +1: camera in its calibrated orientation; -1: half a turn of J6 away. After each screw
         # the tool stays where the offset move left it, so holes alternate (one half turn per
@@ -159,8 +160,9 @@ class CellProgram:
                     "cycle_time_s": plan.cycle_time_s, "baseline_cycle_time_s": plan.baseline_cycle_time_s,
                     "photos_lower_bound": plan.photos_lower_bound, "optimal": plan.optimal})
         order = {h: i for i, h in enumerate(plan.sequence)}
-        limit = self.sc.max_holes or len(plan.sequence)
-        todo = [h for h in plan.sequence[:limit] if h not in self.skip]
+        chosen = [h for h in plan.sequence if not self.sc.holes or h in set(self.sc.holes)]
+        limit = self.sc.max_holes or len(chosen)
+        todo = [h for h in chosen[:limit] if h not in self.skip]
         for pi in plan.photo_order:
             photo = plan.photos[pi]
             members = sorted((h for h in photo.hole_ids if h in todo), key=order.get)
@@ -374,14 +376,8 @@ class CellProgram:
         A0 = np.array([[0.0, -s, 0.0], [s, 0.0, 0.0]])
         q = solver.camera(tuple(m)).q
         yield Move(q, label="nine-point")
-        for attempt in range(2):
-            img = yield Photo("nine-point")
-            try:
-                rc = self.find_dot(img, 6.0, f"nine-point calibration, camera at {m.round(2)} mm")
-                break
-            except ProgramError:
-                if attempt:
-                    raise
+        img = yield from self.photo("nine-point")
+        rc = self.find_dot(img, 6.0, f"nine-point calibration, camera at {m.round(2)} mm")
         m_seen = m + eq10_displacement(A0, rc[0], rc[1], (self.rows, self.cols))
         self.k.coupon_shift_mm = m_seen - m
         m = m_seen
@@ -391,14 +387,8 @@ class CellProgram:
                 c = m + np.array([ox, oy]) * fov
                 q = solver.camera(tuple(c), q).q
                 yield Move(q, label="nine-point")
-                for attempt in range(2):   # a dropped frame is retaken once
-                    img = yield Photo("nine-point")
-                    try:
-                        rc = self.find_dot(img, 6.0, f"nine-point calibration, camera at {c.round(2)} mm")
-                        break
-                    except ProgramError:
-                        if attempt:
-                            raise
+                img = yield from self.photo("nine-point")
+                rc = self.find_dot(img, 6.0, f"nine-point calibration, camera at {c.round(2)} mm")
                 pixels.append(rc)
                 points.append(c)
                 if ox == 0.0 and oy == 0.0:
@@ -474,7 +464,7 @@ class CellProgram:
                 spot = p + np.array([5.0 * k, row])
                 correction = np.mean(estimates, axis=0) if estimates else np.zeros(2)
                 yield from self.press_mark(solver, spot, correction)
-                img = yield Photo("offset")
+                img = yield from self.photo("offset")
                 half = (3.0 if not estimates else 1.5) / self.mm_per_px_nominal
                 rc = self.find_dot(img, MARK_DISC_MM, "offset calibration", search=(self.centre[0], self.centre[1], half))
                 miss = eq10_displacement(self._A(), rc[0], rc[1], (self.rows, self.cols))
@@ -520,16 +510,21 @@ class CellProgram:
         half = 0.5 * fov.max() + bound_mm
         return [h for h in self.panel.holes if abs(h.x_mm - camera_F_mm[0]) < half and abs(h.y_mm - camera_F_mm[1]) < half]
 
+    def photo(self, label=""):
+        """A frame; a dropped (black) one is recognised and retaken once, with a note."""
+        img = yield Photo(label)
+        if img.max() == 0:
+            self.notes.append(f"camera frame dropped{' (' + label + ')' if label else ''}: retaken")
+            self.dropped_frames += 1
+            self.log("camera frame dropped: retaking")
+            img = yield Photo(label)
+        return img
+
     def look(self, camera_F_mm, bound_mm, correction=None):
         """Photograph and register. Retakes a dropped (black) frame once. ``correction`` (mm in
         {F}) is what an earlier photo found the drawing to be off by here, so ``bound_mm`` bounds
         only what is still unknown. Returns (detections, registration, holes in view)."""
-        for attempt in range(2):
-            img = yield Photo()
-            if img.max() > 0:
-                break
-            self.notes.append("camera frame dropped: retaken")
-            self.log("camera frame dropped: retaking")
+        img = yield from self.photo()
         holes = self.in_view(camera_F_mm, bound_mm)
         dets = detect_holes(img, self.mm_per_px_nominal)
         shift = np.zeros(2) if correction is None else np.asarray(correction, float)

@@ -125,6 +125,7 @@ class Scenario:
     simulator_config: SimulatorConfig = field(default_factory=lambda: SimulatorConfig(
         target_realtime_rate=0.0, publish_every_time_step=False))
     fov_margin_mm: float = 1.0
+    holes: typing.List[str] = field(default_factory=list)   # screw only these ids (plan order); empty = all
     max_holes: int = 0                             # 0 = every hole; else the first N in plan order
     random_seed: int = 0
 
@@ -210,6 +211,13 @@ def validate_scenario(s: Scenario, source: str) -> None:
         raise InputError(source, "screwdriver.feed", f"must be blow_feed or presenter, got {s.screwdriver.feed!r}")
     positive("servo.tolerance_mm", s.servo.tolerance_mm)
     positive("servo.max_iterations", s.servo.max_iterations)
+    if s.holes:
+        from models.panel import load_panel
+
+        ids = set(load_panel(panel_path(s)).hole_ids)
+        for i, h in enumerate(s.holes):
+            if h not in ids:
+                raise InputError(source, f"holes[{i}]", f"no hole {h!r} on the panel")
     for i, fault in enumerate(s.faults):
         if fault.kind not in FAULT_KINDS:
             raise InputError(source, f"faults[{i}].kind", f"unknown fault {fault.kind!r} (known: {', '.join(FAULT_KINDS)})")
