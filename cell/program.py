@@ -39,6 +39,7 @@ from .controller import Emit, LaserReading, Move, Photo, Probe, Reverse, Slide, 
 
 MARK_DISC_MM = 0.8
 OFFSET_PRESSES = 4           # marks per camera orientation in the offset calibration
+MARK_SPACING_MM = 8.0        # between marks on the coupon
 EDGE_BRACKET_MM = 7.0        # edge probes start +- this around the drawing's edge ...
 EDGE_SEARCH_MM = 21.0        # ... and widen in bracket steps up to this (arm + placement error)
 EDGE_RESOLUTION_MM = 0.01
@@ -457,15 +458,17 @@ class CellProgram:
         solver = self.solver(self.k.X_WF)
         p = self.coupon_F("press")
         misses = []
-        for orient, row in ((1, 0.0), (-1, -5.0)):
+        for orient, row in ((1, 0.0), (-1, MARK_SPACING_MM)):
             self.orient = orient
             estimates = []
             for k in range(OFFSET_PRESSES):
-                spot = p + np.array([5.0 * k, row])
+                spot = p + np.array([MARK_SPACING_MM * (k - (OFFSET_PRESSES - 1) / 2), row])
                 correction = np.mean(estimates, axis=0) if estimates else np.zeros(2)
                 yield from self.press_mark(solver, spot, correction)
                 img = yield from self.photo("offset")
-                half = (3.0 if not estimates else 1.5) / self.mm_per_px_nominal
+                # the first mark of an orientation lands within the tool's build tolerance
+                # (a few mm when the last link's twist is off); later ones on the servo pixel
+                half = (0.75 * MARK_SPACING_MM if not estimates else 1.5) / self.mm_per_px_nominal
                 rc = self.find_dot(img, MARK_DISC_MM, "offset calibration", search=(self.centre[0], self.centre[1], half))
                 miss = eq10_displacement(self._A(), rc[0], rc[1], (self.rows, self.cols))
                 if estimates:
