@@ -88,8 +88,7 @@ def test_resume_after_sigkill_finishes_every_hole_exactly_once(tmp_path):
     args = SCREWCELL + ["simulate", "--scenario", "fast", "--max-holes", "4", "--out", str(out), "--no-playback", "--no-plots", "--quiet"]
     proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     log = out / "log.jsonl"
-    deadline = time.time() + 240
-    while time.time() < deadline:
+    for _ in range(1200):   # poll for up to ~4 minutes (a guard, not a timing check)
         if log.exists() and log.read_text().count("\n") >= 2:
             break
         if proc.poll() is not None:
