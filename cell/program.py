@@ -617,6 +617,8 @@ class CellProgram:
             yield Probe("precise_photo", {"hole": hid, "iteration": it})
             if err <= tol:
                 break
+            if it >= self.sc.servo.target_iterations and err <= self.sc.servo.accept_mm:
+                break    # the paper's two corrections are done and the joint accepts this error
             if it == self.sc.servo.max_iterations:
                 if err <= self.sc.servo.accept_mm:
                     break    # not below the tolerance, but inside what the joint accepts

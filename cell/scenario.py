@@ -94,8 +94,9 @@ class Fault:
 @dataclass
 class Servo:
     tolerance_mm: float = 0.02        # stop precise positioning below this measured error (repeatability floor ~0.01)
-    accept_mm: float = 0.03           # after max_iterations, still screw if below this
-    max_iterations: int = 4
+    accept_mm: float = 0.03           # after target_iterations, screw if below this
+    target_iterations: int = 2        # after this many corrections, accept_mm is good enough
+    max_iterations: int = 4           # beyond accept_mm, keep correcting up to this many
     max_retries: int = 1              # re-centred photos before a hole is given up
     settle_s: float = 0.15            # wait after a move before a photo
 
