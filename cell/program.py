@@ -184,7 +184,7 @@ class CellProgram:
 
     def _probe_point(self, target, search):
         """The candidate nearest ``target`` whose neighbourhood (``search`` offsets) is hole-free."""
-        W, H = self.panel.width_mm, self.panel.height_mm
+        W = self.panel.width_mm
         best = None
         for dx in np.arange(-0.3 * W, 0.3 * W, 2.0):
             p = np.asarray(target, float) + [dx, 0.0]
@@ -548,7 +548,6 @@ class CellProgram:
 
     def work_photo(self, pi, photo, members):
         solver = self.solver(self.k.X_WF)
-        plan = self.k.plan
         c = np.asarray(photo.center_mm, float)
         self._q = self.camera_q(solver, c, getattr(self, "_q", None))
         yield Move(self._q, label="photo")
@@ -570,7 +569,6 @@ class CellProgram:
         rec = {"notes": self.notes, "type": "hole", "id": hid, "size": hole.size, "photo": int(pi), "iterations": [],
                "precise_iterations": 0, "result": "failed", "reason": "", "verdict": None, "distances": {},
                "final_measured_mm": None}
-        timing = {}
         # -- approximate positioning from the sub-area photo
         chk = target_identity_check(reg, hid, dets, self.centre)
         target = None
@@ -599,7 +597,6 @@ class CellProgram:
         drawing_offset = target - np.array([hole.x_mm, hole.y_mm])
         q = self._q
         tol = self.sc.servo.tolerance_mm
-        correction = None
         for it in range(self.sc.servo.max_iterations + 1):
             q = self.camera_q(solver, target, q)
             yield Move(q, settle_s=self.sc.servo.settle_s, label="precise")

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from quality.process_model import ProcessParams, ScrewCase, TighteningProcess
 
@@ -66,8 +66,6 @@ class ScrewdriverProcess(LeafSystem):
         return np.random.default_rng([self._seed, h & 0xFFFFFFFF, (h >> 32) & 0xFFFFFFFF])
 
     def _update(self, context, state):
-        import copy
-
         case = self.get_input_port(2).Eval(context)
         cmd = float(self.get_input_port(0).Eval(context)[0])
         lat = float(self.get_input_port(1).Eval(context)[0])

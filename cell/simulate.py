@@ -195,7 +195,6 @@ def _run(scenario, spec, out, prior, done_ids, saved_cal, show_progress, playbac
     from pydrake.systems.analysis import Simulator
 
     from .diagram import MakeCellDiagram
-    from .program import CellProgram
 
     meshcat = None
     if playback:
@@ -232,7 +231,6 @@ def _run(scenario, spec, out, prior, done_ids, saved_cal, show_progress, playbac
         prog.update(done=holes_done, phase="framing")
     events, seen = [], 0
     records = list(r for r in prior if r.get("type") == "hole")
-    scored = 0
     t_wall0 = time.perf_counter()
     last_hole_t = None
     last_hole_wall = time.perf_counter()
@@ -345,7 +343,7 @@ def _add_screw_objects(meshcat, truth):
         base = f"/results/{h.id}"
         meshcat.SetObject(f"{base}/screw", Cylinder(0.5e-3 * h.countersink_mm, 0.004), Rgba(0.85, 0.7, 0.25, 1.0))
         meshcat.SetObject(f"{base}/failed", Cylinder(0.9e-3 * h.countersink_mm, 0.003), Rgba(0.9, 0.1, 0.1, 1.0))
-        from pydrake.math import RigidTransform, RotationMatrix
+        from pydrake.math import RigidTransform
 
         up = truth.X_WF_true.rotation().col(2)
         meshcat.SetTransform(f"{base}/screw", RigidTransform(truth.X_WF_true.rotation(), p + up * 0.002))

@@ -33,7 +33,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Multiplexer, StateInterpolatorWithDiscreteDerivative
+from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 from pydrake.geometry import Mesh
 from pydrake.systems.sensors import RgbdSensor, CameraInfo
 from pydrake.geometry import ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera, RenderCameraCore
@@ -130,7 +130,6 @@ def _add_coupon(plant, truth: CellTruth):
     """A white calibration coupon on a stand bolted to the table beside the plate, its face at
     the plate's working height, with a printed dark disc (the nine-point marker)."""
     from pydrake.geometry import Box
-    from models.robot import FIXTURE_HEIGHT
 
     lay = coupon_layout_F(truth.panel)
     X_WF = truth.X_WF_nominal
@@ -287,7 +286,7 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     # --- the screw-locking device: process model and the truth it needs (what the bit is over)
     from models.end_effector import tool_frame_offsets
     from .screwdriver_process import ScrewdriverProcess
-    from .truth import BitTruth, MARK_RADIUS_M
+    from .truth import BitTruth
 
     X_TD = tool_frame_offsets(truth.tool_errors_m)["driver_axis"]
     hole_ids = [h.id for h in truth.panel.holes if h.id in truth.drilled]

@@ -50,7 +50,6 @@ def _face_triangles(panel: Panel):
         d = np.hypot(grid[:, None, 0] - xy[None, :, 0], grid[:, None, 1] - xy[None, :, 1]) - rad[None, :]
         grid = grid[(d > 1.0).all(axis=1)]
     pts.append(grid)
-    n_fixed = sum(len(p) for p in pts)
     rims = []
     for (cx, cy), r in zip(xy, rad):
         rims.append(_ring(cx, cy, r, RIM_SEGMENTS))

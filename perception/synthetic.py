@@ -14,7 +14,7 @@ circle centres (ground truth stays the geometric centre).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np

@@ -43,7 +43,7 @@ def _scenario(arg, panel):
         return Feeder("presenter", {s: (step * (k + 0.5), -40.0) for k, s in enumerate(sizes)}), CycleTimes()
     path = Path(arg)
     if not path.is_file():
-        raise InputError(arg, "scenario", f"not 'blow', 'presenter' or an existing YAML file")
+        raise InputError(arg, "scenario", "not 'blow', 'presenter' or an existing YAML file")
     import yaml
 
     try:

@@ -20,7 +20,7 @@ import numpy as np
 from models.errors import InputError
 
 from .curve import Curve
-from .normalise import Normaliser, _resample, curve_phases, fit_normaliser, phase_frechet
+from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
 
 FORMAT = "screwcell.quality.templates/1"
 MAX_DEGREE = 10
