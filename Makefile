@@ -11,6 +11,7 @@ export DRAKE_ALLOW_NETWORK ?= meshcat
 .PHONY: demo test bench setup clean
 
 $(STAMP): pyproject.toml
+	@bash .ci/system-deps || echo "screwcell: continuing without the system packages above (rendering may fail)"
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
