@@ -27,13 +27,10 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from models.end_effector import SLIDE_STROKE
 
-import os
-_DEBUG = bool(os.environ.get('SCREWCELL_DEBUG'))
 PERIOD_S = 0.02              # 50 Hz task level; the trajectory itself is evaluated continuously
 IN_POSITION_RAD = 2e-4       # joint tracking window for "in position"
 STILL_RAD_S = 2e-4           # and every joint slower than this: settled to a few micrometres
 SLIDE_WINDOW_M = 2e-4
-EXPOSURE_S = 0.0             # the frame is read at the next tick (one period later)
 
 
 # ---------------------------------------------------------------------------- actions
@@ -163,10 +160,6 @@ class CellController(LeafSystem):
         else:
             out.SetFromVector(s.q_hold)
 
-    def commanded(self, s: ControllerState) -> np.ndarray:
-        """Where the arm is commanded to be at the end of the current move."""
-        return s.q_hold
-
     # ------------------------------------------------------------------ update
     def _update(self, context, state):
         s = state.get_mutable_abstract_state(self._state).get_mutable_value()
@@ -232,19 +225,15 @@ class CellController(LeafSystem):
             if (err > IN_POSITION_RAD or not still) and t < s.traj_t1 + a.settle_s + 2.0:
                 return False, None
             s.traj = None
-            if _DEBUG: print("move", a.label, "track", err, "dur", s.traj_t1 - s.action_t0)
             return True, {"duration_s": s.traj_t1 - s.action_t0, "tracking_rad": float(err)}
-        if isinstance(a, Photo):
-            if t <= s.action_t0 + EXPOSURE_S + 1e-9 and s.stage == 0:
+        if isinstance(a, (Photo, LaserReading)):
+            if s.stage == 0:   # the trigger went out this tick: read the sensor at the next one
                 s.stage = 1
                 return False, None
+            if isinstance(a, LaserReading):
+                return True, float(self._laser.Eval(context)[0])
             img = self._img.Eval(context).data
             return True, np.array(img[:, :, 0], dtype=np.uint8, copy=True)   # copy out of Drake's cache
-        if isinstance(a, LaserReading):
-            if s.stage == 0:
-                s.stage = 1
-                return False, None
-            return True, float(self._laser.Eval(context)[0])
         if isinstance(a, Slide):
             target = SLIDE_STROKE if a.extend else 0.0
             return abs(self._slide.Eval(context)[0] - target) < SLIDE_WINDOW_M, None

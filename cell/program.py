@@ -173,53 +173,35 @@ class CellProgram:
         yield Emit({"type": "done", "wall_s": time.perf_counter() - t_wall0})
 
     # ------------------------------------------------------------------ 1. three-point framing
-    def _clear_points(self, candidates, margin_mm=LASER_CLEARANCE_MM):
-        xy = self.panel.xy()
-        r = np.array([h.countersink_mm / 2 for h in self.panel.holes])
-        out = []
-        for p in candidates:
-            if not len(xy) or np.all(np.hypot(*(xy - p).T) - r > margin_mm):
-                out.append(np.asarray(p, float))
-        return out
+    def _clear_mask(self, P, margin_mm=LASER_CLEARANCE_MM):
+        """For points P (N x 2, mm in {F}): True where every countersink is > margin away."""
+        P = np.asarray(P, float).reshape(-1, 2)
+        ok = np.ones(len(P), bool)
+        for (hx, hy), h in zip(self.panel.xy(), self.panel.holes):
+            ok &= np.hypot(P[:, 0] - hx, P[:, 1] - hy) - 0.5 * h.countersink_mm > margin_mm
+        return ok
 
-    def _probe_point(self, target, search):
-        """The candidate nearest ``target`` whose neighbourhood (``search`` offsets) is hole-free."""
-        W = self.panel.width_mm
-        best = None
-        for dx in np.arange(-0.3 * W, 0.3 * W, 2.0):
-            p = np.asarray(target, float) + [dx, 0.0]
-            if not (0 < p[0] < W):
-                continue
-            if len(self._clear_points([p + s for s in search])) == len(search):
-                if best is None or abs(dx) < abs(best[0] - target[0]):
-                    best = p
-        if best is None:
-            raise ProgramError(f"no hole-free laser probe point near {target}")
-        return best
+    def _probe_point(self, target, search, along):
+        """The point nearest ``target``, moved along axis ``along`` (0: x, 1: y) within +-30 % of
+        the plate, whose neighbourhood (``search`` offsets) is hole-free."""
+        extent = (self.panel.width_mm, self.panel.height_mm)[along]
+        search = np.asarray(search, float).reshape(-1, 2)
+        for d in sorted(np.arange(-0.3 * extent, 0.3 * extent, 2.0), key=abs):
+            p = np.asarray(target, float).copy()
+            p[along] += d
+            if 0 < p[along] < extent and self._clear_mask(p + search).all():
+                return p
+        raise ProgramError(f"no hole-free laser probe point near {target}")
 
     def _clear_point_near(self, target, inset_mm=4.0):
         """The point of the face nearest ``target`` that is clear of every countersink."""
         W, H = self.panel.width_mm, self.panel.height_mm
         gx, gy = np.meshgrid(np.arange(inset_mm, W - inset_mm + 0.01, 0.5), np.arange(inset_mm, H - inset_mm + 0.01, 0.5))
         P = np.column_stack([gx.ravel(), gy.ravel()])
-        xy = self.panel.xy()
-        if len(xy):
-            r = np.array([h.countersink_mm / 2 for h in self.panel.holes])
-            ok = np.ones(len(P), bool)
-            for (hx, hy), hr in zip(xy, r):
-                ok &= np.hypot(P[:, 0] - hx, P[:, 1] - hy) - hr > LASER_CLEARANCE_MM
-            P = P[ok]
+        P = P[self._clear_mask(P)]
         if not len(P):
             raise ProgramError("no hole-free point on the plate face for the laser")
         return P[int(np.argmin(np.hypot(P[:, 0] - target[0], P[:, 1] - target[1])))]
-
-    def _probe_point_y(self, target, search, H):
-        p0 = np.asarray(target, float)
-        for dy in sorted(np.arange(-0.3 * H, 0.3 * H, 2.0), key=abs):
-            p = p0 + [0.0, dy]
-            if len(self._clear_points([p + s for s in search])) == len(search):
-                return p
-        raise ProgramError(f"no hole-free laser probe point near {target}")
 
     def _laser_at(self, solver, p_F_mm, q_seed):
         """Move the laser over p (prior {F} mm), read it; returns (hit point in world or None, reading)."""
@@ -278,10 +260,7 @@ class CellProgram:
                 span = np.arange(-EDGE_SEARCH_MM, inner + 0.01, 0.5)
                 search = [np.array([0.0, s]) if axis == 1 else np.array([s, 0.0]) for s in span]
                 try:
-                    if axis == 1:
-                        p0 = self._probe_point(target, search)
-                    else:
-                        p0 = self._probe_point_y(target, search, H)
+                    p0 = self._probe_point(target, search, along=1 - axis)
                     break
                 except ProgramError:
                     continue
@@ -323,8 +302,12 @@ class CellProgram:
         # answers, then outwards in bracket steps until it does not
         inside = inner_mm
         hit_in = yield from probe(inside)
-        steps = [s for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_SEARCH_MM + 0.01, EDGE_BRACKET_MM)
-                 if len(self._clear_points([p0 + (np.array([0.0, s]) if axis == 1 else np.array([s, 0.0]))])) == 1]
+        steps = []
+        for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_SEARCH_MM + 0.01, EDGE_BRACKET_MM):
+            p = p0.copy()
+            p[axis] = s
+            if self._clear_mask(p)[0]:
+                steps.append(s)
         while hit_in is None and steps:
             inside = steps.pop(0)
             hit_in = yield from probe(inside)

@@ -268,7 +268,7 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     builder.ExportOutput(rgbd.color_image_output_port(), "sim.camera_rgb_clean")
 
     # --- laser: a single-beam depth + label render along the beam axis
-    depth_cam = _beam_camera(scenario.laser.min_range_m, scenario.laser.max_range_m)
+    depth_cam = _beam_camera()
     beam = builder.AddNamedSystem("laser.beam", RgbdSensor(tool_fid, RigidTransform(LASER_OFFSET + truth.tool_errors_m["laser_beam"]),
                                                             ColorRenderCamera(depth_cam.core(), False), depth_cam))
     builder.Connect(scene_graph.get_query_output_port(), beam.query_object_input_port())
@@ -357,7 +357,7 @@ class BodyFramePose(LeafSystem):
         out.set_value(self.get_input_port().Eval(context)[self._i] @ self._X_BF)
 
 
-def _beam_camera(min_range, max_range) -> DepthRenderCamera:
+def _beam_camera() -> DepthRenderCamera:
     n = LASER_IMAGE_SIZE
     f = (n / 2) / math.tan(LASER_FOV_RAD / 2)
     info = CameraInfo(n, n, f, f, (n - 1) / 2, (n - 1) / 2)
