@@ -1,5 +1,8 @@
-"""The ``screwcell`` command line. Each package registers its own verbs; bad input becomes one
-line on stderr and exit status 2, never a traceback."""
+"""The ``screwcell`` command line: simulate, plan and judge screw assembly on flat panels.
+
+Each package registers its own verbs. Bad input becomes one line on stderr
+(``screwcell: error: FILE: FIELD: what is wrong``) and exit status 2, never a traceback.
+"""
 from __future__ import annotations
 
 import argparse
@@ -8,12 +11,29 @@ import sys
 
 from models.errors import InputError
 
-# Packages that contribute verbs, each with a ``cli.register(subparsers)`` function.
-_VERB_MODULES = ("perception.cli", "planning.cli", "quality.cli", "cell.simulate_cli")
+# Packages that contribute verbs, each with a ``register(subparsers)`` function.
+_VERB_MODULES = ("models.cli", "perception.cli", "cell.plan_cli", "quality.cli", "cell.simulate_cli")
+
+
+def version() -> str:
+    """The installed package's version, or the checkout's pyproject.toml when run from source."""
+    try:
+        from importlib.metadata import PackageNotFoundError, version as _v
+
+        return _v("screwcell")
+    except PackageNotFoundError:
+        import re
+        from pathlib import Path
+
+        py = Path(__file__).resolve().parent.parent / "pyproject.toml"
+        m = re.search(r'^version\s*=\s*"([^"]+)"', py.read_text(), re.M) if py.is_file() else None
+        return m.group(1) if m else "unknown"
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="screwcell", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="screwcell", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--version", action="version", version=f"screwcell {version()}",
+                        help="Print the version and exit.")
     sub = parser.add_subparsers(dest="verb", metavar="VERB")
     sub.required = True
     for name in _VERB_MODULES:
@@ -36,7 +56,8 @@ def main(argv=None) -> int:
         print(f"screwcell: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("screwcell: interrupted", file=sys.stderr)
+        hint = getattr(args, "resume_hint", None)
+        print("screwcell: interrupted" + (f"; continue with: {hint}" if hint else ""), file=sys.stderr)
         return 130
 
 

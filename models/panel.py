@@ -152,6 +152,8 @@ def panel_from_dict(data, source: str) -> Panel:
         raise InputError(source, "panel.holes", "must be a list")
     holes = [make_hole(h, source, f"holes[{i}]") for i, h in enumerate(holes_raw)]
     if p.get("holes_csv"):
+        if not isinstance(p["holes_csv"], str):
+            raise InputError(source, "panel.holes_csv", "must be a file name")
         csv_path = Path(p["holes_csv"])
         if not csv_path.is_absolute():
             csv_path = Path(source).parent / csv_path
@@ -167,13 +169,31 @@ def load_panel(path) -> Panel:
         raise InputError(str(path), None, "no such file")
     if path.suffix.lower() == ".csv":
         raise InputError(str(path), None, "a CSV holds only holes: use load_holes_csv, or a YAML panel with holes_csv:")
+    text = read_text_utf8(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(text)
+    except RecursionError:
+        raise InputError(str(path), None, "malformed YAML: nested too deeply") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark else None
         raise InputError(str(path), where, f"malformed YAML: {getattr(e, 'problem', e)}") from None
     return panel_from_dict(data, str(path))
+
+
+def read_text_utf8(path) -> str:
+    """A text file as UTF-8 (a BOM is allowed); any other encoding is an InputError naming the
+    byte, not a UnicodeDecodeError traceback."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise InputError(str(path), None, f"cannot read: {e.strerror}") from None
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise InputError(str(path), f"byte {e.start}", f"not UTF-8 text (0x{raw[e.start]:02x}); "
+                                                       "save the file as UTF-8") from None
 
 
 def load_holes_csv(path) -> tuple[Hole, ...]:
@@ -182,23 +202,34 @@ def load_holes_csv(path) -> tuple[Hole, ...]:
     src = str(path)
     if not path.is_file():
         raise InputError(src, None, "no such file")
-    with path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        header = [c.strip() for c in (reader.fieldnames or [])]
-        missing = [c for c in ("id", "x_mm", "y_mm", "size") if c not in header]
-        if missing:
-            raise InputError(src, "header", f"missing column(s) {', '.join(missing)}; need id,x_mm,y_mm,size")
-        holes = []
-        for n, row in enumerate(reader, start=2):
-            row = {k.strip(): (v.strip() if isinstance(v, str) else v) for k, v in row.items() if k is not None}
-            if None in row.values() and any(row.values()):
-                raise InputError(src, f"line {n}", "too few fields")
-            if not any(row.values()):
-                continue
-            raw = {k: row[k] for k in ("id", "x_mm", "y_mm", "size")}
-            if row.get("countersink_mm"):
-                raw["countersink_mm"] = row["countersink_mm"]
-            holes.append(make_hole(raw, src, f"line {n}"))
+    import io
+
+    text = read_text_utf8(path)
+    if "\x00" in text:
+        raise InputError(src, None, "not a text CSV (NUL bytes)")
+    try:
+        return _holes_from_csv(io.StringIO(text, newline=""), src)
+    except csv.Error as e:
+        raise InputError(src, None, f"not a readable CSV: {e}") from None
+
+
+def _holes_from_csv(f, src) -> tuple[Hole, ...]:
+    reader = csv.DictReader(f)
+    header = [c.strip() for c in (reader.fieldnames or [])]
+    missing = [c for c in ("id", "x_mm", "y_mm", "size") if c not in header]
+    if missing:
+        raise InputError(src, "header", f"missing column(s) {', '.join(missing)}; need id,x_mm,y_mm,size")
+    holes = []
+    for n, row in enumerate(reader, start=2):
+        row = {k.strip(): (v.strip() if isinstance(v, str) else v) for k, v in row.items() if k is not None}
+        if None in row.values() and any(row.values()):
+            raise InputError(src, f"line {n}", "too few fields")
+        if not any(row.values()):
+            continue
+        raw = {k: row[k] for k in ("id", "x_mm", "y_mm", "size")}
+        if row.get("countersink_mm"):
+            raw["countersink_mm"] = row["countersink_mm"]
+        holes.append(make_hole(raw, src, f"line {n}"))
     if not holes:
         raise InputError(src, None, "no holes")
     return tuple(holes)

@@ -3,32 +3,53 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
+from models.arm import JOINT_NAMES
 from models.errors import InputError
 
 SCENARIOS = ("blow", "presenter")
 
 
-def register(subparsers):
-    p = subparsers.add_parser("plan", help="plan photos, screw sequence and moves for a panel",
-                              description=__doc__.splitlines()[0])
-    p.add_argument("panel", metavar="PANEL.yaml")
+OUTPUT_FLAGS = ("-o", "--output", "--out")   # one output flag across verbs; every spelling works
+FIG1_AMBIGUITY = 0.999   # a photo whose constellation a shifted copy matches fully: paper Fig. 1's risk
+
+
+def add_plan_arguments(p) -> None:
+    p.add_argument("panel", metavar="PANEL.yaml", nargs="?", default=None,
+                   help="The panel to plan (a YAML file; with a simulate --scenario it may be left out "
+                        "and the scenario's panel is planned).")
     p.add_argument("--fov-mm", nargs=2, type=float, metavar=("W", "H"), default=None,
-                   help="camera footprint at the working height (default: from the 3664x2748 camera, ~64.1 x 48.1)")
-    p.add_argument("--margin-mm", type=float, default=None, help="margin between a countersink and the image edge (1.0)")
+                   help="Camera footprint at the working height in mm (default: from the scenario's camera, "
+                        "or the 3664 x 2748 px camera, about 64.1 x 48.1 mm).")
+    p.add_argument("--margin-mm", type=float, default=None,
+                   help="Margin between a countersink and the image edge in mm (default 1.0, or the scenario's fov_margin_mm).")
     p.add_argument("--scenario", default="blow",
-                   help="feeding: 'blow' (blow-feed driver), 'presenter' (one feeder per size beside the plate) "
-                        "or a YAML file with feeder: {kind, positions_mm: {M3: [x, y], ...}} and cycle_times:")
-    p.add_argument("--order-only", action="store_true", help="order the holes alone as a closed tour (no photos)")
-    p.add_argument("--cost", choices=("ruckig", "euclidean"), default="ruckig", help="move cost for --order-only")
-    p.add_argument("--time-limit", type=float, default=2.0, help="ILP time limit (s)")
+                   help="Feeding and cell: 'blow' (blow-feed driver, the default), 'presenter' (one feeder per size "
+                        "beside the plate), a YAML file with feeder: {kind, positions_mm: {M3: [x, y]}} and "
+                        "cycle_times: {photo_s: ...}, or any scenario that simulate takes (a name or YAML), "
+                        "whose camera, plate pose and feeding are then used.")
+    p.add_argument("--order-only", action="store_true",
+                   help="Order the holes alone as a closed tour, without photos or joint values.")
+    p.add_argument("--cost", choices=("ruckig", "euclidean"), default="ruckig",
+                   help="Move cost for --order-only: time-optimal joint moves (ruckig) or straight-line mm.")
+    p.add_argument("--time-limit", type=float, default=2.0,
+                   help="Time limit of the photo-layout ILP in seconds (default 2.0).")
     p.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
-                   help="draw plate, photos and route (default file: <panel>_plan.png)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of text")
-    p.add_argument("-o", "--output", default=None, help="write the JSON to this file")
+                   help="Draw plate, photos, feeders and route into a PNG (default file: <panel>_plan.png).")
+    p.add_argument("--json", action="store_true", help="Print the plan as JSON on stdout instead of text.")
+    p.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
+                   help="Write the plan JSON to this file (mode 0644 under the umask).")
+    p.add_argument("--csv", default=None, metavar="FILE",
+                   help="Write the per-hole robot table (order, hole, size, x/y in {F}, photo, camera and driver "
+                        "joint values in degrees) as CSV.")
+
+
+def register(subparsers):
+    p = subparsers.add_parser("plan", help="Plan photos, screw sequence and joint values for a panel.",
+                              description=__doc__.splitlines()[0])
+    add_plan_arguments(p)
     p.set_defaults(func=run_plan)
 
 
@@ -46,9 +67,12 @@ def _scenario(arg, panel):
         raise InputError(arg, "scenario", "not 'blow', 'presenter' or an existing YAML file")
     import yaml
 
+    from models.panel import read_text_utf8
+
+    text = read_text_utf8(path)
     try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as e:
+        data = yaml.safe_load(text) or {}
+    except (yaml.YAMLError, RecursionError) as e:
         raise InputError(arg, None, f"cannot read scenario: {e}") from None
     if not isinstance(data, dict):
         raise InputError(arg, None, "the scenario must be a mapping")
@@ -59,11 +83,16 @@ def _scenario(arg, panel):
     if kind not in ("blow", "presenter"):
         raise InputError(arg, "feeder.kind", f"must be blow or presenter, not {kind!r}")
     pos = {}
-    for size, xy in (f.get("positions_mm") or {}).items():
+    raw_pos = f.get("positions_mm") or {}
+    if not isinstance(raw_pos, dict):
+        raise InputError(arg, "feeder.positions_mm", "must be a mapping {M3: [x, y], ...} in mm")
+    for size, xy in raw_pos.items():
         try:
             x, y = (float(v) for v in xy)
         except (TypeError, ValueError):
             raise InputError(arg, f"feeder.positions_mm.{size}", "expected [x, y] in mm") from None
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise InputError(arg, f"feeder.positions_mm.{size}", f"must be finite, got [{x}, {y}]")
         pos[str(size).upper()] = (x, y)
     if kind == "presenter":
         missing = sorted({h.size for h in panel.holes} - set(pos))
@@ -87,33 +116,140 @@ def _scenario(arg, panel):
 
 
 def _write_json(path, payload):
-    d = os.path.dirname(os.path.abspath(path))
-    try:
-        fd, tmp = tempfile.mkstemp(suffix=".json", dir=d)
-    except OSError as e:
-        raise InputError(path, "output", f"cannot write: {e.strerror}") from None
-    with os.fdopen(fd, "w") as f:
-        json.dump(payload, f, indent=1)
-        f.write("\n")
-    os.replace(tmp, path)
+    from models.outputs import write_text
+
+    write_text(path, json.dumps(payload, indent=1) + "\n")
 
 
 def _finite(x):
     return None if x is None or not math.isfinite(x) else round(float(x), 4)
 
 
-def run_plan(args) -> int:
+def _deg(q):
+    return [round(math.degrees(float(v)), 6) for v in q]
+
+
+@dataclass
+class PlanContext:
+    """What a cell scenario fixes for the plan (``cell/plan_cli.py`` builds it from a simulate
+    scenario); None fields fall back to the flags and defaults."""
+    label: str = ""
+    X_WF: object = None           # RigidTransform of {F} in the robot base frame
+    fov_mm: tuple | None = None
+    margin_mm: float | None = None
+    feeder: object = None
+    times: object = None
+
+
+def plate_pose_text(X_WF, panel) -> str:
+    """The plate pose in words, for reach errors."""
+    import numpy as np
+
+    if X_WF is None:
+        from models.robot import default_plate_pose
+
+        X_WF = default_plate_pose(panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3)
+        how = "default pose"
+    else:
+        how = "pose"
+    M = X_WF.GetAsMatrix4() if hasattr(X_WF, "GetAsMatrix4") else np.asarray(X_WF)
+    yaw = math.degrees(math.atan2(M[1, 0], M[0, 0]))
+    x, y, z = M[:3, 3]
+    return f"plate {how}: corner a at ({x:.3f}, {y:.3f}, {z:.3f}) m in the robot base frame, yaw {yaw:.1f} deg"
+
+
+def unreachable(panel, X_WF, photo_centres=()):
+    """Hole ids (and photo centres) that no camera or driver stop reaches, each tried on its
+    own from the canonical branch, so the error can name all of them, not only the first."""
+    from .ik import IkError, _solver_for
+
+    solver = _solver_for(X_WF, (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
+    holes, photos = [], []
+    for h in panel.holes:
+        try:
+            q = solver.camera((h.x_mm, h.y_mm)).q
+            solver.driver((h.x_mm, h.y_mm), q)
+        except IkError:
+            holes.append(h.id)
+    for k, c in enumerate(photo_centres):
+        try:
+            solver.camera(c)
+        except IkError:
+            photos.append(k)
+    return holes, photos
+
+
+def _reach_error(source, panel, X_WF, err, label):
+    holes, photos = unreachable(panel, X_WF)
+    where = plate_pose_text(X_WF, panel) + (f" ({label})" if label else "")
+    if holes:
+        shown = ", ".join(holes[:12]) + (f", ... ({len(holes)} in all)" if len(holes) > 12 else "")
+        return InputError(source, "reach", f"{len(holes)} of {len(panel.holes)} holes are out of the arm's reach: "
+                                           f"{shown}; {where}")
+    return InputError(source, "reach", f"a stop is out of the arm's reach ({err}); {where}")
+
+
+def hole_table(plan, panel):
+    """Per hole in screw order: what a robot program needs, units in the key names."""
+    photo_of = {hid: k for k, p in enumerate(plan.photos) for hid in p.hole_ids}
+    rows = []
+    for k, hid in enumerate(plan.sequence):
+        h = panel.hole(hid)
+        rows.append({"order": k + 1, "hole_id": hid, "size": h.size, "x_F_mm": round(h.x_mm, 4),
+                     "y_F_mm": round(h.y_mm, 4), "photo": photo_of.get(hid),
+                     "camera_q_deg": _deg(plan.hole_camera_q[hid]), "driver_q_deg": _deg(plan.hole_driver_q[hid])})
+    return rows
+
+
+def photo_stops(plan):
+    stops = []
+    for k, idx in enumerate(plan.photo_order):
+        p = plan.photos[idx]
+        stops.append({"order": k + 1, "photo": int(idx), "center_x_F_mm": round(p.center_mm[0], 4),
+                      "center_y_F_mm": round(p.center_mm[1], 4), "camera_q_deg": _deg(plan.photo_q[idx]),
+                      "holes": list(p.hole_ids), "ambiguity": round(p.ambiguity, 4),
+                      "fig1_risk": bool(p.ambiguity >= FIG1_AMBIGUITY)})
+    return stops
+
+
+CSV_COLUMNS = (["order", "hole_id", "size", "x_F_mm", "y_F_mm", "photo"]
+               + [f"camera_q{i}_deg" for i in range(1, 7)] + [f"driver_q{i}_deg" for i in range(1, 7)])
+
+
+def write_csv(path, rows):
+    import csv
+    import io
+
+    from models.outputs import write_text
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(CSV_COLUMNS)
+    for r in rows:
+        w.writerow([r["order"], r["hole_id"], r["size"], r["x_F_mm"], r["y_F_mm"], r["photo"]]
+                   + r["camera_q_deg"] + r["driver_q_deg"])
+    write_text(path, buf.getvalue(), flag="--csv")
+
+
+def run_plan(args, context: PlanContext | None = None) -> int:
     from models.panel import load_panel
 
+    from .ik import IkError
     from .job import DEFAULT_FOV_MM, DEFAULT_MARGIN_MM
 
+    ctx = context or PlanContext()
+    if args.panel is None:
+        raise InputError(None, "PANEL.yaml", "give the panel to plan (or a simulate --scenario that names one)")
     panel = load_panel(args.panel)
-    fov = tuple(args.fov_mm) if args.fov_mm else DEFAULT_FOV_MM
-    margin = DEFAULT_MARGIN_MM if args.margin_mm is None else args.margin_mm
+    fov = tuple(args.fov_mm) if args.fov_mm else (ctx.fov_mm or DEFAULT_FOV_MM)
+    margin = args.margin_mm if args.margin_mm is not None else (
+        ctx.margin_mm if ctx.margin_mm is not None else DEFAULT_MARGIN_MM)
     if any(not math.isfinite(v) or v <= 0 for v in fov):
         raise InputError(args.panel, "--fov-mm", "W and H must be > 0")
     if not math.isfinite(margin) or margin < 0:
         raise InputError(args.panel, "--margin-mm", "must be >= 0")
+    if not math.isfinite(args.time_limit) or args.time_limit <= 0:
+        raise InputError(None, "--time-limit", f"must be > 0 s, got {args.time_limit}")
     if not panel.holes:
         raise InputError(args.panel, "panel.holes", "no holes to plan")
     plot_path = None
@@ -121,38 +257,41 @@ def run_plan(args) -> int:
         plot_path = args.plot or f"{Path(args.panel).stem}_plan.png"
 
     if args.order_only:
-        from .sequence import order_holes
-
-        res = order_holes(panel.xy(), cost=args.cost,
-                          plate_size_m=(panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
-        ids = [panel.holes[i].id for i in res.order]
-        payload = {"sequence": ids, "tour_length_mm": round(res.tour_length_mm, 4), "cost": args.cost,
-                   "cost_value": round(res.cost, 6), "cost_unit": "mm" if args.cost == "euclidean" else "s",
-                   "baseline_cost_value": round(res.baseline_cost, 6)}
-        if plot_path:
-            from .plot import plot_plan
-
-            plot_plan(panel, plot_path, sequence=ids + ids[:1], title=f"{panel.name}: order only ({args.cost})")
-        if args.output:
-            _write_json(args.output, payload)
-        if args.json:
-            print(json.dumps(payload))
-        else:
-            unit = payload["cost_unit"]
-            print(f"{panel.name}: {len(ids)} holes, closed tour {res.tour_length_mm:.1f} mm; "
-                  f"{args.cost} cost {res.cost:.3f} {unit} vs row-by-row {res.baseline_cost:.3f} {unit} "
-                  f"({100 * (1 - res.cost / res.baseline_cost) if res.baseline_cost else 0:.1f} % less)")
-            print("order:", " ".join(ids))
-        return 0
+        return _order_only(args, panel, plot_path)
 
     from .job import plan_job
 
-    feeder, times = _scenario(args.scenario, panel)
-    plan = plan_job(panel, fov_mm=fov, margin_mm=margin, feeder=feeder, times=times, time_limit_s=args.time_limit)
+    if ctx.feeder is not None:
+        feeder, times = ctx.feeder, ctx.times
+        if times is None:
+            from .sequence import CycleTimes
+
+            times = CycleTimes()
+    else:
+        feeder, times = _scenario(args.scenario, panel)
+    if feeder.kind == "presenter":
+        missing = sorted({h.size for h in panel.holes} - set(feeder.positions_mm))
+        if missing:
+            raise InputError(ctx.label or args.scenario, f"feeder.{missing[0]}", "no presenter feeder for this screw size")
+    try:
+        plan = plan_job(panel, X_WF=ctx.X_WF, fov_mm=fov, margin_mm=margin, feeder=feeder, times=times,
+                        time_limit_s=args.time_limit)
+        feeder_q = {}
+        if feeder.kind == "presenter":
+            from .ik import _solver_for
+
+            solver = _solver_for(ctx.X_WF, (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
+            feeder_q = {s: _deg(solver.driver(feeder.positions_mm[s], plan.home_q).q)
+                        for s in sorted({h.size for h in panel.holes})}
+    except IkError as e:
+        raise _reach_error(args.panel, panel, ctx.X_WF, e, ctx.label) from None
+    stops = photo_stops(plan)
+    table = hole_table(plan, panel)
     payload = {
         "photos": [{"center_mm": [round(p.center_mm[0], 4), round(p.center_mm[1], 4)], "holes": list(p.hole_ids),
                     "landing_tolerance_mm": _finite(p.landing_tolerance_mm), "ambiguity": round(p.ambiguity, 4),
-                    "ambiguity_shift_mm": _finite(p.ambiguity_shift_mm)} for p in plan.photos],
+                    "ambiguity_shift_mm": _finite(p.ambiguity_shift_mm),
+                    "fig1_risk": bool(p.ambiguity >= FIG1_AMBIGUITY)} for p in plan.photos],
         "sequence": plan.sequence,
         "photo_order": plan.photo_order,
         "cycle_time_s": round(plan.cycle_time_s, 4),
@@ -164,15 +303,30 @@ def run_plan(args) -> int:
         "fov_mm": [round(v, 4) for v in fov],
         "margin_mm": margin,
         "photo_q": [[round(float(v), 9) for v in q] for q in plan.photo_q],
+        "photo_q_unit": "rad",
+        "joint_names": list(JOINT_NAMES),
+        "frame": "{F}: origin at plate corner a, X along the long edge, Y along the short edge, Z out of the face; mm",
+        "plate_pose": plate_pose_text(ctx.X_WF, panel),
+        "scenario": ctx.label or args.scenario,
+        "home_q_deg": _deg(plan.home_q),
+        "photo_stops": stops,
+        "holes": table,
+        "feeders": {s: {"position_F_mm": [round(v, 4) for v in feeder.positions_mm[s]], "driver_q_deg": q}
+                    for s, q in feeder_q.items()},
+        "fig1_risk_photos": [s["photo"] for s in stops if s["fig1_risk"]],
     }
     if plot_path:
         from .plot import plot_plan
 
         plot_plan(panel, plot_path, plan.photos, plan.photo_order, plan.sequence, fov,
                   title=f"{panel.name}: {len(plan.photos)} photos, {plan.cycle_time_s:.1f} s "
-                        f"(row-by-row grid {plan.baseline_cycle_time_s:.1f} s)")
+                        f"(row-by-row grid {plan.baseline_cycle_time_s:.1f} s)",
+                  feeders=feeder.positions_mm if feeder.kind == "presenter" else None,
+                  risky=payload["fig1_risk_photos"])
     if args.output:
         _write_json(args.output, payload)
+    if getattr(args, "csv", None):
+        write_csv(args.csv, table)
     if args.json:
         print(json.dumps(payload))
         return 0
@@ -182,10 +336,40 @@ def run_plan(args) -> int:
     print(f"{'#':>3} {'photo':>5} {'centre x,y (mm)':>18} {'holes':>5} {'tol (mm)':>8} {'ambiguity':>9}")
     for k, idx in enumerate(plan.photo_order):
         p = plan.photos[idx]
+        flag = "  Fig. 1 risk: a regular pitch, every hole has a shifted twin" if p.ambiguity >= FIG1_AMBIGUITY else ""
         print(f"{k + 1:>3} {idx:>5} {p.center_mm[0]:>8.2f},{p.center_mm[1]:>8.2f} {len(p.hole_ids):>5} "
-              f"{p.landing_tolerance_mm:>8.2f} {p.ambiguity:>9.2f}")
+              f"{p.landing_tolerance_mm:>8.2f} {p.ambiguity:>9.2f}{flag}")
+    if payload["fig1_risk_photos"]:
+        print(f"{len(payload['fig1_risk_photos'])} photo(s) fully ambiguous (paper Fig. 1): the approximate stage "
+              "must land within the tolerance shown, or the servo may centre on a neighbour")
     print(f"predicted cycle time {plan.cycle_time_s:.1f} s vs baseline (grid, row by row) "
           f"{plan.baseline_cycle_time_s:.1f} s: {100 * plan.reduction:.1f} % less ({feeder.kind} feeding)")
     if plot_path:
         print(f"plot: {plot_path}")
+    return 0
+
+
+def _order_only(args, panel, plot_path) -> int:
+    from .sequence import order_holes
+
+    res = order_holes(panel.xy(), cost=args.cost,
+                      plate_size_m=(panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
+    ids = [panel.holes[i].id for i in res.order]
+    payload = {"sequence": ids, "tour_length_mm": round(res.tour_length_mm, 4), "cost": args.cost,
+               "cost_value": round(res.cost, 6), "cost_unit": "mm" if args.cost == "euclidean" else "s",
+               "baseline_cost_value": round(res.baseline_cost, 6)}
+    if plot_path:
+        from .plot import plot_plan
+
+        plot_plan(panel, plot_path, sequence=ids + ids[:1], title=f"{panel.name}: order only ({args.cost})")
+    if args.output:
+        _write_json(args.output, payload)
+    if args.json:
+        print(json.dumps(payload))
+    else:
+        unit = payload["cost_unit"]
+        print(f"{panel.name}: {len(ids)} holes, closed tour {res.tour_length_mm:.1f} mm; "
+              f"{args.cost} cost {res.cost:.3f} {unit} vs row-by-row {res.baseline_cost:.3f} {unit} "
+              f"({100 * (1 - res.cost / res.baseline_cost) if res.baseline_cost else 0:.1f} % less)")
+        print("order:", " ".join(ids))
     return 0

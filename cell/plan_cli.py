@@ -1,0 +1,88 @@
+"""``screwcell plan`` with one scenario everywhere: ``--scenario`` takes whatever ``simulate``
+takes (a shipped name, a YAML file, ``FILE:NAME``) and plans with that cell's camera footprint,
+nominal plate pose, FOV margin and feeding. The older plan-only values ('blow', 'presenter', a
+feeder/cycle-times YAML) keep working unchanged; ``planning/`` cannot read a Scenario itself
+(it imports only ``models``), so the wiring lives here.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from models.errors import InputError
+
+PLAN_ONLY_KEYS = {"feeder", "cycle_times"}
+
+
+def register(subparsers):
+    from planning.cli import add_plan_arguments
+
+    p = subparsers.add_parser("plan", help="Plan photos, screw sequence and joint values for a panel.",
+                              description="Plan photos, screw order, every stop's joint values and the "
+                                          "predicted cycle time for a panel, for the cell of a simulate scenario "
+                                          "or a plan-only feeding choice.")
+    add_plan_arguments(p)
+    p.set_defaults(func=run)
+
+
+def is_cell_scenario(spec: str) -> bool:
+    """True when ``spec`` means a simulate Scenario, not a plan-only feeding choice."""
+    if spec in (None, "", "blow", "presenter"):
+        return False
+    p = Path(spec)
+    if p.suffix in (".yaml", ".yml") and p.is_file():
+        import yaml
+
+        from models.panel import read_text_utf8
+
+        text = read_text_utf8(p)
+        try:
+            node = yaml.compose(text)       # compose: Drake's !tags need no constructor
+        except (yaml.YAMLError, RecursionError) as e:
+            raise InputError(spec, None, f"malformed YAML: {getattr(e, 'problem', e)}") from None
+        if node is None or not isinstance(node, yaml.MappingNode):
+            return False
+        keys = {k.value for k, _ in node.value if isinstance(k, yaml.ScalarNode)}
+        return bool(keys) and not keys <= PLAN_ONLY_KEYS
+    return True       # a name or FILE:NAME: load_scenario says whether it exists
+
+
+def context_from_scenario(spec: str, panel):
+    """The PlanContext of a simulate scenario: nominal plate pose, camera footprint at the
+    working distance, FOV margin and feeding (what ``CellProgram.make_plan`` uses)."""
+    from models.end_effector import WORKING_DISTANCE
+    from planning.cli import PlanContext
+    from planning.sequence import Feeder
+
+    from .scenario import load_scenario
+    from .station import nominal_plate_pose
+
+    sc = load_scenario(spec)
+    try:
+        color, _ = sc.camera.MakeCameras()
+        intr = color.core().intrinsics()
+    except Exception as e:     # Drake validates the camera config here
+        raise InputError(spec, "camera", f"not a usable camera: {str(e).splitlines()[0] if str(e) else e}") from None
+    fov = (intr.width() * WORKING_DISTANCE * 1e3 / intr.focal_x(), intr.height() * WORKING_DISTANCE * 1e3 / intr.focal_y())
+    sd = sc.screwdriver
+    if sd.feed == "presenter":
+        feeder = Feeder("presenter", {f.size.upper(): tuple(float(v) for v in f.position_mm) for f in sd.feeders})
+    else:
+        feeder = Feeder("blow")
+    return sc, PlanContext(label=f"scenario {spec}", X_WF=nominal_plate_pose(sc), fov_mm=fov,
+                           margin_mm=sc.fov_margin_mm, feeder=feeder)
+
+
+def run(args) -> int:
+    from planning.cli import run_plan
+
+    if not is_cell_scenario(args.scenario):
+        return run_plan(args)
+    from models.panel import load_panel
+
+    from .scenario import load_scenario, panel_path
+
+    if args.panel is None:
+        args.panel = str(panel_path(load_scenario(args.scenario)))
+    panel = load_panel(args.panel)
+    _, ctx = context_from_scenario(args.scenario, panel)
+    return run_plan(args, context=ctx)

@@ -1,0 +1,255 @@
+"""Read a DXF drawing (ezdxf) into plain geometry in mm: closed contours, circles and texts.
+
+Why a separate step: a CAD drawing holds far more than the plate (dimensions, centre marks,
+title blocks, other views). This module only flattens it -- block inserts expanded with their
+rotation, scale, nesting and MINSERT arrays; units converted by ``$INSUNITS`` -- and leaves the
+deciding (which contour is the plate, which circle is a tapped hole) to ``models/panel_import``.
+Dimensions are not expanded: their arrows and texts are annotation, not geometry.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+# $INSUNITS code -> mm per drawing unit (AutoCAD's table; 0 = unitless).
+UNIT_MM = {1: 25.4, 2: 304.8, 3: 1609344.0, 4: 1.0, 5: 10.0, 6: 1000.0, 7: 1e6, 8: 25.4e-6, 9: 0.0254,
+           10: 914.4, 11: 1e-7, 12: 1e-6, 13: 1e-3, 14: 100.0}
+UNIT_NAMES = {"mm": 4, "cm": 5, "m": 6, "inch": 1, "in": 1, "ft": 2, "um": 13}
+SNAP_MM = 1e-3          # segment end points closer than this are one vertex (contour chaining)
+MAX_INSERT_DEPTH = 16   # nested blocks deeper than this are a broken drawing (or a cycle)
+FULL_ARC_DEG = 359.99   # an arc spanning at least this much is a circle
+
+
+@dataclass
+class Circle:
+    x: float
+    y: float
+    d: float              # diameter, mm
+    layer: str
+
+
+@dataclass
+class Text:
+    x: float
+    y: float
+    text: str
+    layer: str
+
+
+@dataclass
+class Contour:
+    xy: np.ndarray        # (N, 2) mm, closed (last point not repeated)
+    layer: str
+    kind: str             # LWPOLYLINE, POLYLINE or "LINE/ARC loop"
+
+    @property
+    def area(self) -> float:
+        x, y = self.xy[:, 0], self.xy[:, 1]
+        return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+@dataclass
+class Geometry:
+    contours: list = field(default_factory=list)
+    circles: list = field(default_factory=list)
+    texts: list = field(default_factory=list)
+    units: str = ""
+    mm_per_unit: float = 1.0
+    skipped: dict = field(default_factory=dict)   # entity type -> count (not geometry we use)
+
+
+def read_dxf(path, units: str | None = None):
+    """The ezdxf document and its mm-per-unit factor. Units come from ``$INSUNITS``; a drawing
+    without them is refused unless ``units`` says what they are (a wrong guess would scale
+    every hole by 25.4)."""
+    import ezdxf
+
+    src = str(path)
+    if not Path(path).is_file():
+        raise InputError(src, None, "no such file")
+    try:
+        doc = ezdxf.readfile(src)
+    except Exception as e:  # ezdxf raises many types on damaged files; any is "not a DXF"
+        raise InputError(src, None, f"not a readable DXF: {type(e).__name__}: {e}") from None
+    try:
+        code = int(doc.header.get("$INSUNITS", 0) or 0)
+    except (TypeError, ValueError):
+        code = 0
+    if units is not None:
+        key = str(units).strip().lower()
+        if key not in UNIT_NAMES:
+            raise InputError(src, "--units", f"unknown unit {units!r} (known: {', '.join(UNIT_NAMES)})")
+        given = UNIT_NAMES[key]
+        if code and UNIT_MM.get(code) != UNIT_MM[given]:
+            raise InputError(src, "$INSUNITS", f"the drawing says {_unit_label(code)} but --units says {key}")
+        code = given
+    if code not in UNIT_MM:
+        raise InputError(src, "$INSUNITS", "drawing units missing (unitless drawing): "
+                                           "give --units mm or --units inch")
+    return doc, UNIT_MM[code], _unit_label(code)
+
+
+def _unit_label(code) -> str:
+    from ezdxf import units as u
+
+    try:
+        return u.unit_name(code) or f"code {code}"
+    except Exception:
+        return f"code {code}"
+
+
+def _layer_ok(layer: str, layers) -> bool:
+    return not layers or layer.upper() in layers
+
+
+def _expand(entities, depth=0, parent_layer=None):
+    """Model-space entities with every INSERT replaced by its virtual entities (world
+    coordinates), recursively. Block entities on layer 0 take the insert's layer, as in CAD."""
+    for e in entities:
+        layer = e.dxf.get("layer", "0") or "0"
+        if parent_layer is not None and layer == "0":
+            layer = parent_layer
+        if e.dxftype() == "INSERT":
+            if depth >= MAX_INSERT_DEPTH:
+                raise InputError(None, "INSERT", f"blocks nested deeper than {MAX_INSERT_DEPTH} levels")
+            inserts = e.multi_insert() if getattr(e, "mcount", 1) > 1 else (e,)
+            for ins in inserts:
+                yield from _expand(ins.virtual_entities(), depth + 1, layer)
+        else:
+            yield e, layer
+
+
+def _wcs(e, p):
+    """A point of an OCS entity (circle, arc, text) in world coordinates."""
+    try:
+        return e.ocs().to_wcs(p)
+    except AttributeError:
+        return p
+
+
+def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
+    """Closed contours, circles (and full arcs) and texts of the model space, in mm."""
+    from ezdxf import path as ezpath
+
+    wanted = {str(s).upper() for s in layers}
+    g = Geometry(mm_per_unit=mm_per_unit)
+    segments = []
+    k = mm_per_unit
+    try:
+        items = list(_expand(doc.modelspace()))
+    except InputError as e:
+        raise InputError(source, e.field, e.message) from None
+    except Exception as e:
+        raise InputError(source, "INSERT", f"cannot expand a block: {type(e).__name__}: {e}") from None
+    for e, layer in items:
+        if not _layer_ok(layer, wanted):
+            continue
+        t = e.dxftype()
+        try:
+            if t == "CIRCLE":
+                c = _wcs(e, e.dxf.center)
+                g.circles.append(Circle(c.x * k, c.y * k, 2 * e.dxf.radius * k, layer))
+            elif t == "ARC":
+                span = (e.dxf.end_angle - e.dxf.start_angle) % 360.0
+                if span >= FULL_ARC_DEG or span == 0.0 and e.dxf.end_angle != e.dxf.start_angle:
+                    c = _wcs(e, e.dxf.center)
+                    g.circles.append(Circle(c.x * k, c.y * k, 2 * e.dxf.radius * k, layer))
+                else:
+                    pts = [(p.x * k, p.y * k) for p in ezpath.make_path(e).flattening(0.01 / k)]
+                    segments.append((pts, layer))
+            elif t == "ELLIPSE":
+                ratio = float(e.dxf.ratio)
+                span = abs(e.dxf.end_param - e.dxf.start_param)
+                if abs(ratio - 1.0) < 1e-6 and span >= math.radians(FULL_ARC_DEG):
+                    c = e.dxf.center
+                    g.circles.append(Circle(c.x * k, c.y * k, 2 * e.dxf.major_axis.magnitude * k, layer))
+                else:
+                    g.skipped["ELLIPSE"] = g.skipped.get("ELLIPSE", 0) + 1
+            elif t == "LINE":
+                s, q = e.dxf.start, e.dxf.end
+                segments.append(([(s.x * k, s.y * k), (q.x * k, q.y * k)], layer))
+            elif t in ("LWPOLYLINE", "POLYLINE"):
+                if t == "POLYLINE" and not e.is_2d_polyline:
+                    g.skipped["POLYLINE (3D or mesh)"] = g.skipped.get("POLYLINE (3D or mesh)", 0) + 1
+                    continue
+                pts = [(p.x * k, p.y * k) for p in ezpath.make_path(e).flattening(0.01 / k)]
+                closed = bool(e.closed if t == "LWPOLYLINE" else e.is_closed)
+                if len(pts) >= 2 and math.dist(pts[0], pts[-1]) < SNAP_MM:
+                    closed, pts = True, pts[:-1]
+                if closed and len(pts) >= 3:
+                    g.contours.append(Contour(np.array(pts, float), layer, t))
+                elif len(pts) >= 2:
+                    segments.append((pts, layer))
+            elif t in ("TEXT", "MTEXT"):
+                if t == "TEXT":
+                    p, s = _wcs(e, e.dxf.insert), e.dxf.text
+                else:
+                    p, s = e.dxf.insert, e.plain_text()
+                g.texts.append(Text(p.x * k, p.y * k, str(s), layer))
+            else:
+                g.skipped[t] = g.skipped.get(t, 0) + 1
+        except InputError:
+            raise
+        except Exception as err:  # a malformed entity in an otherwise readable file
+            raise InputError(source, f"{t} {e.dxf.get('handle', '?')}",
+                             f"cannot read entity: {type(err).__name__}: {err}") from None
+    g.contours += chain_loops(segments)
+    bad = [c for c in g.circles if not (math.isfinite(c.x) and math.isfinite(c.y) and math.isfinite(c.d))]
+    if bad:
+        raise InputError(source, "CIRCLE", f"circle with a non-finite centre or diameter ({bad[0].x}, {bad[0].y})")
+    return g
+
+
+def chain_loops(segments) -> list[Contour]:
+    """Closed loops formed by open LINE/ARC/polyline pieces whose ends meet (within SNAP_MM).
+
+    Dangling pieces (centre marks, construction lines) are peeled off first; a connected
+    component whose every vertex then joins exactly two pieces is one closed loop."""
+    if not segments:
+        return []
+    key = lambda p: (round(p[0] / SNAP_MM), round(p[1] / SNAP_MM))
+    ends = {}
+    for i, (pts, _) in enumerate(segments):
+        for p in (pts[0], pts[-1]):
+            ends.setdefault(key(p), []).append(i)
+    alive = [key(s[0][0]) != key(s[0][-1]) for s in segments]
+    changed = True
+    while changed:    # peel dangling pieces
+        changed = False
+        for v, segs in ends.items():
+            live = [i for i in segs if alive[i]]
+            if len(live) == 1:
+                alive[live[0]] = False
+                changed = True
+    loops, used = [], [False] * len(segments)
+    for start in range(len(segments)):
+        if not alive[start] or used[start]:
+            continue
+        chain, ok, i = [], True, start
+        v = key(segments[start][0][0])
+        first_v = v
+        while True:
+            used[i] = True
+            pts = segments[i][0]
+            if key(pts[0]) != v:
+                pts = pts[::-1]
+            chain.extend(pts[:-1])
+            v = key(pts[-1])
+            nxt = [j for j in ends[v] if alive[j] and j != i]
+            if len(nxt) != 1 and not (v == first_v and len(nxt) == 0):
+                ok = False
+                break
+            if v == first_v:
+                break
+            i = nxt[0]
+            if used[i]:
+                ok = False
+                break
+        if ok and len(chain) >= 3:
+            loops.append(Contour(np.array(chain, float), segments[start][1], "LINE/ARC loop"))
+    return loops

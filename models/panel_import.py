@@ -1,0 +1,284 @@
+"""A panel from a CAD drawing: plate outline, frame {F} and tapped holes (``panel import``).
+
+The outline is the largest closed contour. {F} puts its origin at the outline's lower-left
+corner with X along the long edge (the frame the three-point method probes), so a plate drawn
+upright or at an angle is turned, and the turn is reported. A circle is a tapped hole when its
+diameter is a size's tap-drill bore (``models/screw_sizes.py``) within a tolerance, or when a
+thread callout (``M3``, ``4x M4``) sits beside it; a larger concentric circle is the countersink.
+Everything else is listed and left out: a clearance hole or dowel must not be screwed.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .drawing import Geometry, collect, read_dxf
+from .errors import InputError
+from .panel import EDGE_CLEARANCE_MM, Hole, Panel, validate_panel
+from .screw_sizes import SCREW_SIZES
+
+TAP_TOLERANCE_MM = 0.05     # |drawn bore - tap-drill bore| accepted as that size
+CONCENTRIC_MM = 0.01        # circles whose centres are this close are one hole
+DEFAULT_THICKNESS_MM = 5.0
+CALLOUT = re.compile(r"(?<![A-Za-z0-9.])(?:(\d+)\s*[xX\u00d7]\s*)?M\s?(\d+(?:[.,]\d+)?)(?![\d.,])")
+RECT_FILL = 0.98            # outline area / bounding rectangle below this: "not a rectangle"
+
+
+@dataclass
+class ImportResult:
+    panel: Panel
+    notes: list = field(default_factory=list)      # what the user must know (stderr)
+    rotation_deg: float = 0.0                      # drawing -> {F}
+    origin_drawing_mm: tuple = (0.0, 0.0)          # {F} origin in drawing coordinates (mm)
+    units: str = ""
+    left_out: list = field(default_factory=list)   # (x, y, d) of circles that are no tapped hole
+
+
+def _clusters(circles):
+    """Groups of concentric circles (centres within CONCENTRIC_MM), each sorted by diameter."""
+    cells = {}
+    groups = []
+    for c in sorted(circles, key=lambda c: c.d):
+        kx, ky = round(c.x / CONCENTRIC_MM), round(c.y / CONCENTRIC_MM)
+        home = None
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for g in cells.get((kx + dx, ky + dy), ()):
+                    if math.hypot(groups[g][0].x - c.x, groups[g][0].y - c.y) <= CONCENTRIC_MM:
+                        home = g
+        if home is None:
+            home = len(groups)
+            groups.append([])
+            cells.setdefault((kx, ky), []).append(home)
+        if not any(abs(o.d - c.d) < 1e-6 for o in groups[home]):   # a circle drawn twice is one
+            groups[home].append(c)
+    return groups
+
+
+def _size_for_bore(d, tol):
+    hits = [s for s in SCREW_SIZES.values() if abs(s.bore_mm - d) <= tol]
+    return min(hits, key=lambda s: abs(s.bore_mm - d)).name if hits else None
+
+
+def _callouts(texts):
+    out = []
+    for t in texts:
+        for m in CALLOUT.finditer(t.text):
+            size = f"M{float(m.group(2).replace(',', '.')):g}"
+            out.append((t, int(m.group(1)) if m.group(1) else 1, size))
+    return out
+
+
+def _assign_callouts(groups, texts, notes):
+    """Callout size per cluster index: the nearest cluster within reach of the text, and for
+    ``Nx`` the other clusters of the same smallest diameter too."""
+    sizes = {}
+    if not groups:
+        return sizes
+    centres = np.array([[g[0].x, g[0].y] for g in groups])
+    outer = np.array([g[-1].d for g in groups])
+    inner = np.array([g[0].d for g in groups])
+    for t, count, size in _callouts(texts):
+        dist = np.hypot(centres[:, 0] - t.x, centres[:, 1] - t.y)
+        reach = np.maximum(5.0 * outer, 10.0)
+        near = np.flatnonzero(dist <= reach)
+        if not len(near):
+            notes.append(f"callout {t.text.strip()!r} at ({t.x:.2f}, {t.y:.2f}) mm is beside no circle: ignored")
+            continue
+        g0 = near[np.argmin(dist[near])]
+        same = [g0] if count == 1 else [int(i) for i in np.flatnonzero(np.abs(inner - inner[g0]) < 1e-6)]
+        if count > 1 and len(same) != count:
+            notes.append(f"callout {t.text.strip()!r} names {count} holes; the drawing has {len(same)} "
+                         f"circles of {inner[g0]:.3f} mm: applied to all {len(same)}")
+        for i in same:
+            if i in sizes and sizes[i] != size:
+                raise InputError(None, f"callout {t.text.strip()!r}",
+                                 f"circle at ({centres[i, 0]:.2f}, {centres[i, 1]:.2f}) mm already called {sizes[i]}")
+            sizes[i] = size
+    return sizes
+
+
+def _min_area_frame(xy):
+    """(angle, W, H): the rotation angle (rad) of the outline's minimum-area bounding rectangle,
+    chosen so that its long edge lies along X, the smallest such turn."""
+    import cv2
+
+    hull = cv2.convexHull(xy.astype(np.float64)).reshape(-1, 2)
+    best = None
+    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
+        if np.allclose(a, b):
+            continue
+        ang = math.atan2(b[1] - a[1], b[0] - a[0]) % (math.pi / 2)
+        R = _rot(-ang)
+        p = hull @ R.T
+        w, h = np.ptp(p[:, 0]), np.ptp(p[:, 1])
+        if best is None or w * h < best[1] * best[2] * (1 - 1e-9):
+            best = (ang, w, h)
+    ang, w, h = best
+    if h > w * (1 + 1e-9):
+        ang, w, h = ang + math.pi / 2, h, w
+    ang = (ang + math.pi / 2) % math.pi - math.pi / 2          # (-90, 90] deg
+    if abs(abs(ang) - math.pi / 2) < 1e-9:
+        ang = math.pi / 2
+    if abs(ang) < 1e-9:
+        ang = 0.0
+    return ang, float(w), float(h)
+
+
+def _rot(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+def _inside(poly, p) -> bool:
+    x, y = poly[:, 0], poly[:, 1]
+    x2, y2 = np.roll(x, -1), np.roll(y, -1)
+    cross = (y > p[1]) != (y2 > p[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xs = x + (p[1] - y) * (x2 - x) / (y2 - y)
+    return bool(np.count_nonzero(cross & (p[0] < xs)) % 2)
+
+
+def _edge_distance(poly, p) -> float:
+    a, b = poly, np.roll(poly, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+    return float(np.min(np.hypot(*(a + ab * t[:, None] - p).T)))
+
+
+def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
+                 tolerance_mm=TAP_TOLERANCE_MM) -> ImportResult:
+    """Read a DXF drawing into a validated Panel (see the module docstring)."""
+    from pathlib import Path
+
+    src = str(path)
+    layers = [s.strip() for item in (layers or ()) for s in str(item).split(",") if s.strip()]
+    if not (math.isfinite(tolerance_mm) and 0 < tolerance_mm < 0.2):
+        raise InputError(src, "--tolerance-mm", f"must be in (0, 0.2) mm (tap-drill bores differ by 0.4 mm), got {tolerance_mm}")
+    doc, k, unit_label = read_dxf(path, units)
+    g: Geometry = collect(doc, k, layers, src)
+    where = f" on layer(s) {', '.join(layers)}" if layers else ""
+    if not g.contours:
+        raise InputError(src, "outline", f"no closed contour{where} (closed LWPOLYLINE or POLYLINE, or LINEs and "
+                                         "ARCs that close): the plate outline is missing")
+    outline = max(g.contours, key=lambda c: c.area)
+    if outline.area <= 0:
+        raise InputError(src, "outline", "the largest closed contour has no area")
+    notes = []
+    ang, W, H = _min_area_frame(outline.xy)
+    R = _rot(-ang)
+    rot_xy = outline.xy @ R.T
+    lo = rot_xy.min(axis=0)
+    origin = R.T @ lo                       # {F} origin in drawing mm
+    to_F = lambda p: (np.asarray(p, float) @ R.T) - lo
+    deg = math.degrees(-ang)
+    if ang == math.pi / 2:
+        notes.append(f"the long edge is vertical in the drawing: turned {deg:+.1f} deg so that X_F runs along it")
+    elif ang != 0.0:
+        notes.append(f"the outline is drawn at {math.degrees(ang):.3f} deg: turned {deg:+.3f} deg so that X_F runs along its long edge")
+    fill = outline.area / (W * H)
+    if fill < RECT_FILL:
+        notes.append(f"the outline is not a rectangle (it fills {100 * fill:.1f} % of its {W:.2f} x {H:.2f} mm "
+                     "bounding rectangle): the panel is that rectangle, holes are checked against the outline itself")
+    poly = to_F(outline.xy)
+    cutouts = [to_F(c.xy) for c in g.contours if c is not outline]
+
+    groups = _clusters(g.circles)
+    try:
+        called = _assign_callouts(groups, g.texts, notes)
+    except InputError as e:
+        raise InputError(src, e.field, e.message) from None
+    holes, left_out = [], []
+    for gi, grp in enumerate(groups):
+        size = None
+        bore = None
+        for c in grp:                       # smallest circle that is a tap-drill bore
+            size = _size_for_bore(c.d, tolerance_mm)
+            if size:
+                bore = c
+                break
+        if gi in called:
+            if size and size != called[gi]:
+                raise InputError(src, f"circle at ({grp[0].x:.3f}, {grp[0].y:.3f}) mm",
+                                 f"{bore.d:.3f} mm is the {size} tap-drill bore but its callout says {called[gi]}")
+            if called[gi] not in SCREW_SIZES:
+                notes.append(f"callout {called[gi]} at ({grp[0].x:.2f}, {grp[0].y:.2f}) mm: not a screwcell size "
+                             f"({', '.join(SCREW_SIZES)}): left out")
+                left_out.append((grp[0].x, grp[0].y, grp[0].d))
+                continue
+            size, bore = called[gi], bore or grp[0]
+        if not size:
+            left_out += [(c.x, c.y, c.d) for c in grp]
+            continue
+        s = SCREW_SIZES[size]
+        larger = [c.d for c in grp if c.d > s.d_mm + tolerance_mm and c.d > bore.d]
+        csk = max(larger) if larger else s.countersink_mm
+        p = to_F((bore.x, bore.y))
+        off = None
+        if not _inside(poly, p) or any(_inside(cu, p) for cu in cutouts):
+            off = "lies off the plate outline"
+        elif _edge_distance(poly, p) < 0.5 * csk + EDGE_CLEARANCE_MM:
+            off = f"its {csk:.2f} mm countersink crosses the outline (or leaves less than {EDGE_CLEARANCE_MM} mm)"
+        if off:
+            raise InputError(src, f"{size} hole at drawing ({bore.x:.3f}, {bore.y:.3f}) mm", off)
+        holes.append((round(float(p[0]), 4), round(float(p[1]), 4), size, round(csk, 4), (bore.x, bore.y)))
+    if not holes:
+        raise InputError(src, "holes", f"no tapped holes{where}: {len(g.circles)} circle(s), none is a tap-drill bore "
+                                       f"({', '.join(f'{s.name} {s.bore_mm}' for s in SCREW_SIZES.values())} mm "
+                                       f"+-{tolerance_mm}) or has a thread callout")
+    holes.sort(key=lambda h: (round(h[1], 2), h[0]))
+    where_in_drawing = {}
+    hole_objs = []
+    for i, (x, y, size, csk, dxy) in enumerate(holes):
+        hid = f"H{i + 1}"
+        where_in_drawing[hid] = dxy
+        hole_objs.append(Hole(hid, x, y, size, csk))
+    if thickness_mm is None:
+        thickness_mm = DEFAULT_THICKNESS_MM
+        notes.append(f"plate thickness is not in a drawing's plan view: {thickness_mm} mm assumed (--thickness-mm)")
+    if not (math.isfinite(thickness_mm) and thickness_mm > 0):
+        raise InputError(src, "--thickness-mm", f"must be > 0, got {thickness_mm}")
+    panel = Panel(name or Path(src).stem, round(W, 4), round(H, 4), float(thickness_mm), tuple(hole_objs))
+    try:
+        validate_panel(panel, src)
+    except InputError as e:
+        hid = (e.field or "").split("(")[-1].rstrip(")")
+        at = where_in_drawing.get(hid)
+        field_ = f"{e.field} at drawing ({at[0]:.3f}, {at[1]:.3f}) mm" if at else e.field
+        raise InputError(src, field_, e.message) from None
+    return ImportResult(panel, notes, deg, (float(origin[0]), float(origin[1])), unit_label, left_out)
+
+
+def left_out_lines(left_out, limit=6) -> list[str]:
+    """One line per diameter: how many circles were left out and where the first ones are."""
+    by_d = {}
+    for x, y, d in left_out:
+        by_d.setdefault(round(d, 3), []).append((x, y))
+    lines = []
+    for d in sorted(by_d):
+        pts = by_d[d]
+        at = ", ".join(f"({x:.2f}, {y:.2f})" for x, y in pts[:limit]) + (", ..." if len(pts) > limit else "")
+        lines.append(f"left out: {len(pts)} circle(s) of {d:.3f} mm diameter (no tapped-hole size) at {at} mm")
+    return lines
+
+
+def panel_yaml(res: ImportResult, source: str) -> str:
+    """The panel as YAML (``models/panel.py`` format), with where it came from in comments."""
+    p = res.panel
+    lines = [f"# imported by screwcell panel import from {source} ({res.units})",
+             f"# {{F}} origin at drawing ({res.origin_drawing_mm[0]:.4f}, {res.origin_drawing_mm[1]:.4f}) mm, "
+             f"drawing turned {res.rotation_deg:+.4f} deg",
+             "panel:", f"  name: {_q(p.name)}", f"  width_mm: {p.width_mm}", f"  height_mm: {p.height_mm}",
+             f"  thickness_mm: {p.thickness_mm}", "  holes:"]
+    lines += [f"    - {{id: {h.id}, x_mm: {h.x_mm}, y_mm: {h.y_mm}, size: {h.size}, countersink_mm: {h.countersink_mm}}}"
+              for h in p.holes]
+    return "\n".join(lines) + "\n"
+
+
+def _q(s: str) -> str:
+    import json
+
+    return json.dumps(str(s))
