@@ -1,34 +1,152 @@
-"""``screwcell simulate`` (and ``sweep``): the main job's command line."""
+"""``screwcell simulate`` (and ``sweep``): the main job's command line.
+
+Run folders are records: a folder that already holds a run is never overwritten. ``--resume``
+continues it; ``--force`` moves it aside to ``DIR.1``, ``DIR.2``, ... (never deletes it) and
+starts afresh.
+"""
 from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
 
 from models.errors import InputError
 
+RUN_FILES = ("run.json", "log.jsonl", "report.json")
+
 
 def register(subparsers):
-    p = subparsers.add_parser("simulate", help="simulate a whole panel in the cell (the main job)")
-    p.add_argument("--scenario", default="default", help="scenario name (models/scenarios/scenarios.yaml) or YAML file")
-    p.add_argument("--out", help="run folder (log.jsonl, report.json, curves/, plots/, playback.html)")
-    p.add_argument("--resume", metavar="DIR", help="continue an interrupted run from its log")
-    p.add_argument("--max-holes", type=int, default=None, help="stop after this many holes (plan order)")
-    p.add_argument("--no-playback", action="store_true", help="skip the Meshcat recording")
-    p.add_argument("--no-plots", action="store_true")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p = subparsers.add_parser("simulate", help="Simulate a whole panel in the cell (the main job).",
+                              description="Simulate a whole panel in the cell: framing, calibration, photos, "
+                                          "servoing, screwing and judgement, with a durable log per hole.")
+    p.add_argument("--scenario", default="default",
+                   help="The scenario: a name in models/scenarios/scenarios.yaml, a YAML file, or FILE:NAME.")
+    p.add_argument("--out", "-o", "--output", dest="out", metavar="DIR",
+                   help="The run folder (log.jsonl, report.json, curves/, plots/, playback.html); "
+                        "it must not hold a run already (see --resume and --force).")
+    p.add_argument("--resume", metavar="DIR", help="Continue an interrupted run from its log; finished holes are never redone.")
+    p.add_argument("--force", action="store_true",
+                   help="If the --out folder holds a run, move it aside to DIR.1, DIR.2, ... and start afresh.")
+    p.add_argument("--max-holes", type=int, default=None, help="Stop after this many holes, in plan order.")
+    p.add_argument("--no-playback", action="store_true", help="Skip the Meshcat recording (playback.html).")
+    p.add_argument("--no-plots", action="store_true", help="Skip the PNG plots in plots/.")
+    p.add_argument("--quiet", action="store_true", help="Show no progress bar.")
+    p.add_argument("--json", action="store_true",
+                   help="Print the report as JSON on stdout; progress and the summary go to stderr.")
     p.set_defaults(func=_simulate)
     register_sweep(subparsers)
 
 
-def _simulate(args) -> int:
-    from .simulate import run_simulation
+def holds_run(d: Path) -> bool:
+    return d.is_dir() and any((d / f).exists() for f in RUN_FILES)
 
+
+def move_aside(d: Path) -> Path:
+    """Rename a run folder to the first free DIR.N; nothing is deleted."""
+    n = 1
+    while True:
+        target = d.with_name(f"{d.name}.{n}")
+        if not target.exists():
+            try:
+                os.rename(d, target)
+            except OSError as e:
+                raise InputError(str(d), "--force", f"cannot move the old run aside to {target}: {e.strerror}") from None
+            return target
+        n += 1
+
+
+def logged_hole_ids(log: Path) -> set:
+    """Hole ids in a run log; an unreadable last line (a kill mid-write) is not counted."""
+    ids = set()
+    if not log.exists():
+        return ids
+    for raw in log.read_bytes().split(b"\n"):
+        try:
+            rec = json.loads(raw) if raw.strip() else None
+        except ValueError:
+            continue
+        if isinstance(rec, dict) and rec.get("type") == "hole":
+            ids.add(rec.get("hole_id"))
+    return ids
+
+
+def remaining_holes(out: Path):
+    """(holes still to do, holes the run plans) of a run folder, from run.json and the log."""
+    from models.panel import load_panel
+
+    from .scenario import load_scenario, panel_path
+
+    run_json = out / "run.json"
+    if not run_json.exists():
+        raise InputError(str(out), "run.json", "not a screwcell run folder (nothing to resume)")
+    try:
+        meta = json.loads(run_json.read_text(encoding="utf-8"))
+        spec = meta["scenario"]
+    except (ValueError, KeyError, TypeError, UnicodeDecodeError):
+        raise InputError(str(run_json), "scenario", "unreadable run record") from None
+    sc = load_scenario(spec)
+    ids = load_panel(panel_path(sc)).hole_ids
+    chosen = [h for h in ids if not sc.holes or h in set(sc.holes)]
+    limit = meta.get("max_holes") or sc.max_holes or len(chosen)
+    n_plan = min(len(chosen), int(limit))
+    done = logged_hole_ids(out / "log.jsonl") & set(chosen)
+    return max(n_plan - len(done), 0), n_plan
+
+
+def _simulate(args) -> int:
+    if args.resume and args.out and Path(args.out) != Path(args.resume):
+        raise InputError(None, "--out", "give either --out DIR (a new run) or --resume DIR, not both")
+    if args.resume and args.force:
+        raise InputError(None, "--force", "--force starts afresh; it cannot be combined with --resume")
+    if args.max_holes is not None and args.max_holes < 1:
+        raise InputError(None, "--max-holes", f"must be >= 1, got {args.max_holes}")
     if args.resume:
-        out = args.resume
+        out = Path(args.resume)
+        todo, n_plan = remaining_holes(out)
+        if todo == 0 and (out / "report.json").exists():
+            print(f"screwcell: {out}: nothing to do: all {n_plan} holes of the run are in its log "
+                  f"(report: {out / 'report.json'})", file=sys.stderr)
+            if args.json:
+                sys.stdout.write((out / "report.json").read_text(encoding="utf-8", errors="replace"))
+            return 0
     elif args.out:
-        out = args.out
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise InputError(str(out), "--out", "exists and is not a folder")
+        if holds_run(out):
+            if not args.force:
+                raise InputError(str(out), "--out", "already holds a run: continue it with --resume "
+                                                    f"{out}, or start afresh with --force (moves it aside to {out}.N)")
+            moved = move_aside(out)
+            print(f"screwcell: the old run in {out} was moved aside to {moved}", file=sys.stderr)
     else:
         raise InputError(None, "--out", "give a run folder with --out DIR (or --resume DIR)")
-    report = run_simulation(args.scenario, out, resume=bool(args.resume), progress=not args.quiet,
-                            playback=not args.no_playback, plots=not args.no_plots, max_holes=args.max_holes)
+    args.resume_hint = f"screwcell simulate --resume {out}" + (" --no-playback" if args.no_playback else "") \
+        + (" --no-plots" if args.no_plots else "")
+    from .simulate import run_simulation
+
+    kw = dict(resume=bool(args.resume), progress=not args.quiet, playback=not args.no_playback,
+              plots=not args.no_plots, max_holes=args.max_holes)
+    if args.json:
+        import contextlib
+
+        with contextlib.redirect_stdout(sys.stderr):
+            report = run_simulation(args.scenario, str(out), **kw)
+        print(json.dumps(report, indent=1, default=_json_default))
+    else:
+        report = run_simulation(args.scenario, str(out), **kw)
     return 0 if not report["summary"].get("error") else 1
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer, np.bool_)):
+        return o.item()
+    return str(o)
 
 
 def register_sweep(subparsers):
@@ -39,6 +157,6 @@ def register_sweep(subparsers):
             raise
         return
 
-    p = subparsers.add_parser("sweep", help="success rate, iterations and errors over arm and plate placement errors")
+    p = subparsers.add_parser("sweep", help="Success rate, iterations and errors over arm and plate placement errors.")
     sweep.add_arguments(p)
     p.set_defaults(func=sweep.run)

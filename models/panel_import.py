@@ -104,9 +104,7 @@ def _assign_callouts(groups, texts, notes):
 def _min_area_frame(xy):
     """(angle, W, H): the rotation angle (rad) of the outline's minimum-area bounding rectangle,
     chosen so that its long edge lies along X, the smallest such turn."""
-    import cv2
-
-    hull = cv2.convexHull(xy.astype(np.float64)).reshape(-1, 2)
+    hull = _convex_hull(xy)
     best = None
     for a, b in zip(hull, np.roll(hull, -1, axis=0)):
         if np.allclose(a, b):
@@ -126,6 +124,23 @@ def _min_area_frame(xy):
     if abs(ang) < 1e-9:
         ang = 0.0
     return ang, float(w), float(h)
+
+
+def _convex_hull(xy):
+    """Andrew's monotone chain, in float64 (OpenCV's hull is float32: micrometres lost far out)."""
+    pts = sorted(set(map(tuple, np.asarray(xy, float))))
+    if len(pts) < 3:
+        return np.array(pts, float)
+
+    def half(points):
+        h = []
+        for p in points:
+            while len(h) >= 2 and ((h[-1][0] - h[-2][0]) * (p[1] - h[-2][1])
+                                   - (h[-1][1] - h[-2][1]) * (p[0] - h[-2][0])) <= 0:
+                h.pop()
+            h.append(p)
+        return h[:-1]
+    return np.array(half(pts) + half(pts[::-1]), float)
 
 
 def _rot(a):

@@ -127,6 +127,53 @@ def three_point_frame_lsq(points, n_edge: int = 2, max_condition: float = MAX_CO
     return _frame(origin, x_dir, normal)
 
 
+LINE_TOLERANCE_MM = 5.0   # a probe point farther than this off its line is a probing mistake, not arm error
+
+
+def check_probe_lines(points, X_BF, n_edge: int = 2, nominal_F=None, tol_mm: float = LINE_TOLERANCE_MM,
+                      names=None) -> dict:
+    """Refuse probe points that do not lie on the lines they are meant for.
+
+    ``points`` are the measured points in {B} (mm), ``X_BF`` the frame fitted to them (mm),
+    rows ``[:n_edge]`` meant for the X edge line (a, b, ...), the rest for the plane. Checked:
+    every point on the fitted plane, every edge point on the edge line, and -- when
+    ``nominal_F`` gives where each point was meant to be in {F} (mm) -- each point's signed
+    offset from the a-b line equal to the drawing's (c on the far side, or on the wrong edge,
+    flips or skews the frame). With three points and no nominal positions the frame is exact
+    and nothing can be checked. Returns the residuals (mm); raises InputError past ``tol_mm``.
+    """
+    P = _as_points(points, "points", 3)
+    names = names or (["a", "b", "c"] if len(P) == 3 else [f"row {i}" for i in range(len(P))])
+    local = (P - X_BF.translation()) @ X_BF.rotation().matrix()      # {F} coordinates, mm
+    out = {"plane_mm": local[:, 2].tolist(), "edge_line_mm": local[:n_edge, 1].tolist()}
+    for i, z in enumerate(local[:, 2]):
+        if abs(z) > tol_mm:
+            raise InputError(None, f"points ({names[i]})", f"{abs(z):.2f} mm off the plane of the other points "
+                                                           f"(tolerance {tol_mm:g} mm)")
+    for i, y in enumerate(local[:n_edge, 1]):
+        if abs(y) > tol_mm:
+            raise InputError(None, f"points ({names[i]})", f"{abs(y):.2f} mm off the a-b edge line "
+                                                           f"(tolerance {tol_mm:g} mm)")
+    if nominal_F is not None:
+        N = _as_points(nominal_F, "nominal", 2)
+        e = N[min(n_edge, len(N)) - 1] - N[0]
+        if np.linalg.norm(e) <= 0:
+            raise InputError(None, "nominal", "the first two nominal points coincide")
+        e = e / np.linalg.norm(e)
+        off_nom = (N[:, 0] - N[0, 0]) * -e[1] + (N[:, 1] - N[0, 1]) * e[0]    # signed, left of a->b
+        off = local[:, 1] - local[0, 1]
+        out["nominal_offset_mm"] = (off - off_nom).tolist()
+        for i in range(n_edge, len(P)):
+            d = off[i] - off_nom[i]
+            if abs(d) > tol_mm:
+                side = " (on the other side of the a-b line: the frame would flip)" \
+                    if off[i] * off_nom[i] < 0 else ""
+                raise InputError(None, f"points ({names[i]})",
+                                 f"lies {off[i]:.2f} mm from the a-b edge line, its drawing position {off_nom[i]:.2f} mm: "
+                                 f"{abs(d):.2f} mm off the line it is meant for (tolerance {tol_mm:g} mm){side}")
+    return out
+
+
 # --------------------------------------------------------------------------- nine-point affine
 
 @dataclass(frozen=True)
@@ -146,19 +193,25 @@ class AffineDecomposition:
 
 @dataclass(frozen=True)
 class AffineCalibration:
-    """Result of ``nine_point_affine``: the Eq. 7 least-squares matrix on *all* points and its
-    quality. ``outliers`` are row indices the robust cross-check rejects; ``inlier_matrix`` is
-    the least-squares refit without them (equal to ``matrix`` when there are none)."""
-    matrix: np.ndarray              # 2x3
-    residuals_mm: np.ndarray        # per point, |A [u v 1] - (x, y)|
-    rms_mm: float
-    max_mm: float
+    """Result of ``nine_point_affine``. ``matrix`` is the calibration to use: the Eq. 7
+    least-squares fit without the points the robust cross-check rejects (``outliers``); with no
+    outliers it is the fit on all points. ``rms_mm``/``max_mm`` are its residuals on the points it
+    was fitted to; ``residuals_mm`` has every point's residual under it (an outlier shows large).
+    The ``all_points_*`` fields are the fit that includes the outliers, kept so both can be shown."""
+    matrix: np.ndarray              # 2x3, without outliers
+    residuals_mm: np.ndarray        # per point (all rows), |A [u v 1] - (x, y)| under ``matrix``
+    rms_mm: float                   # over the inliers
+    max_mm: float                   # over the inliers
     decomposition: AffineDecomposition
     outliers: list[int]
-    inlier_matrix: np.ndarray
+    inlier_matrix: np.ndarray       # == matrix (the older name)
     condition_number: float
     outlier_threshold_mm: float | None
     robust_matrix: np.ndarray | None = field(default=None)   # cv2 LMedS model, for reference
+    all_points_matrix: np.ndarray | None = field(default=None)
+    all_points_residuals_mm: np.ndarray | None = field(default=None)
+    all_points_rms_mm: float | None = field(default=None)
+    all_points_max_mm: float | None = field(default=None)
 
     def to_json(self) -> dict:
         return {
@@ -171,6 +224,11 @@ class AffineCalibration:
             "inlier_matrix": self.inlier_matrix.tolist(),
             "condition_number": float(self.condition_number),
             "outlier_threshold_mm": self.outlier_threshold_mm,
+            "all_points": {
+                "matrix": self.all_points_matrix.tolist(),
+                "residuals_mm": [float(r) for r in self.all_points_residuals_mm],
+                "rms_mm": float(self.all_points_rms_mm), "max_mm": float(self.all_points_max_mm),
+            } if self.all_points_matrix is not None else None,
         }
 
 
@@ -270,11 +328,18 @@ def nine_point_affine(pixels, points, outlier_threshold_mm: float | None = None,
             ransac_out = np.ones(n, bool) if mask is None else mask.ravel() == 0
             outliers = [int(i) for i in np.flatnonzero((r_l > thr) & ransac_out)]
     keep = np.setdiff1d(np.arange(n), outliers)
-    A_in = _lsq_affine(uv[keep], xy[keep]) if outliers and len(keep) >= 3 else A.copy()
+    if outliers and (len(keep) < 3 or _condition((uv[keep] - uv[keep].mean(axis=0))
+                                                  / max(np.abs(uv[keep] - uv[keep].mean(axis=0)).max(), 1e-300))
+                     > max_condition):
+        outliers, keep = [], np.arange(n)      # the inliers alone cannot hold a fit: keep them all
+    A_in = _lsq_affine(uv[keep], xy[keep]) if outliers else A.copy()
+    res_in = np.linalg.norm(apply_affine(A_in, uv) - xy, axis=1)
     return AffineCalibration(
-        matrix=A, residuals_mm=res, rms_mm=float(np.sqrt(np.mean(res ** 2))),
-        max_mm=float(res.max()), decomposition=decompose_affine(A), outliers=outliers,
-        inlier_matrix=A_in, condition_number=cond, outlier_threshold_mm=thr, robust_matrix=robust)
+        matrix=A_in, residuals_mm=res_in, rms_mm=float(np.sqrt(np.mean(res_in[keep] ** 2))),
+        max_mm=float(res_in[keep].max()), decomposition=decompose_affine(A_in), outliers=outliers,
+        inlier_matrix=A_in, condition_number=cond, outlier_threshold_mm=thr, robust_matrix=robust,
+        all_points_matrix=A, all_points_residuals_mm=res, all_points_rms_mm=float(np.sqrt(np.mean(res ** 2))),
+        all_points_max_mm=float(res.max()))
 
 
 # --------------------------------------------------------------------------- Eq. 10

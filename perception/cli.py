@@ -15,30 +15,65 @@ import numpy as np
 from models.errors import InputError
 
 
+OUTPUT_FLAGS = ("-o", "--output", "--out")   # one output flag across verbs; every spelling works
+
+
 def register(subparsers) -> None:
-    cal = subparsers.add_parser("calibrate", help="calibration maths on measured data (paper 2.2)")
+    cal = subparsers.add_parser("calibrate", help="Calibration maths on measured data (paper section 2.2).",
+                                description="Calibration maths on measured data (paper section 2.2).")
     cal_sub = cal.add_subparsers(dest="calibration", metavar="METHOD")
     cal_sub.required = True
 
-    nine = cal_sub.add_parser("nine-point", help="pixel -> mm affine from a row_px,col_px,x_mm,y_mm CSV")
-    nine.add_argument("table", metavar="TABLE.csv")
-    nine.add_argument("--json", action="store_true", help="print JSON instead of text")
+    nine = cal_sub.add_parser("nine-point", help="Fit the pixel -> mm affine from a row_px,col_px,x_mm,y_mm CSV.",
+                              description="Fit the pixel -> mm affine (Eqs. 5-7) from a CSV with columns "
+                                          "row_px,col_px,x_mm,y_mm. Points the robust cross-check rejects are "
+                                          "left out of the fit; both fits' residuals are shown.")
+    nine.add_argument("table", metavar="TABLE.csv", help="The nine (or more) marker pixels and camera positions.")
+    nine.add_argument("--json", action="store_true", help="Print the result as JSON on stdout instead of text.")
+    nine.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
+                      help="Also write the JSON result to this file.")
     nine.add_argument("--outlier-threshold-mm", type=float, default=None,
-                      help="residual above which a point is an outlier (default: robust, >= 0.02 mm)")
+                      help="Residual above which a point is an outlier, in mm (default: robust, at least 0.02 mm).")
     nine.set_defaults(func=_nine_point)
 
-    three = cal_sub.add_parser("three-point", help="workpiece frame {F} in {B} from an x_mm,y_mm,z_mm CSV")
-    three.add_argument("points", metavar="POINTS.csv")
-    three.add_argument("--json", action="store_true", help="print JSON instead of text")
+    three = cal_sub.add_parser("three-point", help="Fit the workpiece frame {F} in {B} from an x_mm,y_mm,z_mm CSV.",
+                               description="Fit the workpiece frame {F} in {B} (Eqs. 1-4) from probe points in a "
+                                           "CSV with columns x_mm,y_mm,z_mm: a and b on the X edge, c on the plane "
+                                           "(more rows: least squares). Optional columns x_F_mm,y_F_mm give where "
+                                           "each point was meant to be on the plate; a point off the line it is "
+                                           "meant for is refused.")
+    three.add_argument("points", metavar="POINTS.csv", help="The probe points in the robot base frame, in mm.")
+    three.add_argument("--json", action="store_true", help="Print the result as JSON on stdout instead of text.")
+    three.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
+                       help="Also write the JSON result to this file.")
     three.add_argument("--edge-points", type=int, default=2,
-                       help="how many leading rows lie on the X edge (least-squares variant, default 2)")
+                       help="How many leading rows lie on the X edge (least-squares variant; default 2).")
+    three.add_argument("--line-tolerance-mm", type=float, default=None,
+                       help="How far a point may lie off its line or the plane before it is refused "
+                            "(default 5 mm: more is a probing mistake, not arm error).")
     three.set_defaults(func=_three_point)
 
-    det = subparsers.add_parser("detect", help="find threaded holes in an image (paper 2.3)")
-    det.add_argument("image", metavar="IMAGE")
-    det.add_argument("--mm-per-px", type=float, default=None, help="scale, to name the size M2..M5")
-    det.add_argument("--json", action="store_true", help="print JSON instead of text")
+    det = subparsers.add_parser("detect", help="Find threaded holes in an image (paper section 2.3).",
+                                description="Find threaded holes (bore and countersink) in an image.")
+    det.add_argument("image", metavar="IMAGE", help="The image file (PNG, JPEG, TIFF, ...).")
+    det.add_argument("--mm-per-px", type=float, default=None,
+                     help="Image scale in mm per pixel, to name each hole's size M2..M5.")
+    det.add_argument("--json", action="store_true", help="Print the holes as JSON on stdout instead of text.")
+    det.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
+                     help="Also write the JSON result to this file.")
     det.set_defaults(func=_detect)
+
+
+def _emit(args, payload) -> bool:
+    """Write the JSON to --output and/or stdout; True when the text form is not wanted."""
+    if getattr(args, "output", None):
+        from models.outputs import write_text
+
+        write_text(args.output, json.dumps(payload, indent=2) + "\n")
+    if args.json:
+        print(json.dumps(payload, indent=2))
+        return True
+    return False
 
 
 # --------------------------------------------------------------------------- CSV input
@@ -48,7 +83,7 @@ def read_csv_columns(path, columns) -> np.ndarray:
     names the file, the field and the row (rows counted from 0 after the header)."""
     path = str(path)
     try:
-        with open(path, newline="") as f:
+        with open(path, newline="", encoding="utf-8-sig") as f:
             reader = csv.DictReader(f)
             header = [h.strip() for h in (reader.fieldnames or [])]
             if not header:
@@ -80,6 +115,15 @@ def read_csv_columns(path, columns) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(-1, len(columns))
 
 
+def csv_header(path) -> list[str]:
+    """The stripped column names of a CSV (empty when it has none)."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            return [h.strip() for h in (next(csv.reader(f), None) or [])]
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return []
+
+
 def _with_source(e: InputError, path: str, field_names: dict) -> InputError:
     """Re-raise a maths-level InputError with the file name and the CSV column names."""
     return InputError(path, field_names.get(e.field, e.field), e.message)
@@ -99,22 +143,27 @@ def _nine_point(args) -> int:
         res = nine_point_affine(data[:, :2], data[:, 2:], outlier_threshold_mm=args.outlier_threshold_mm)
     except InputError as e:
         raise _with_source(e, args.table, {"pixels": "row_px,col_px", "points": "x_mm,y_mm"}) from None
-    if args.json:
-        print(json.dumps(res.to_json(), indent=2))
+    if _emit(args, res.to_json()):
         return 0
     d = res.decomposition
-    print(f"nine-point affine from {len(data)} points ({args.table}), [x y]^T = A [row col 1]^T:")
+    used = len(data) - len(res.outliers)
+    print(f"nine-point affine from {used} of {len(data)} points ({args.table}), [x y]^T = A [row col 1]^T:")
     print(_fmt_matrix(res.matrix))
     print("decomposition (Eq. 5: T . R . shear . S):")
     print(f"  scale_x {d.scale_x:.7g} mm/px   scale_y {d.scale_y:.7g} mm/px")
     print(f"  rotation {d.rotation_deg:.5f} deg   shear {d.shear_deg:.5f} deg")
     print(f"  translation ({d.tx_mm:.4f}, {d.ty_mm:.4f}) mm")
-    print("residuals (mm): " + " ".join(f"{r:.5f}" for r in res.residuals_mm))
-    print(f"rms {res.rms_mm:.5f} mm   max {res.max_mm:.5f} mm   pixel condition number {res.condition_number:.3g}")
+    print("residuals (mm): " + " ".join(f"{r:.5f}" + ("*" if i in res.outliers else "")
+                                        for i, r in enumerate(res.residuals_mm)))
+    print(f"rms {res.rms_mm:.5f} mm   max {res.max_mm:.5f} mm (fitted points)   "
+          f"pixel condition number {res.condition_number:.3g}")
     if res.outliers:
-        print(f"outliers (row indices): {res.outliers}  (threshold {res.outlier_threshold_mm:.4g} mm); "
-              "matrix without them:")
-        print(_fmt_matrix(res.inlier_matrix))
+        print(f"outliers (row indices): {res.outliers}  (threshold {res.outlier_threshold_mm:.4g} mm, marked *): "
+              "left out of the fit above")
+        print("fit with every point, outliers included (not used):")
+        print(_fmt_matrix(res.all_points_matrix))
+        print("  residuals (mm): " + " ".join(f"{r:.5f}" for r in res.all_points_residuals_mm))
+        print(f"  rms {res.all_points_rms_mm:.5f} mm   max {res.all_points_max_mm:.5f} mm")
     else:
         print("outliers: none")
     return 0
@@ -125,7 +174,15 @@ def _three_point(args) -> int:
 
     from .calibration import three_point_frame, three_point_frame_lsq
 
+    from .calibration import LINE_TOLERANCE_MM, check_probe_lines
+
+    tol = LINE_TOLERANCE_MM if args.line_tolerance_mm is None else args.line_tolerance_mm
+    if not (math.isfinite(tol) and tol > 0):
+        raise InputError(None, "--line-tolerance-mm", f"must be > 0, got {tol}")
     P = read_csv_columns(args.points, ("x_mm", "y_mm", "z_mm"))
+    nominal = None
+    if {"x_F_mm", "y_F_mm"} <= set(csv_header(args.points)):
+        nominal = read_csv_columns(args.points, ("x_F_mm", "y_F_mm"))
     try:
         if len(P) < 3:
             raise InputError(None, "points", f"need at least 3 rows (a, b, c), got {len(P)}")
@@ -137,21 +194,27 @@ def _three_point(args) -> int:
         else:
             X = three_point_frame_lsq(P, n_edge=args.edge_points)
             method = f"least-squares plane + edge through {args.edge_points} points"
+        checks = check_probe_lines(P, X, args.edge_points, nominal, tol)
     except InputError as e:
         raise _with_source(e, args.points, {"points": "x_mm,y_mm,z_mm", "n_edge": "--edge-points"}) from None
     M = X.GetAsMatrix4()
     rpy = np.degrees(RollPitchYaw(X.rotation()).vector())
     normal = M[:3, 2]
     plane_res = (P - M[:3, 3]) @ normal
-    if args.json:
-        print(json.dumps({"matrix": M.tolist(), "xyz_mm": M[:3, 3].tolist(), "rpy_deg": rpy.tolist(),
-                          "method": method, "plane_residuals_mm": plane_res.tolist()}, indent=2))
+    payload = {"matrix": M.tolist(), "xyz_mm": M[:3, 3].tolist(), "rpy_deg": rpy.tolist(),
+               "method": method, "plane_residuals_mm": plane_res.tolist(),
+               "edge_line_residuals_mm": checks["edge_line_mm"], "line_tolerance_mm": tol,
+               "checked_against_drawing": nominal is not None}
+    if _emit(args, payload):
         return 0
     print(f"workpiece frame {{F}} in {{B}}, {method}, from {len(P)} points ({args.points}):")
     print(_fmt_matrix(M, "{:>12.6f}"))
     print(f"xyz {M[0, 3]:.4f} {M[1, 3]:.4f} {M[2, 3]:.4f} mm   "
           f"rpy {rpy[0]:.5f} {rpy[1]:.5f} {rpy[2]:.5f} deg")
     print("distance of each point from the plane (mm): " + " ".join(f"{r:.4f}" for r in plane_res))
+    if nominal is None and len(P) == 3:
+        print("note: three points define the frame exactly; add x_F_mm,y_F_mm columns (where each point was "
+              "meant to be on the plate) to have a point on the wrong line refused")
     return 0
 
 
@@ -180,13 +243,13 @@ def _detect(args) -> int:
         holes = detect_holes(img, mm_per_px=args.mm_per_px)
     except ValueError as e:
         raise InputError(args.image, "image", str(e)) from None
-    if args.json:
-        print(json.dumps({"holes": [h.to_json() for h in holes]}, indent=2))
+    if _emit(args, {"holes": [h.to_json() for h in holes]}):
         return 0
     print(f"{len(holes)} hole(s) in {args.image} ({img.shape[1]}x{img.shape[0]} px)")
     if holes:
         print(f"{'row_px':>10} {'col_px':>10} {'bore_px':>8} {'csk_px':>8} {'complete':>8} {'size':>5} {'conf':>5}")
     for h in holes:
-        print(f"{h.row_px:10.2f} {h.col_px:10.2f} {h.bore_px:8.2f} {h.countersink_px:8.2f} "
+        csk = "-" if h.countersink_px is None or not math.isfinite(h.countersink_px) else f"{h.countersink_px:.2f}"
+        print(f"{h.row_px:10.2f} {h.col_px:10.2f} {h.bore_px:8.2f} {csk:>8} "
               f"{str(h.complete):>8} {str(h.size or '-'):>5} {h.confidence:5.2f}")
     return 0
