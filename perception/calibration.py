@@ -131,7 +131,7 @@ LINE_TOLERANCE_MM = 5.0   # a probe point farther than this off its line is a pr
 
 
 def check_probe_lines(points, X_BF, n_edge: int = 2, nominal_F=None, tol_mm: float = LINE_TOLERANCE_MM,
-                      names=None) -> dict:
+                      names=None, face_normal_B=(0.0, 0.0, 1.0)) -> dict:
     """Refuse probe points that do not lie on the lines they are meant for.
 
     ``points`` are the measured points in {B} (mm), ``X_BF`` the frame fitted to them (mm),
@@ -139,21 +139,36 @@ def check_probe_lines(points, X_BF, n_edge: int = 2, nominal_F=None, tol_mm: flo
     every point on the fitted plane, every edge point on the edge line, and -- when
     ``nominal_F`` gives where each point was meant to be in {F} (mm) -- each point's signed
     offset from the a-b line equal to the drawing's (c on the far side, or on the wrong edge,
-    flips or skews the frame). With three points and no nominal positions the frame is exact
-    and nothing can be checked. Returns the residuals (mm); raises InputError past ``tol_mm``.
+    flips or skews the frame). With three points and no nominal positions the in-plane geometry
+    is exact and cannot be checked. ``face_normal_B`` is the side the working face looks to
+    (the robot probes it from there): a frame whose Z points away from it is flipped -- b on the
+    wrong edge, or a and b swapped, puts c on the wrong side of the a-b line. Pass None to skip.
+    Returns the residuals (mm); raises InputError past ``tol_mm``.
     """
     P = _as_points(points, "points", 3)
     names = names or (["a", "b", "c"] if len(P) == 3 else [f"row {i}" for i in range(len(P))])
-    local = (P - X_BF.translation()) @ X_BF.rotation().matrix()      # {F} coordinates, mm
+    R = X_BF.rotation().matrix()
+    local = (P - X_BF.translation()) @ R      # {F} coordinates, mm
     out = {"plane_mm": local[:, 2].tolist(), "edge_line_mm": local[:n_edge, 1].tolist()}
-    for i, z in enumerate(local[:, 2]):
-        if abs(z) > tol_mm:
-            raise InputError(None, f"points ({names[i]})", f"{abs(z):.2f} mm off the plane of the other points "
-                                                           f"(tolerance {tol_mm:g} mm)")
-    for i, y in enumerate(local[:n_edge, 1]):
-        if abs(y) > tol_mm:
-            raise InputError(None, f"points ({names[i]})", f"{abs(y):.2f} mm off the a-b edge line "
-                                                           f"(tolerance {tol_mm:g} mm)")
+    if face_normal_B is not None and np.linalg.norm(face_normal_B) > 0:
+        up = np.asarray(face_normal_B, float) / np.linalg.norm(face_normal_B)
+        cos = float(R[:, 2] @ up)
+        if cos < 0:
+            c = names[min(n_edge, len(P) - 1)]
+            raise InputError(None, f"points ({c})",
+                             f"the frame comes out flipped (Z_F points {math.degrees(math.acos(max(-1.0, cos))):.0f} deg "
+                             "away from the working face's normal): b is not on the a-b edge line as meant "
+                             f"(wrong edge?) or a and b are swapped, so {c} lies on the wrong side of the a-b line")
+    worst = int(np.argmax(np.abs(local[:, 2])))
+    if abs(local[worst, 2]) > tol_mm:
+        raise InputError(None, f"points ({names[worst]})",
+                         f"the points are not on one plane: {names[worst]} is {abs(local[worst, 2]):.2f} mm off "
+                         f"the fitted plane (tolerance {tol_mm:g} mm)")
+    worst = int(np.argmax(np.abs(local[:n_edge, 1])))
+    if abs(local[worst, 1]) > tol_mm:
+        raise InputError(None, f"points ({', '.join(names[:n_edge])})",
+                         f"the edge points are not on one line: up to {abs(local[worst, 1]):.2f} mm off the edge "
+                         f"line fitted through them ({names[worst]}; tolerance {tol_mm:g} mm)")
     if nominal_F is not None:
         N = _as_points(nominal_F, "nominal", 2)
         e = N[min(n_edge, len(N)) - 1] - N[0]

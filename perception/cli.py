@@ -51,6 +51,9 @@ def register(subparsers) -> None:
     three.add_argument("--line-tolerance-mm", type=float, default=None,
                        help="How far a point may lie off its line or the plane before it is refused "
                             "(default 5 mm: more is a probing mistake, not arm error).")
+    three.add_argument("--face-normal", nargs=3, type=float, default=(0.0, 0.0, 1.0), metavar=("X", "Y", "Z"),
+                       help="The direction in {B} the working face looks to (default 0 0 1, up); a frame whose Z "
+                            "points away from it is refused as flipped. 0 0 0 skips the check.")
     three.set_defaults(func=_three_point)
 
     det = subparsers.add_parser("detect", help="Find threaded holes in an image (paper section 2.3).",
@@ -194,7 +197,7 @@ def _three_point(args) -> int:
         else:
             X = three_point_frame_lsq(P, n_edge=args.edge_points)
             method = f"least-squares plane + edge through {args.edge_points} points"
-        checks = check_probe_lines(P, X, args.edge_points, nominal, tol)
+        checks = check_probe_lines(P, X, args.edge_points, nominal, tol, face_normal_B=args.face_normal)
     except InputError as e:
         raise _with_source(e, args.points, {"points": "x_mm,y_mm,z_mm", "n_edge": "--edge-points"}) from None
     M = X.GetAsMatrix4()
@@ -213,8 +216,8 @@ def _three_point(args) -> int:
           f"rpy {rpy[0]:.5f} {rpy[1]:.5f} {rpy[2]:.5f} deg")
     print("distance of each point from the plane (mm): " + " ".join(f"{r:.4f}" for r in plane_res))
     if nominal is None and len(P) == 3:
-        print("note: three points define the frame exactly; add x_F_mm,y_F_mm columns (where each point was "
-              "meant to be on the plate) to have a point on the wrong line refused")
+        print("note: three points fix the frame exactly, so only its face direction was checked; add x_F_mm,y_F_mm "
+              "columns (where each point was meant to be on the plate) to have a point off its line refused")
     return 0
 
 
