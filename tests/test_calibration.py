@@ -278,3 +278,68 @@ def test_cli_three_point_bad_input(tmp_path, capsys, text, needle):
     assert main(["calibrate", "three-point", path]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and path in err and needle in err
+
+
+# --------------------------------------------------------------------------- issue 11 fixes
+
+def test_nine_point_returns_the_refit_and_both_residuals(tmp_path, capsys):
+    bad = TABLE1.copy()
+    bad[4, 2] -= 0.4                       # one recorded flange X 0.4 mm off
+    res = nine_point_affine(bad[:, :2], bad[:, 2:])
+    clean = nine_point_affine(np.delete(TABLE1, 4, 0)[:, :2], np.delete(TABLE1, 4, 0)[:, 2:])
+    assert res.outliers == [4]
+    assert np.allclose(res.matrix, clean.matrix) and np.allclose(res.inlier_matrix, res.matrix)
+    assert np.allclose(res.all_points_matrix, nine_point_affine(bad[:, :2], bad[:, 2:] * 1.0, outlier_threshold_mm=10).matrix)
+    assert res.rms_mm == pytest.approx(clean.rms_mm) and res.residuals_mm[4] > 0.35
+    assert res.all_points_rms_mm > 10 * res.rms_mm
+    assert main(["calibrate", "nine-point", _table_csv(tmp_path, bad), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert np.allclose(out["matrix"], clean.matrix) and out["all_points"]["rms_mm"] > 0.1
+    assert main(["calibrate", "nine-point", _table_csv(tmp_path, bad)]) == 0
+    text = capsys.readouterr().out
+    assert "from 8 of 9 points" in text and "fit with every point, outliers included (not used)" in text
+    assert "0.3996" in text.split("fit with every point")[0]        # the outlier's residual under the refit
+
+
+def _pts_csv(tmp_path, rows, header="x_mm,y_mm,z_mm"):
+    return _write(tmp_path, "pts.csv", header + "\n" + "\n".join(",".join(str(float(v)) for v in r) for r in rows) + "\n")
+
+
+@pytest.mark.parametrize("rows, extra, needle", [
+    # b probed on the Y edge instead of the X edge: the frame would come out flipped
+    ([[0, 0, 0], [0, 100, 0], [250, 150, 0]], [], "flipped"),
+    # a and b swapped: c on the wrong side of the a-b line
+    ([[500, 0, 0], [0, 0, 0], [250, 300, 0]], [], "flipped"),
+    # least squares: the middle edge point 100 mm off the edge line
+    ([[0, 0, 0], [250, 100, 0], [500, 0, 0], [250, 300, 0]], ["--edge-points", "3"], "not on one line"),
+    # a plane point 100 mm off the plane
+    ([[0, 0, 0], [500, 0, 0], [250, 300, 0], [100, 150, 100]], [], "not on one plane"),
+])
+def test_three_point_refuses_points_off_their_lines(tmp_path, capsys, rows, extra, needle):
+    X_BF = RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(20.0)), [400.0, -50.0, 12.0])
+    P = [X_BF @ np.array(r, float) for r in rows]
+    path = _pts_csv(tmp_path, P)
+    assert main(["calibrate", "three-point", path] + extra) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"screwcell: error: {path}: ") and needle in err, err
+
+
+def test_three_point_checks_against_drawing_positions(tmp_path, capsys):
+    X_BF = RigidTransform(RollPitchYaw(0.0, 0.0, np.radians(-35.0)), [-550.0, 250.0, 28.0])
+    nominal = [[5, 5], [495, 5], [250, 195]]
+    good = [X_BF @ np.array([x, y, 0.0]) for x, y in nominal]
+    rows = [list(p) + n for p, n in zip(good, nominal)]
+    path = _pts_csv(tmp_path, rows, "x_mm,y_mm,z_mm,x_F_mm,y_F_mm")
+    assert main(["calibrate", "three-point", path, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["checked_against_drawing"] and np.allclose(out["rpy_deg"], [0, 0, -35])
+    # c probed 100 mm short of its line (y_F 95 instead of 195): refused, naming c
+    off = [X_BF @ np.array([x, y, 0.0]) for x, y in ([5, 5], [495, 5], [250, 95])]
+    path = _pts_csv(tmp_path, [list(p) + n for p, n in zip(off, nominal)], "x_mm,y_mm,z_mm,x_F_mm,y_F_mm")
+    assert main(["calibrate", "three-point", path]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "points (c)" in err and "100.00 mm off the line it is meant for" in err
+    # within the tolerance (2 mm of arm error): accepted
+    near = [X_BF @ np.array([x, y, 0.0]) for x, y in ([5, 5], [495, 6], [250, 196.5])]
+    path = _pts_csv(tmp_path, [list(p) + n for p, n in zip(near, nominal)], "x_mm,y_mm,z_mm,x_F_mm,y_F_mm")
+    assert main(["calibrate", "three-point", path]) == 0
