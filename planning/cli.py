@@ -186,6 +186,15 @@ def _reach_error(source, panel, X_WF, err, label):
         shown = ", ".join(holes[:12]) + (f", ... ({len(holes)} in all)" if len(holes) > 12 else "")
         return InputError(source, "reach", f"{len(holes)} of {len(panel.holes)} holes are out of the arm's reach: "
                                            f"{shown}; {where}")
+    import re
+
+    m = re.search(r"over \((-?[\d.]+), (-?[\d.]+)\) mm", str(err))
+    if m:
+        x, y = float(m.group(1)), float(m.group(2))
+        at = [h.id for h in panel.holes if abs(h.x_mm - x) < 0.006 and abs(h.y_mm - y) < 0.006]
+        what = f"hole {', '.join(at)}" if at else f"the stop over ({x:.2f}, {y:.2f}) mm in {{F}}"
+        return InputError(source, "reach", f"the arm cannot reach {what} on the branch of its neighbouring stops "
+                                           f"(each hole alone is reachable; move the plate closer); {where}")
     return InputError(source, "reach", f"a stop is out of the arm's reach ({err}); {where}")
 
 
