@@ -34,6 +34,12 @@ def register(subparsers) -> None:
                      help="How far a drawn bore may be from a tap-drill diameter and still be that size (default 0.05 mm).")
     imp.set_defaults(func=_import)
 
+    chk = sub.add_parser("check", help="Validate a panel file and summarise it, as plan and simulate will read it.",
+                         description="Validate a panel file (holes on the plate, no overlapping countersinks, known "
+                                     "sizes) and print its size and hole counts.")
+    chk.add_argument("panel", metavar="PANEL.yaml", help="The panel file to check.")
+    chk.set_defaults(func=_check)
+
     show = sub.add_parser("show", help="Draw a panel's holes with their ids and sizes into a PNG.",
                           description="Draw a panel (YAML) as the cell sees it: plate, {F} axes, each hole's bore "
                                       "and countersink, labelled with its id and size.")
@@ -41,6 +47,22 @@ def register(subparsers) -> None:
     show.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="PNG",
                       help="The PNG to write (default: <panel>.png beside the working directory).")
     show.set_defaults(func=_show)
+
+
+def _summary(panel) -> str:
+    by = {}
+    for h in panel.holes:
+        by[h.size] = by.get(h.size, 0) + 1
+    sizes = ", ".join(f"{s} x{n}" for s, n in sorted(by.items(), key=lambda kv: float(kv[0][1:])))
+    return (f"{panel.name}, {panel.width_mm:g} x {panel.height_mm:g} x {panel.thickness_mm:g} mm, "
+            f"{len(panel.holes)} holes ({sizes})")
+
+
+def _check(args) -> int:
+    from .panel import load_panel
+
+    print(f"{args.panel}: ok: {_summary(load_panel(args.panel))}")
+    return 0
 
 
 def _import(args) -> int:
@@ -55,13 +77,7 @@ def _import(args) -> int:
         print(f"screwcell: note: {line}", file=sys.stderr)
     write_text(args.output, panel_yaml(res, args.drawing))
     panel = load_panel(args.output)          # the file as plan and simulate will read it
-    p = res.panel
-    by = {}
-    for h in panel.holes:
-        by[h.size] = by.get(h.size, 0) + 1
-    sizes = ", ".join(f"{s} x{n}" for s, n in sorted(by.items(), key=lambda kv: float(kv[0][1:])))
-    print(f"{args.output}: {p.name}, {p.width_mm:g} x {p.height_mm:g} x {p.thickness_mm:g} mm, "
-          f"{len(panel.holes)} holes ({sizes}); {len(res.left_out)} circle(s) left out; units {res.units}")
+    print(f"{args.output}: {_summary(panel)}; {len(res.left_out)} circle(s) left out; units {res.units}")
     return 0
 
 

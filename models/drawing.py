@@ -75,7 +75,7 @@ def read_dxf(path, units: str | None = None):
     try:
         doc = ezdxf.readfile(src)
     except Exception as e:  # ezdxf raises many types on damaged files; any is "not a DXF"
-        raise InputError(src, None, f"not a readable DXF: {type(e).__name__}: {e}") from None
+        raise InputError(src, None, f"not a readable DXF: {type(e).__name__}: {clean(e)}") from None
     try:
         code = int(doc.header.get("$INSUNITS", 0) or 0)
     except (TypeError, ValueError):
@@ -92,6 +92,11 @@ def read_dxf(path, units: str | None = None):
         raise InputError(src, "$INSUNITS", "drawing units missing (unitless drawing): "
                                            "give --units mm or --units inch")
     return doc, UNIT_MM[code], _unit_label(code)
+
+
+def clean(s) -> str:
+    """Text from a damaged file made printable (lone surrogates from undecodable bytes escaped)."""
+    return str(s).encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 def _unit_label(code) -> str:
@@ -111,7 +116,7 @@ def _expand(entities, depth=0, parent_layer=None):
     """Model-space entities with every INSERT replaced by its virtual entities (world
     coordinates), recursively. Block entities on layer 0 take the insert's layer, as in CAD."""
     for e in entities:
-        layer = e.dxf.get("layer", "0") or "0"
+        layer = clean(e.dxf.get("layer", "0") or "0")
         if parent_layer is not None and layer == "0":
             layer = parent_layer
         if e.dxftype() == "INSERT":
@@ -145,7 +150,7 @@ def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
     except InputError as e:
         raise InputError(source, e.field, e.message) from None
     except Exception as e:
-        raise InputError(source, "INSERT", f"cannot expand a block: {type(e).__name__}: {e}") from None
+        raise InputError(source, "INSERT", f"cannot expand a block: {type(e).__name__}: {clean(e)}") from None
     for e, layer in items:
         if not _layer_ok(layer, wanted):
             continue
@@ -190,14 +195,14 @@ def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
                     p, s = _wcs(e, e.dxf.insert), e.dxf.text
                 else:
                     p, s = e.dxf.insert, e.plain_text()
-                g.texts.append(Text(p.x * k, p.y * k, str(s), layer))
+                g.texts.append(Text(p.x * k, p.y * k, clean(s), layer))
             else:
                 g.skipped[t] = g.skipped.get(t, 0) + 1
         except InputError:
             raise
         except Exception as err:  # a malformed entity in an otherwise readable file
-            raise InputError(source, f"{t} {e.dxf.get('handle', '?')}",
-                             f"cannot read entity: {type(err).__name__}: {err}") from None
+            raise InputError(source, f"{t} {clean(e.dxf.get('handle', '?'))}",
+                             f"cannot read entity: {type(err).__name__}: {clean(err)}") from None
     g.contours += chain_loops(segments)
     bad = [c for c in g.circles if not (math.isfinite(c.x) and math.isfinite(c.y) and math.isfinite(c.d))]
     if bad:
