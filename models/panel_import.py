@@ -183,6 +183,9 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
     if outline.area <= 0:
         raise InputError(src, "outline", "the largest closed contour has no area")
     notes = []
+    if g.skipped.get("ELLIPSE"):
+        notes.append(f"{g.skipped['ELLIPSE']} ellipse(s) or partial ellipse(s) left out (a circle in a block scaled "
+                     "unevenly is an ellipse, not a drilled hole)")
     ang, W, H = _min_area_frame(outline.xy)
     R = _rot(-ang)
     rot_xy = outline.xy @ R.T

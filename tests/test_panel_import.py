@@ -268,3 +268,24 @@ def test_imported_panel_plans_simulates_and_shows(tmp_path, capsys):
     assert png.stat().st_size > 5000
     assert math.isclose(load_panel(out).hole("H1").x_mm, 30.0)
     assert np.allclose(load_panel(out).xy(), [[30, 30], [160, 40], [90, 60]])
+
+
+def test_mirrored_inserts_old_polylines_full_arcs_and_ellipses(tmp_path):
+    doc = _doc()
+    msp = doc.modelspace()
+    msp.add_polyline2d([(0, 0), (300, 0), (300, 150), (0, 150)], close=True)
+    b = doc.blocks.new("H")
+    b.add_circle((10, 5), 1.25)
+    b.add_circle((10, 5), 3.15)
+    msp.add_blockref("H", (100, 50), dxfattribs={"xscale": -1})       # mirrored: (10, 5) -> (90, 55)
+    msp.add_arc((200, 100), 1.65, 0, 360)                              # a full arc is a circle: M4
+    e = doc.blocks.new("E")
+    e.add_circle((0, 0), 1.25)
+    msp.add_blockref("E", (250, 30), dxfattribs={"xscale": 2, "yscale": 1})   # uneven scale: an ellipse
+    c = msp.add_circle((-250, 120), 1.25)                              # OCS with -Z: x mirrored in the world
+    c.dxf.extrusion = (0, 0, -1)
+    res = import_panel(_save(doc, tmp_path))
+    got = _by_pos(res.panel)
+    assert set(got) == {(90.0, 55.0), (200.0, 100.0), (250.0, 120.0)}
+    assert got[(90.0, 55.0)].countersink_mm == pytest.approx(6.3) and got[(200.0, 100.0)].size == "M4"
+    assert any("ellipse" in n for n in res.notes)
