@@ -1,4 +1,4 @@
-"""The ``screwcell`` command line: simulate, plan and judge screw assembly on flat panels.
+"""screwcell: simulate, plan and judge the robotic assembly of small screws on flat panels.
 
 Each package registers its own verbs. Bad input becomes one line on stderr
 (``screwcell: error: FILE: FIELD: what is wrong``) and exit status 2, never a traceback.
