@@ -83,12 +83,15 @@ def remaining_holes(out: Path):
     try:
         meta = json.loads(run_json.read_text(encoding="utf-8"))
         spec = meta["scenario"]
-    except (ValueError, KeyError, TypeError, UnicodeDecodeError):
-        raise InputError(str(run_json), "scenario", "unreadable run record") from None
+        limit = meta.get("max_holes")
+        if not isinstance(spec, str) or not (limit is None or (isinstance(limit, int) and limit >= 0)):
+            raise TypeError
+    except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError):
+        raise InputError(str(run_json), "scenario", "unreadable run record (not the run.json simulate wrote)") from None
     sc = load_scenario(spec)
     ids = load_panel(panel_path(sc)).hole_ids
     chosen = [h for h in ids if not sc.holes or h in set(sc.holes)]
-    limit = meta.get("max_holes") or sc.max_holes or len(chosen)
+    limit = limit or sc.max_holes or len(chosen)
     n_plan = min(len(chosen), int(limit))
     done = logged_hole_ids(out / "log.jsonl") & set(chosen)
     return max(n_plan - len(done), 0), n_plan

@@ -1,8 +1,9 @@
 """Seeded fuzz over every reader a user can feed: panel YAML and hole CSV, the calibration
-CSVs, DXF drawings, scenario YAML and the quality readers (through ``screwcell quality
+CSVs, DXF drawings, scenario YAML, plan's feeding YAML, a run folder's run.json and log (what
+--resume reads) and the quality readers (through ``screwcell quality
 classify``). Each valid input is truncated, byte-flipped, re-encoded, given NaN/inf and has
 fields dropped; every outcome must be success or one ``screwcell: error:`` line, never a
-traceback. 16 cases per reader, 9 readers: 144 cases, the same ones on every run."""
+traceback. 16 cases per reader, 12 readers: 192 cases, the same ones on every run."""
 import io
 import re
 import shutil
@@ -38,6 +39,12 @@ SCENARIO = (b"panel: paper_plate\nplate: {nominal_xyz_m: [-0.55, 0.25, 0.028], n
             b"camera: {name: camera, width: 916, height: 687, focal: !FocalLength {x: 2142.857, y: 2142.857}, "
             b"renderer_name: vtk}\nservo: {tolerance_mm: 0.025, accept_mm: 0.04}\n"
             b"screwdriver: {feed: presenter, feeders: [{size: M3, position_mm: [-40, 20]}]}\nrandom_seed: 1\n")
+
+
+FEEDING = (b"feeder: {kind: presenter, positions_mm: {M3: [-40, 20], M4: [-40, 60], M2.5: [-40, 100]}}\n"
+           b"cycle_times: {photo_s: 0.3, servo_s: 1.0, screw_s: 1.1}\n")
+RUN_JSON = b'{"scenario": "fast", "max_holes": 2, "started": "2026-01-01T00:00:00"}\n'
+RUN_LOG = b'{"type": "hole", "hole_id": "P100", "result": "ok"}\n{"type": "hole", "hole_id": "P101", "result": "ok"}\n'
 
 
 def _dxf_bytes() -> bytes:
@@ -167,6 +174,31 @@ def test_fuzz_panel_calibration_dxf_and_scenario_readers(tmp_path, capsys):
             context_from_scenario(str(path), None)
 
     failures += _fuzz(tmp_path, capsys, "scenario", SCENARIO, None, ".yaml", inprocess=scenario)
+
+    def feeding(path):      # plan's own feeding file (--scenario FEED.yaml)
+        from models.panel import load_panel
+        from planning.cli import _scenario
+
+        p = tmp_path / "panel_ok.yaml"
+        p.write_bytes(PANEL)
+        _scenario(str(path), load_panel(p))
+
+    failures += _fuzz(tmp_path, capsys, "feeding", FEEDING, None, ".yaml", inprocess=feeding)
+
+    def run_record(path):   # what --resume reads before it starts: run.json and the log
+        from cell.simulate_cli import remaining_holes
+
+        d = tmp_path / f"run_{path.stem}"
+        d.mkdir()
+        if "log" in path.stem:
+            (d / "run.json").write_text('{"scenario": "fast", "max_holes": 3}')
+            shutil.copy(path, d / "log.jsonl")
+        else:
+            shutil.copy(path, d / "run.json")
+        remaining_holes(d)
+
+    failures += _fuzz(tmp_path, capsys, "runjson", RUN_JSON, None, ".json", inprocess=run_record)
+    failures += _fuzz(tmp_path, capsys, "runlog", RUN_LOG, None, ".log", inprocess=run_record)
     assert not failures, "\n".join(failures)
 
 
