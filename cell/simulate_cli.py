@@ -72,7 +72,8 @@ def logged_hole_ids(log: Path) -> set:
 
 
 def remaining_holes(out: Path):
-    """(holes still to do, holes the run plans) of a run folder, from run.json and the log."""
+    """(holes still to do, holes the run plans) of a run folder, from run.json and the log, or
+    None when run.json is not in a form this check knows (the run itself then decides)."""
     from models.panel import load_panel
 
     from .scenario import load_scenario, panel_path
@@ -86,10 +87,10 @@ def remaining_holes(out: Path):
         limit = meta.get("max_holes")
         if not isinstance(spec, str) or not (limit is None or (isinstance(limit, int) and limit >= 0)):
             raise TypeError
-    except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError):
-        raise InputError(str(run_json), "scenario", "unreadable run record (not the run.json simulate wrote)") from None
-    sc = load_scenario(spec)
-    ids = load_panel(panel_path(sc)).hole_ids
+        sc = load_scenario(spec)
+        ids = load_panel(panel_path(sc)).hole_ids
+    except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError, InputError):
+        return None
     chosen = [h for h in ids if not sc.holes or h in set(sc.holes)]
     limit = limit or sc.max_holes or len(chosen)
     n_plan = min(len(chosen), int(limit))
@@ -106,7 +107,8 @@ def _simulate(args) -> int:
         raise InputError(None, "--max-holes", f"must be >= 1, got {args.max_holes}")
     if args.resume:
         out = Path(args.resume)
-        todo, n_plan = remaining_holes(out)
+        state = remaining_holes(out)
+        todo, n_plan = state or (None, None)
         if todo == 0 and (out / "report.json").exists():
             print(f"screwcell: {out}: nothing to do: all {n_plan} holes of the run are in its log "
                   f"(report: {out / 'report.json'})", file=sys.stderr)
