@@ -223,14 +223,18 @@ def chain_loops(segments) -> list[Contour]:
         for p in (pts[0], pts[-1]):
             ends.setdefault(key(p), []).append(i)
     alive = [key(s[0][0]) != key(s[0][-1]) for s in segments]
-    changed = True
-    while changed:    # peel dangling pieces
-        changed = False
-        for v, segs in ends.items():
-            live = [i for i in segs if alive[i]]
-            if len(live) == 1:
-                alive[live[0]] = False
-                changed = True
+    degree = {v: sum(alive[i] for i in segs) for v, segs in ends.items()}
+    queue = [v for v, d in degree.items() if d == 1]
+    while queue:      # peel dangling pieces, each vertex revisited only when its degree drops
+        v = queue.pop()
+        if degree[v] != 1:
+            continue
+        i = next(i for i in ends[v] if alive[i])
+        alive[i] = False
+        for w in (key(segments[i][0][0]), key(segments[i][0][-1])):
+            degree[w] -= 1
+            if degree[w] == 1:
+                queue.append(w)
     loops, used = [], [False] * len(segments)
     for start in range(len(segments)):
         if not alive[start] or used[start]:

@@ -289,3 +289,16 @@ def test_mirrored_inserts_old_polylines_full_arcs_and_ellipses(tmp_path):
     assert set(got) == {(90.0, 55.0), (200.0, 100.0), (250.0, 120.0)}
     assert got[(90.0, 55.0)].countersink_mm == pytest.approx(6.3) and got[(200.0, 100.0)].size == "M4"
     assert any("ellipse" in n for n in res.notes)
+
+
+def test_loops_survive_dangling_chains_touching_them():
+    from models.drawing import chain_loops
+
+    segs = [([(0, 0), (300, 0)], "0"), ([(300, 0), (300, 150)], "0"), ([(300, 150), (0, 150)], "0"),
+            ([(0, 150), (0, 0)], "0")]
+    tail = [(0.0, 0.0)] + [(-0.1 * i, -1e-4 * i * i) for i in range(1, 2001)]     # 2000 pieces off a corner
+    segs += [([tail[i], tail[i + 1]], "0") for i in range(2000)]
+    segs += [([(10, 10), (20, 10)], "0"), ([(20, 10), (15, 20)], "0"), ([(15, 20), (10, 10)], "0")]
+    segs += [([(50, 50), (60, 60)], "0"), ([(50, 60), (60, 50)], "0")]              # a centre mark
+    loops = sorted(chain_loops(segs), key=lambda c: -c.area)
+    assert [round(c.area, 6) for c in loops] == [45000.0, 50.0]                  # 300 x 150, and 10 x 10 / 2
