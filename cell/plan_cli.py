@@ -85,4 +85,9 @@ def run(args) -> int:
         args.panel = str(panel_path(load_scenario(args.scenario)))
     panel = load_panel(args.panel)
     _, ctx = context_from_scenario(args.scenario, panel)
+    if ctx.feeder.kind == "presenter":
+        missing = sorted({h.size for h in panel.holes} - set(ctx.feeder.positions_mm), key=lambda s: float(s[1:]))
+        if missing:
+            raise InputError(args.scenario, "screwdriver.feeders", f"no presenter feeder for {', '.join(missing)} "
+                                                                   f"(the panel {panel.name!r} needs one per size)")
     return run_plan(args, context=ctx)

@@ -103,7 +103,7 @@ def test_plan_scenario_uses_the_cells_plate_pose_and_camera(tmp_path, capsys):
     scen2.write_text(f"panel: {panel}\nscrewdriver: {{feed: presenter, feeders: [{{size: M3, position_mm: [-40, 20]}}, "
                      "{size: M4, position_mm: [-40, 60]}, {size: M2.5, position_mm: [-40, 100]}]}\n")
     assert main(["plan", "--scenario", str(scen2)]) == 2
-    assert "feeder.M5: no presenter feeder" in capsys.readouterr().err
+    assert "presenter.yaml: screwdriver.feeders: no presenter feeder for M5" in capsys.readouterr().err
     assert main(["plan", "--scenario", "fast", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["scenario"] == "scenario fast"
 
