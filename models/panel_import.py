@@ -192,7 +192,7 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
     lo = rot_xy.min(axis=0)
     origin = R.T @ lo                       # {F} origin in drawing mm
     to_F = lambda p: (np.asarray(p, float) @ R.T) - lo
-    deg = math.degrees(-ang)
+    deg = math.degrees(-ang) + 0.0          # no "-0.0"
     if ang == math.pi / 2:
         notes.append(f"the long edge is vertical in the drawing: turned {deg:+.1f} deg so that X_F runs along it")
     elif ang != 0.0:
