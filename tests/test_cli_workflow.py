@@ -250,3 +250,29 @@ def test_every_output_spelling_is_accepted(verb):
     p = dict(_subparsers(build_parser()))[verb]
     flags = {s for a in p._actions for s in a.option_strings}
     assert {"-o", "--out", "--output"} <= flags, verb
+
+
+def test_detect_holes_without_a_countersink(tmp_path, capsys):
+    import cv2
+
+    img = np.full((600, 800), 170, np.uint8)
+    for c in ((200, 300), (400, 500)):          # plain bores, no chamfer ring
+        cv2.circle(img, c, 18, 30, -1, lineType=cv2.LINE_AA)
+    path = tmp_path / "bores.png"
+    cv2.imwrite(str(path), cv2.GaussianBlur(img, (5, 5), 1.2))
+    assert main(["detect", str(path), "--mm-per-px", "0.07"]) == 0
+    rows = capsys.readouterr().out.strip().splitlines()[2:]
+    assert len(rows) == 2 and all(r.split()[3] == "-" for r in rows)       # countersink column: not measured
+    assert main(["detect", str(path), "--mm-per-px", "0.07", "--json"]) == 0
+    assert all(h["countersink_px"] is None for h in json.loads(capsys.readouterr().out)["holes"])
+
+
+def test_a_panel_that_is_not_utf8_is_one_line(tmp_path, capsys):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes(PANEL.replace("name: p", "name: Platte \u00e4").encode("latin-1"))
+    assert main(["panel", "check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{path}: byte " in err and "not UTF-8" in err
+    path.write_bytes(PANEL.replace("name: p", "name: Platte \u00e4").encode("utf-8"))
+    assert main(["panel", "check", str(path)]) == 0
+    assert "4 holes (M2.5 x1, M3 x1, M4 x1, M5 x1)" in capsys.readouterr().out
