@@ -236,8 +236,11 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
         csk = max(larger) if larger else s.countersink_mm
         p = to_F((bore.x, bore.y))
         off = None
-        if not _inside(poly, p) or any(_inside(cu, p) for cu in cutouts):
-            off = "lies off the plate outline"
+        if not _inside(poly, p):
+            off = "lies off the plate outline (another view or the title block? choose the plate's layers with --layer)"
+        elif any(_inside(cu, p) for cu in cutouts):
+            off = ("lies inside an inner closed contour, a cut-out of the plate (if that contour is not a cut-out, "
+                   "leave its layer out with --layer)")
         elif _edge_distance(poly, p) < 0.5 * csk + EDGE_CLEARANCE_MM:
             off = f"its {csk:.2f} mm countersink crosses the outline (or leaves less than {EDGE_CLEARANCE_MM} mm)"
         if off:

@@ -302,3 +302,17 @@ def test_loops_survive_dangling_chains_touching_them():
     segs += [([(50, 50), (60, 60)], "0"), ([(50, 60), (60, 50)], "0")]              # a centre mark
     loops = sorted(chain_loops(segs), key=lambda c: -c.area)
     assert [round(c.area, 6) for c in loops] == [45000.0, 50.0]                  # 300 x 150, and 10 x 10 / 2
+
+
+def test_a_hole_in_a_cutout_is_off_the_plate(tmp_path, capsys):
+    doc = _doc()
+    msp = doc.modelspace()
+    _rect(msp, 0, 0, 200, 100, layer="OUTLINE")
+    _rect(msp, 100, 20, 60, 50, layer="CUTOUT")           # a window through the plate
+    _hole(msp, 30, 30, "M3", layer="HOLES")
+    _hole(msp, 130, 45, "M3", layer="HOLES")              # inside the window
+    path = _save(doc, tmp_path)
+    assert main(["panel", "import", path, "-o", str(tmp_path / "p.yaml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "(130.000, 45.000)" in err and "cut-out" in err
+    assert len(import_panel(path, layers=["OUTLINE", "HOLES"]).panel.holes) == 2
