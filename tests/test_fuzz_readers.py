@@ -167,11 +167,9 @@ def test_fuzz_panel_calibration_dxf_and_scenario_readers(tmp_path, capsys):
 
     def scenario(path):     # what simulate and plan --scenario read, without running either
         from cell.plan_cli import context_from_scenario, is_cell_scenario
-        from cell.scenario import load_scenario
 
         if is_cell_scenario(str(path)):
-            load_scenario(str(path))
-            context_from_scenario(str(path), None)
+            context_from_scenario(str(path), None)      # load_scenario, then the camera and plate pose
 
     failures += _fuzz(tmp_path, capsys, "scenario", SCENARIO, None, ".yaml", inprocess=scenario)
 
