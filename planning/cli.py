@@ -165,7 +165,10 @@ def run_plan(args, context: PlanContext | None = None) -> int:
         plot_path = args.plot or f"{Path(args.panel).stem}_plan.png"
 
     if args.order_only:
-        return _order_only(args, panel, plot_path)
+        try:
+            return _order_only(args, panel, plot_path)
+        except IkError as e:
+            raise reach_error(args.panel, panel, None, e, "") from None
 
     from .job import plan_job
 

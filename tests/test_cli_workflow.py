@@ -122,6 +122,9 @@ def test_unreachable_holes_are_named_in_one_line(tmp_path, capsys):
            {"A1": (20, 20), "A2": (800, 250), "A3": (1580, 20), "A4": (800, 20)}.items()}
     assert far["A1"] > 0.85 and far["A3"] > 0.85 and far["A2"] < 0.85 and far["A4"] < 0.85
     assert "2 of 4 holes are out of the arm's reach: A1, A3" in err and "corner a at (-0.550, 0.800" in err
+    assert main(["plan", str(panel), "--order-only"]) == 2          # the ruckig move cost needs IK too
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "A1, A3" in err
 
 
 def test_regular_pitch_photos_are_flagged_as_fig1_risk(tmp_path, capsys):
