@@ -203,6 +203,12 @@ def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
         except Exception as err:  # a malformed entity in an otherwise readable file
             raise InputError(source, f"{t} {clean(e.dxf.get('handle', '?'))}",
                              f"cannot read entity: {type(err).__name__}: {clean(err)}") from None
+    for pts, _ in segments:
+        if not np.all(np.isfinite(np.asarray(pts, float))):
+            raise InputError(source, "LINE/ARC", f"a line or arc with a non-finite point ({pts[0]} ...)")
+    for c in g.contours:
+        if not np.all(np.isfinite(c.xy)) or not math.isfinite(c.area):
+            raise InputError(source, c.kind, f"a contour with a non-finite or huge vertex on layer {c.layer!r}")
     g.contours += chain_loops(segments)
     bad = [c for c in g.circles if not (math.isfinite(c.x) and math.isfinite(c.y) and math.isfinite(c.d))]
     if bad:

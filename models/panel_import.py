@@ -24,6 +24,8 @@ TAP_TOLERANCE_MM = 0.05     # |drawn bore - tap-drill bore| accepted as that siz
 CONCENTRIC_MM = 0.01        # circles whose centres are this close are one hole
 DEFAULT_THICKNESS_MM = 5.0
 CALLOUT = re.compile(r"(?<![A-Za-z0-9.])(?:(\d+)\s*[xX\u00d7]\s*)?M\s?(\d+(?:[.,]\d+)?)(?![\d.,])")
+MAX_PLATE_MM = 5000.0       # a longer outline is a units mistake (a mm drawing marked as metres) ...
+MIN_PLATE_MM = 5.0          # ... and a shorter one too (a mm drawing marked as micrometres)
 RECT_FILL = 0.98            # outline area / bounding rectangle below this: "not a rectangle"
 
 
@@ -197,6 +199,10 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
         notes.append(f"the long edge is vertical in the drawing: turned {deg:+.1f} deg so that X_F runs along it")
     elif ang != 0.0:
         notes.append(f"the outline is drawn at {math.degrees(ang):.3f} deg: turned {deg:+.3f} deg so that X_F runs along its long edge")
+    if W > MAX_PLATE_MM or H < MIN_PLATE_MM:
+        raise InputError(src, "outline", f"the outline is {W:.6g} x {H:.6g} mm, not a plate an arm works on "
+                                         f"({MIN_PLATE_MM:g} mm to {MAX_PLATE_MM / 1000:g} m): are the drawing units "
+                                         f"right? ($INSUNITS says {unit_label}; --units sets them for a unitless drawing)")
     fill = outline.area / (W * H)
     if fill < RECT_FILL:
         notes.append(f"the outline is not a rectangle (it fills {100 * fill:.1f} % of its {W:.2f} x {H:.2f} mm "

@@ -204,6 +204,8 @@ def _bad(kind, tmp_path):
         _hole(msp, 50, 50, "M3")
     if kind == "units_missing":
         doc.header["$INSUNITS"] = 0
+    if kind == "units_wrong":           # a mm drawing marked as metres (ezdxf's own default)
+        doc.header["$INSUNITS"] = 6
     path = _save(doc, tmp_path)
     if kind == "garbage":
         with open(path, "r+b") as f:
@@ -221,6 +223,7 @@ BAD = {
     "countersink_crosses_edge": "crosses the outline",
     "callout_conflict": "callout says M4",
     "garbage": "not a readable DXF",
+    "units_wrong": "are the drawing units right? ($INSUNITS says Meters",
 }
 
 
