@@ -276,7 +276,7 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
         at = where_in_drawing.get(hid)
         field_ = f"{e.field} at drawing ({at[0]:.3f}, {at[1]:.3f}) mm" if at else e.field
         raise InputError(src, field_, e.message) from None
-    return ImportResult(panel, notes, deg, (float(origin[0]), float(origin[1])), unit_label, left_out)
+    return ImportResult(panel, notes, deg, (float(origin[0]) + 0.0, float(origin[1]) + 0.0), unit_label, left_out)
 
 
 def left_out_lines(left_out, limit=6) -> list[str]:
@@ -288,7 +288,8 @@ def left_out_lines(left_out, limit=6) -> list[str]:
     for d in sorted(by_d):
         pts = by_d[d]
         at = ", ".join(f"({x:.2f}, {y:.2f})" for x, y in pts[:limit]) + (", ..." if len(pts) > limit else "")
-        lines.append(f"left out: {len(pts)} circle(s) of {d:.3f} mm diameter (no tapped-hole size) at {at} mm")
+        lines.append(f"left out: {len(pts)} circle(s) of {d:.3f} mm diameter (no tapped-hole size) at {at} mm "
+                     "in the drawing")
     return lines
 
 
