@@ -4,13 +4,20 @@ Style after Drake's ``examples/hardware_sim``: one dataclass tree, ``yaml_load_t
 named variants (``models/scenarios/scenarios.yaml``), Drake's own config types where they
 exist (``CameraConfig``, ``MultibodyPlantConfig``, ``SimulatorConfig``), and the random seed in
 the scenario so that a run is reproducible.
+
+A scenario may name ``base:`` (a shipped scenario, another file, or FILE:NAME) and override
+any of its fields, typed, as manipulation's ``LoadScenario`` does: the base is loaded, then
+this file with ``yaml_load_typed(..., defaults=base)``; ``load_scenario(spec, text=...)``
+applies one more YAML string on top (``--scenario-text``). Paths in a scenario file (``panel:``)
+resolve next to that file; a loaded Scenario holds them absolute and ``base`` cleared.
 """
 
-import dataclasses
+import copy
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
@@ -107,14 +114,27 @@ class Calibration:
     offset: str = "procedure"         # camera->driver offset: "procedure" or "nominal"
 
 
+def _default_camera() -> CameraConfig:
+    """The paper's 10 MP camera. The station honours every CameraConfig field or refuses it
+    (``cell.scenario_checks.check_camera``). ``X_PB`` is relative to the drawing's camera
+    mount ``camera_optical`` on the tool (an eye-in-hand camera), so a non-identity X_PB is a
+    mounting offset the controller does not know about; clipping and background are those the
+    station has always rendered with."""
+    cam = CameraConfig(name="camera", width=3664, height=2748, fps=8.0, renderer_name="vtk",
+                       focal=CameraConfig.FocalLength(x=8571.43, y=8571.43),
+                       clipping_near=0.01, clipping_far=5.0, z_near=0.011, z_far=4.9)
+    cam.X_PB.base_frame = "camera_optical"
+    cam.background.set(0.1, 0.1, 0.1, 1.0)
+    return cam
+
+
 @dataclass
 class Scenario:
-    panel: str = "paper_plate"                     # a name in models/panels/ or a file path
+    base: str = ""                                 # scenario this one overrides: shipped name, file (next to this one) or FILE:NAME
+    panel: str = "paper_plate"                     # a name in models/panels/ or a file path (next to the scenario file)
     plate: PlatePlacement = field(default_factory=PlatePlacement)
     arm_errors: ArmErrors = field(default_factory=ArmErrors)
-    camera: CameraConfig = field(default_factory=lambda: CameraConfig(
-        name="camera", width=3664, height=2748, fps=8.0, renderer_name="vtk",
-        focal=CameraConfig.FocalLength(x=8571.43, y=8571.43)))
+    camera: CameraConfig = field(default_factory=_default_camera)
     camera_noise: CameraNoise = field(default_factory=CameraNoise)
     laser: Laser = field(default_factory=Laser)
     screwdriver: Screwdriver = field(default_factory=Screwdriver)
@@ -135,47 +155,174 @@ FAULT_KINDS = ("missing_screw", "cross_thread", "occluded_hole", "missing_hole",
                "worn_thread", "dropped_frame", "laser_dropout")
 
 
-def scenario_names() -> list[str]:
-    import yaml
-
-    node = yaml.compose(SCENARIOS_FILE.read_text())  # compose: Drake's !tags need no constructor
+def scenario_names(path: Path = SCENARIOS_FILE) -> list[str]:
+    node = _compose(path.read_text(), str(path))
+    if not isinstance(node, yaml.MappingNode):
+        return []
     return [key.value for key, _ in node.value]
 
 
-def load_scenario(spec: str) -> Scenario:
+def load_scenario(spec, text: str | None = None) -> Scenario:
     """``spec`` is a scenario name from models/scenarios/scenarios.yaml, a YAML file holding one
-    scenario, or ``FILE:NAME`` for a named scenario inside a file of several."""
-    path, child = _resolve(spec)
-    try:
-        if child is None:
-            scenario = yaml_load_typed(schema=Scenario, filename=str(path), defaults=Scenario())
-        else:
-            scenario = yaml_load_typed(schema=Scenario, filename=str(path), child_name=child, defaults=Scenario())
-    except KeyError as e:
-        raise InputError(str(path), None, f"no scenario named {e.args[0]!r} (known: {', '.join(scenario_names())})") from None
-    except RuntimeError as e:
-        msg = str(e)
-        field_name = None
-        if "were unknown to the schema" in msg:
-            field_name = msg.split("[", 1)[-1].split("]", 1)[0].strip("'")
-            msg = "unknown scenario key"
-        raise InputError(f"{path}" + (f":{child}" if child else ""), field_name, msg) from None
-    except Exception as e:  # malformed YAML and type errors
-        raise InputError(str(path), None, f"malformed scenario: {e}") from None
-    validate_scenario(scenario, f"{path}" + (f":{child}" if child else ""))
+    scenario, ``FILE:NAME`` for a named scenario inside a file of several, or an already loaded
+    ``Scenario`` (returned as a copy). ``text`` is a YAML string applied over it, typed (the
+    CLI's ``--scenario-text``; its relative paths resolve against the working directory)."""
+    if isinstance(spec, Scenario):
+        scenario, source = copy.deepcopy(spec), "scenario"
+    else:
+        scenario, source = _load_layer(str(spec), None, ())
+    if text:
+        node = _compose(text, "--scenario-text")
+        if _mapping_get(node, "base") is not None:
+            raise InputError("--scenario-text", "base", "give the base with --scenario; the text overrides it")
+        scenario = _typed(scenario, "--scenario-text", node, data=text)
+        _resolve_paths(scenario, node, Path.cwd(), "--scenario-text")
+        source = f"{source} + --scenario-text"
+    validate_scenario(scenario, source)
     return scenario
 
 
-def _resolve(spec: str):
+def _load_layer(spec: str, relative_to: Path | None, chain: tuple, found=None) -> tuple[Scenario, str]:
+    """Load one scenario (and, first, its ``base:`` chain). Returns (scenario, source label)."""
+    path, child, node = found or _find(spec, relative_to)
+    source = f"{path}" + (f":{child}" if child else "")
+    key = (str(path.resolve()), child)
+    base_node = _mapping_get(node, "base")
+    defaults = Scenario()
+    if base_node is not None:
+        if not isinstance(base_node, yaml.ScalarNode) or not base_node.value:
+            raise InputError(source, "base", "must name a scenario (a shipped name, a file or FILE:NAME)")
+        try:
+            base_found = _find(base_node.value, path.parent)
+        except InputError as e:
+            raise InputError(source, "base", f"{base_node.value!r}: {e.message}") from None
+        if (str(base_found[0].resolve()), base_found[1]) in chain + (key,):
+            raise InputError(source, "base", f"{base_node.value!r} loops back to a scenario of this chain")
+        defaults, _ = _load_layer(base_node.value, path.parent, chain + (key,), base_found)
+    scenario = _typed(defaults, source, node, filename=str(path), child=child)
+    _resolve_paths(scenario, node, path.parent, source)
+    scenario.base = ""     # resolved: the loaded scenario holds every field itself
+    return scenario, source
+
+
+def _find(spec: str, relative_to: Path | None):
+    """(file, child name or None, YAML node) of a scenario spec."""
+    path, child = _resolve(spec, relative_to)
+    source = f"{path}" + (f":{child}" if child else "")
+    node = _compose(path.read_text(), source)
+    if child is not None:
+        node = _mapping_get(node, child)
+        if node is None:
+            known = ", ".join(scenario_names(path))
+            raise InputError(str(path), None, f"no scenario named {child!r} (known: {known})")
+    if node is not None and not isinstance(node, yaml.MappingNode):
+        if isinstance(node, yaml.ScalarNode) and node.value in ("", "~", "null"):
+            node = None
+        else:
+            raise InputError(source, None, "a scenario must be a mapping of fields")
+    return path, child, node
+
+
+def _typed(defaults: Scenario, source: str, node, data: str | None = None, filename: str | None = None,
+           child: str | None = None) -> Scenario:
+    """yaml_load_typed over ``defaults``, every failure as one line naming the field."""
+    kwargs = dict(schema=Scenario, defaults=defaults)
+    if data is not None:
+        kwargs["data"] = data
+    else:
+        kwargs["filename"] = filename
+        if child is not None:
+            kwargs["child_name"] = child
+    if node is None:       # an empty scenario: the base as it is
+        return copy.deepcopy(defaults)
+    try:
+        return yaml_load_typed(**kwargs)
+    except Exception as e:  # unknown keys, wrong types, bad tags
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        if "were unknown to the schema" in msg:
+            names = msg.split("[", 1)[-1].split("]", 1)[0].replace("'", "")
+            where = _locate(node, defaults, want_unknown=True)
+            field_name = ".".join(where + [names]) if where else names
+            raise InputError(source, field_name, "unknown scenario key") from None
+        where = _locate(node, defaults)
+        raise InputError(source, ".".join(where) or None, f"bad value: {msg[:160]}") from None
+
+
+def _locate(node, defaults, prefix=(), want_unknown=False) -> list:
+    """The deepest key path under ``node`` whose value alone fails to load (for error lines)."""
+    if not isinstance(node, yaml.MappingNode):
+        return list(prefix)
+    for k, v in node.value:
+        path = prefix + (k.value,)
+        doc = v
+        for name in reversed(path):
+            doc = yaml.MappingNode("tag:yaml.org,2002:map", [(yaml.ScalarNode("tag:yaml.org,2002:str", name), doc)])
+        try:
+            yaml_load_typed(schema=Scenario, data=yaml.serialize(doc), defaults=copy.deepcopy(defaults))
+        except Exception:
+            return _locate(v, defaults, path, want_unknown) if isinstance(v, yaml.MappingNode) else list(path if not want_unknown else prefix)
+    return list(prefix)
+
+
+def _compose(text: str, source: str):
+    """The YAML node tree (compose: Drake's !tags need no constructor); one line on bad YAML."""
+    try:
+        return yaml.compose(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise InputError(source, None, f"malformed YAML{where}: {getattr(e, 'problem', None) or e}") from None
+
+
+def _mapping_get(node, key):
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            if k.value == key:
+                return v
+    return None
+
+
+def _resolve_paths(scenario: Scenario, node, directory: Path, source: str) -> None:
+    """Paths this layer sets resolve next to its file (shipped panel names stay names)."""
+    if _mapping_get(node, "panel") is not None:
+        scenario.panel = resolve_panel_ref(scenario.panel, directory, source)
+
+
+def resolve_panel_ref(ref: str, directory: Path, source: str = "scenario") -> str:
+    """A shipped panel name stays a name; anything else is a file, relative to ``directory``."""
+    looks_like_path = "/" in ref or "\\" in ref or Path(ref).suffix in (".yaml", ".yml")
+    if not looks_like_path and (PANELS_DIR / f"{ref}.yaml").is_file():
+        return ref
+    p = Path(ref).expanduser()
+    if not p.is_absolute():
+        p = directory / p
+    if p.is_file():
+        return str(p.resolve())
+    if not looks_like_path:
+        raise InputError(source, "panel", f"no shipped panel {ref!r} and no file {p}")
+    raise InputError(source, "panel", f"no such panel file {p} (relative paths resolve next to the scenario file)")
+
+
+def _resolve(spec: str, relative_to: Path | None = None):
+    """(file, child name or None) for a spec; relative files first next to ``relative_to``."""
+    def find(f):
+        p = Path(f).expanduser()
+        if relative_to is not None and not p.is_absolute() and (relative_to / p).is_file():
+            return relative_to / p
+        return p if p.is_file() else None
+
     p = Path(spec)
-    if p.suffix in (".yaml", ".yml") and p.is_file():
-        return p, None
+    if p.suffix in (".yaml", ".yml"):
+        f = find(spec)
+        if f is not None:
+            return f, None
     if ":" in spec:
         f, name = spec.rsplit(":", 1)
-        if Path(f).is_file():
-            return Path(f), name
+        found = find(f) if f else None
+        if found is not None:
+            return found, name
     if p.suffix in (".yaml", ".yml"):
-        raise InputError(spec, None, "no such scenario file")
+        raise InputError(spec, None, "no such scenario file" + (f" (looked next to {relative_to})" if relative_to else ""))
     return SCENARIOS_FILE, spec
 
 
@@ -190,36 +337,7 @@ def panel_path(scenario: "Scenario") -> Path:
 
 
 def validate_scenario(s: Scenario, source: str) -> None:
-    def positive(name, value):
-        if not (value > 0):
-            raise InputError(source, name, f"must be > 0, got {value}")
+    """Every field's value, one line per problem (see ``cell.scenario_checks``)."""
+    from .scenario_checks import check_scenario
 
-    def non_negative(name, value):
-        if not (value >= 0):
-            raise InputError(source, name, f"must be >= 0, got {value}")
-
-    if len(s.plate.nominal_xyz_m) != 3:
-        raise InputError(source, "plate.nominal_xyz_m", "needs 3 numbers")
-    for name in ("max_xy_error_mm", "max_yaw_error_deg", "max_tilt_error_deg"):
-        non_negative(f"plate.{name}", getattr(s.plate, name))
-    for f in dataclasses.fields(ArmErrors):
-        non_negative(f"arm_errors.{f.name}", getattr(s.arm_errors, f.name))
-    positive("camera.width", s.camera.width)
-    positive("camera.height", s.camera.height)
-    positive("laser.max_range_m", s.laser.max_range_m)
-    non_negative("laser.noise_sigma_mm", s.laser.noise_sigma_mm)
-    if s.screwdriver.feed not in ("blow_feed", "presenter"):
-        raise InputError(source, "screwdriver.feed", f"must be blow_feed or presenter, got {s.screwdriver.feed!r}")
-    positive("servo.tolerance_mm", s.servo.tolerance_mm)
-    positive("servo.max_iterations", s.servo.max_iterations)
-    if s.holes:
-        from models.panel import load_panel
-
-        ids = set(load_panel(panel_path(s)).hole_ids)
-        for i, h in enumerate(s.holes):
-            if h not in ids:
-                raise InputError(source, f"holes[{i}]", f"no hole {h!r} on the panel")
-    for i, fault in enumerate(s.faults):
-        if fault.kind not in FAULT_KINDS:
-            raise InputError(source, f"faults[{i}].kind", f"unknown fault {fault.kind!r} (known: {', '.join(FAULT_KINDS)})")
-    panel_path(s)
+    check_scenario(s, source)

@@ -36,10 +36,10 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 from pydrake.geometry import Mesh
 from pydrake.systems.sensors import RgbdSensor, CameraInfo
-from pydrake.geometry import ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera, RenderCameraCore
+from pydrake.geometry import ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera, RenderCameraCore  # noqa: F401
 
 from models.arm import UR5E_DH, perturb_dh, JOINT_NAMES
-from models.end_effector import SLIDE_STROKE, CAMERA_OFFSET, LASER_OFFSET
+from models.end_effector import SLIDE_STROKE, LASER_OFFSET
 from models.panel import Panel, load_panel
 from models.plate_mesh import cached_plate_meshes, write_plate_meshes
 from models.robot import add_arm_and_tool, add_table_and_fixture
@@ -68,6 +68,7 @@ class CellTruth:
     occluded: frozenset
     tool_errors_m: dict       # true tool frame mounting errors (camera, laser, driver)
     faults: dict              # hole id -> injected hole fault
+    X_PB_camera: RigidTransform = None   # the camera body in camera.X_PB.base_frame (drawn if stochastic)
 
     def hole_in_F_true(self, hole_id):
         return self.X_WF_true.inverse() @ self.hole_xyz_W[hole_id]
@@ -107,7 +108,22 @@ def sample_truth(scenario: Scenario, panel: Panel | None = None) -> CellTruth:
 
         raise InputError("scenario", "faults.hole_id", f"no hole {unknown[0]!r} on panel {panel.name!r}")
     return CellTruth(panel, UR5E_DH, dh_true, X_WF_nom, X_WF_true, holes, drilled, frozenset(occluded),
-                     tool_errors, hole_faults)
+                     tool_errors, hole_faults, sample_camera_mount(scenario))
+
+
+def sample_camera_mount(scenario: Scenario) -> RigidTransform:
+    """camera.X_PB as a pose: its own value, or drawn from the seed if it is a distribution
+    (a random camera mounting, as Drake's stochastic transforms allow)."""
+    import copy
+
+    from pydrake.common import RandomGenerator
+
+    X = copy.deepcopy(scenario.camera.X_PB)
+    X.base_frame = None
+    if X.IsDeterministic():
+        return X.GetDeterministicValue()
+    seed = int(np.random.default_rng([scenario.random_seed, 17]).integers(2 ** 31))
+    return X.Sample(RandomGenerator(seed))
 
 
 COUPON_F_MM = (-45.0, None)      # coupon centre in {F} (x, y), clear of the edge probes; y None = mid height
@@ -150,18 +166,40 @@ def _add_coupon(plant, truth: CellTruth):
                   marker_radius_m=lay["marker_radius"] * 1e-3, surface_z=height)
 
 
-def _render_params() -> RenderEngineVtkParams:
-    """A ring light: a point light at the camera, plus a little ambient fill."""
-    params = RenderEngineVtkParams()
-    params.lights = [LightParameter(type="point", frame="camera", position=[0, 0, 0], intensity=0.95,
-                                    attenuation_values=[1.0, 0.0, 0.0])]
-    params.default_clear_color = [0.1, 0.1, 0.1]
-    return params
+def _ring_light() -> list:
+    """A ring light: a point light at the camera."""
+    return [LightParameter(type="point", frame="camera", position=[0, 0, 0], intensity=0.95,
+                           attenuation_values=[1.0, 0.0, 0.0])]
+
+
+def make_render_engine(camera):
+    """The render engine camera.renderer_class asks for. A class *name* gets the cell's ring
+    light and camera.background as the clear colour; a params struct is used exactly as given
+    (Drake's CameraConfig semantics). Which classes are accepted: cell.scenario_checks."""
+    rc = camera.renderer_class
+    bg = camera.background
+    if isinstance(rc, str):
+        if rc in ("", "RenderEngineVtk"):
+            params = RenderEngineVtkParams()
+            params.lights = _ring_light()
+            params.default_clear_color = [bg.r(), bg.g(), bg.b()]
+            return MakeRenderEngineVtk(params)
+        from pydrake.geometry import MakeRenderEngineGl, RenderEngineGlParams
+
+        params = RenderEngineGlParams()
+        params.lights = _ring_light()
+        params.default_clear_color = bg
+        return MakeRenderEngineGl(params)
+    if isinstance(rc, RenderEngineVtkParams):
+        return MakeRenderEngineVtk(rc)
+    from pydrake.geometry import MakeRenderEngineGl
+
+    return MakeRenderEngineGl(rc)
 
 
 def _add_plate_visuals(plant, truth: CellTruth, mesh_dir: str):
-    """The plate with its drilled holes (render mesh), the bores on their own body (so the
-    laser's label render can tell a bore from the face) and covers on occluded holes."""
+    """The plate with its drilled holes (render mesh), the dark bores and covers on occluded
+    holes."""
     panel = truth.panel
     drilled_panel = panel.with_holes([h for h in panel.holes if h.id in truth.drilled])
     if mesh_dir is None:
@@ -175,11 +213,9 @@ def _add_plate_visuals(plant, truth: CellTruth, mesh_dir: str):
             covers[f"cover_{h.id}"] = (X, Cylinder(0.6e-3 * h.countersink_mm + 1e-3, 0.0004), (0.12, 0.35, 0.15, 1.0))
     W, H, T = panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3
     plate = add_table_and_fixture(plant, truth.X_WF_true, W, H, T, plate_visual_mesh=plate_obj, extra_visuals=covers)
-    bores = plant.AddRigidBody("bores", plate.model_instance(), SpatialInertia(0.01, np.zeros(3), UnitInertia.SolidSphere(0.01)))
-    plant.WeldFrames(plate.body_frame(), bores.body_frame(), RigidTransform())
     if drilled_panel.holes:
-        plant.RegisterVisualGeometry(bores, RigidTransform(), Mesh(bores_obj), "bores_visual", np.array([0.03, 0.03, 0.035, 1.0]))
-    return plate, bores
+        plant.RegisterVisualGeometry(plate, RigidTransform(), Mesh(bores_obj), "bores_visual", np.array([0.03, 0.03, 0.035, 1.0]))
+    return plate
 
 
 def camera_intrinsics(scenario: Scenario) -> CameraInfo:
@@ -207,14 +243,18 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name("plant")
     robot = add_arm_and_tool(plant, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
-    plate, bores = _add_plate_visuals(plant, truth, mesh_dir)
+    _add_plate_visuals(plant, truth, mesh_dir)
     coupon = _add_coupon(plant, truth)
     for i, jn in enumerate(JOINT_NAMES):
         act = plant.GetJointActuatorByName(f"{jn}_motor", robot.arm)
         act.set_controller_gains(PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
     plant.GetJointActuatorByName("slide_cylinder", robot.tool).set_controller_gains(PdControllerGains(p=SLIDE_KP, d=SLIDE_KD))
     plant.Finalize()
-    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(_render_params()))
+    from .scenario_checks import check_camera
+
+    check_camera(scenario.camera, "scenario")     # a scenario built in code gets the same refusals
+    renderer = scenario.camera.renderer_name
+    scene_graph.AddRenderer(renderer, make_render_engine(scenario.camera))
 
     # --- arm: position command -> repeatability scatter -> desired state for the PD actuators
     rep_sigma = scenario.arm_errors.repeatability_mm * 1e-3 / (3.0 * REPEATABILITY_LEVER_M)
@@ -249,14 +289,17 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     builder.Connect(plant.get_state_output_port(robot.tool), sdemux.get_input_port())
     builder.ExportOutput(sdemux.get_output_port(0), "slide.position")
 
-    # --- camera: RgbdSensor on the camera's optical frame + image formation model
+    # --- camera: RgbdSensor from the scenario's CameraConfig + image formation model. The
+    # camera body B sits at X_PB in its base frame P (a tool frame, by default the drawing's
+    # camera_optical mount with its true mounting error); the colour sensor at X_BC in B.
     tool_body = plant.GetBodyByName("tool_flange", robot.tool)
     tool_fid = plant.GetBodyFrameIdOrThrow(tool_body.index())
     intrinsics = camera_intrinsics(scenario)
-    color_cam = ColorRenderCamera(RenderCameraCore("vtk", intrinsics, ClippingRange(0.01, 5.0), RigidTransform()), False)
-    depth_cam = DepthRenderCamera(color_cam.core(), DepthRange(0.011, 4.9))
-    X_TC = RigidTransform(CAMERA_OFFSET + truth.tool_errors_m["camera_optical"])
-    rgbd = builder.AddNamedSystem("camera.sensor", RgbdSensor(tool_fid, X_TC, color_cam, depth_cam))
+    color_cam, depth_cam = scenario.camera.MakeCameras()
+    P = plant.GetFrameByName(scenario.camera.X_PB.base_frame)
+    X_TB = plant.CalcRelativeTransform(plant.CreateDefaultContext(), tool_body.body_frame(), P) @ truth.X_PB_camera
+    X_TC = X_TB @ color_cam.core().sensor_pose_in_camera_body()
+    rgbd = builder.AddNamedSystem("camera.sensor", RgbdSensor(tool_fid, X_TB, color_cam, depth_cam))
     builder.Connect(scene_graph.get_query_output_port(), rgbd.query_object_input_port())
     dropped = [f.index for f in scenario.faults if f.kind == "dropped_frame"]
     cam = builder.AddNamedSystem("camera.model", CameraModel(scenario.camera.width, scenario.camera.height,
@@ -266,20 +309,22 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     builder.ExportInput(cam.get_input_port(1), "camera.trigger")
     builder.ExportOutput(cam.get_output_port(), "camera.rgb_image")
     builder.ExportOutput(rgbd.color_image_output_port(), "sim.camera_rgb_clean")
+    if scenario.camera.depth:
+        builder.ExportOutput(rgbd.depth_image_32F_output_port(), "camera.depth_image_32F")
+    if scenario.camera.label:
+        builder.ExportOutput(rgbd.label_image_output_port(), "camera.label_image")
 
-    # --- laser: a single-beam depth + label render along the beam axis
-    depth_cam = _beam_camera()
+    # --- laser: a single-beam depth render along the beam axis; it ranges on whatever the
+    # beam hits (plate, bore floor, fixture, coupon, table), within the sensor's range
+    depth_cam = _beam_camera(renderer)
     beam = builder.AddNamedSystem("laser.beam", RgbdSensor(tool_fid, RigidTransform(LASER_OFFSET + truth.tool_errors_m["laser_beam"]),
                                                             ColorRenderCamera(depth_cam.core(), False), depth_cam))
     builder.Connect(scene_graph.get_query_output_port(), beam.query_object_input_port())
     dropouts = [f.index for f in scenario.faults if f.kind == "laser_dropout"]
-    from pydrake.geometry import RenderLabel
-    valid = [int(RenderLabel(int(plate.index())))]
-    laser = builder.AddNamedSystem("laser.sensor", LaserRangeSensor(valid, scenario.laser.min_range_m, scenario.laser.max_range_m,
+    laser = builder.AddNamedSystem("laser.sensor", LaserRangeSensor(scenario.laser.min_range_m, scenario.laser.max_range_m,
                                                                      scenario.laser.noise_sigma_mm * 1e-3, scenario.laser.no_return,
                                                                      scenario.random_seed, dropouts))
     builder.Connect(beam.depth_image_32F_output_port(), laser.GetInputPort("depth_image"))
-    builder.Connect(beam.label_image_output_port(), laser.GetInputPort("label_image"))
     builder.ExportInput(laser.GetInputPort("trigger"), "laser.trigger")
     builder.ExportOutput(laser.get_output_port(), "laser.distance")
 
@@ -357,11 +402,11 @@ class BodyFramePose(LeafSystem):
         out.set_value(self.get_input_port().Eval(context)[self._i] @ self._X_BF)
 
 
-def _beam_camera() -> DepthRenderCamera:
+def _beam_camera(renderer: str = "vtk") -> DepthRenderCamera:
     n = LASER_IMAGE_SIZE
     f = (n / 2) / math.tan(LASER_FOV_RAD / 2)
     info = CameraInfo(n, n, f, f, (n - 1) / 2, (n - 1) / 2)
-    core = RenderCameraCore("vtk", info, ClippingRange(0.005, 2.0), RigidTransform())
+    core = RenderCameraCore(renderer, info, ClippingRange(0.005, 2.0), RigidTransform())
     return DepthRenderCamera(core, DepthRange(0.006, 1.9))
 
 

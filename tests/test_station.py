@@ -85,7 +85,21 @@ def test_rendered_holes_appear_where_intrinsics_and_true_poses_put_them(fast):
     assert checked >= 4
 
 
-def test_laser_reads_true_distance_and_no_return_off_the_plate(fast):
+def _range_to_plane(X_WL, p0_W, n_W):
+    """Distance along the beam (the laser frame's +Z) from its origin to a plane."""
+    beam = X_WL.rotation().col(2)
+    return float(np.dot(np.asarray(p0_W) - X_WL.translation(), n_W) / np.dot(beam, n_W))
+
+
+def _mean_reading(station, sim, n=20, first=1):
+    readings = []
+    for k in range(first, first + n):
+        station.GetInputPort("laser.trigger").FixValue(sim.get_mutable_context(), [k])
+        readings.append(station.GetOutputPort("laser.distance").Eval(sim.get_context())[0])
+    return np.array(readings)
+
+
+def test_laser_reads_true_distance_on_the_plate(fast):
     scenario, truth, station, cplant = fast
     R_WF = truth.X_WF_nominal.rotation()
     sigma = scenario.laser.noise_sigma_mm * 1e-3
@@ -94,25 +108,57 @@ def test_laser_reads_true_distance_and_no_return_off_the_plate(fast):
     q = tool_down_ik(cplant, "laser_beam", p_W + [0, 0, 0.16], R_WF)
     sim = settle(station, q)
     X_WL = _true_frame(station, sim, "laser_beam")
-    n_F = truth.X_WF_true.rotation().col(2)
-    # true range: along the beam (-Z_F direction of the laser's Z axis) to the true plate plane
-    beam = X_WL.rotation().col(2)
-    true_range = float(np.dot(truth.X_WF_true.translation() - X_WL.translation(), n_F) / np.dot(beam, n_F))
-    readings = []
-    for k in range(1, 41):
-        station.GetInputPort("laser.trigger").FixValue(sim.get_mutable_context(), [k])
-        readings.append(station.GetOutputPort("laser.distance").Eval(sim.get_context())[0])
-    readings = np.array(readings)
+    true_range = _range_to_plane(X_WL, truth.X_WF_true.translation(), truth.X_WF_true.rotation().col(2))
+    readings = _mean_reading(station, sim, 40)
     assert abs(readings.mean() - true_range) < 3 * sigma / math.sqrt(len(readings)) + 2e-6
     assert 0.5 * sigma < readings.std() < 1.5 * sigma
-    # off the plate: beyond its far edge
-    p_off = truth.X_WF_nominal @ np.array([0.2, -0.05, 0.0])
-    q = tool_down_ik(cplant, "laser_beam", p_off + [0, 0, 0.16], R_WF)
-    sim = settle(station, q)
-    assert station.GetOutputPort("laser.distance").Eval(sim.get_context())[0] == scenario.laser.no_return
 
 
-def test_laser_into_a_bore_gives_no_return(fast):
+def test_laser_sees_fixture_coupon_and_table_at_their_heights(fast):
+    """Off the plate the beam ranges on what is there: the fixture block's top (the plate's
+    underside level, the plate sits on it), the coupon's face (the nominal working height) and
+    the table top (world z = 0), each at the height the cell's drawing gives."""
+    from cell.station import coupon_layout_F
+    from models.robot import FIXTURE_HEIGHT
+
+    scenario, truth, station, cplant = fast
+    R_WF = truth.X_WF_nominal.rotation()
+    sigma = scenario.laser.noise_sigma_mm * 1e-3
+    T = truth.panel.thickness_mm * 1e-3
+    n_F = truth.X_WF_true.rotation().col(2)
+    coupon = coupon_layout_F(truth.panel)["centre"] * 1e-3 + np.array([0.006, -0.006])   # clear of the marker disc
+    cases = {  # aim point (nominal {F}, m) -> (a point of the surface hit, its normal), world
+        "fixture": (np.array([0.2, -0.010, 0.0]), truth.X_WF_true @ np.array([0.0, 0.0, -T]), n_F),
+        "coupon": (np.r_[coupon, 0.0], truth.X_WF_nominal.translation(), np.array([0.0, 0.0, 1.0])),
+        "table": (np.array([0.2, -0.050, 0.0]), np.zeros(3), np.array([0.0, 0.0, 1.0])),
+    }
+    got = {}
+    for name, (aim_F, p0, n) in cases.items():
+        q = tool_down_ik(cplant, "laser_beam", truth.X_WF_nominal @ aim_F + [0, 0, 0.16], R_WF)
+        sim = settle(station, q)
+        want = _range_to_plane(_true_frame(station, sim, "laser_beam"), p0, n)
+        r = _mean_reading(station, sim, 10, first=100)
+        assert abs(r.mean() - want) < 4 * sigma / math.sqrt(len(r)) + 2e-6, (name, r.mean(), want)
+        got[name] = r.mean()
+    # and the steps between them are the drawing's: plate thickness, then the fixture height
+    assert got["table"] - got["fixture"] == pytest.approx(FIXTURE_HEIGHT, abs=0.2e-3)
+    assert got["fixture"] - got["coupon"] == pytest.approx(T, abs=0.5e-3)
+
+
+def test_laser_gives_no_return_beyond_its_range():
+    scenario = load_scenario("fast", text="laser: {max_range_m: 0.175}")
+    truth = sample_truth(scenario)
+    station = MakeCellStation(scenario, truth=truth)
+    cplant = MakeControllerPlant()
+    R_WF = truth.X_WF_nominal.rotation()
+    for aim_F, expect_return in (((0.05, 0.07), True), ((0.2, -0.05), False)):   # plate at 0.16 m; table at 0.188 m
+        p = truth.X_WF_nominal @ np.array([aim_F[0], aim_F[1], 0.0])
+        sim = settle(station, tool_down_ik(cplant, "laser_beam", p + [0, 0, 0.16], R_WF))
+        r = station.GetOutputPort("laser.distance").Eval(sim.get_context())[0]
+        assert (r != scenario.laser.no_return) == expect_return, (aim_F, r)
+
+
+def test_laser_into_a_bore_reads_its_floor(fast):
     scenario, truth, station, cplant = fast
     hole = max(truth.panel.holes, key=lambda h: h.bore_mm)
     # aim the true beam at the true hole centre: correct the nominal aim by the measured miss
@@ -126,7 +172,12 @@ def test_laser_into_a_bore_gives_no_return(fast):
         miss = X_WL.translation()[:2] - p_W[:2]
         aim[:2] -= miss
     assert np.linalg.norm(miss) < 0.2e-3
-    assert station.GetOutputPort("laser.distance").Eval(sim.get_context())[0] == scenario.laser.no_return
+    # the render mesh's bore floor sits 0.2 mm above the plate's underside (models/plate_mesh.py)
+    floor = truth.X_WF_true @ np.array([0.0, 0.0, -(truth.panel.thickness_mm - 0.2) * 1e-3])
+    want = _range_to_plane(X_WL, floor, truth.X_WF_true.rotation().col(2))
+    r = _mean_reading(station, sim, 10, first=200)
+    sigma = scenario.laser.noise_sigma_mm * 1e-3
+    assert abs(r.mean() - want) < 4 * sigma / math.sqrt(len(r)) + 2e-6
 
 
 def test_arm_tracks_a_joint_set_point(fast):
