@@ -9,7 +9,7 @@ import sys
 from models.errors import InputError
 
 # Packages that contribute verbs, each with a ``cli.register(subparsers)`` function.
-_VERB_MODULES = ("perception.cli", "planning.cli", "quality.cli", "cell.simulate_cli")
+_VERB_MODULES = ("perception.cli", "planning.cli", "quality.cli", "cell.simulate_cli", "cell.model_cli")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,6 +7,7 @@ from models.errors import InputError
 def register(subparsers):
     p = subparsers.add_parser("simulate", help="simulate a whole panel in the cell (the main job)")
     p.add_argument("--scenario", default="default", help="scenario name (models/scenarios/scenarios.yaml) or YAML file")
+    p.add_argument("--scenario-text", metavar="YAML", help="YAML applied over the scenario, typed (e.g. 'laser: {noise_sigma_mm: 0.05}')")
     p.add_argument("--out", help="run folder (log.jsonl, report.json, curves/, plots/, playback.html)")
     p.add_argument("--resume", metavar="DIR", help="continue an interrupted run from its log")
     p.add_argument("--max-holes", type=int, default=None, help="stop after this many holes (plan order)")
@@ -26,7 +27,12 @@ def _simulate(args) -> int:
         out = args.out
     else:
         raise InputError(None, "--out", "give a run folder with --out DIR (or --resume DIR)")
-    report = run_simulation(args.scenario, out, resume=bool(args.resume), progress=not args.quiet,
+    spec = args.scenario
+    if getattr(args, "scenario_text", None) and not args.resume:
+        from .scenario import load_scenario
+
+        spec = load_scenario(args.scenario, text=args.scenario_text)   # a loaded Scenario: run_simulation takes it as is
+    report = run_simulation(spec, out, resume=bool(args.resume), progress=not args.quiet,
                             playback=not args.no_playback, plots=not args.no_plots, max_holes=args.max_holes)
     return 0 if not report["summary"].get("error") else 1
 

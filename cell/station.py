@@ -184,17 +184,26 @@ def make_render_engine(camera):
             params.lights = _ring_light()
             params.default_clear_color = [bg.r(), bg.g(), bg.b()]
             return MakeRenderEngineVtk(params)
-        from pydrake.geometry import MakeRenderEngineGl, RenderEngineGlParams
+        from pydrake.geometry import RenderEngineGlParams
 
         params = RenderEngineGlParams()
         params.lights = _ring_light()
         params.default_clear_color = bg
-        return MakeRenderEngineGl(params)
+        return _make_gl(params)
     if isinstance(rc, RenderEngineVtkParams):
         return MakeRenderEngineVtk(rc)
+    return _make_gl(rc)
+
+
+def _make_gl(params):
     from pydrake.geometry import MakeRenderEngineGl
 
-    return MakeRenderEngineGl(rc)
+    try:
+        return MakeRenderEngineGl(params)
+    except RuntimeError as e:   # no X display: RenderEngineGl is not headless, RenderEngineVtk is (EGL)
+        from models.errors import InputError
+
+        raise InputError("scenario", "camera.renderer_class", f"RenderEngineGl cannot start here ({str(e).splitlines()[0][:120]}); use RenderEngineVtk") from None
 
 
 def _add_plate_visuals(plant, truth: CellTruth, mesh_dir: str):

@@ -98,17 +98,19 @@ def driver_shapes() -> list[Shape]:
     ]
 
 
-def end_effector_urdf(name: str = "tool") -> str:
+def end_effector_urdf(name: str = "tool", tool_errors_m=None) -> str:
     """URDF of the end effector (for other tools); its root link `tool_flange` is welded to
-    the arm's flange. The plant is built by ``models.robot`` from the same tables."""
+    the arm's flange. The plant is built by ``models.robot`` from the same tables;
+    ``tool_errors_m`` are the true tool frames' mounting errors, as there."""
     from .arm import _shape_xml
 
     dx, dy = DRIVER_XY
+    e_drv = np.asarray((tool_errors_m or {}).get("driver_axis", np.zeros(3)), dtype=float)
     mats = "\n  ".join(f'<material name="{k}"><color rgba="{" ".join(map(str, v))}"/></material>' for k, v in TOOL_RGBA.items())
     tool = "\n    ".join(_shape_xml(s) for s in tool_shapes())
     drv = "\n    ".join(_shape_xml(s) for s in driver_shapes())
-    frames = "\n  ".join(f'<frame name="{n}" link="tool_flange" xyz="{X[0, 3]} {X[1, 3]} {X[2, 3]}" rpy="0 0 0"/>'
-                         for n, X in tool_frame_offsets().items())
+    frames = "\n  ".join(f'<frame name="{n}" link="tool_flange" xyz="{X[0, 3]:.12g} {X[1, 3]:.12g} {X[2, 3]:.12g}" rpy="0 0 0"/>'
+                         for n, X in tool_frame_offsets(tool_errors_m).items())
     return f"""<?xml version="1.0"?>
 <robot name="{name}">
   {mats}
@@ -121,7 +123,7 @@ def end_effector_urdf(name: str = "tool") -> str:
     <inertial><origin xyz="{dx} {dy} 0.12"/><mass value="{SLIDE_MASS}"/><inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0001"/></inertial>
     {drv}
   </link>
-  <frame name="bit_tip" link="driver" xyz="{dx} {dy} {SLIDE_RETRACTED_Z}" rpy="0 0 0"/>
+  <frame name="bit_tip" link="driver" xyz="{dx + e_drv[0]:.12g} {dy + e_drv[1]:.12g} {SLIDE_RETRACTED_Z}" rpy="0 0 0"/>
   <joint name="slide" type="prismatic">
     <parent link="tool_flange"/><child link="driver"/><origin xyz="0 0 0" rpy="0 0 0"/><axis xyz="0 0 1"/>
     <limit lower="0" upper="{SLIDE_STROKE}" velocity="{SLIDE_VELOCITY_LIMIT}" effort="{SLIDE_EFFORT}"/>

@@ -16,7 +16,8 @@ from .arm import (FLANGE, JOINT_NAMES, LINK_NAMES, LINK_RGBA, UR5E_DH, UR5E_LIMI
 from .end_effector import (DRIVER_XY, SLIDE_MASS, SLIDE_RETRACTED_Z, SLIDE_STROKE, SLIDE_VELOCITY_LIMIT, SLIDE_EFFORT,
                            TOOL_MASS, TOOL_RGBA, driver_shapes, tool_frame_offsets, tool_shapes)
 
-TABLE_SIZE = (1.4, 1.2, 0.05)      # m; its top face is the world z = 0 plane, centred at x = -0.35
+TABLE_SIZE = (1.4, 1.2, 0.05)      # m; its top face is the world z = 0 plane
+TABLE_XY = (-0.35, 0.0)            # m; the table top's centre in the world (= robot base) frame
 FIXTURE_HEIGHT = 0.020             # m; fixture block under the plate
 
 
@@ -110,7 +111,7 @@ def add_table_and_fixture(plant, X_WF, width_m: float, height_m: float, thicknes
     has_geometry = plant.geometry_source_is_registered()
     # table: static, in world
     table = plant.AddRigidBody("table", inst, SpatialInertia(100.0, np.zeros(3), UnitInertia.SolidBox(*TABLE_SIZE)))
-    X_WT = RigidTransform([-0.35, 0.0, -TABLE_SIZE[2] / 2])
+    X_WT = RigidTransform([TABLE_XY[0], TABLE_XY[1], -TABLE_SIZE[2] / 2])
     plant.WeldFrames(plant.world_frame(), table.body_frame(), X_WT)
     plate = plant.AddRigidBody("plate", inst, SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidBox(width_m, height_m, thickness_m)))
     plant.WeldFrames(plant.world_frame(), plate.body_frame(), X_WF)

@@ -213,3 +213,63 @@ def test_absolute_error_is_millimetres_and_repeatability_is_microns():
     positions = np.array(positions)
     scatter = np.linalg.norm(positions - positions.mean(axis=0), axis=1).max()
     assert 1e-7 < scatter <= 0.02e-3, scatter
+
+
+# ---------------------------------------------------------------------------- CameraConfig honoured
+def _clean_frame(scenario, truth, cplant, p_F=(0.05, 0.05)):
+    station = MakeCellStation(scenario, truth=truth)
+    p_W = truth.X_WF_nominal @ np.array([p_F[0], p_F[1], 0.0]) + [0, 0, WORKING_DISTANCE]
+    sim = settle(station, tool_down_ik(cplant, "camera_optical", p_W, truth.X_WF_nominal.rotation()))
+    img = station.GetOutputPort("sim.camera_rgb_clean").Eval(sim.get_context()).data
+    return station, sim, np.array(img, copy=True)
+
+
+def test_camera_X_PB_moves_the_image_by_the_pinhole_shift(fast):
+    """Shift the camera body 1 mm along its X (image columns) on its mount: every point of the
+    plate moves by -f dx / Z pixels, Z the true optical centre's distance to the plate."""
+    scenario, truth, station, cplant = fast
+    dx = 1.0e-3
+    shifted = load_scenario("fast", text=f"camera: {{X_PB: {{translation: [{dx}, 0, 0]}}}}")
+    truth_s = sample_truth(shifted)
+    assert np.allclose(truth_s.X_PB_camera.translation(), [dx, 0, 0])
+    st0, sim0, img0 = _clean_frame(scenario, truth, cplant)
+    st1, sim1, img1 = _clean_frame(shifted, truth_s, cplant)
+    (shift_col, shift_row), _ = cv2.phaseCorrelate(img0[:, :, 0].astype(np.float32), img1[:, :, 0].astype(np.float32))
+    X_WC = _true_frame(st0, sim0, "camera_optical")
+    Z = float(np.dot(X_WC.translation() - truth.X_WF_true.translation(), truth.X_WF_true.rotation().col(2)))
+    f = camera_intrinsics(scenario).focal_x()
+    assert shift_col == pytest.approx(-f * dx / Z, abs=0.3), (shift_col, -f * dx / Z)
+    assert abs(shift_row) < 0.3
+    # the truth port follows the moved camera: the drawing's frame shifted by dx along its X
+    X_cam = st1.GetOutputPort("sim.camera_pose").Eval(sim1.get_context())
+    X_mount = _true_frame(st1, sim1, "camera_optical")
+    assert np.allclose((X_mount.inverse() @ X_cam).translation(), [dx, 0, 0], atol=1e-9)
+
+
+def test_camera_clipping_background_and_renderer_name_are_honoured(fast):
+    """With the far clipping plane nearer than the plate (0.15 m) the frame shows only the
+    background colour, through a renderer registered under the scenario's renderer_name (the
+    laser uses it too and still ranges)."""
+    scenario, truth, station, cplant = fast
+    sc = load_scenario("fast", text="camera: {renderer_name: cell_vtk, clipping_far: 0.12, z_far: 0.11, "
+                                    "background: {rgba: [1.0, 0.0, 0.0, 1.0]}}")
+    st, sim, img = _clean_frame(sc, sample_truth(sc), cplant)
+    assert (img[:, :, 0] == 255).all() and (img[:, :, 1] == 0).all() and (img[:, :, 2] == 0).all()
+    assert st.GetSubsystemByName("scene_graph").HasRenderer("cell_vtk")
+    assert st.GetOutputPort("laser.distance").Eval(sim.get_context())[0] > 0
+    # the default far plane sees the plate: a bright aluminium face, no background red
+    _, _, img0 = _clean_frame(scenario, truth, cplant)
+    assert np.median(img0[:, :, 0]) > 120 and np.median(img0[:, :, 1]) > 120
+
+
+def test_camera_depth_and_label_ports_on_request(fast):
+    scenario, truth, station, cplant = fast
+    sc = load_scenario("fast", text="camera: {depth: true, label: true}")
+    st, sim, _ = _clean_frame(sc, sample_truth(sc), cplant)
+    depth = st.GetOutputPort("camera.depth_image_32F").Eval(sim.get_context()).data
+    X_WC = _true_frame(st, sim, "camera_optical")
+    sctruth = sample_truth(sc)
+    Z = float(np.dot(X_WC.translation() - sctruth.X_WF_true.translation(), sctruth.X_WF_true.rotation().col(2)))
+    assert np.median(depth) == pytest.approx(Z, abs=0.5e-3)
+    assert st.GetOutputPort("camera.label_image").Eval(sim.get_context()).data.shape[:2] == depth.shape[:2]
+    assert not any(station.get_output_port(i).get_name().startswith("camera.depth") for i in range(station.num_output_ports()))
