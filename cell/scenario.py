@@ -188,9 +188,11 @@ def _load_layer(spec: str, relative_to: Path | None, chain: tuple, found=None) -
     source = f"{path}" + (f":{child}" if child else "")
     key = (str(path.resolve()), child)
     base_node = _mapping_get(node, "base")
+    if isinstance(base_node, yaml.ScalarNode) and base_node.value in ("", "~", "null"):
+        base_node = None      # a dumped, resolved scenario says base: ''
     defaults = Scenario()
     if base_node is not None:
-        if not isinstance(base_node, yaml.ScalarNode) or not base_node.value:
+        if not isinstance(base_node, yaml.ScalarNode):
             raise InputError(source, "base", "must name a scenario (a shipped name, a file or FILE:NAME)")
         try:
             base_found = _find(base_node.value, path.parent)

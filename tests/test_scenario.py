@@ -147,3 +147,12 @@ def test_cli_flags_parse():
     args = build_parser().parse_args(["model", "export", "--out", "d", "--true", "--scenario", "fast"])
     assert args.true and args.out == "d"
     assert main(["model", "export", "--out", "/nonexistent-dir/x", "--scenario", "fast", "--scenario-text", "laser: {bad: 1}"]) == 2
+
+
+def test_a_dumped_scenario_loads_back_to_itself(tmp_path):
+    from pydrake.common.yaml import yaml_dump_typed
+
+    s = load_scenario("faults", text="camera: {X_PB: {translation: [0.001, 0, 0]}}")
+    text = yaml_dump_typed(s)
+    back = load_scenario(str(_write(tmp_path / "dump.yaml", text)))
+    assert yaml_dump_typed(back) == text
