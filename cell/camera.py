@@ -1,9 +1,13 @@
 """The industrial camera's image formation on top of the clean render.
 
-A hardware-triggered camera: the controller raises ``trigger`` to the frame number it wants,
-and ``rgb_image`` is the rendered frame with exposure gain, an illumination ramp,
-vignetting, shot and read noise, drawn from the seed and the frame number. A frame listed in
-``dropped_frames`` comes back black, as a lost GigE frame would.
+A hardware-triggered camera: the controller raises ``trigger`` to the frame number it wants.
+The camera exposes that frame at the next simulator step once it is ready -- at most ``fps``
+frames a second (CameraConfig.fps): a trigger that comes sooner after the previous exposure
+is held until the frame period has passed. ``frame_number`` is the number of the frame on
+``rgb_image``, so a controller waits for it rather than assuming a delay. ``rgb_image`` is the
+rendered frame with exposure gain, an illumination ramp, vignetting, shot and read noise,
+drawn from the seed and the frame number. A frame listed in ``dropped_frames`` comes back
+black, as a lost GigE frame would.
 """
 from __future__ import annotations
 
@@ -18,7 +22,8 @@ class CameraModel(LeafSystem):
     composited as dark dots of ``decal_radius_m`` through the true camera pose
     ``camera_pose`` and ``intrinsics``, so marks made during the run show in later frames."""
 
-    def __init__(self, width, height, noise, seed=0, dropped_frames=(), intrinsics=None, decal_radius_m=0.4e-3):
+    def __init__(self, width, height, noise, seed=0, dropped_frames=(), intrinsics=None, decal_radius_m=0.4e-3,
+                 fps=float("inf")):
         super().__init__()
         from pydrake.math import RigidTransform
 
@@ -32,8 +37,23 @@ class CameraModel(LeafSystem):
         self._trigger = self.DeclareVectorInputPort("trigger", 1)
         self._decals = self.DeclareAbstractInputPort("decals", AbstractValue.Make([]))
         self._X_WC = self.DeclareAbstractInputPort("camera_pose", AbstractValue.Make(RigidTransform()))
-        self.DeclareAbstractOutputPort("rgb_image", lambda: AbstractValue.Make(ImageRgba8U(self._w, self._h)), self._calc)
+        self._period = 1.0 / float(fps)
+        # [frame number on the output, its exposure time]; frame 0 = none yet
+        self._exposed = self.DeclareDiscreteState(np.array([0.0, -np.inf]))
+        self.DeclarePerStepDiscreteUpdateEvent(self._expose)
+        self.DeclareAbstractOutputPort("rgb_image", lambda: AbstractValue.Make(ImageRgba8U(self._w, self._h)), self._calc,
+                                       {self.xd_ticket(), self.all_input_ports_ticket()})
+        self.DeclareVectorOutputPort("frame_number", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._exposed).GetAtIndex(0)),
+                                     {self.xd_ticket()})
         self._gain = self._gain_map()
+
+    def _expose(self, context, discrete_state):
+        """Take a new trigger once the frame period since the last exposure has passed."""
+        n = int(round(self._trigger.Eval(context)[0]))
+        x = context.get_discrete_state(self._exposed).get_value()
+        t = context.get_time()
+        if n != int(x[0]) and t >= x[1] + self._period - 1e-9:
+            discrete_state.get_mutable_vector(self._exposed).SetFromVector([float(n), t])
 
     def _gain_map(self):
         nz = self._noise
@@ -48,7 +68,8 @@ class CameraModel(LeafSystem):
         return gain
 
     def frame_number(self, context) -> int:
-        return int(round(self._trigger.Eval(context)[0]))
+        """The frame on the output (the last one exposed)."""
+        return int(round(context.get_discrete_state(self._exposed).GetAtIndex(0)))
 
     def _calc(self, context, output):
         n = self.frame_number(context)

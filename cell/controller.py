@@ -127,6 +127,7 @@ class CellController(LeafSystem):
         self._v = self.DeclareVectorInputPort("arm.velocity_estimated", 6)
         self._img = self.DeclareAbstractInputPort("camera.rgb_image", AbstractValue.Make(ImageRgba8U(w, h)))
         self._laser = self.DeclareVectorInputPort("laser.distance", 1)
+        self._frame_no = self.DeclareVectorInputPort("camera.frame_number", 1)   # optional: wait for the frame
         self._slide = self.DeclareVectorInputPort("slide.position", 1)
         self._done = self.DeclareVectorInputPort("driver.done", 1)
         from .torque_observer import ObserverVerdict
@@ -232,6 +233,8 @@ class CellController(LeafSystem):
                 return False, None
             if isinstance(a, LaserReading):
                 return True, float(self._laser.Eval(context)[0])
+            if self._frame_no.HasValue(context) and self._frame_no.Eval(context)[0] < s.frame and t < s.action_t0 + 2.0:
+                return False, None   # the camera has not exposed this frame yet (camera.fps)
             img = self._img.Eval(context).data
             return True, np.array(img[:, :, 0], dtype=np.uint8, copy=True)   # copy out of Drake's cache
         if isinstance(a, Slide):

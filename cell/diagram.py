@@ -59,7 +59,7 @@ def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=Non
     q_start = solver.camera((panel.width_mm / 2, panel.height_mm / 2)).q
     controller = builder.AddNamedSystem("controller", CellController(
         program.run, q_start, (scenario.camera.width, scenario.camera.height), sizes, plan_move))
-    for name in ("arm.position_measured", "arm.velocity_estimated", "camera.rgb_image", "laser.distance", "slide.position", "driver.done"):
+    for name in ("arm.position_measured", "arm.velocity_estimated", "camera.rgb_image", "camera.frame_number", "laser.distance", "slide.position", "driver.done"):
         builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
     for name in ("arm.position_commanded", "slide.extend", "camera.trigger", "laser.trigger", "driver.spindle_command"):
         builder.Connect(controller.GetOutputPort(name), station.GetInputPort(name))

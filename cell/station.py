@@ -8,7 +8,8 @@ the physics of the screwdriver); a controller must never read them.
 Inputs:  arm.position_commanded (6), slide.extend (1), camera.trigger (1), laser.trigger (1),
          driver.spindle_command (1: +1 tighten, -1 reverse, 0 off)
 Outputs: arm.position_measured (6), arm.velocity_estimated (6), slide.position (1),
-         camera.rgb_image (ImageRgba8U), laser.distance (1 m, or the no-return value),
+         camera.rgb_image (ImageRgba8U), camera.frame_number (1: the frame on rgb_image; at
+         most camera.fps frames a second), laser.distance (1 m, or the no-return value),
          driver.torque_Nm, driver.angle_deg, driver.controller_step, driver.done (1 when the
          nutrunner has shut off)
 Simulation only: sim.plant_state, sim.body_poses, sim.query_object, sim.camera_rgb_clean,
@@ -313,10 +314,11 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     dropped = [f.index for f in scenario.faults if f.kind == "dropped_frame"]
     cam = builder.AddNamedSystem("camera.model", CameraModel(scenario.camera.width, scenario.camera.height,
                                                              scenario.camera_noise, scenario.random_seed, dropped,
-                                                             intrinsics=intrinsics))
+                                                             intrinsics=intrinsics, fps=scenario.camera.fps))
     builder.Connect(rgbd.color_image_output_port(), cam.get_input_port(0))
     builder.ExportInput(cam.get_input_port(1), "camera.trigger")
-    builder.ExportOutput(cam.get_output_port(), "camera.rgb_image")
+    builder.ExportOutput(cam.GetOutputPort("rgb_image"), "camera.rgb_image")
+    builder.ExportOutput(cam.GetOutputPort("frame_number"), "camera.frame_number")
     builder.ExportOutput(rgbd.color_image_output_port(), "sim.camera_rgb_clean")
     if scenario.camera.depth:
         builder.ExportOutput(rgbd.depth_image_32F_output_port(), "camera.depth_image_32F")

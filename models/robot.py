@@ -129,8 +129,7 @@ def add_table_and_fixture(plant, X_WF, width_m: float, height_m: float, thicknes
         plant.RegisterVisualGeometry(plate, centre, plate_box, "plate_visual", np.array([0.78, 0.79, 0.80, 1.0]))
     for name, (X_PG, shape, rgba) in (extra_visuals or {}).items():
         plant.RegisterVisualGeometry(plate, X_PG, shape, name, np.asarray(rgba, dtype=float))
-    # the fixture block under the plate belongs to the table (a laser beam that misses the
-    # plate must not read it as plate)
+    # the fixture block under the plate is bolted to the table: one static body with it
     fixture = Box(width_m + 0.04, height_m + 0.04, FIXTURE_HEIGHT)
     X_W_fix = X_WF @ RigidTransform([width_m / 2, height_m / 2, -thickness_m - FIXTURE_HEIGHT / 2])
     X_T_fix = X_WT.inverse() @ X_W_fix

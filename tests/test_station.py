@@ -273,3 +273,31 @@ def test_camera_depth_and_label_ports_on_request(fast):
     assert np.median(depth) == pytest.approx(Z, abs=0.5e-3)
     assert st.GetOutputPort("camera.label_image").Eval(sim.get_context()).data.shape[:2] == depth.shape[:2]
     assert not any(station.get_output_port(i).get_name().startswith("camera.depth") for i in range(station.num_output_ports()))
+
+
+def test_camera_fps_holds_a_trigger_until_the_frame_period_has_passed(fast):
+    """camera.fps = 8: a trigger 10 ms after an exposure waits until 125 ms have passed;
+    camera.frame_number says which frame rgb_image holds."""
+    scenario, truth, station, cplant = fast
+    assert scenario.camera.fps == 8.0
+    sim = settle(station, np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0]), duration=0.2)   # > one frame period
+    ctx = sim.get_mutable_context()
+    frame_no = station.GetOutputPort("camera.frame_number")
+    assert frame_no.Eval(ctx)[0] == 1
+    station.GetInputPort("camera.trigger").FixValue(ctx, [2])
+    t2 = ctx.get_time()
+    sim.AdvanceTo(t2 + 0.010)
+    assert frame_no.Eval(ctx)[0] == 2                 # the camera was idle: exposed at once
+    station.GetInputPort("camera.trigger").FixValue(ctx, [3])
+    t = ctx.get_time()
+    while frame_no.Eval(ctx)[0] == 2:
+        t = ctx.get_time()
+        sim.AdvanceTo(t + 0.001)
+    step = scenario.plant_config.time_step
+    assert t2 + 1 / 8.0 - step <= ctx.get_time() <= t2 + 1 / 8.0 + 2 * step
+    # the image follows the frame number (frame 3's noise, not frame 2's)
+    img3 = np.array(station.GetOutputPort("camera.rgb_image").Eval(ctx).data[:, :, 0], copy=True)
+    station.GetInputPort("camera.trigger").FixValue(ctx, [4])
+    sim.AdvanceTo(ctx.get_time() + 0.004)
+    assert frame_no.Eval(ctx)[0] == 3
+    assert (np.asarray(station.GetOutputPort("camera.rgb_image").Eval(ctx).data[:, :, 0]) == img3).all()
