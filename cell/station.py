@@ -43,7 +43,7 @@ from models.arm import UR5E_DH, perturb_dh, JOINT_NAMES
 from models.end_effector import SLIDE_STROKE, LASER_OFFSET
 from models.panel import Panel, load_panel
 from models.plate_mesh import cached_plate_meshes, write_plate_meshes
-from models.robot import add_arm_and_tool, add_table_and_fixture
+from models.robot import RobotInstances, add_arm_and_tool, add_table_and_fixture
 
 from .arm_systems import GravityCompensation, RepeatabilityNoise, SlideCylinder
 from .camera import CameraModel
@@ -141,6 +141,17 @@ def coupon_layout_F(panel: Panel) -> dict:
     return {"centre": np.array([cx, cy]), "marker": np.array([cx + MARKER_OFFSET_MM[0], cy + MARKER_OFFSET_MM[1]]),
             "press": np.array([cx + PRESS_OFFSET_MM[0], cy + PRESS_OFFSET_MM[1]]), "half": COUPON_HALF_MM,
             "marker_radius": MARKER_RADIUS_MM}
+
+
+def _coupon_truth(truth: CellTruth):
+    """The coupon as the truth knows it (its model is in ``cell.model_export``)."""
+    from .truth import Coupon
+
+    lay = coupon_layout_F(truth.panel)
+    X_WF = truth.X_WF_nominal
+    c_W = X_WF @ np.r_[lay["centre"] * 1e-3, 0.0]
+    return Coupon(centre_W=c_W, half_size_m=lay["half"] * 1e-3, marker_W=X_WF @ np.r_[lay["marker"] * 1e-3, 0.0],
+                  marker_radius_m=lay["marker_radius"] * 1e-3, surface_z=c_W[2])
 
 
 def _add_coupon(plant, truth: CellTruth):
@@ -246,15 +257,40 @@ def image_centre(intrinsics: CameraInfo) -> tuple[float, float]:
     return intrinsics.center_y() - 0.5, intrinsics.center_x() - 0.5
 
 
-def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = None, mesh_dir: str | None = None):
-    """Build the station Diagram for ``scenario``. See the module docstring for its ports."""
+def _add_cell_from_directives(plant, scenario, truth: CellTruth, mesh_dir):
+    """The true cell's model files (``cell.model_export``: cached, or written into
+    ``mesh_dir``) parsed with model directives, as manipulation's MakeHardwareStation does."""
+    from .model_export import cached_true_cell, export_cell, load_cell
+
+    folder = cached_true_cell(truth) if mesh_dir is None else export_cell(scenario, mesh_dir, true=True, truth=truth).parent
+    load_cell(folder, plant)
+    robot = RobotInstances(plant.GetModelInstanceByName("arm"), plant.GetModelInstanceByName("tool"))
+    return robot, folder
+
+
+def _add_cell_by_api(plant, truth: CellTruth, mesh_dir):
+    """The same cell built with the MultibodyPlant API from the DH and tool tables (the peer
+    construction the directives are tested against)."""
+    robot = add_arm_and_tool(plant, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
+    _add_plate_visuals(plant, truth, mesh_dir)
+    _add_coupon(plant, truth)
+    return robot
+
+
+def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = None, mesh_dir: str | None = None,
+                    from_directives: bool = True):
+    """Build the station Diagram for ``scenario``. See the module docstring for its ports.
+    The true cell comes from its model files and directives (``from_directives``; False
+    builds the same cell with the MultibodyPlant API)."""
     truth = truth or sample_truth(scenario)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name("plant")
-    robot = add_arm_and_tool(plant, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
-    _add_plate_visuals(plant, truth, mesh_dir)
-    coupon = _add_coupon(plant, truth)
+    if from_directives:
+        robot, folder = _add_cell_from_directives(plant, scenario, truth, mesh_dir)
+    else:
+        robot = _add_cell_by_api(plant, truth, mesh_dir)
+    coupon = _coupon_truth(truth)
     for i, jn in enumerate(JOINT_NAMES):
         act = plant.GetJointActuatorByName(f"{jn}_motor", robot.arm)
         act.set_controller_gains(PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
@@ -276,7 +312,12 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
 
     # --- the true arm's servo integral action (gravity feed-forward from the true model)
     true_copy = MultibodyPlant(0.0)
-    add_arm_and_tool(true_copy, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
+    if from_directives:
+        from .model_export import load_cell
+
+        load_cell(folder, true_copy, only=("arm", "tool"))
+    else:
+        add_arm_and_tool(true_copy, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
     true_copy.Finalize()
     grav = builder.AddNamedSystem("arm.gravity_compensation", GravityCompensation(true_copy))
     # plant state is [arm q(6), slide q(1), arm v(6), slide v(1)] in model order

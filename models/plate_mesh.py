@@ -148,6 +148,11 @@ def write_plate_meshes(panel: Panel, out_dir, name: str | None = None) -> tuple[
     return str(p_plate), str(p_bores)
 
 
+def cache_root() -> Path:
+    """screwcell's cache of generated files: ``$SCREWCELL_CACHE_DIR`` or ``~/.cache/screwcell``."""
+    return Path(os.environ.get("SCREWCELL_CACHE_DIR") or Path.home() / ".cache" / "screwcell")
+
+
 def cached_plate_meshes(panel: Panel) -> tuple[str, str]:
     """The plate's meshes from a cache keyed by the panel geometry and this generator's source
     (``$SCREWCELL_CACHE_DIR`` or ``~/.cache/screwcell``), so repeated runs neither regenerate
@@ -160,7 +165,7 @@ def cached_plate_meshes(panel: Panel) -> tuple[str, str]:
             "holes": [[h.x_mm, h.y_mm, h.bore_mm, h.countersink_mm] for h in panel.holes],
             "code": hashlib.sha256(Path(__file__).read_bytes()).hexdigest()}
     key = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:20]
-    root = Path(os.environ.get("SCREWCELL_CACHE_DIR") or Path.home() / ".cache" / "screwcell") / "meshes" / key
+    root = cache_root() / "meshes" / key
     plate, bores = root / "plate_plate.obj", root / "plate_bores.obj"
     if plate.is_file() and bores.is_file():
         return str(plate), str(bores)

@@ -70,3 +70,35 @@ def test_export_refuses_to_overwrite_without_force(exported):
     from cell.cli import main
 
     assert main(["model", "export", "--out", str(exported["nominal"]), "--scenario", "fast"]) == 2
+
+
+def test_station_from_directives_is_the_api_built_cell():
+    """The station parses the true cell's exported files; built instead with the
+    MultibodyPlant API from the same tables, it renders the same frame (to a grey level) and
+    puts the camera and the laser at the same place (to the URDF's printed precision)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from cell.station import MakeCellStation, MakeControllerPlant
+    from models.end_effector import WORKING_DISTANCE
+    from station_helpers import settle, tool_down_ik
+
+    scenario = load_scenario("faults")          # an occluded and a missing hole: covers and fewer bores
+    truth = sample_truth(scenario)
+    cplant = MakeControllerPlant()
+    p = truth.X_WF_nominal @ np.array([0.120, 0.100, 0.0]) + [0, 0, WORKING_DISTANCE]
+    q = tool_down_ik(cplant, "camera_optical", p, truth.X_WF_nominal.rotation())
+    got = []
+    for from_directives in (True, False):
+        station = MakeCellStation(scenario, truth=truth, from_directives=from_directives)
+        sim = settle(station, q)
+        ctx = sim.get_context()
+        plant = station.GetSubsystemByName("plant")
+        X = plant.CalcRelativeTransform(plant.GetMyContextFromRoot(ctx), plant.world_frame(), plant.GetFrameByName("camera_optical"))
+        img = np.array(station.GetOutputPort("sim.camera_rgb_clean").Eval(ctx).data, copy=True).astype(int)
+        got.append((img, X.GetAsMatrix4(), station.GetOutputPort("laser.distance").Eval(ctx)[0]))
+    (img_d, X_d, r_d), (img_a, X_a, r_a) = got
+    assert np.abs(img_d - img_a).max() <= 1 and (img_d != img_a).mean() < 1e-4
+    assert np.abs(X_d - X_a).max() < 1e-9
+    assert abs(r_d - r_a) < 1e-9
