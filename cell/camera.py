@@ -1,4 +1,4 @@
-"""The industrial camera's image formation on top of the clean render.
+"""The industrial camera: image formation on top of the clean render, and the render engine.
 
 A hardware-triggered camera: the controller raises ``trigger`` to the frame number it wants.
 The camera exposes that frame at the next simulator step once it is ready -- at most ``fps``
@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
+from pydrake.geometry import LightParameter, MakeRenderEngineVtk, RenderEngineVtkParams
 from pydrake.systems.sensors import ImageRgba8U
 
 
@@ -136,3 +137,43 @@ class CameraModel(LeafSystem):
             cover = ((rr - row) ** 2 + (cc - col) ** 2 <= r * r).mean(axis=(2, 3))
             patch = grey[r0:r1, c0:c1]
             grey[r0:r1, c0:c1] = patch * (1 - cover) + 12.0 * cover
+
+
+def _ring_light() -> list:
+    """A ring light: a point light at the camera."""
+    return [LightParameter(type="point", frame="camera", position=[0, 0, 0], intensity=0.95,
+                           attenuation_values=[1.0, 0.0, 0.0])]
+
+
+def make_render_engine(camera):
+    """The render engine camera.renderer_class asks for. A class *name* gets the cell's ring
+    light and camera.background as the clear colour; a params struct is used exactly as given
+    (Drake's CameraConfig semantics). Which classes are accepted: cell.scenario_checks."""
+    rc = camera.renderer_class
+    bg = camera.background
+    if isinstance(rc, str):
+        if rc in ("", "RenderEngineVtk"):
+            params = RenderEngineVtkParams()
+            params.lights = _ring_light()
+            params.default_clear_color = [bg.r(), bg.g(), bg.b()]
+            return MakeRenderEngineVtk(params)
+        from pydrake.geometry import RenderEngineGlParams
+
+        params = RenderEngineGlParams()
+        params.lights = _ring_light()
+        params.default_clear_color = bg
+        return _make_gl(params)
+    if isinstance(rc, RenderEngineVtkParams):
+        return MakeRenderEngineVtk(rc)
+    return _make_gl(rc)
+
+
+def _make_gl(params):
+    from pydrake.geometry import MakeRenderEngineGl
+
+    try:
+        return MakeRenderEngineGl(params)
+    except RuntimeError as e:   # no X display: RenderEngineGl is not headless, RenderEngineVtk is (EGL)
+        from models.errors import InputError
+
+        raise InputError("scenario", "camera.renderer_class", f"RenderEngineGl cannot start here ({str(e).splitlines()[0][:120]}); use RenderEngineVtk") from None

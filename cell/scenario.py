@@ -246,6 +246,8 @@ def _typed(defaults: Scenario, source: str, node, data: str | None = None, filen
             where = _locate(node, defaults, want_unknown=True)
             field_name = ".".join(where + [names]) if where else names
             raise InputError(source, field_name, "unknown scenario key") from None
+        if "incompatible function arguments" in msg or "incompatible constructor arguments" in msg:
+            msg = "wrong type or shape for this field"       # pybind's overload list says no more
         where = _locate(node, defaults)
         raise InputError(source, ".".join(where) or None, f"bad value: {msg[:160]}") from None
 
@@ -302,7 +304,8 @@ def resolve_panel_ref(ref: str, directory: Path, source: str = "scenario") -> st
         return str(p.resolve())
     if not looks_like_path:
         raise InputError(source, "panel", f"no shipped panel {ref!r} and no file {p}")
-    raise InputError(source, "panel", f"no such panel file {p} (relative paths resolve next to the scenario file)")
+    where = "the working directory" if source == "--scenario-text" else "the scenario file"
+    raise InputError(source, "panel", f"no such panel file {p} (relative paths resolve next to {where})")
 
 
 def _resolve(spec: str, relative_to: Path | None = None):

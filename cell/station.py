@@ -26,9 +26,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import (Cylinder, MakeRenderEngineVtk, RenderEngineVtkParams, Role,
-                              MeshcatVisualizer, MeshcatVisualizerParams)
-from pydrake.geometry import LightParameter
+from pydrake.geometry import Cylinder, Role, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
@@ -37,7 +35,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 from pydrake.geometry import Mesh
 from pydrake.systems.sensors import RgbdSensor, CameraInfo
-from pydrake.geometry import ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera, RenderCameraCore  # noqa: F401
+from pydrake.geometry import ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera, RenderCameraCore
 
 from models.arm import UR5E_DH, perturb_dh, JOINT_NAMES
 from models.end_effector import SLIDE_STROKE, LASER_OFFSET
@@ -46,7 +44,7 @@ from models.plate_mesh import cached_plate_meshes, write_plate_meshes
 from models.robot import RobotInstances, add_arm_and_tool, add_table_and_fixture
 
 from .arm_systems import GravityCompensation, RepeatabilityNoise, SlideCylinder
-from .camera import CameraModel
+from .camera import CameraModel, make_render_engine
 from .laser import LASER_FOV_RAD, LASER_IMAGE_SIZE, LaserRangeSensor
 from .scenario import Scenario, panel_path
 
@@ -176,46 +174,6 @@ def _add_coupon(plant, truth: CellTruth):
 
     return Coupon(centre_W=c_W, half_size_m=half, marker_W=X_WF @ np.r_[lay["marker"] * 1e-3, 0.0],
                   marker_radius_m=lay["marker_radius"] * 1e-3, surface_z=height)
-
-
-def _ring_light() -> list:
-    """A ring light: a point light at the camera."""
-    return [LightParameter(type="point", frame="camera", position=[0, 0, 0], intensity=0.95,
-                           attenuation_values=[1.0, 0.0, 0.0])]
-
-
-def make_render_engine(camera):
-    """The render engine camera.renderer_class asks for. A class *name* gets the cell's ring
-    light and camera.background as the clear colour; a params struct is used exactly as given
-    (Drake's CameraConfig semantics). Which classes are accepted: cell.scenario_checks."""
-    rc = camera.renderer_class
-    bg = camera.background
-    if isinstance(rc, str):
-        if rc in ("", "RenderEngineVtk"):
-            params = RenderEngineVtkParams()
-            params.lights = _ring_light()
-            params.default_clear_color = [bg.r(), bg.g(), bg.b()]
-            return MakeRenderEngineVtk(params)
-        from pydrake.geometry import RenderEngineGlParams
-
-        params = RenderEngineGlParams()
-        params.lights = _ring_light()
-        params.default_clear_color = bg
-        return _make_gl(params)
-    if isinstance(rc, RenderEngineVtkParams):
-        return MakeRenderEngineVtk(rc)
-    return _make_gl(rc)
-
-
-def _make_gl(params):
-    from pydrake.geometry import MakeRenderEngineGl
-
-    try:
-        return MakeRenderEngineGl(params)
-    except RuntimeError as e:   # no X display: RenderEngineGl is not headless, RenderEngineVtk is (EGL)
-        from models.errors import InputError
-
-        raise InputError("scenario", "camera.renderer_class", f"RenderEngineGl cannot start here ({str(e).splitlines()[0][:120]}); use RenderEngineVtk") from None
 
 
 def _add_plate_visuals(plant, truth: CellTruth, mesh_dir: str):

@@ -4,11 +4,10 @@ import math
 import cv2
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
 
 from cell.scenario import load_scenario, scenario_names
 from cell.station import MakeCellStation, MakeControllerPlant, camera_intrinsics, project_to_pixel, sample_truth
-from models.end_effector import WORKING_DISTANCE, LASER_OFFSET
+from models.end_effector import WORKING_DISTANCE
 from station_helpers import settle, tool_down_ik
 
 INPUTS = {"arm.position_commanded", "slide.extend", "camera.trigger", "laser.trigger", "driver.spindle_command"}
