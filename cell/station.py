@@ -11,7 +11,8 @@ Outputs: arm.position_measured (6), arm.velocity_estimated (6), slide.position (
          camera.rgb_image (ImageRgba8U), camera.frame_number (1: the frame on rgb_image; at
          most camera.fps frames a second), laser.distance (1 m, or the no-return value),
          driver.torque_Nm, driver.angle_deg, driver.controller_step, driver.done (1 when the
-         nutrunner has shut off)
+         nutrunner has shut off); camera.depth_image_32F and camera.label_image when the
+         scenario's CameraConfig asks for depth / label
 Simulation only: sim.plant_state, sim.body_poses, sim.query_object, sim.camera_rgb_clean,
          sim.process_status (with the true outcome), sim.bit_hole (true hole under the bit and
          the bit's error), sim.lateral_error_mm, sim.marks (marks pressed on the coupon)
@@ -19,6 +20,9 @@ Simulation only: sim.plant_state, sim.body_poses, sim.query_object, sim.camera_r
 The *true* world is drawn once from the scenario's seed (``sample_truth``): a perturbed arm
 (DH lengths, twists, encoder zeros) and a plate pose off its nominal placement. The nominal
 arm and plate pose are what the controller's own plant uses (``MakeControllerPlant``).
+The true cell is written as model files (``cell.model_export``, the same files `screwcell model
+export --true` writes) and parsed with model directives into the plant; the camera follows
+the scenario's CameraConfig field by field (``cell.scenario_checks`` refuses what it cannot).
 """
 from __future__ import annotations
 
