@@ -1,13 +1,18 @@
 """The cell as model files: URDF/SDFormat per model and one model-directives file naming them.
 
-``export_cell(scenario, out_dir, true=False)`` writes ``cell.dmd.yaml`` with the arm (URDF
-from its DH table), the end effector (URDF), the table, the fixture, the calibration coupon
-and the plate (SDFormat, the plate as its render mesh with countersinks and bores), plus a
-``package.xml`` naming the package ``screwcell_cell``, so Drake loads it offline:
+``export_cell(scenario, out_dir, true=False)`` writes ``cell.dmd.yaml`` naming the arm
+(``arm.urdf``, from its DH table), the end effector (``tool.urdf``) and the work
+(``work.sdf``: the table with the fixture block bolted to it, the plate as its render mesh
+with countersinks and bores, and the calibration coupon), the plate meshes in ``meshes/``,
+and a ``package.xml`` naming the package ``screwcell_cell``, so Drake loads it offline:
 
     parser = Parser(plant)
     parser.package_map().PopulateFromFolder(DIR)
     ProcessModelDirectives(LoadModelDirectives(f"{DIR}/cell.dmd.yaml"), plant, parser)
+
+and Drake's model viewer opens it (it reads ROS_PACKAGE_PATH for the package)::
+
+    ROS_PACKAGE_PATH=DIR python -m pydrake.visualization.model_visualizer DIR/cell.dmd.yaml
 
 The nominal cell is what the controller believes (drawing DH table, nominal tool frames and
 plate pose); ``true=True`` writes the scenario's sampled true cell instead (perturbed DH

@@ -93,6 +93,7 @@ def _atomic_write(path: Path, text: str):
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
         f.write(text)
+    os.chmod(tmp, 0o644)      # mkstemp makes it private; these are plain model files
     os.replace(tmp, path)
 
 
