@@ -12,7 +12,7 @@ import sys
 from models.errors import InputError
 
 # Packages that contribute verbs, each with a ``register(subparsers)`` function.
-_VERB_MODULES = ("models.cli", "perception.cli", "cell.plan_cli", "quality.cli", "cell.simulate_cli")
+_VERB_MODULES = ("models.cli", "perception.cli", "cell.plan_cli", "quality.cli", "cell.simulate_cli", "cell.model_cli")
 
 
 def version() -> str:

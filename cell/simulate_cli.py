@@ -22,6 +22,8 @@ def register(subparsers):
                                           "servoing, screwing and judgement, with a durable log per hole.")
     p.add_argument("--scenario", default="default",
                    help="The scenario: a name in models/scenarios/scenarios.yaml, a YAML file, or FILE:NAME.")
+    p.add_argument("--scenario-text", metavar="YAML",
+                   help="YAML applied over the scenario, typed (e.g. 'laser: {noise_sigma_mm: 0.05}').")
     p.add_argument("--out", "-o", "--output", dest="out", metavar="DIR",
                    help="The run folder (log.jsonl, report.json, curves/, plots/, playback.html); "
                         "it must not hold a run already (see --resume and --force).")
@@ -131,16 +133,22 @@ def _simulate(args) -> int:
         + (" --no-plots" if args.no_plots else "")
     from .simulate import run_simulation
 
+    spec = args.scenario
+    if getattr(args, "scenario_text", None) and not args.resume:
+        from .scenario import load_scenario
+
+        spec = load_scenario(args.scenario, text=args.scenario_text)   # a loaded Scenario: run_simulation takes it as is
+
     kw = dict(resume=bool(args.resume), progress=not args.quiet, playback=not args.no_playback,
               plots=not args.no_plots, max_holes=args.max_holes)
     if args.json:
         import contextlib
 
         with contextlib.redirect_stdout(sys.stderr):
-            report = run_simulation(args.scenario, str(out), **kw)
+            report = run_simulation(spec, str(out), **kw)
         print(json.dumps(report, indent=1, default=_json_default))
     else:
-        report = run_simulation(args.scenario, str(out), **kw)
+        report = run_simulation(spec, str(out), **kw)
     return 0 if not report["summary"].get("error") else 1
 
 

@@ -8,9 +8,11 @@ the physics of the screwdriver); a controller must never read them.
 Inputs:  arm.position_commanded (6), slide.extend (1), camera.trigger (1), laser.trigger (1),
          driver.spindle_command (1: +1 tighten, -1 reverse, 0 off)
 Outputs: arm.position_measured (6), arm.velocity_estimated (6), slide.position (1),
-         camera.rgb_image (ImageRgba8U), laser.distance (1 m, or the no-return value),
+         camera.rgb_image (ImageRgba8U), camera.frame_number (1: the frame on rgb_image; at
+         most camera.fps frames a second), laser.distance (1 m, or the no-return value),
          driver.torque_Nm, driver.angle_deg, driver.controller_step, driver.done (1 when the
-         nutrunner has shut off)
+         nutrunner has shut off); camera.depth_image_32F and camera.label_image when the
+         scenario's CameraConfig asks for depth / label
 Simulation only: sim.plant_state, sim.body_poses, sim.query_object, sim.camera_rgb_clean,
          sim.process_status (with the true outcome), sim.bit_hole (true hole under the bit and
          the bit's error), sim.lateral_error_mm, sim.marks (marks pressed on the coupon)
@@ -18,6 +20,9 @@ Simulation only: sim.plant_state, sim.body_poses, sim.query_object, sim.camera_r
 The *true* world is drawn once from the scenario's seed (``sample_truth``): a perturbed arm
 (DH lengths, twists, encoder zeros) and a plate pose off its nominal placement. The nominal
 arm and plate pose are what the controller's own plant uses (``MakeControllerPlant``).
+The true cell is written as model files (``cell.model_export``, the same files `screwcell model
+export --true` writes) and parsed with model directives into the plant; the camera follows
+the scenario's CameraConfig field by field (``cell.scenario_checks`` refuses what it cannot).
 """
 from __future__ import annotations
 
@@ -25,9 +30,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import (Cylinder, MakeRenderEngineVtk, RenderEngineVtkParams, Role,
-                              MeshcatVisualizer, MeshcatVisualizerParams)
-from pydrake.geometry import LightParameter
+from pydrake.geometry import Cylinder, Role, MeshcatVisualizer, MeshcatVisualizerParams
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
@@ -39,13 +42,13 @@ from pydrake.systems.sensors import RgbdSensor, CameraInfo
 from pydrake.geometry import ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera, RenderCameraCore
 
 from models.arm import UR5E_DH, perturb_dh, JOINT_NAMES
-from models.end_effector import SLIDE_STROKE, CAMERA_OFFSET, LASER_OFFSET
+from models.end_effector import SLIDE_STROKE, LASER_OFFSET
 from models.panel import Panel, load_panel
 from models.plate_mesh import cached_plate_meshes, write_plate_meshes
-from models.robot import add_arm_and_tool, add_table_and_fixture
+from models.robot import RobotInstances, add_arm_and_tool, add_table_and_fixture
 
 from .arm_systems import GravityCompensation, RepeatabilityNoise, SlideCylinder
-from .camera import CameraModel
+from .camera import CameraModel, make_render_engine
 from .laser import LASER_FOV_RAD, LASER_IMAGE_SIZE, LaserRangeSensor
 from .scenario import Scenario, panel_path
 
@@ -68,6 +71,7 @@ class CellTruth:
     occluded: frozenset
     tool_errors_m: dict       # true tool frame mounting errors (camera, laser, driver)
     faults: dict              # hole id -> injected hole fault
+    X_PB_camera: RigidTransform = None   # the camera body in camera.X_PB.base_frame (drawn if stochastic)
 
     def hole_in_F_true(self, hole_id):
         return self.X_WF_true.inverse() @ self.hole_xyz_W[hole_id]
@@ -107,7 +111,22 @@ def sample_truth(scenario: Scenario, panel: Panel | None = None) -> CellTruth:
 
         raise InputError("scenario", "faults.hole_id", f"no hole {unknown[0]!r} on panel {panel.name!r}")
     return CellTruth(panel, UR5E_DH, dh_true, X_WF_nom, X_WF_true, holes, drilled, frozenset(occluded),
-                     tool_errors, hole_faults)
+                     tool_errors, hole_faults, sample_camera_mount(scenario))
+
+
+def sample_camera_mount(scenario: Scenario) -> RigidTransform:
+    """camera.X_PB as a pose: its own value, or drawn from the seed if it is a distribution
+    (a random camera mounting, as Drake's stochastic transforms allow)."""
+    import copy
+
+    from pydrake.common import RandomGenerator
+
+    X = copy.deepcopy(scenario.camera.X_PB)
+    X.base_frame = None
+    if X.IsDeterministic():
+        return X.GetDeterministicValue()
+    seed = int(np.random.default_rng([scenario.random_seed, 17]).integers(2 ** 31))
+    return X.Sample(RandomGenerator(seed))
 
 
 COUPON_F_MM = (-45.0, None)      # coupon centre in {F} (x, y), clear of the edge probes; y None = mid height
@@ -124,6 +143,17 @@ def coupon_layout_F(panel: Panel) -> dict:
     return {"centre": np.array([cx, cy]), "marker": np.array([cx + MARKER_OFFSET_MM[0], cy + MARKER_OFFSET_MM[1]]),
             "press": np.array([cx + PRESS_OFFSET_MM[0], cy + PRESS_OFFSET_MM[1]]), "half": COUPON_HALF_MM,
             "marker_radius": MARKER_RADIUS_MM}
+
+
+def _coupon_truth(truth: CellTruth):
+    """The coupon as the truth knows it (its model is in ``cell.model_export``)."""
+    from .truth import Coupon
+
+    lay = coupon_layout_F(truth.panel)
+    X_WF = truth.X_WF_nominal
+    c_W = X_WF @ np.r_[lay["centre"] * 1e-3, 0.0]
+    return Coupon(centre_W=c_W, half_size_m=lay["half"] * 1e-3, marker_W=X_WF @ np.r_[lay["marker"] * 1e-3, 0.0],
+                  marker_radius_m=lay["marker_radius"] * 1e-3, surface_z=c_W[2])
 
 
 def _add_coupon(plant, truth: CellTruth):
@@ -150,18 +180,9 @@ def _add_coupon(plant, truth: CellTruth):
                   marker_radius_m=lay["marker_radius"] * 1e-3, surface_z=height)
 
 
-def _render_params() -> RenderEngineVtkParams:
-    """A ring light: a point light at the camera, plus a little ambient fill."""
-    params = RenderEngineVtkParams()
-    params.lights = [LightParameter(type="point", frame="camera", position=[0, 0, 0], intensity=0.95,
-                                    attenuation_values=[1.0, 0.0, 0.0])]
-    params.default_clear_color = [0.1, 0.1, 0.1]
-    return params
-
-
 def _add_plate_visuals(plant, truth: CellTruth, mesh_dir: str):
-    """The plate with its drilled holes (render mesh), the bores on their own body (so the
-    laser's label render can tell a bore from the face) and covers on occluded holes."""
+    """The plate with its drilled holes (render mesh), the dark bores and covers on occluded
+    holes."""
     panel = truth.panel
     drilled_panel = panel.with_holes([h for h in panel.holes if h.id in truth.drilled])
     if mesh_dir is None:
@@ -175,11 +196,9 @@ def _add_plate_visuals(plant, truth: CellTruth, mesh_dir: str):
             covers[f"cover_{h.id}"] = (X, Cylinder(0.6e-3 * h.countersink_mm + 1e-3, 0.0004), (0.12, 0.35, 0.15, 1.0))
     W, H, T = panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3
     plate = add_table_and_fixture(plant, truth.X_WF_true, W, H, T, plate_visual_mesh=plate_obj, extra_visuals=covers)
-    bores = plant.AddRigidBody("bores", plate.model_instance(), SpatialInertia(0.01, np.zeros(3), UnitInertia.SolidSphere(0.01)))
-    plant.WeldFrames(plate.body_frame(), bores.body_frame(), RigidTransform())
     if drilled_panel.holes:
-        plant.RegisterVisualGeometry(bores, RigidTransform(), Mesh(bores_obj), "bores_visual", np.array([0.03, 0.03, 0.035, 1.0]))
-    return plate, bores
+        plant.RegisterVisualGeometry(plate, RigidTransform(), Mesh(bores_obj), "bores_visual", np.array([0.03, 0.03, 0.035, 1.0]))
+    return plate
 
 
 def camera_intrinsics(scenario: Scenario) -> CameraInfo:
@@ -200,21 +219,50 @@ def image_centre(intrinsics: CameraInfo) -> tuple[float, float]:
     return intrinsics.center_y() - 0.5, intrinsics.center_x() - 0.5
 
 
-def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = None, mesh_dir: str | None = None):
-    """Build the station Diagram for ``scenario``. See the module docstring for its ports."""
+def _add_cell_from_directives(plant, scenario, truth: CellTruth, mesh_dir):
+    """The true cell's model files (``cell.model_export``: cached, or written into
+    ``mesh_dir``) parsed with model directives, as manipulation's MakeHardwareStation does."""
+    from .model_export import cached_true_cell, export_cell, load_cell
+
+    folder = cached_true_cell(truth) if mesh_dir is None else export_cell(scenario, mesh_dir, true=True, truth=truth).parent
+    load_cell(folder, plant)
+    robot = RobotInstances(plant.GetModelInstanceByName("arm"), plant.GetModelInstanceByName("tool"))
+    return robot, folder
+
+
+def _add_cell_by_api(plant, truth: CellTruth, mesh_dir):
+    """The same cell built with the MultibodyPlant API from the DH and tool tables (the peer
+    construction the directives are tested against)."""
+    robot = add_arm_and_tool(plant, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
+    _add_plate_visuals(plant, truth, mesh_dir)
+    _add_coupon(plant, truth)
+    return robot
+
+
+def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = None, mesh_dir: str | None = None,
+                    from_directives: bool = True):
+    """Build the station Diagram for ``scenario``. See the module docstring for its ports.
+    The true cell comes from its model files and directives (``from_directives``; False
+    builds the same cell with the MultibodyPlant API)."""
     truth = truth or sample_truth(scenario)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name("plant")
-    robot = add_arm_and_tool(plant, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
-    plate, bores = _add_plate_visuals(plant, truth, mesh_dir)
-    coupon = _add_coupon(plant, truth)
+    if from_directives:
+        robot, folder = _add_cell_from_directives(plant, scenario, truth, mesh_dir)
+    else:
+        robot = _add_cell_by_api(plant, truth, mesh_dir)
+    coupon = _coupon_truth(truth)
     for i, jn in enumerate(JOINT_NAMES):
         act = plant.GetJointActuatorByName(f"{jn}_motor", robot.arm)
         act.set_controller_gains(PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
     plant.GetJointActuatorByName("slide_cylinder", robot.tool).set_controller_gains(PdControllerGains(p=SLIDE_KP, d=SLIDE_KD))
     plant.Finalize()
-    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(_render_params()))
+    from .scenario_checks import check_camera
+
+    check_camera(scenario.camera, "scenario")     # a scenario built in code gets the same refusals
+    renderer = scenario.camera.renderer_name
+    scene_graph.AddRenderer(renderer, make_render_engine(scenario.camera))
 
     # --- arm: position command -> repeatability scatter -> desired state for the PD actuators
     rep_sigma = scenario.arm_errors.repeatability_mm * 1e-3 / (3.0 * REPEATABILITY_LEVER_M)
@@ -226,7 +274,12 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
 
     # --- the true arm's servo integral action (gravity feed-forward from the true model)
     true_copy = MultibodyPlant(0.0)
-    add_arm_and_tool(true_copy, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
+    if from_directives:
+        from .model_export import load_cell
+
+        load_cell(folder, true_copy, only=("arm", "tool"))
+    else:
+        add_arm_and_tool(true_copy, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
     true_copy.Finalize()
     grav = builder.AddNamedSystem("arm.gravity_compensation", GravityCompensation(true_copy))
     # plant state is [arm q(6), slide q(1), arm v(6), slide v(1)] in model order
@@ -249,37 +302,43 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     builder.Connect(plant.get_state_output_port(robot.tool), sdemux.get_input_port())
     builder.ExportOutput(sdemux.get_output_port(0), "slide.position")
 
-    # --- camera: RgbdSensor on the camera's optical frame + image formation model
+    # --- camera: RgbdSensor from the scenario's CameraConfig + image formation model. The
+    # camera body B sits at X_PB in its base frame P (a tool frame, by default the drawing's
+    # camera_optical mount with its true mounting error); the colour sensor at X_BC in B.
     tool_body = plant.GetBodyByName("tool_flange", robot.tool)
     tool_fid = plant.GetBodyFrameIdOrThrow(tool_body.index())
     intrinsics = camera_intrinsics(scenario)
-    color_cam = ColorRenderCamera(RenderCameraCore("vtk", intrinsics, ClippingRange(0.01, 5.0), RigidTransform()), False)
-    depth_cam = DepthRenderCamera(color_cam.core(), DepthRange(0.011, 4.9))
-    X_TC = RigidTransform(CAMERA_OFFSET + truth.tool_errors_m["camera_optical"])
-    rgbd = builder.AddNamedSystem("camera.sensor", RgbdSensor(tool_fid, X_TC, color_cam, depth_cam))
+    color_cam, depth_cam = scenario.camera.MakeCameras()
+    P = plant.GetFrameByName(scenario.camera.X_PB.base_frame)
+    X_TB = plant.CalcRelativeTransform(plant.CreateDefaultContext(), tool_body.body_frame(), P) @ truth.X_PB_camera
+    X_TC = X_TB @ color_cam.core().sensor_pose_in_camera_body()
+    rgbd = builder.AddNamedSystem("camera.sensor", RgbdSensor(tool_fid, X_TB, color_cam, depth_cam))
     builder.Connect(scene_graph.get_query_output_port(), rgbd.query_object_input_port())
     dropped = [f.index for f in scenario.faults if f.kind == "dropped_frame"]
     cam = builder.AddNamedSystem("camera.model", CameraModel(scenario.camera.width, scenario.camera.height,
                                                              scenario.camera_noise, scenario.random_seed, dropped,
-                                                             intrinsics=intrinsics))
+                                                             intrinsics=intrinsics, fps=scenario.camera.fps))
     builder.Connect(rgbd.color_image_output_port(), cam.get_input_port(0))
     builder.ExportInput(cam.get_input_port(1), "camera.trigger")
-    builder.ExportOutput(cam.get_output_port(), "camera.rgb_image")
+    builder.ExportOutput(cam.GetOutputPort("rgb_image"), "camera.rgb_image")
+    builder.ExportOutput(cam.GetOutputPort("frame_number"), "camera.frame_number")
     builder.ExportOutput(rgbd.color_image_output_port(), "sim.camera_rgb_clean")
+    if scenario.camera.depth:
+        builder.ExportOutput(rgbd.depth_image_32F_output_port(), "camera.depth_image_32F")
+    if scenario.camera.label:
+        builder.ExportOutput(rgbd.label_image_output_port(), "camera.label_image")
 
-    # --- laser: a single-beam depth + label render along the beam axis
-    depth_cam = _beam_camera()
+    # --- laser: a single-beam depth render along the beam axis; it ranges on whatever the
+    # beam hits (plate, bore floor, fixture, coupon, table), within the sensor's range
+    depth_cam = _beam_camera(renderer)
     beam = builder.AddNamedSystem("laser.beam", RgbdSensor(tool_fid, RigidTransform(LASER_OFFSET + truth.tool_errors_m["laser_beam"]),
                                                             ColorRenderCamera(depth_cam.core(), False), depth_cam))
     builder.Connect(scene_graph.get_query_output_port(), beam.query_object_input_port())
     dropouts = [f.index for f in scenario.faults if f.kind == "laser_dropout"]
-    from pydrake.geometry import RenderLabel
-    valid = [int(RenderLabel(int(plate.index())))]
-    laser = builder.AddNamedSystem("laser.sensor", LaserRangeSensor(valid, scenario.laser.min_range_m, scenario.laser.max_range_m,
+    laser = builder.AddNamedSystem("laser.sensor", LaserRangeSensor(scenario.laser.min_range_m, scenario.laser.max_range_m,
                                                                      scenario.laser.noise_sigma_mm * 1e-3, scenario.laser.no_return,
                                                                      scenario.random_seed, dropouts))
     builder.Connect(beam.depth_image_32F_output_port(), laser.GetInputPort("depth_image"))
-    builder.Connect(beam.label_image_output_port(), laser.GetInputPort("label_image"))
     builder.ExportInput(laser.GetInputPort("trigger"), "laser.trigger")
     builder.ExportOutput(laser.get_output_port(), "laser.distance")
 
@@ -357,11 +416,11 @@ class BodyFramePose(LeafSystem):
         out.set_value(self.get_input_port().Eval(context)[self._i] @ self._X_BF)
 
 
-def _beam_camera() -> DepthRenderCamera:
+def _beam_camera(renderer: str = "vtk") -> DepthRenderCamera:
     n = LASER_IMAGE_SIZE
     f = (n / 2) / math.tan(LASER_FOV_RAD / 2)
     info = CameraInfo(n, n, f, f, (n - 1) / 2, (n - 1) / 2)
-    core = RenderCameraCore("vtk", info, ClippingRange(0.005, 2.0), RigidTransform())
+    core = RenderCameraCore(renderer, info, ClippingRange(0.005, 2.0), RigidTransform())
     return DepthRenderCamera(core, DepthRange(0.006, 1.9))
 
 

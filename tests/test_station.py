@@ -4,11 +4,10 @@ import math
 import cv2
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
 
 from cell.scenario import load_scenario, scenario_names
 from cell.station import MakeCellStation, MakeControllerPlant, camera_intrinsics, project_to_pixel, sample_truth
-from models.end_effector import WORKING_DISTANCE, LASER_OFFSET
+from models.end_effector import WORKING_DISTANCE
 from station_helpers import settle, tool_down_ik
 
 INPUTS = {"arm.position_commanded", "slide.extend", "camera.trigger", "laser.trigger", "driver.spindle_command"}
@@ -85,7 +84,21 @@ def test_rendered_holes_appear_where_intrinsics_and_true_poses_put_them(fast):
     assert checked >= 4
 
 
-def test_laser_reads_true_distance_and_no_return_off_the_plate(fast):
+def _range_to_plane(X_WL, p0_W, n_W):
+    """Distance along the beam (the laser frame's +Z) from its origin to a plane."""
+    beam = X_WL.rotation().col(2)
+    return float(np.dot(np.asarray(p0_W) - X_WL.translation(), n_W) / np.dot(beam, n_W))
+
+
+def _mean_reading(station, sim, n=20, first=1):
+    readings = []
+    for k in range(first, first + n):
+        station.GetInputPort("laser.trigger").FixValue(sim.get_mutable_context(), [k])
+        readings.append(station.GetOutputPort("laser.distance").Eval(sim.get_context())[0])
+    return np.array(readings)
+
+
+def test_laser_reads_true_distance_on_the_plate(fast):
     scenario, truth, station, cplant = fast
     R_WF = truth.X_WF_nominal.rotation()
     sigma = scenario.laser.noise_sigma_mm * 1e-3
@@ -94,25 +107,57 @@ def test_laser_reads_true_distance_and_no_return_off_the_plate(fast):
     q = tool_down_ik(cplant, "laser_beam", p_W + [0, 0, 0.16], R_WF)
     sim = settle(station, q)
     X_WL = _true_frame(station, sim, "laser_beam")
-    n_F = truth.X_WF_true.rotation().col(2)
-    # true range: along the beam (-Z_F direction of the laser's Z axis) to the true plate plane
-    beam = X_WL.rotation().col(2)
-    true_range = float(np.dot(truth.X_WF_true.translation() - X_WL.translation(), n_F) / np.dot(beam, n_F))
-    readings = []
-    for k in range(1, 41):
-        station.GetInputPort("laser.trigger").FixValue(sim.get_mutable_context(), [k])
-        readings.append(station.GetOutputPort("laser.distance").Eval(sim.get_context())[0])
-    readings = np.array(readings)
+    true_range = _range_to_plane(X_WL, truth.X_WF_true.translation(), truth.X_WF_true.rotation().col(2))
+    readings = _mean_reading(station, sim, 40)
     assert abs(readings.mean() - true_range) < 3 * sigma / math.sqrt(len(readings)) + 2e-6
     assert 0.5 * sigma < readings.std() < 1.5 * sigma
-    # off the plate: beyond its far edge
-    p_off = truth.X_WF_nominal @ np.array([0.2, -0.05, 0.0])
-    q = tool_down_ik(cplant, "laser_beam", p_off + [0, 0, 0.16], R_WF)
-    sim = settle(station, q)
-    assert station.GetOutputPort("laser.distance").Eval(sim.get_context())[0] == scenario.laser.no_return
 
 
-def test_laser_into_a_bore_gives_no_return(fast):
+def test_laser_sees_fixture_coupon_and_table_at_their_heights(fast):
+    """Off the plate the beam ranges on what is there: the fixture block's top (the plate's
+    underside level, the plate sits on it), the coupon's face (the nominal working height) and
+    the table top (world z = 0), each at the height the cell's drawing gives."""
+    from cell.station import coupon_layout_F
+    from models.robot import FIXTURE_HEIGHT
+
+    scenario, truth, station, cplant = fast
+    R_WF = truth.X_WF_nominal.rotation()
+    sigma = scenario.laser.noise_sigma_mm * 1e-3
+    T = truth.panel.thickness_mm * 1e-3
+    n_F = truth.X_WF_true.rotation().col(2)
+    coupon = coupon_layout_F(truth.panel)["centre"] * 1e-3 + np.array([0.006, -0.006])   # clear of the marker disc
+    cases = {  # aim point (nominal {F}, m) -> (a point of the surface hit, its normal), world
+        "fixture": (np.array([0.2, -0.010, 0.0]), truth.X_WF_true @ np.array([0.0, 0.0, -T]), n_F),
+        "coupon": (np.r_[coupon, 0.0], truth.X_WF_nominal.translation(), np.array([0.0, 0.0, 1.0])),
+        "table": (np.array([0.2, -0.050, 0.0]), np.zeros(3), np.array([0.0, 0.0, 1.0])),
+    }
+    got = {}
+    for name, (aim_F, p0, n) in cases.items():
+        q = tool_down_ik(cplant, "laser_beam", truth.X_WF_nominal @ aim_F + [0, 0, 0.16], R_WF)
+        sim = settle(station, q)
+        want = _range_to_plane(_true_frame(station, sim, "laser_beam"), p0, n)
+        r = _mean_reading(station, sim, 10, first=100)
+        assert abs(r.mean() - want) < 4 * sigma / math.sqrt(len(r)) + 2e-6, (name, r.mean(), want)
+        got[name] = r.mean()
+    # and the steps between them are the drawing's: plate thickness, then the fixture height
+    assert got["table"] - got["fixture"] == pytest.approx(FIXTURE_HEIGHT, abs=0.2e-3)
+    assert got["fixture"] - got["coupon"] == pytest.approx(T, abs=0.5e-3)
+
+
+def test_laser_gives_no_return_beyond_its_range():
+    scenario = load_scenario("fast", text="laser: {max_range_m: 0.175}")
+    truth = sample_truth(scenario)
+    station = MakeCellStation(scenario, truth=truth)
+    cplant = MakeControllerPlant()
+    R_WF = truth.X_WF_nominal.rotation()
+    for aim_F, expect_return in (((0.05, 0.07), True), ((0.2, -0.05), False)):   # plate at 0.16 m; table at 0.188 m
+        p = truth.X_WF_nominal @ np.array([aim_F[0], aim_F[1], 0.0])
+        sim = settle(station, tool_down_ik(cplant, "laser_beam", p + [0, 0, 0.16], R_WF))
+        r = station.GetOutputPort("laser.distance").Eval(sim.get_context())[0]
+        assert (r != scenario.laser.no_return) == expect_return, (aim_F, r)
+
+
+def test_laser_into_a_bore_reads_its_floor(fast):
     scenario, truth, station, cplant = fast
     hole = max(truth.panel.holes, key=lambda h: h.bore_mm)
     # aim the true beam at the true hole centre: correct the nominal aim by the measured miss
@@ -126,7 +171,12 @@ def test_laser_into_a_bore_gives_no_return(fast):
         miss = X_WL.translation()[:2] - p_W[:2]
         aim[:2] -= miss
     assert np.linalg.norm(miss) < 0.2e-3
-    assert station.GetOutputPort("laser.distance").Eval(sim.get_context())[0] == scenario.laser.no_return
+    # the render mesh's bore floor sits 0.2 mm above the plate's underside (models/plate_mesh.py)
+    floor = truth.X_WF_true @ np.array([0.0, 0.0, -(truth.panel.thickness_mm - 0.2) * 1e-3])
+    want = _range_to_plane(X_WL, floor, truth.X_WF_true.rotation().col(2))
+    r = _mean_reading(station, sim, 10, first=200)
+    sigma = scenario.laser.noise_sigma_mm * 1e-3
+    assert abs(r.mean() - want) < 4 * sigma / math.sqrt(len(r)) + 2e-6
 
 
 def test_arm_tracks_a_joint_set_point(fast):
@@ -162,3 +212,91 @@ def test_absolute_error_is_millimetres_and_repeatability_is_microns():
     positions = np.array(positions)
     scatter = np.linalg.norm(positions - positions.mean(axis=0), axis=1).max()
     assert 1e-7 < scatter <= 0.02e-3, scatter
+
+
+# ---------------------------------------------------------------------------- CameraConfig honoured
+def _clean_frame(scenario, truth, cplant, p_F=(0.05, 0.05)):
+    station = MakeCellStation(scenario, truth=truth)
+    p_W = truth.X_WF_nominal @ np.array([p_F[0], p_F[1], 0.0]) + [0, 0, WORKING_DISTANCE]
+    sim = settle(station, tool_down_ik(cplant, "camera_optical", p_W, truth.X_WF_nominal.rotation()))
+    img = station.GetOutputPort("sim.camera_rgb_clean").Eval(sim.get_context()).data
+    return station, sim, np.array(img, copy=True)
+
+
+def test_camera_X_PB_moves_the_image_by_the_pinhole_shift(fast):
+    """Shift the camera body 1 mm along its X (image columns) on its mount: every point of the
+    plate moves by -f dx / Z pixels, Z the true optical centre's distance to the plate."""
+    scenario, truth, station, cplant = fast
+    dx = 1.0e-3
+    shifted = load_scenario("fast", text=f"camera: {{X_PB: {{translation: [{dx}, 0, 0]}}}}")
+    truth_s = sample_truth(shifted)
+    assert np.allclose(truth_s.X_PB_camera.translation(), [dx, 0, 0])
+    st0, sim0, img0 = _clean_frame(scenario, truth, cplant)
+    st1, sim1, img1 = _clean_frame(shifted, truth_s, cplant)
+    (shift_col, shift_row), _ = cv2.phaseCorrelate(img0[:, :, 0].astype(np.float32), img1[:, :, 0].astype(np.float32))
+    X_WC = _true_frame(st0, sim0, "camera_optical")
+    Z = float(np.dot(X_WC.translation() - truth.X_WF_true.translation(), truth.X_WF_true.rotation().col(2)))
+    f = camera_intrinsics(scenario).focal_x()
+    assert shift_col == pytest.approx(-f * dx / Z, abs=0.3), (shift_col, -f * dx / Z)
+    assert abs(shift_row) < 0.3
+    # the truth port follows the moved camera: the drawing's frame shifted by dx along its X
+    X_cam = st1.GetOutputPort("sim.camera_pose").Eval(sim1.get_context())
+    X_mount = _true_frame(st1, sim1, "camera_optical")
+    assert np.allclose((X_mount.inverse() @ X_cam).translation(), [dx, 0, 0], atol=1e-9)
+
+
+def test_camera_clipping_background_and_renderer_name_are_honoured(fast):
+    """With the far clipping plane nearer than the plate (0.15 m) the frame shows only the
+    background colour, through a renderer registered under the scenario's renderer_name (the
+    laser uses it too and still ranges)."""
+    scenario, truth, station, cplant = fast
+    sc = load_scenario("fast", text="camera: {renderer_name: cell_vtk, clipping_far: 0.12, z_far: 0.11, "
+                                    "background: {rgba: [1.0, 0.0, 0.0, 1.0]}}")
+    st, sim, img = _clean_frame(sc, sample_truth(sc), cplant)
+    assert (img[:, :, 0] == 255).all() and (img[:, :, 1] == 0).all() and (img[:, :, 2] == 0).all()
+    assert st.GetSubsystemByName("scene_graph").HasRenderer("cell_vtk")
+    assert st.GetOutputPort("laser.distance").Eval(sim.get_context())[0] > 0
+    # the default far plane sees the plate: a bright aluminium face, no background red
+    _, _, img0 = _clean_frame(scenario, truth, cplant)
+    assert np.median(img0[:, :, 0]) > 120 and np.median(img0[:, :, 1]) > 120
+
+
+def test_camera_depth_and_label_ports_on_request(fast):
+    scenario, truth, station, cplant = fast
+    sc = load_scenario("fast", text="camera: {depth: true, label: true}")
+    st, sim, _ = _clean_frame(sc, sample_truth(sc), cplant)
+    depth = st.GetOutputPort("camera.depth_image_32F").Eval(sim.get_context()).data
+    X_WC = _true_frame(st, sim, "camera_optical")
+    sctruth = sample_truth(sc)
+    Z = float(np.dot(X_WC.translation() - sctruth.X_WF_true.translation(), sctruth.X_WF_true.rotation().col(2)))
+    assert np.median(depth) == pytest.approx(Z, abs=0.5e-3)
+    assert st.GetOutputPort("camera.label_image").Eval(sim.get_context()).data.shape[:2] == depth.shape[:2]
+    assert not any(station.get_output_port(i).get_name().startswith("camera.depth") for i in range(station.num_output_ports()))
+
+
+def test_camera_fps_holds_a_trigger_until_the_frame_period_has_passed(fast):
+    """camera.fps = 8: a trigger 10 ms after an exposure waits until 125 ms have passed;
+    camera.frame_number says which frame rgb_image holds."""
+    scenario, truth, station, cplant = fast
+    assert scenario.camera.fps == 8.0
+    sim = settle(station, np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0]), duration=0.2)   # > one frame period
+    ctx = sim.get_mutable_context()
+    frame_no = station.GetOutputPort("camera.frame_number")
+    assert frame_no.Eval(ctx)[0] == 1
+    station.GetInputPort("camera.trigger").FixValue(ctx, [2])
+    t2 = ctx.get_time()
+    sim.AdvanceTo(t2 + 0.010)
+    assert frame_no.Eval(ctx)[0] == 2                 # the camera was idle: exposed at once
+    station.GetInputPort("camera.trigger").FixValue(ctx, [3])
+    t = ctx.get_time()
+    while frame_no.Eval(ctx)[0] == 2:
+        t = ctx.get_time()
+        sim.AdvanceTo(t + 0.001)
+    step = scenario.plant_config.time_step
+    assert t2 + 1 / 8.0 - step <= ctx.get_time() <= t2 + 1 / 8.0 + 2 * step
+    # the image follows the frame number (frame 3's noise, not frame 2's)
+    img3 = np.array(station.GetOutputPort("camera.rgb_image").Eval(ctx).data[:, :, 0], copy=True)
+    station.GetInputPort("camera.trigger").FixValue(ctx, [4])
+    sim.AdvanceTo(ctx.get_time() + 0.004)
+    assert frame_no.Eval(ctx)[0] == 3
+    assert (np.asarray(station.GetOutputPort("camera.rgb_image").Eval(ctx).data[:, :, 0]) == img3).all()
