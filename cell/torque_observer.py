@@ -2,7 +2,8 @@
 
 Samples (angle, torque) while ``spindle_command`` > 0; when the command drops to 0 after a run,
 the recorded curve (copied, never a reference into Drake's cache) is classified against the
-templates and ``verdict`` is published with a new sequence number. A failed screw is then
+templates and ``verdict`` is published with a new sequence number, carrying the conformal
+p-value, the direction the run was judged along and the reason. A failed screw is then
 reversed out by the caller and its hole marked (``ObserverVerdict.reverse_out``).
 """
 from __future__ import annotations
@@ -25,6 +26,10 @@ class ObserverVerdict:
     curve: Curve | None = None
     done: bool = False
     sequence: int = 0
+    p_value: float | None = None      # conformal p-value against the taught good runs
+    direction: str = ""               # how the run's direction (signs) was taken
+    reason: str = ""                  # why: nearest template, distance, which window failed
+    nearest: str = ""
 
     @property
     def reverse_out(self) -> bool:
@@ -50,7 +55,7 @@ class _Rec:
 class TorqueCurveObserver(LeafSystem):
     """templates: a TemplateSet, or {screw size: TemplateSet} with ``size`` picking one."""
 
-    def __init__(self, templates, size: str | None = None, period_s: float = 0.002, guard: bool = False):
+    def __init__(self, templates, size: str | None = None, period_s: float = 0.002, guard: bool = True):
         super().__init__()
         if isinstance(templates, dict):
             if size is None:
@@ -87,7 +92,8 @@ class TorqueCurveObserver(LeafSystem):
             step = None if min(s_) < 0 else np.array(s_, dtype=np.int64)
             curve = Curve(np.array(a), np.array(t), step=step, source="observer")
             v = classify_curve(curve, self._ts, guard=self._guard)
-            new = _Rec(False, (), (), (), ObserverVerdict(v.label, dict(v.distances), curve, True, rec.verdict.sequence + 1))
+            new = _Rec(False, (), (), (), ObserverVerdict(v.label, dict(v.distances), curve, True, rec.verdict.sequence + 1,
+                                                          v.p_value, v.direction, v.reason, v.nearest))
         else:
             return
         state.get_mutable_abstract_state(0).set_value(new)

@@ -1,72 +1,120 @@
-"""``screwcell quality fit | classify | evaluate | plot``."""
+"""``screwcell quality fit | classify | evaluate | plot``.
+
+The defaults are the configuration whose figures docs/quality.md and the README report:
+conformal acceptance at alpha 0.01 with the taught shut-off windows in the test; no flag needed.
+"""
 from __future__ import annotations
 
 import json
-import os
 import sys
-from pathlib import Path
 
 from models.errors import InputError
 
+from .conformal import DEFAULT_ALPHA
 from .readers import load_curves
 from .templates import TemplateSet, fit_templates
 from .verdict import classify_curve, evaluate, teaching_label
 
 
+def _out_flag(p, required: bool, what: str) -> None:
+    p.add_argument("-o", "--out", "--output", dest="output", required=required, metavar="FILE",
+                   help=f"Write {what} to FILE (-o, --out and --output are the same flag).")
+
+
+def _alpha(text: str) -> float:
+    import argparse
+    try:
+        a = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}") from None
+    if not 0.0 < a < 1.0:
+        raise argparse.ArgumentTypeError(f"significance must lie strictly between 0 and 1, got {a:g}")
+    return a
+
+
 def register(subparsers) -> None:
-    q = subparsers.add_parser("quality", help="tightening quality: fit templates, judge angle-torque curves")
+    q = subparsers.add_parser("quality", help="Judge tightening curves: fit templates, classify, evaluate and plot.",
+                              description="Judge angle-torque curves of screw tightenings with polynomial templates, "
+                                          "the discrete Fréchet distance and a conformal accept region.")
     sub = q.add_subparsers(dest="quality_verb", metavar="SUBVERB")
     sub.required = True
 
-    p = sub.add_parser("fit", help="fit templates from labelled reference curves")
-    p.add_argument("inputs", nargs="+", metavar="INPUT")
-    p.add_argument("-o", "--output", required=True)
-    p.add_argument("--degree", default="auto", help="polynomial degree: auto (validated) or N")
-    p.add_argument("--shape", choices=("monotone", "free"), default="monotone")
-    p.add_argument("--max-per-class", type=int, default=8)
+    p = sub.add_parser("fit", help="Fit templates from reference curves (labelled, or good runs only with --good).",
+                       description="Fit templates from reference curves. Curves in sub-folders take the folder's name "
+                                   "as their label (ok/, cross_thread/ ...); CS351 files carry their own label.")
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="Curve files or folders of curve files.")
+    _out_flag(p, True, "the templates (JSON)")
+    p.add_argument("--good", action="store_true",
+                   help="Treat every input as a good run and teach one class (no labels needed).")
+    p.add_argument("--alpha", type=_alpha, default=DEFAULT_ALPHA,
+                   help="Significance of the accept region: the expected share of good runs rejected "
+                        f"(default {DEFAULT_ALPHA}).")
+    p.add_argument("--degree", default="auto", help="Polynomial degree: auto (chosen by validation) or an integer N.")
+    p.add_argument("--shape", choices=("monotone", "free"), default="monotone",
+                   help="Constrain rising phases to non-decreasing torque (monotone) or not (free).")
+    p.add_argument("--max-per-class", type=int, default=8, help="Largest number of templates per class (default 8).")
     p.set_defaults(func=_fit)
 
-    for name, fn, hlp in (("classify", _classify, "label and distances per curve"),
-                          ("evaluate", _evaluate, "confusion matrix, accuracy, macro-F1, false-accept rate")):
-        p = sub.add_parser(name, help=hlp)
-        p.add_argument("templates")
-        p.add_argument("inputs", nargs="+", metavar="INPUT")
-        p.add_argument("--json", action="store_true")
-        p.add_argument("--guard", action="store_true", help="also require the teaching windows for ok")
+    for name, fn, hlp in (("classify", _classify, "Label each curve and say why (nearest template, distance, p-value, "
+                                                  "which window failed)."),
+                          ("evaluate", _evaluate, "Score labelled curves: confusion matrix, accuracy, macro-F1, "
+                                                  "false accepts and false rejects.")):
+        p = sub.add_parser(name, help=hlp, description=hlp)
+        p.add_argument("templates", help="The templates file written by 'quality fit'.")
+        p.add_argument("inputs", nargs="+", metavar="INPUT", help="Curve files or folders of curve files.")
+        p.add_argument("--json", action="store_true", help="Print JSON instead of a table.")
+        p.add_argument("--alpha", type=_alpha, default=None,
+                       help="Override the significance stored in the templates file.")
+        p.add_argument("--guard", dest="guard", action="store_true", default=True,
+                       help="Keep the taught shut-off windows in the test (the default; kept for old scripts).")
+        p.add_argument("--no-guard", dest="guard", action="store_false",
+                       help="Judge the curve shape alone, without the taught shut-off windows (not recommended).")
         p.set_defaults(func=fn)
 
-    p = sub.add_parser("plot", help="curves against templates and per-curve distances (PNG)")
-    p.add_argument("templates")
-    p.add_argument("inputs", nargs="+", metavar="INPUT")
-    p.add_argument("-o", "--output", required=True)
+    p = sub.add_parser("plot", help="Plot curves in Nm and degrees with step names, taught windows and verdicts.",
+                       description="Plot curves in Nm and degrees with step names, the taught window, the target "
+                                   "and each curve's file name and verdict (PNG).")
+    p.add_argument("templates", help="The templates file written by 'quality fit'.")
+    p.add_argument("inputs", nargs="+", metavar="INPUT", help="Curve files or folders of curve files.")
+    _out_flag(p, True, "the figure (PNG)")
+    p.add_argument("--alpha", type=_alpha, default=None, help="Override the significance stored in the templates file.")
     p.set_defaults(func=_plot)
 
 
 def _fit(args) -> int:
-    curves = load_curves(args.inputs, need_label=True)
-    ts = fit_templates(curves, degree=args.degree, shape=args.shape, max_per_class=args.max_per_class)
+    curves = load_curves(args.inputs, need_label=not args.good)
+    if args.good:
+        for c in curves:
+            c.label = "ok"
+    ts = fit_templates(curves, degree=args.degree, shape=args.shape, max_per_class=args.max_per_class, alpha=args.alpha)
     ts.save(args.output)
+    n = ts.acceptance["n"]
     print(f"{len(ts.templates)} templates for labels {ts.labels} from {len(curves)} curves -> {args.output}")
+    m = len(ts.acceptance["component_scores"])
+    if n + 1 < m / args.alpha:
+        print(f"note: {n} good runs are too few for alpha {args.alpha:g} with {m} tests (need {int(m / args.alpha)}); "
+              f"the limits are the largest taught deviations and their fitted tail")
     return 0
 
 
 def _rows(args):
     ts = TemplateSet.load(args.templates)
     curves = load_curves(args.inputs)
-    return ts, curves, [classify_curve(c, ts, guard=args.guard) for c in curves]
+    guard = getattr(args, "guard", True)
+    return ts, curves, [classify_curve(c, ts, guard=guard, alpha=args.alpha) for c in curves]
 
 
 def _classify(args) -> int:
     ts, curves, verdicts = _rows(args)
-    out = [{"file": c.source, "label": v.label, "distances": {k: float(d) for k, d in v.distances.items()},
-            "teaching_ok": v.teaching_ok} for c, v in zip(curves, verdicts)]
+    out = [{"file": c.source, **v.to_json()} for c, v in zip(curves, verdicts)]
     if args.json:
         json.dump(out, sys.stdout, indent=1)
         print()
     else:
         for r in out:
-            ds = " ".join(f"{k}={d:.4f}" for k, d in sorted(r["distances"].items()))
-            print(f"{r['file']}\t{r['label']}\t{ds}")
+            p = "-" if r["p_value"] is None else f"{r['p_value']:.3g}"
+            print(f"{r['file']}\t{r['label']}\tnearest {r['nearest']} {r['nearest_distance']:.4f}\tp={p}\t{r['reason']}"
+                  + (f"\t{r['direction']}" if not r["direction"].startswith("as recorded") else ""))
     return 0
 
 
@@ -84,7 +132,7 @@ def _evaluate(args) -> int:
         print()
     else:
         print(f"n={r['n']}  accuracy={r['accuracy']:.4f}  macro_f1={r['macro_f1']:.4f}  "
-              f"false_accept_rate={r['false_accept_rate']:.4f}")
+              f"false_accept_rate={r['false_accept_rate']:.4f}  false_reject_rate={r['false_reject_rate']:.4f}")
         print(f"teaching baseline: accuracy={tb['accuracy']:.4f}  macro_f1={tb['macro_f1']:.4f}  "
               f"false_accept_rate={tb['false_accept_rate']:.4f}")
         preds = sorted({p for row in r["confusion"].values() for p in row})
@@ -95,43 +143,16 @@ def _evaluate(args) -> int:
 
 
 def _plot(args) -> int:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    from .plots import write_curves_png
 
-    ts, curves, verdicts = _rows(argparse_ns(args))
-    nph = max(len(t.phases) for t in ts.templates)
-    fig, axes = plt.subplots(1, nph + 1, figsize=(4 * (nph + 1), 4))
-    axes = np.atleast_1d(axes)
-    colours = {lab: f"C{i}" for i, lab in enumerate(ts.labels)}
-    for c in curves:
-        X = ts.normaliser.transform(c)
-        for s, P in enumerate(X):
-            axes[s].plot(P[:, 0], P[:, 1], lw=0.5, alpha=0.5, color=colours.get(c.label, "0.5"))
-    for t in ts.templates:
-        for s, P in enumerate(t.phases):
-            axes[s].plot(P[:, 0], P[:, 1], lw=2.0, color=colours[t.label])
-    for s in range(nph):
-        axes[s].set_title(f"phase {s}: curves (thin) vs templates (thick)")
-        axes[s].set_xlabel("angle / phase extent")
-        axes[s].set_ylabel("torque / peak torque")
-    ax = axes[-1]
-    for lab in ts.labels:
-        ax.plot([v.distances.get(lab, np.nan) for v in verdicts], "o-", ms=3, color=colours[lab], label=f"to {lab} template")
-    ax.set_xlabel("curve")
-    ax.set_ylabel("Fréchet distance")
-    ax.legend()
-    fig.tight_layout()
-    out = Path(args.output)
-    tmp = out.with_name(out.name + f".tmp{os.getpid()}.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    os.replace(tmp, out)
-    print(f"plot -> {out}")
+    ts, curves, verdicts = _rows(args)
+    write_curves_png(args.output, curves, verdicts, ts)
+    print(f"plot -> {args.output}")
     return 0
 
 
 def argparse_ns(args):
-    args.guard = getattr(args, "guard", False)
+    """Kept for callers of the old module: fill flags a namespace may lack."""
+    args.guard = getattr(args, "guard", True)
+    args.alpha = getattr(args, "alpha", None)
     return args

@@ -25,13 +25,21 @@ from .curve import Curve
 from .frechet import frechet_distance
 
 
+# A final rise lifts the torque well clear of the rundown: by at least this share of the peak
+# and this many rundown interquartile ranges. Set by looking at the synthetic families' free-spin
+# and thread-forming rundowns (drag with ripple; forming torque ramps), checked on CS351 CSV.
+RISE_MIN_FRAC = 0.4
+RISE_SPREADS = 3.0
+
+
 def detect_phases(torque: np.ndarray, rise_frac: float = 0.25) -> np.ndarray:
     """Phase index per sample for curves without controller steps: 0 = rundown, 1 = final rise.
 
     Head contact = the last sample before the peak whose torque is below
     rundown level + rise_frac * (peak - rundown level); rundown level = median torque of the
     first half of the samples before the peak. A curve whose peak is not clearly above its
-    rundown level (free spin) is one phase."""
+    rundown level (free spin: drag and ripple only) is one phase: the rise must exceed
+    RISE_MIN_FRAC of the peak and RISE_SPREADS x the rundown's interquartile range."""
     t = np.asarray(torque, dtype=float)
     n = t.size
     step = np.zeros(n, dtype=np.int64)
@@ -40,7 +48,9 @@ def detect_phases(torque: np.ndarray, rise_frac: float = 0.25) -> np.ndarray:
     k = int(np.argmax(t))
     base = float(np.median(t[: max(1, k // 2)])) if k > 0 else float(t[0])
     peak = float(t[k])
-    if k == 0 or peak - base < 0.15 * max(abs(peak), 1e-12):
+    head = t[: max(1, k // 2)]
+    spread = float(np.subtract(*np.percentile(head, [75, 25]))) if head.size >= 4 else 0.0
+    if k == 0 or peak - base < max(RISE_MIN_FRAC * max(abs(peak), 1e-12), RISE_SPREADS * spread):
         return step
     level = base + rise_frac * (peak - base)
     below = np.nonzero(t[:k] < level)[0]

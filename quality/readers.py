@@ -8,9 +8,9 @@ as the label; the curve carries angle, torque, time and the step boundaries and 
 from __future__ import annotations
 
 import csv
-import io
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -28,16 +28,6 @@ CS351_STEP_VERDICT_FIELDS = ("result", "quality code", "last cmd", "tightening f
 _CS351_LABELS = {"OK": "ok", "NOK": "nok"}
 
 
-def _read_text(path: Path) -> str:
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(str(path), "file", f"cannot read: {e}") from None
-    if not text.strip():
-        raise InputError(str(path), "file", "empty file")
-    return text
-
-
 def _floats(values, src: str, fld: str) -> np.ndarray:
     try:
         a = np.asarray(values, dtype=np.float64).ravel()
@@ -50,81 +40,164 @@ def _floats(values, src: str, fld: str) -> np.ndarray:
 
 
 def _check_angle(angle: np.ndarray, src: str, fld: str, tol: float) -> None:
-    d = np.diff(angle)
-    if d.size and d.min() < -tol:
+    """A cumulative angle runs one way (either sign: left-hand threads, loosening, signed
+    controllers); a step back against the run's own direction larger than tol is refused."""
+    if angle.size < 2:
+        return
+    sign = 1.0 if angle[-1] >= angle[0] else -1.0
+    d = sign * np.diff(angle)
+    if d.min() < -tol:
         i = int(np.argmin(d))
-        raise InputError(src, fld, f"angle decreases by {-d[i]:.3g} deg at sample {i + 1}; "
-                                   f"expected a cumulative (non-decreasing) tightening angle")
+        raise InputError(src, fld, f"angle steps back by {-d[i]:.3g} deg at sample {i + 1} against the run's "
+                                   f"direction; expected a cumulative tightening angle")
 
 
-# ------------------------------------------------------------------------------ plain CSV
+# ------------------------------------------------------------------------- delimited text
+# Column names and units a controller export may use. Units are read from the header
+# (``angle_deg``, ``Angle [deg]``, ``Torque (Nm)``, ``time(ms)``); anything else is refused.
+_ANGLE_UNITS = {"deg": 1.0, "°": 1.0, "degree": 1.0, "degrees": 1.0, "grad": 1.0, "rad": 180.0 / np.pi}
+_TORQUE_UNITS = {"nm": 1.0, "n·m": 1.0, "n.m": 1.0, "n*m": 1.0, "ncm": 0.01, "mnm": 0.001}
+_TIME_UNITS = {"s": 1.0, "sec": 1.0, "ms": 1e-3}
+_STEP_NAMES = ("step", "stage", "phase", "step nr", "step_nr")
+_HEADER = re.compile(r"^\s*(?P<name>[A-Za-z][A-Za-z ._]*?)\s*(?:[\[(](?P<u1>[^\])]*)[\])]|_(?P<u2>[A-Za-z°·.*]+))?\s*$")
+
+
+def _column(cell: str):
+    """(quantity, unit) of a header cell: ('angle', 'deg'), ('torque', 'nm'), ('time', 'ms'),
+    ('step', ''), or (None, None) for a column we do not read."""
+    m = _HEADER.match(cell.replace("\ufeff", ""))
+    if not m:
+        return None, None
+    name = m.group("name").strip().lower()
+    unit = (m.group("u1") or m.group("u2") or "").strip().lower().replace(" ", "")
+    if name in _STEP_NAMES:
+        return "step", ""
+    for q in ("angle", "torque", "time"):
+        if name == q or name.startswith(q + " ") or name.endswith(" " + q):
+            return q, unit
+    return None, None
+
+
+def _decode(path: Path) -> str:
+    """Text of an export: UTF-8 (with or without BOM), else Windows-1252 (Atlas Copco ToolsTalk)."""
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise InputError(str(path), "file", f"cannot read: {e}") from None
+    for enc in ("utf-8-sig", "cp1252"):
+        try:
+            text = raw.decode(enc)
+            break
+        except UnicodeDecodeError:
+            continue
+    else:  # pragma: no cover - cp1252 decodes almost anything
+        raise InputError(str(path), "file", "neither UTF-8 nor Windows-1252 text")
+    if not text.strip():
+        raise InputError(str(path), "file", "empty file")
+    return text
+
+
+def _split_line(line: str, delim: str) -> list[str]:
+    return [c.strip().strip('"') for c in next(csv.reader([line], delimiter=delim))]
+
+
+def _find_header(lines: list[str], src: str):
+    """(line index, delimiter, cells) of the first line naming an angle and a torque column;
+    the lines above it are metadata (tool, program, date)."""
+    for i, ln in enumerate(lines[:200]):
+        for delim in (";", "\t", ","):
+            if delim not in ln:
+                continue
+            cells = _split_line(ln, delim)
+            kinds = [_column(c)[0] for c in cells]
+            if "angle" in kinds and "torque" in kinds:
+                return i, delim, cells
+    named = [ln for ln in lines[:200] if re.search(r"angle|torque", ln, re.I)]
+    if named:
+        raise InputError(src, "header", f"cannot read columns from {named[0].strip()[:80]!r}: expected an angle "
+                                        "and a torque column with units, e.g. angle_deg,torque_Nm or 'Angle [deg];Torque [Nm]'")
+    raise InputError(src, "header", "no header line naming an angle and a torque column (e.g. angle_deg,torque_Nm)")
+
+
+def _unit_factor(src, cell, quantity, unit):
+    table = {"angle": _ANGLE_UNITS, "torque": _TORQUE_UNITS, "time": _TIME_UNITS}[quantity]
+    if unit not in table:
+        want = {"angle": "deg", "torque": "Nm", "time": "s or ms"}[quantity]
+        raise InputError(src, "header", f"wrong units {cell!r}: expected {quantity} in {want}")
+    return table[unit]
+
+
+def read_delimited_curve(path, label: str | None = None) -> Curve:
+    """Any delimited export: comma, semicolon or tab; decimal point or (with ';' / tab) comma;
+    UTF-8 or cp1252; metadata lines above the header; unit-labelled headers. Time stamps, when
+    present, must increase (a repeated stamp is refused with its line number)."""
+    path = Path(path)
+    src = str(path)
+    lines = _decode(path).splitlines()
+    h, delim, cells = _find_header(lines, src)
+    cols = {}
+    for j, cell in enumerate(cells):
+        q, unit = _column(cell)
+        if q is None or q in cols:
+            continue
+        cols[q] = (j, 1.0 if q == "step" else _unit_factor(src, cell, q, unit), cell)
+    comma_decimal = delim != ","
+    data = {q: [] for q in cols}
+    lineno = []
+    for n, ln in enumerate(lines[h + 1:], start=h + 2):
+        if not ln.strip():
+            continue
+        parts = _split_line(ln, delim)
+        if all(not p for p in parts):
+            continue
+        for q, (j, _, cell) in cols.items():
+            if j >= len(parts):
+                raise InputError(src, f"line {n}", f"fewer columns than the header (no {cell!r})")
+            v = parts[j].replace(",", ".") if comma_decimal else parts[j]
+            try:
+                data[q].append(float(v))
+            except ValueError:
+                raise InputError(src, f"line {n}", f"{cell!r} is not a number: {parts[j]!r}") from None
+        lineno.append(n)
+    if not lineno:
+        raise InputError(src, "file", "no samples after the header")
+    arr = {q: np.asarray(v) * cols[q][1] for q, v in data.items()}
+    for q in ("angle", "torque", "time"):
+        if q in arr and not np.all(np.isfinite(arr[q])):
+            k = int(np.argmax(~np.isfinite(arr[q])))
+            raise InputError(src, f"line {lineno[k]}", f"non-finite {cols[q][2]!r}")
+    tm = arr.get("time")
+    if tm is not None and tm.size > 1:
+        d = np.diff(tm)
+        if (d == 0).any():
+            k = int(np.argmax(d == 0)) + 1
+            raise InputError(src, f"line {lineno[k]}", f"duplicate time stamp {cols['time'][2]!r} = {data['time'][k]:g} "
+                                                       f"(also on line {lineno[k - 1]})")
+        if (d < 0).any():
+            k = int(np.argmax(d < 0)) + 1
+            raise InputError(src, f"line {lineno[k]}", f"time stamp {data['time'][k]:g} goes backwards")
+    angle, torque = arr["angle"], arr["torque"]
+    if tm is None:  # cumulative angle expected; a trace with time may reverse at its end
+        _check_angle(angle, src, cols["angle"][2], ANGLE_BACKSTEP_TOL_DEG)
+    st = arr.get("step")
+    return Curve(angle, torque, tm, None if st is None else st.astype(np.int64), label=label, source=src,
+                 meta={"format": "csv", "delimiter": delim})
+
 
 def read_csv_curve(path, label: str | None = None) -> Curve:
-    """CSV with header ``angle_deg,torque_Nm`` (extra columns ignored; ``time_s`` used if present)."""
-    path = Path(path)
-    src = str(path)
-    text = _read_text(path)
-    rows = list(csv.reader(io.StringIO(text)))
-    header = [h.strip() for h in rows[0]]
-    lower = [h.lower() for h in header]
-    if "angle_deg" not in lower or "torque_nm" not in lower:
-        units = [h for h in header if h.lower().startswith(("angle", "torque"))]
-        if units:
-            raise InputError(src, "header", f"wrong units {units}: expected columns angle_deg,torque_Nm")
-        raise InputError(src, "header", f"expected columns angle_deg,torque_Nm, got {header}")
-    ia, it = lower.index("angle_deg"), lower.index("torque_nm")
-    itm = lower.index("time_s") if "time_s" in lower else None
-    ist = lower.index("step") if "step" in lower else None  # controller step (phase boundary)
-    body = [r for r in rows[1:] if any(c.strip() for c in r)]
-    if not body:
-        raise InputError(src, "file", "no samples after the header")
-    try:
-        angle = _floats([r[ia] for r in body], src, "angle_deg")
-        torque = _floats([r[it] for r in body], src, "torque_Nm")
-        tm = _floats([r[itm] for r in body], src, "time_s") if itm is not None else None
-        st = _floats([r[ist] for r in body], src, "step").astype(np.int64) if ist is not None else None
-    except IndexError:
-        raise InputError(src, "file", "a row has fewer columns than the header") from None
-    _check_angle(angle, src, "angle_deg", ANGLE_BACKSTEP_TOL_DEG)
-    return Curve(angle, torque, tm, st, label=label, source=src, meta={"format": "csv"})
+    """CSV with header ``angle_deg,torque_Nm`` (extra columns ignored; ``time_s`` and ``step``
+    used if present); every variant of :func:`read_delimited_curve` is accepted."""
+    return read_delimited_curve(path, label)
 
-
-# ------------------------------------------------------------------------- Atlas Copco trace
 
 def read_atlas_trace(path, label: str | None = None) -> Curve:
-    """Atlas Copco-style trace export: ``time(ms);torque(Nm);angle(°)``, decimal point or comma.
-
-    Time must increase strictly; the angle may step back (the tool reverses at the end)."""
-    path = Path(path)
-    src = str(path)
-    text = _read_text(path)
-    lines = [ln for ln in text.splitlines() if ln.strip()]
-    header = [h.strip().lower().replace(" ", "") for h in lines[0].split(";")]
-    want = {"time": "time(ms)", "torque": "torque(nm)", "angle": "angle(°)"}
-    idx = {}
-    for key, exact in want.items():
-        hits = [i for i, h in enumerate(header) if h.startswith(key)]
-        if not hits:
-            raise InputError(src, "header", f"missing column {exact!r} in {lines[0]!r}")
-        if header[hits[0]] not in (exact, exact.replace("°", "deg")):
-            raise InputError(src, "header", f"wrong units {header[hits[0]]!r}: expected {exact!r}")
-        idx[key] = hits[0]
-    cols = {k: [] for k in idx}
-    for n, ln in enumerate(lines[1:], start=2):
-        parts = [p.strip().replace(",", ".") for p in ln.split(";")]
-        try:
-            for k, i in idx.items():
-                cols[k].append(parts[i])
-        except IndexError:
-            raise InputError(src, f"line {n}", "fewer columns than the header") from None
-    if not cols["time"]:
-        raise InputError(src, "file", "no samples after the header")
-    tm = _floats(cols["time"], src, "time(ms)") / 1000.0
-    torque = _floats(cols["torque"], src, "torque(Nm)")
-    angle = _floats(cols["angle"], src, "angle(°)")
-    if tm.size > 1 and np.diff(tm).min() <= 0:
-        raise InputError(src, "time(ms)", "time must increase strictly")
-    return Curve(angle, torque, tm, label=label, source=src, meta={"format": "atlas_trace"})
+    """Atlas Copco-style trace export: ``time(ms);torque(Nm);angle(°)``, decimal point or comma,
+    cp1252 or UTF-8. Time must increase strictly; the angle may step back (the tool reverses)."""
+    c = read_delimited_curve(path, label)
+    if c.time_s is None:
+        raise InputError(str(path), "header", "missing column 'time(ms)'")
+    c.meta["format"] = "atlas_trace"
+    return c
 
 
 # ------------------------------------------------------------------------------ CS351 JSON
@@ -144,8 +217,10 @@ def strip_cs351_verdict(doc: dict) -> dict:
 def cs351_curve(doc: dict, src: str = "cs351") -> Curve:
     """Curve from an already-parsed CS351 channel document. Steps share their boundary sample,
     which is kept once; the label is the file's own ``result`` if present."""
-    if not isinstance(doc, dict) or doc.get("format") != "channel" or "tightening steps" not in doc:
-        raise InputError(src, "format", "not a CS351/Nexo channel export (need format 'channel' and 'tightening steps')")
+    if not isinstance(doc, dict) or "tightening steps" not in doc:
+        raise InputError(src, "tightening steps", "not a CS351/Nexo export (no 'tightening steps' list)")
+    if doc.get("format", "channel") != "channel":  # older firmware writes no 'format' at all
+        raise InputError(src, "format", f"format {doc.get('format')!r}: only the 'channel' layout is read")
     unit = str(doc.get("torque unit", "Nm")).strip()
     if unit != "Nm":
         raise InputError(src, "torque unit", f"wrong units {unit!r}: expected 'Nm'")
@@ -191,7 +266,7 @@ def cs351_curve(doc: dict, src: str = "cs351") -> Curve:
 def read_cs351_json(path, label: str | None = None) -> Curve:
     path = Path(path)
     src = str(path)
-    text = _read_text(path)
+    text = _decode(path)
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as e:
@@ -205,16 +280,12 @@ def read_cs351_json(path, label: str | None = None) -> Curve:
 # ------------------------------------------------------------------------------ dispatch
 
 def read_curve(path, label: str | None = None) -> Curve:
-    """Any supported file, by content: JSON -> CS351; ';'-separated with time(ms) -> Atlas trace;
-    else plain CSV."""
+    """Any supported file: ``.json`` -> CS351/Nexo; anything else -> delimited text (CSV,
+    semicolon or tab, Atlas Copco traces)."""
     path = Path(path)
     if path.suffix.lower() == ".json":
         return read_cs351_json(path, label)
-    text = _read_text(path)
-    first = text.lstrip("\ufeff").splitlines()[0].lower()
-    if ";" in first and "time" in first:
-        return read_atlas_trace(path, label)
-    return read_csv_curve(path, label)
+    return read_delimited_curve(path, label)
 
 
 def collect_curve_files(inputs) -> list[tuple[Path, str | None]]:

@@ -19,6 +19,7 @@ import numpy as np
 
 from models.errors import InputError
 
+from .conformal import DEFAULT_ALPHA, calibrate, features, orient
 from .curve import Curve
 from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
 
@@ -130,8 +131,9 @@ class Template:
 
 
 def fit_template(label: str, curves_phases: list[list[np.ndarray]], degree="auto", shape: str = "monotone",
-                 points: int = 64) -> Template:
-    """Polynomial template from normalised reference curves that all reached the same phases."""
+                 points: int = 64, fixed_degrees: list[int] | None = None) -> Template:
+    """Polynomial template from normalised reference curves that all reached the same phases
+    (``fixed_degrees``: one degree per phase, as when refitting without one curve)."""
     nph = len(curves_phases[0])
     phases, degrees, coeffs, extents, mono = [], [], [], [], []
     for s in range(nph):
@@ -154,7 +156,10 @@ def fit_template(label: str, curves_phases: list[list[np.ndarray]], degree="auto
             phases.append(np.array([[0.0, y0]]))
             degrees.append(0); coeffs.append([y0]); extents.append(0.0); mono.append(False)
             continue
-        deg = choose_degree(groups, monotone) if degree == "auto" else int(degree)
+        if fixed_degrees is not None and s < len(fixed_degrees) and fixed_degrees[s] > 0:
+            deg = int(fixed_degrees[s])
+        else:
+            deg = choose_degree(groups, monotone) if degree == "auto" else int(degree)
         u = np.concatenate([g[0] for g in groups])
         y = np.concatenate([g[1] for g in groups])
         deg = min(deg, max(0, u.size - 1))
@@ -177,6 +182,7 @@ class TemplateSet:
     teaching: dict | None = None
     meta: dict = field(default_factory=dict)
     window_guard: bool = False          # set when a failure class is shape-inseparable from ok
+    acceptance: dict | None = None      # conformal calibration of the ok class (quality.conformal)
 
     @property
     def labels(self) -> list[str]:
@@ -186,7 +192,7 @@ class TemplateSet:
         return {"format": FORMAT, "screw_type": self.screw_type, "ok_label": self.ok_label,
                 "reject_factor": self.reject_factor, "normaliser": self.normaliser.to_json(),
                 "templates": [t.to_json() for t in self.templates], "teaching": self.teaching, "meta": self.meta,
-                "window_guard": self.window_guard}
+                "window_guard": self.window_guard, "acceptance": self.acceptance}
 
     @staticmethod
     def from_json(d: dict, source: str = "templates") -> "TemplateSet":
@@ -196,7 +202,7 @@ class TemplateSet:
             return TemplateSet(Normaliser.from_json(d["normaliser"]), [Template.from_json(t) for t in d["templates"]],
                                str(d.get("screw_type", "default")), str(d.get("ok_label", "ok")),
                                float(d.get("reject_factor", 2.0)), d.get("teaching"), dict(d.get("meta", {})),
-                               bool(d.get("window_guard", False)))
+                               bool(d.get("window_guard", False)), d.get("acceptance"))
         except (KeyError, TypeError, ValueError) as e:
             raise InputError(source, "templates", f"malformed templates file ({e})") from None
 
@@ -220,7 +226,7 @@ class TemplateSet:
 
     def distances(self, curve: Curve) -> dict[str, float]:
         """Distance to each label = the nearest of that label's templates."""
-        X = self.normaliser.transform(curve)
+        X = self.normaliser.transform(orient(curve)[0])
         out: dict[str, float] = {}
         for t in self.templates:
             d = phase_frechet(X, t.phases)
@@ -232,8 +238,9 @@ class TemplateSet:
         return self.phases_and_distances(curve)[1]
 
     def phases_and_distances(self, curve: Curve) -> tuple[int, list[float]]:
-        """(number of phases the curve reached, distance to every template)."""
-        X = self.normaliser.transform(curve)
+        """(number of phases the curve reached, distance to every template); the curve is taken
+        along its own direction (``conformal.orient``)."""
+        X = self.normaliser.transform(orient(curve)[0])
         return len(X), [phase_frechet(X, t.phases) for t in self.templates]
 
 
@@ -258,12 +265,18 @@ def cluster_references(X: list[list[np.ndarray]], k: int) -> list[list[int]]:
 
 def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", mode: str = "phase",
                   points_per_phase: int = 64, reject_factor: float = 3.0, ok_label: str = "ok",
-                  screw_type: str = "default", max_per_class: int = 8) -> TemplateSet:
-    """Templates for one screw type from labelled reference curves (needs an ``ok`` class)."""
+                  screw_type: str = "default", max_per_class: int = 8, alpha: float = DEFAULT_ALPHA,
+                  use_peak: bool = True) -> TemplateSet:
+    """Templates for one screw type from reference curves (needs an ``ok`` class; good runs
+    alone are enough): every curve is taken along its own direction; the ok class gets a
+    leave-one-out conformal acceptance (``quality.conformal``) at significance ``alpha``."""
     from .teaching import fit_teaching
 
     if not curves:
         raise InputError("fit", "input", "no reference curves")
+    if not 0.0 < float(alpha) < 1.0:
+        raise InputError("fit", "alpha", f"significance must lie between 0 and 1, got {alpha!r}")
+    curves = [orient(c)[0] for c in curves]
     labels = sorted({c.label for c in curves if c.label})
     if ok_label not in labels:
         raise InputError("fit", "label", f"no {ok_label!r} reference curves among labels {labels}")
@@ -315,9 +328,33 @@ def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", m
             t.shape_separable = not (inside or claims)
     ts.window_guard = any(not t.shape_separable for t in templates)
     ts.teaching = fit_teaching([c for c in curves if c.label == ok_label], norm)
+    ts.acceptance = _ok_acceptance(curves, X, templates, members, ok_label, degree, shape, points_per_phase,
+                                   alpha, use_peak)
     ts.meta = {"n_train": len(curves), "labels": {lab: sum(c.label == lab for c in curves) for lab in labels},
                "degree": degree, "shape": shape, "max_per_class": max_per_class}
     return ts
+
+
+def _ok_acceptance(curves, X, templates, members, ok_label, degree, shape, points, alpha, use_peak) -> dict:
+    """Leave-one-out nearest-ok-template distance of every good reference curve: its own
+    template refitted without it (same degrees), a singleton template dropped."""
+    ok_t = [k for k, t in enumerate(templates) if t.label == ok_label]
+    ok_idx = [i for i, c in enumerate(curves) if c.label == ok_label]
+    d_loo = []
+    for i in ok_idx:
+        best = np.inf
+        for k in ok_t:
+            t = templates[k]
+            if t.n_phases != len(X[i]):
+                continue
+            if i in members[k]:
+                rest = [j for j in members[k] if j != i]
+                if not rest:
+                    continue
+                t = fit_template(ok_label, [X[j] for j in rest], degree, shape, points, fixed_degrees=t.degrees)
+            best = min(best, phase_frechet(X[i], t.phases, best))
+        d_loo.append(best)
+    return calibrate(np.array(d_loo), np.array([features(curves[i]) for i in ok_idx]), alpha, use_peak)
 
 
 def _cache_dir() -> Path:
@@ -340,7 +377,8 @@ def synthetic_cache_key(size: str, seed: int, per_class: int, k: int) -> str:
     h = hashlib.sha256()
     h.update(json.dumps([FORMAT, size, int(seed), int(per_class), int(k), asdict(ProcessParams())], sort_keys=True).encode())
     from models import screw_sizes
-    for mod in (process_model, normalise, frechet, teaching, screw_sizes):
+    from . import conformal
+    for mod in (process_model, normalise, frechet, teaching, screw_sizes, conformal):
         h.update(Path(mod.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     return h.hexdigest()[:24]

@@ -1,10 +1,15 @@
-"""The verdict: nearest template with a reject option, optionally guarded by a shut-off window.
+"""The verdict: nearest template (the paper's core), and ok only inside a conformal accept region.
 
-Only templates that stopped after as many controller steps as the curve compete. A curve farther
-from its nearest template than that template's reject radius is ``unknown``; ``unknown`` is never
-ok. With the guard on (or forced by ``TemplateSet.window_guard``) an ok verdict also needs the
-shut-off torque inside the taught guard window; a curve the guard stops becomes the only failure
-class when there is exactly one (CS351: ``nok``), else ``unknown``.
+``classify_curve`` (default): the curve is taken along its own direction; only templates that
+stopped after as many phases as the curve compete; the nearest one names the class. ``ok`` needs
+more: the curve's conformal p-value against the taught good runs (``quality.conformal``: the
+nearest-ok-template Fréchet distance and the shut-off torque, each in units of the good runs'
+own scatter) must exceed ``alpha``. A curve unlike every template of its group is therefore never
+ok. Every verdict carries its p-value, the accept radius, the direction and a reason.
+
+``classify_radius`` is the previous method (reject radius = 3 x the leave-one-out spread, and
+an optional shut-off guard window), kept for the side-by-side bench and for template files
+written before the conformal calibration existed.
 """
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import conformal
 from .curve import Curve
 from .teaching import guard_ok, teaching_ok
 from .templates import TemplateSet
@@ -28,16 +34,102 @@ class Verdict:
     teaching_ok: bool | None = None
     reason: str = ""
     extra: dict = field(default_factory=dict)
+    p_value: float | None = None        # conformal p-value of the curve against the taught good runs
+    direction: str = ""                 # how the run's own direction was taken (sign conventions)
+    radius: float | None = None         # accept radius on the conformal score (alpha)
+    failed: str = ""                    # which test stopped an ok: '', 'phases', 'shape', 'shut-off torque'
+
+    def to_json(self) -> dict:
+        return {"label": self.label, "nearest": self.nearest, "nearest_distance": float(self.nearest_distance),
+                "distances": {k: float(v) for k, v in self.distances.items()}, "p_value": self.p_value,
+                "radius": self.radius, "direction": self.direction, "failed": self.failed, "reason": self.reason,
+                "teaching_ok": self.teaching_ok, **self.extra}
 
     @property
     def is_ok(self) -> bool:
         return self.label == "ok"
 
 
-def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True) -> Verdict:
-    """Nearest shape-separable template among those that stopped after as many phases as the
+def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: float | None = None) -> Verdict:
+    """Nearest template names the class; ``ok`` only with conformal p-value > alpha (default:
+    the template set's). ``guard=False`` drops the shut-off torque from the acceptance score
+    (shape only; not recommended). Template files without a calibration fall back to
+    ``classify_radius`` with its guard on."""
+    if not ts.acceptance:
+        v = classify_radius(curve, ts, guard=True)
+        v.reason += " (templates file has no conformal calibration: previous method, refit to get p-values)"
+        return v
+    oc, _, direction = conformal.orient(curve)
+    acc = dict(ts.acceptance)
+    if not guard:  # shape only: the level features leave the test
+        acc["component_scores"] = acc["component_scores"][:1]
+    a = float(acc["alpha"] if alpha is None else alpha)
+    nph, dt = ts.phases_and_distances(oc)
+    distances: dict[str, float] = {}
+    for t, d in zip(ts.templates, dt):
+        distances[t.label] = min(distances.get(t.label, np.inf), d)
+    # every template competes: a curve nearer to a known failure than to any good run is rejected
+    every = list(range(len(ts.templates)))
+    same = [k for k in every if ts.templates[k].n_phases == nph]
+    k = min(same or every, key=lambda j: dt[j])
+    near = ts.templates[k]
+    ok_same = [j for j, t in enumerate(ts.templates) if t.label == ts.ok_label and t.n_phases == nph]
+    d_ok = min((dt[j] for j in ok_same), default=np.inf)
+    feats = conformal.features(oc)
+    _, cs, cf = conformal.score(d_ok, feats, acc)
+    comps = ([cs] + cf)[:len(acc["component_scores"])]
+    inside, p, radii, worst, exact = conformal.decide(comps, acc, a)
+    names = ["shape"] + ["shut-off torque", "angle to shut-off"]
+    units = ["", "Nm", "deg"]
+    wins = [conformal.feature_window(acc, j, radii[j + 1]) if j + 1 < len(radii) else (-np.inf, np.inf)
+            for j in range(len(feats))]
+    failed = ""
+    if not same:
+        label, reason, failed = UNKNOWN, f"stopped after {nph} phases, no template did", "phases"
+    elif near.label == ts.ok_label and inside:
+        label, reason = ts.ok_label, (f"nearest template {near.label!r} at {dt[k]:.3g}; p = {p:.3g} > alpha {a:g}; "
+                                      f"shut-off {feats[0]:.3g} Nm in {wins[0][0]:.3g}-{wins[0][1]:.3g} Nm, "
+                                      f"{feats[1]:.4g} deg in {wins[1][0]:.4g}-{wins[1][1]:.4g} deg")
+    else:
+        if near.label == ts.ok_label:
+            failed = names[worst]
+            if worst == 0:
+                why = (f"shape: Fréchet {d_ok:.3g} to the nearest ok template, taught limit "
+                       f"{radii[0] * acc['scale_shape']:.3g}")
+            else:
+                j = worst - 1
+                why = (f"{failed} {feats[j]:.4g} {units[worst]} outside the taught window "
+                       f"{wins[j][0]:.4g}-{wins[j][1]:.4g} {units[worst]}")
+            fails = [j for j in same if ts.templates[j].label != ts.ok_label]
+            j = min(fails, key=lambda q: dt[q]) if fails else None
+            if j is not None and dt[j] <= ts.templates[j].reject_radius:
+                label = ts.templates[j].label
+            else:
+                labs = [x for x in ts.labels if x != ts.ok_label]
+                label = labs[0] if len(labs) == 1 and j is not None else UNKNOWN
+            reason = f"not ok: {why}; p = {p:.3g}"
+        elif dt[k] > near.reject_radius:
+            label, reason = UNKNOWN, (f"nearest template {near.label!r} at {dt[k]:.3g}, beyond its reject radius "
+                                      f"{near.reject_radius:.3g}; p = {p:.3g}")
+        else:
+            label, reason = near.label, f"nearest template {near.label!r} at {dt[k]:.3g}; p = {p:.3g}"
+    if not exact:
+        reason += (f" [{acc['n']} good runs are too few for alpha {a:g}: limits from the largest taught deviations"
+                   f" and their tail]")
+    tok = teaching_ok(oc, ts.teaching) if ts.teaching else None
+    extra = {"component_scores": dict(zip(names, map(float, comps))), "radii": [float(x) for x in radii],
+             "peak_Nm": float(feats[0]), "angle_to_peak_deg": float(feats[1]),
+             "taught_peak_window_Nm": [float(x) for x in wins[0]], "taught_angle_window_deg": [float(x) for x in wins[1]],
+             "taught_shape_limit": float(radii[0] * acc["scale_shape"]), "n_phases": int(nph), "alpha": a}
+    return Verdict(label, distances, near.label, float(dt[k]), tok, reason, extra, float(p), direction,
+                   float(radii[0] * acc["scale_shape"]), failed)
+
+
+def classify_radius(curve: Curve, ts: TemplateSet, guard: bool = True) -> Verdict:
+    """The previous method: nearest shape-separable template among those that stopped after as many phases as the
     curve; ``unknown`` beyond its reject radius or when no template stopped there; ok also needs
     the guard window when ``guard`` is on or the template set demands it (``ts.window_guard``)."""
+    curve, _, direction = conformal.orient(curve)
     nph, dt = ts.phases_and_distances(curve)
     distances: dict[str, float] = {}
     for t, d in zip(ts.templates, dt):
@@ -57,12 +149,12 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True) -> Verdict
         fails = [lab for lab in ts.labels if lab != ts.ok_label]
         label = fails[0] if len(fails) == 1 else UNKNOWN
         reason = "shut-off torque outside the guard window"
-    return Verdict(label, distances, near.label, float(dt[k]), tok, reason)
+    return Verdict(label, distances, near.label, float(dt[k]), tok, reason, direction=direction)
 
 
 def teaching_label(curve: Curve, ts: TemplateSet) -> str:
     """The teaching baseline alone: ok inside both windows, else the failure class (binary)."""
-    if teaching_ok(curve, ts.teaching):
+    if teaching_ok(conformal.orient(curve)[0], ts.teaching):
         return ts.ok_label
     fails = [lab for lab in ts.labels if lab != ts.ok_label]
     return fails[0] if len(fails) == 1 else "not_ok"

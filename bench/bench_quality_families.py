@@ -1,0 +1,229 @@
+"""Leave-one-family-out judgement bench: four independent families of tightening curves, the
+new verdict beside three baselines, every constant chosen on the other families.
+
+Families
+- ``cs351-json``: the 1,000 CS351 development runs as exported (with controller steps);
+  West & Deuse, HICSS 2024 (pyscrew s01, doi:10.5281/zenodo.14729547, CC-BY-4.0);
+- ``cs351-csv``: the same runs written as plain ``angle_deg,torque_Nm`` CSV and read back (no
+  step column: phases from the curve alone);
+- ``vdi2230``: ``quality/process_model.py`` (hard joint, encoder-sampled, positive signs);
+- ``forming``: ``quality/alt_process.py`` (thread-forming into plastic, soft joint, two-stage
+  program, time-sampled, negative signs, no step column).
+
+Protocols: *labelled* = 50 runs (40 OK / 10 NOK, stratified) on CS351, 8 per class on synthetic;
+*good-only* = 40 good runs. Tested on every other CS351 run, on fresh synthetic runs.
+Methods: ``1-NN`` (raw curve resampled by arc length to 200 points, Fréchet, no normalisation;
+good-only: reject beyond the largest leave-one-out NN distance), ``windows`` (teaching torque +
+angle windows), ``previous`` (radius verdict as the old CLI default, no guard), ``previous+guard``,
+``new`` (``classify_curve`` defaults: conformal acceptance).
+Constant chosen leave-one-family-out: ``conformal.SMALL_N_TAIL`` (how far beyond the largest
+taught deviation, towards the fitted exponential tail, the limits reach when there are too few
+good runs for alpha) from a grid,
+minimising 10 x false accepts + false rejects on the *other* three families.
+Outputs go to ``out/bench_quality/`` (a JSON record and the markdown table).
+"""
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # small least-squares fits: threads only contend
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from models import tightening_data_dir  # noqa: E402
+from quality import conformal  # noqa: E402
+from quality.alt_process import forming_curves  # noqa: E402
+from quality.curve import Curve  # noqa: E402
+from quality.frechet import frechet_distance  # noqa: E402
+from quality.normalise import _resample  # noqa: E402
+from quality.process_model import synthetic_curves  # noqa: E402
+from quality.readers import read_cs351_json, read_curve, write_csv_curve  # noqa: E402
+from quality.templates import fit_templates  # noqa: E402
+from quality.verdict import UNKNOWN, classify_curve, classify_radius, teaching_label  # noqa: E402
+
+MARGINS = (0.0, 0.25, 0.5, 1.0)
+METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
+OUT = ROOT / "out" / "bench_quality"
+
+
+def bare(c: Curve, steps: bool) -> Curve:
+    """What a verdict may see: angle, torque and (if the export has them) the controller steps."""
+    return Curve(c.angle_deg, c.torque_Nm, step=c.step if steps else None, source=c.source)
+
+
+# ------------------------------------------------------------------------------ families
+
+def cs351_family(as_csv: bool, limit: int | None):
+    d = tightening_data_dir()
+    if d is None:
+        return None
+    files = sorted(d.glob("*.json"))[:limit]
+    C = [read_cs351_json(f) for f in files]
+    if as_csv:  # the same runs as a plain two-column export, through the reader
+        out = OUT / "cs351-csv"
+        out.mkdir(parents=True, exist_ok=True)
+        back = []
+        for f, c in zip(files, C):
+            p = out / (f.stem + ".csv")
+            if not p.exists():
+                write_csv_curve(p, Curve(c.angle_deg, c.torque_Nm))
+            r = read_curve(p)
+            r.label = c.label
+            back.append(r)
+        C = back
+    return C
+
+
+def split_cs351(C, rep, good_only):
+    y = np.array([c.label for c in C])
+    rng = np.random.default_rng([50, rep, 7])
+    ok, nok = np.nonzero(y == "ok")[0], np.nonzero(y == "nok")[0]
+    tr = rng.choice(ok, 40, replace=False)
+    if not good_only:
+        tr = np.concatenate([tr, rng.choice(nok, 10, replace=False)])
+    te = np.setdiff1d(np.arange(len(C)), tr)
+    return [C[i] for i in tr], [C[i] for i in te]
+
+
+def synthetic_split(gen, size, rep, good_only, n_test):
+    k = int(round(10 * float(size[1:])))          # stable seed per size (str hash is salted)
+    tr = gen(size, 8, np.random.default_rng([100, rep, k]))
+    if good_only:
+        tr = [c for c in gen(size, 40, np.random.default_rng([101, rep, k])) if c.label == "ok"]
+    te = gen(size, n_test, np.random.default_rng([200, rep, k]))
+    return tr, te
+
+
+# ------------------------------------------------------------------------------ 1-NN baseline
+
+def raw_points(c: Curve, n: int = 200) -> np.ndarray:
+    return _resample(np.column_stack([c.angle_deg, c.torque_Nm]), n)
+
+
+def nn_predict(train, test, good_only):
+    R = [raw_points(c) for c in train]
+    labs = [c.label for c in train]
+    if good_only:
+        loo = [min(frechet_distance(R[i], R[j]) for j in range(len(R)) if j != i) for i in range(len(R))]
+        lim = max(loo)
+    out = []
+    for c in test:
+        q = raw_points(c)
+        d = [frechet_distance(q, r) for r in R]
+        k = int(np.argmin(d))
+        out.append(("ok" if d[k] <= lim else UNKNOWN) if good_only else labs[k])
+    return out
+
+
+# ------------------------------------------------------------------------------ scoring
+
+def score(truth, pred, multiclass):
+    truth, pred = np.array(truth), np.array(pred)
+    good, bad = truth == "ok", truth != "ok"
+    acc_ok = pred == "ok"
+    r = {"n": int(truth.size), "binary": float(np.mean(acc_ok == good)),
+         "false_accept": float(np.mean(acc_ok[bad])) if bad.any() else 0.0,
+         "false_reject": float(np.mean(~acc_ok[good])) if good.any() else 0.0}
+    if multiclass:
+        r["multiclass"] = float(np.mean(pred == truth))
+    return r
+
+
+def run_case(train, test, steps, good_only, multiclass):
+    tr = [bare(c, steps) for c in train]
+    for a, c in zip(tr, train):
+        a.label = c.label
+    te = [bare(c, steps) for c in test]
+    truth = [c.label for c in test]
+    ts = fit_templates(tr)
+    res = {"1-NN": score(truth, nn_predict(tr, te, good_only), multiclass and not good_only),
+           "windows": score(truth, [teaching_label(c, ts) for c in te], False),
+           "previous": score(truth, [classify_radius(c, ts, guard=False).label for c in te], multiclass and not good_only),
+           "previous+guard": score(truth, [classify_radius(c, ts, guard=True).label for c in te],
+                                   multiclass and not good_only)}
+    for m in MARGINS:
+        ts.acceptance["margin"] = m
+        res[f"new@{m}"] = score(truth, [classify_curve(c, ts).label for c in te], multiclass and not good_only)
+    return res
+
+
+def mean_rows(rows):
+    keys = rows[0].keys()
+    return {k: {q: float(np.mean([r[k][q] for r in rows])) for q in rows[0][k]} for k in keys}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="Leave-one-family-out bench of the tightening verdict.")
+    ap.add_argument("--quick", action="store_true", help="Fewer repeats, sizes and test curves (a few minutes).")
+    ap.add_argument("--repeats", type=int, default=3, help="Training draws per family and protocol.")
+    a = ap.parse_args(argv)
+    reps = 1 if a.quick else a.repeats
+    n_test = 20 if a.quick else 60
+    limit = None
+    sizes = ("M3",) if a.quick else ("M2", "M3", "M5")
+    OUT.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    families = {}
+    js = cs351_family(False, limit)
+    if js is not None:
+        families["cs351-json"] = ("real", lambda rep, g: split_cs351(js, rep, g), True)
+        csv_ = cs351_family(True, limit)
+        families["cs351-csv"] = ("real", lambda rep, g: split_cs351(csv_, rep, g), False)
+    else:
+        print("CS351 data not found: real families skipped")
+    for name, gen, steps in (("vdi2230", synthetic_curves, True), ("forming", forming_curves, False)):
+        families[name] = ("synthetic", (lambda gen: lambda rep, g: [
+            x for s in sizes for x in [synthetic_split(gen, s, rep, g, n_test)]])(gen), steps)
+    results = {}
+    for fam, (kind, split, steps) in families.items():
+        for good_only in (False, True):
+            rows = []
+            for rep in range(reps):
+                sp = split(rep, good_only)
+                parts = [sp] if kind == "real" else sp
+                for tr, te in parts:
+                    rows.append(run_case(tr, te, steps, good_only, kind == "synthetic"))
+                    print(f"  {fam:11s} {'good-only' if good_only else 'labelled':9s} rep {rep}: "
+                          f"{len(tr)} train, {len(te)} test, {time.perf_counter() - t0:5.0f} s", flush=True)
+            results[(fam, good_only)] = mean_rows(rows)
+    # leave-one-family-out choice of the margin
+    fams = list(families)
+    chosen = {}
+    for held in fams:
+        others = [f for f in fams if f != held]
+
+        def cost(m):
+            return np.mean([10 * results[(f, g)][f"new@{m}"]["false_accept"] + results[(f, g)][f"new@{m}"]["false_reject"]
+                            for f in others for g in (False, True)])
+        chosen[held] = min(MARGINS, key=cost)
+    lines = ["| family | teaching | n test | " + " | ".join(METHODS) + " |", "|---|---|---|" + "---|" * len(METHODS)]
+    for (fam, good_only), r in results.items():
+        r = dict(r)
+        r["new"] = r[f"new@{chosen[fam]}"]
+
+        def cell(x):
+            s = f"{100 * x['binary']:.1f}"
+            if "multiclass" in x:
+                s += f" / {100 * x['multiclass']:.1f}"
+            return s + f" (FA {100 * x['false_accept']:.1f}, FR {100 * x['false_reject']:.1f})"
+        lines.append(f"| {fam} | {'good-only 40' if good_only else 'labelled'} | {r['1-NN']['n']} | "
+                     + " | ".join(cell(r[m]) for m in METHODS) + " |")
+    table = "\n".join(lines)
+    print("\nmargin chosen on the other families:", chosen)
+    print("binary accuracy [/ multi-class] % (false accepts, false rejects %):\n")
+    print(table)
+    rec = {"chosen_margin": chosen, "results": {f"{f}|{'good-only' if g else 'labelled'}": v for (f, g), v in results.items()},
+           "quick": a.quick, "repeats": reps, "seconds": time.perf_counter() - t0}
+    (OUT / "families.json").write_text(json.dumps(rec, indent=1))
+    (OUT / "families.md").write_text(table + "\n")
+    print(f"\n-> {OUT / 'families.json'}, {OUT / 'families.md'} ({time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()

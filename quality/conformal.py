@@ -1,0 +1,200 @@
+"""One-class acceptance with distribution-free p-values (leave-one-out conformal).
+
+Why: a reject radius of "k x the spread seen in training" depends on k, which was tuned on one
+data set. A conformal p-value needs no such constant: the nonconformity score of a good run
+never seen before is, under exchangeability, as likely to rank anywhere among the scores of the
+taught good runs, so p = (1 + #{taught scores >= score}) / (n + 1) is uniform-or-larger and a
+curve with p <= alpha is rejected with probability <= alpha when it is in fact good.
+
+Score of a curve (oriented along its own direction, see ``orient``):
+    s = max(d / D, (f_j - median_j) / W_j  for each level feature j)
+with d the phase-aligned Fréchet distance to the nearest ok template (the paper's verdict), the
+level features the shut-off torque and the angle turned to it (what a controller's windows
+watch), D the largest leave-one-out d among the taught good runs and W_j the largest deviation
+they showed on that side of the median. So s = 1 is the edge of what the good runs did, and the
+taught windows are part of the same test (no separate guard constant). Calibration scores are
+leave-one-out: each good run against the ok templates refitted without it (its cluster refitted
+at the same degrees; a singleton cluster is dropped), with D, W and the medians of the others.
+
+Accept region: s <= radius, radius = the k-th smallest calibration score with
+k = ceil((1 - alpha)(n + 1)). With fewer than 1/alpha - 1 good runs k > n: the radius is then the
+largest score plus a step to a fitted exponential tail (``radius``), and the distribution-free
+guarantee is 1/(n + 1) per component instead of alpha (the verdict says so).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .curve import Curve
+
+DEFAULT_ALPHA = 0.01
+# Weight of the exponential-tail step beyond the largest calibration score when alpha is below
+# 1/(n + 1) (too few good runs for the distribution-free guarantee): 0 = the largest taught
+# deviation, 1 = the fitted tail's alpha quantile. Chosen leave-one-family-out in
+# bench/bench_quality_families.py.
+SMALL_N_TAIL = 0.0
+PEAK_FLOOR_FRAC = 0.005      # window floor: 0.5 % of the median feature (torque sensor class)
+SHAPE_FLOOR = 1e-3           # normalised-distance floor
+
+
+def orient(curve: Curve) -> tuple[Curve, tuple[int, int], str]:
+    """The curve along its own direction: torque sign = sign of its integral, angle sign = the
+    way the spindle turned up to the peak torque. Returns (oriented copy, (angle sign, torque
+    sign), a sentence for the verdict)."""
+    a, t = curve.angle_deg, curve.torque_Nm
+    st = -1 if float(np.sum(t)) < 0 else 1
+    k = int(np.argmax(st * t))
+    da = float(a[k] - a[0]) if k > 0 else 0.0
+    if da == 0.0:
+        da = float(a[-1] - a[0])
+    sa = -1 if da < 0 else 1
+    if sa == 1 and st == 1:
+        return curve, (1, 1), "as recorded (angle and torque positive)"
+    c = curve.copy()
+    c.angle_deg = sa * c.angle_deg
+    c.torque_Nm = st * c.torque_Nm
+    what = {(-1, -1): "angle and torque negative (left-hand thread or signed controller)",
+            (-1, 1): "angle negative", (1, -1): "torque negative"}[(sa, st)]
+    return c, (sa, st), f"judged along the run's own direction: {what}, both taken as positive"
+
+
+def p_value(score: float, scores) -> float:
+    s = np.asarray(scores, dtype=float)
+    return float((1 + np.count_nonzero(s >= score)) / (s.size + 1))
+
+
+def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = None):
+    """Per-component conformal test, combined by Bonferroni: component j passes when its score
+    is within r_j, the conformal radius of its calibration scores at alpha / m. Returns
+    (ok, combined p-value, radii, index of the worst component, alpha attainable)."""
+    cols = [finite_or_inf(c) for c in acc["component_scores"]]
+    m = sum(1 for c, col in zip(comps, cols) if col)
+    mg = acc.get("margin", SMALL_N_TAIL) if margin is None else margin
+    radii, ps, exact = [], [], True
+    for c, col in zip(comps, cols):
+        fin = [x for x in col if np.isfinite(x)]
+        if not col:
+            radii.append(math.inf); ps.append(1.0)
+            continue
+        r, ex = radius(fin or [-math.inf], alpha / max(m, 1), mg)
+        exact &= ex
+        radii.append(r)
+        ps.append(p_value(c, col))
+    p = min(1.0, max(m, 1) * min(ps))
+    over = [c / r if r > 0 else (math.inf if c > 0 else 0.0) for c, r in zip(comps, radii)]
+    worst = int(np.argmax(over))
+    ok = all(c <= r for c, r in zip(comps, radii))
+    return ok, p, radii, worst, exact
+
+
+def radius(scores, alpha: float, tail: float = SMALL_N_TAIL) -> tuple[float, bool]:
+    """(accept radius on the score, True if alpha is attainable with this many scores).
+
+    Attainable (n >= 1/alpha - 1): the conformal quantile, distribution-free. Otherwise the
+    largest score plus ``tail`` x the step to an exponential tail fitted to the top quarter of
+    the scores (peaks over threshold: P(S > u + x) = k/n exp(-x/g)) at level alpha: the step
+    grows when the good runs are few or their top scores spread, and vanishes with many runs."""
+    s = np.sort(np.asarray(scores, dtype=float))
+    n = s.size
+    if n == 0:
+        return -math.inf, False
+    k = math.ceil((1.0 - alpha) * (n + 1))
+    if k <= n:
+        return float(s[k - 1]), True
+    top = s[-1]
+    if n >= 3 and tail > 0:
+        kt = max(2, math.ceil(n / 4))
+        kt = min(kt, n - 1)
+        u = s[n - kt - 1]
+        g = float(np.mean(s[n - kt:] - u))
+        r_tail = u + g * math.log(kt / (n * alpha))
+        top = top + tail * max(0.0, r_tail - top)
+    return float(top), False
+
+
+FEATURES = ("peak_Nm", "angle_to_peak_deg")
+
+
+def features(curve: Curve) -> np.ndarray:
+    """Level features of an oriented curve: the shut-off (peak) torque and the angle turned from
+    the first sample to it -- what a controller's torque and angle windows watch."""
+    t = curve.torque_Nm
+    k = int(np.argmax(t))
+    return np.array([float(t[k]), float(curve.angle_deg[k] - curve.angle_deg[0])])
+
+
+def score(d_shape: float, feats, acc: dict) -> tuple[float, float, list[float]]:
+    """(score, shape component, level components): each component in units of the largest
+    deviation the taught good runs showed on that side (so 1 = the edge of what was seen)."""
+    cs = d_shape / acc["scale_shape"]
+    comps = []
+    for f, m, lo, hi in zip(feats, acc["feature_median"], acc["scale_low"], acc["scale_high"]):
+        dev = f - m
+        sc = hi if dev > 0 else lo
+        comps.append(0.0 if sc is None else abs(dev) / sc)
+    return max([cs] + comps), cs, comps
+
+
+def _scales(d: np.ndarray, F: np.ndarray, med: np.ndarray, floors: np.ndarray):
+    """Largest shape distance and largest deviation below / above the median per feature."""
+    fin = d[np.isfinite(d)]
+    sh = max(float(fin.max()) if fin.size else SHAPE_FLOOR, SHAPE_FLOOR)
+    dev = F - med
+    lo = np.maximum(np.max(np.where(dev < 0, -dev, 0.0), axis=0, initial=0.0), floors)
+    hi = np.maximum(np.max(np.where(dev > 0, dev, 0.0), axis=0, initial=0.0), floors)
+    return sh, lo, hi
+
+
+def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA, use_level: bool = True) -> dict:
+    """Acceptance record from the leave-one-out shape distances and the level features of the
+    taught good runs. Run i's calibration score uses scales and medians of the *other* runs, so
+    it is scored exactly as a fresh run would be against all of them."""
+    d_loo = np.asarray(d_loo, dtype=float)
+    F = np.asarray(feats, dtype=float).reshape(len(d_loo), -1)
+    n = F.shape[0]
+    med = np.median(F, axis=0)
+    floors = np.maximum(PEAK_FLOOR_FRAC * np.abs(med), 1e-9)
+    sh, lo, hi = _scales(d_loo, F, med, floors)
+    none = [None] * F.shape[1]
+    acc = {"method": "leave-one-out conformal", "alpha": float(alpha), "n": int(n), "scale_shape": sh,
+           "features": list(FEATURES), "feature_median": [float(x) for x in med],
+           "scale_low": [float(x) for x in lo] if use_level else none,
+           "scale_high": [float(x) for x in hi] if use_level else none, "margin": SMALL_N_TAIL}
+    cal = []
+    for i in range(n):
+        keep = np.arange(n) != i
+        if n > 1:
+            m_i = np.median(F[keep], axis=0)
+            sh_i, lo_i, hi_i = _scales(d_loo[keep], F[keep], m_i, floors)
+        else:
+            m_i, sh_i, lo_i, hi_i = med, sh, lo, hi
+        a_i = {"scale_shape": sh_i, "feature_median": m_i, "scale_low": lo_i if use_level else none,
+               "scale_high": hi_i if use_level else none}
+        _, cs_i, cf_i = score(d_loo[i], F[i], a_i)
+        cal.append([cs_i] + cf_i)
+    acc["component_scores"] = [_json_safe(col) for col in np.array(cal, dtype=float).reshape(n, -1).T]
+    acc["components"] = ["shape"] + list(FEATURES)
+    acc["d_loo"] = _json_safe(d_loo)
+    acc["feature_loo"] = F.tolist()
+    return acc
+
+
+def feature_window(acc: dict, j: int, r: float) -> tuple[float, float]:
+    """The taught window of level feature j implied by the accept radius (Nm or deg)."""
+    m, lo, hi = acc["feature_median"][j], acc["scale_low"][j], acc["scale_high"][j]
+    if lo is None:
+        return -math.inf, math.inf
+    return m - r * lo, m + r * hi
+
+
+def _json_safe(v) -> list:
+    """inf (a good run with no other template of its phase count) is stored as null."""
+    return [float(x) if np.isfinite(x) else None for x in v]
+
+
+def finite_or_inf(v) -> list[float]:
+    return [math.inf if x is None else float(x) for x in v]
+
+
