@@ -47,7 +47,8 @@ from quality.readers import read_cs351_json, read_curve, write_csv_curve  # noqa
 from quality.templates import fit_templates  # noqa: E402
 from quality.verdict import UNKNOWN, classify_curve, classify_radius, teaching_label  # noqa: E402
 
-MARGINS = (0.0, 0.25, 0.5, 1.0)
+
+MARGINS = (0.0, 0.25, 0.5, 1.0)      # must contain conformal.SMALL_N_TAIL
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 
@@ -158,11 +159,35 @@ def mean_rows(rows):
     return {k: {q: float(np.mean([r[k][q] for r in rows])) for q in rows[0][k]} for k in keys}
 
 
+def render(results, chosen) -> str:
+    """README table: the default configuration (``conformal.SMALL_N_TAIL``) and, beside it, the
+    tail weight chosen on the other three families."""
+    cols = list(METHODS[:-1]) + ["new (default)", "new (tail from other families)"]
+    lines = ["| family | teaching | n test | " + " | ".join(cols) + " |", "|---|---|---|" + "---|" * len(cols)]
+
+    def cell(x):
+        s = f"{100 * x['binary']:.1f}"
+        if "multiclass" in x:
+            s += f" / {100 * x['multiclass']:.1f}"
+        return s + f" (FA {100 * x['false_accept']:.1f}, FR {100 * x['false_reject']:.1f})"
+    for (fam, good_only), r in results.items():
+        row = [r[m] for m in METHODS[:-1]] + [r[f"new@{conformal.SMALL_N_TAIL}"], r[f"new@{chosen[fam]}"]]
+        lines.append(f"| {fam} | {'good-only 40' if good_only else 'labelled'} | {int(r['1-NN']['n'])} | "
+                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} @ {chosen[fam]:g} |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description="Leave-one-family-out bench of the tightening verdict.")
     ap.add_argument("--quick", action="store_true", help="Fewer repeats, sizes and test curves (a few minutes).")
     ap.add_argument("--repeats", type=int, default=3, help="Training draws per family and protocol.")
+    ap.add_argument("--render", action="store_true", help="Only re-print the table of the last run's JSON record.")
     a = ap.parse_args(argv)
+    if a.render:
+        rec = json.loads((OUT / "families.json").read_text())
+        res = {(k.split("|")[0], k.split("|")[1] == "good-only"): v for k, v in rec["results"].items()}
+        print(render(res, rec["chosen_margin"]))
+        return
     reps = 1 if a.quick else a.repeats
     n_test = 20 if a.quick else 60
     limit = None
@@ -202,21 +227,10 @@ def main(argv=None):
             return np.mean([10 * results[(f, g)][f"new@{m}"]["false_accept"] + results[(f, g)][f"new@{m}"]["false_reject"]
                             for f in others for g in (False, True)])
         chosen[held] = min(MARGINS, key=cost)
-    lines = ["| family | teaching | n test | " + " | ".join(METHODS) + " |", "|---|---|---|" + "---|" * len(METHODS)]
-    for (fam, good_only), r in results.items():
-        r = dict(r)
-        r["new"] = r[f"new@{chosen[fam]}"]
-
-        def cell(x):
-            s = f"{100 * x['binary']:.1f}"
-            if "multiclass" in x:
-                s += f" / {100 * x['multiclass']:.1f}"
-            return s + f" (FA {100 * x['false_accept']:.1f}, FR {100 * x['false_reject']:.1f})"
-        lines.append(f"| {fam} | {'good-only 40' if good_only else 'labelled'} | {r['1-NN']['n']} | "
-                     + " | ".join(cell(r[m]) for m in METHODS) + " |")
-    table = "\n".join(lines)
+    table = render(results, chosen)
     print("\nmargin chosen on the other families:", chosen)
-    print("binary accuracy [/ multi-class] % (false accepts, false rejects %):\n")
+    print(f"binary accuracy [/ multi-class] % (false accepts, false rejects %); default tail weight "
+          f"{conformal.SMALL_N_TAIL:g}:\n")
     print(table)
     rec = {"chosen_margin": chosen, "results": {f"{f}|{'good-only' if g else 'labelled'}": v for (f, g), v in results.items()},
            "quick": a.quick, "repeats": reps, "seconds": time.perf_counter() - t0}

@@ -9,16 +9,24 @@ Training-run selection (each repeated with seeds [n, rep]):
 Scoring: the data has only OK/NOK labels, so ``unknown`` is a rejection (correct for a NOK run,
 a false reject for an OK run); ``strict`` also counts every ``unknown`` as an error.
 """
-import argparse
-import glob
+import os
+import sys
+from pathlib import Path
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # small least-squares fits: threads only contend
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))                         # this checkout, not an installed copy
 
-from quality.readers import read_cs351_json
-from quality.templates import fit_templates
-from quality.verdict import classify_curve, evaluate, teaching_label
+import argparse  # noqa: E402
+import glob  # noqa: E402
 
-from models import tightening_data_dir
+import numpy as np  # noqa: E402
+
+from quality.readers import read_cs351_json  # noqa: E402
+from quality.templates import fit_templates  # noqa: E402
+from quality.verdict import classify_curve, classify_radius, evaluate, teaching_label  # noqa: E402
+
+from models import tightening_data_dir  # noqa: E402
 
 DATA = str(tightening_data_dir() or "../shared/data/tightening/hicss-s01-dev")
 
@@ -36,9 +44,9 @@ def training_runs(y: np.ndarray, n: int, rep: int, rule: str) -> np.ndarray:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap = argparse.ArgumentParser(description="Fit from n CS351 runs, judge all the others.")
+    ap.add_argument("--quick", action="store_true", help="Two training sizes and one repeat.")
+    ap.add_argument("--repeats", type=int, default=3, help="Training draws per row.")
     a = ap.parse_args(argv)
     files = sorted(glob.glob(f"{DATA}/*.json"))
     if not files:
@@ -58,8 +66,9 @@ def main(argv=None):
                 te = np.setdiff1d(np.arange(len(C)), tr)
                 ts = fit_templates([C[i] for i in tr])
                 truth = list(y[te])
-                for name, pred in (("templates", [classify_curve(C[i], ts, guard=False).label for i in te]),
-                                   ("templates+guard", [classify_curve(C[i], ts, guard=True).label for i in te]),
+                for name, pred in (("conformal (new)", [classify_curve(C[i], ts).label for i in te]),
+                                   ("templates", [classify_radius(C[i], ts, guard=False).label for i in te]),
+                                   ("templates+guard", [classify_radius(C[i], ts, guard=True).label for i in te]),
                                    ("teaching windows", [teaching_label(C[i], ts) for i in te])):
                     r = evaluate(truth, pred, labels=ts.labels)
                     summary.setdefault((n, rule, name), []).append(r)
@@ -67,8 +76,9 @@ def main(argv=None):
                           f"{r['false_accept_rate']:9.4f} {r['false_reject_rate']:9.4f} {r['accuracy_strict']:7.4f} "
                           f"{sum(p == 'unknown' for p in pred):7d}")
     print("\nREADME table (min-max over repeats; accuracy / macro-F1 / false-accept rate, %):")
-    print("| train runs | selection | templates + guard | templates alone | teaching windows alone |")
-    print("|---|---|---|---|---|")
+    print("| train runs | selection | conformal (new default) | previous: templates + guard | previous: templates alone "
+          "| teaching windows alone |")
+    print("|---|---|---|---|---|---|")
 
     def rng_(rs, k):
         v = [100 * r[k] for r in rs]
@@ -76,7 +86,7 @@ def main(argv=None):
     for n in sizes:
         for rule in ("random", "stratified"):
             cells = [" / ".join(rng_(summary[(n, rule, m)], k) for k in ("accuracy", "macro_f1", "false_accept_rate"))
-                     for m in ("templates+guard", "templates", "teaching windows")]
+                     for m in ("conformal (new)", "templates+guard", "templates", "teaching windows")]
             print(f"| {n} | {rule} | " + " | ".join(cells) + " |")
 
 

@@ -3,16 +3,23 @@ from 8 curves per class (as in the paper), judged on fresh curves with varied ru
 (engaged turns 3.5-6.5), spindle speed and sampling step (1-3 ms), sensor noise (0.5-2.5 %),
 friction and joint stiffness. Prints accuracy and false-accept rate per size and writes a PNG
 (normalised curves against their templates, per class, and accuracy per size)."""
-import argparse
 import os
-import time
+import sys
+from pathlib import Path
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")   # small least-squares fits: threads only contend
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))                         # this checkout, not an installed copy
 
-from quality.curve import Curve
-from quality.process_model import CLASSES, synthetic_curves
-from quality.templates import fit_templates
-from quality.verdict import classify_curve, evaluate
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from quality.curve import Curve  # noqa: E402
+from quality.process_model import CLASSES, synthetic_curves  # noqa: E402
+from quality.templates import fit_templates  # noqa: E402
+from quality.verdict import classify_curve, evaluate  # noqa: E402
 
 SIZES = ("M2", "M2.5", "M3", "M3.5", "M4", "M5")
 
@@ -21,7 +28,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--test-per-class", type=int, default=60)
-    ap.add_argument("-o", "--output", default="bench_quality_synthetic.png")
+    ap.add_argument("-o", "--out", "--output", dest="output", default=str(ROOT / "out" / "bench_quality" / "synthetic.png"),
+                    help="Where to write the figure (default out/bench_quality/synthetic.png).")
     a = ap.parse_args(argv)
     sizes = ("M2", "M5") if a.quick else SIZES
     n_test = 12 if a.quick else a.test_per_class
@@ -34,7 +42,7 @@ def main(argv=None):
         fit_s = time.perf_counter() - t0
         test = synthetic_curves(size, n_test, np.random.default_rng([200, k]))
         # the verdict sees only the curve: angle, torque and controller steps
-        pred = [classify_curve(Curve(c.angle_deg, c.torque_Nm, step=c.step), ts, guard=False).label for c in test]
+        pred = [classify_curve(Curve(c.angle_deg, c.torque_Nm, step=c.step), ts).label for c in test]
         truth = [c.label for c in test]
         r = evaluate(truth, pred, labels=ts.labels)
         tot_t += truth
@@ -81,6 +89,7 @@ def _plot(path, kept, rows):
     ax.set_ylabel("accuracy %  (8 training curves per class)")
     ax.set_title("accuracy per size; false accepts: " + ", ".join(f"{100 * r['false_accept_rate']:.1f}" for _, r in rows))
     fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     tmp = f"{path}.tmp{os.getpid()}.png"
     fig.savefig(tmp, dpi=90)
     plt.close(fig)

@@ -1,0 +1,135 @@
+"""One-class teaching with conformal acceptance: every fault class rejected from good runs alone,
+signs and phase detection, p-value calibration on fresh good curves, CLI defaults."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from cell.cli import build_parser, main
+from quality import Curve, fit_templates
+from quality.alt_process import simulate_forming
+from quality.process_model import FAULT_TO_CLASS, ScrewCase, random_params, simulate_tightening
+from quality.readers import write_csv_curve
+from quality.verdict import classify_curve
+
+FAULT_OF = {v: k for k, v in FAULT_TO_CLASS.items()}
+
+
+def _vdi(cls, n, seed, size="M3"):
+    rng = np.random.default_rng(seed)
+    return [simulate_tightening(ScrewCase(size, FAULT_OF[cls], f"{cls}{i}"), 0.0, rng, random_params(rng),
+                                period_s=float(rng.uniform(0.001, 0.003))) for i in range(n)]
+
+
+def _plain(c):
+    """The curve as a two-column export: no step column, no label."""
+    return Curve(c.angle_deg, c.torque_Nm, source=c.source)
+
+
+@pytest.fixture(scope="module")
+def good_vdi():
+    return fit_templates([Curve(c.angle_deg, c.torque_Nm, label="ok") for c in _vdi("ok", 40, 1)])
+
+
+@pytest.fixture(scope="module")
+def good_forming():
+    rng = np.random.default_rng(2)
+    return fit_templates([simulate_forming("ok", "M4", rng) for _ in range(40)])
+
+
+@pytest.mark.parametrize("cls", ["cross_thread", "free_spin", "rehit", "stripped"])
+def test_good_runs_alone_reject_every_fault_class(good_vdi, good_forming, cls):
+    for c in _vdi(cls, 6, 10):
+        v = classify_curve(_plain(c), good_vdi)
+        assert v.label != "ok", v.reason
+        assert v.p_value is not None and 0 < v.p_value <= 1 and v.reason
+    rng = np.random.default_rng(11)
+    for _ in range(6):
+        v = classify_curve(simulate_forming(cls, "M4", rng), good_forming)
+        assert v.label != "ok", v.reason
+        assert "negative" in v.direction  # the forming station signs its curves
+
+
+def test_fresh_good_runs_are_accepted_and_explained(good_vdi):
+    vs = [classify_curve(_plain(c), good_vdi) for c in _vdi("ok", 30, 12)]
+    assert sum(v.label == "ok" for v in vs) >= 27  # bound 3 components x 1/41 = 7 % expected at most
+    v = vs[0]
+    assert v.nearest == "ok" and v.direction.startswith("as recorded")
+    assert set(v.to_json()) >= {"label", "nearest", "nearest_distance", "p_value", "radius", "direction", "reason"}
+
+
+@pytest.mark.parametrize("sa,st", [(-1, 1), (1, -1), (-1, -1)])
+def test_sign_conventions_give_the_same_verdict(good_vdi, sa, st):
+    for c in _vdi("ok", 3, 13) + _vdi("stripped", 2, 14):
+        ref = classify_curve(_plain(c), good_vdi)
+        v = classify_curve(Curve(sa * c.angle_deg, st * c.torque_Nm), good_vdi)
+        assert v.label == ref.label and v.p_value == pytest.approx(ref.p_value)
+        assert v.nearest_distance == pytest.approx(ref.nearest_distance)
+        assert "own direction" in v.direction
+
+
+def test_unlike_every_template_is_never_ok(good_vdi):
+    a = np.linspace(0, 2000, 400)
+    for t in (np.full(400, 0.5), np.sin(a / 50.0) + 1.0, np.linspace(0, 3.0, 400)):
+        assert classify_curve(Curve(a, t), good_vdi).label != "ok"
+
+
+def test_p_values_are_calibrated_on_fresh_good_curves():
+    """Property: with exact conformal radii (alpha attainable), the share of fresh good curves
+    with p <= alpha is alpha within a binomial tolerance (calibration-set and test draws).
+    Shape alone (guard off) is one test, so p is the plain conformal p-value."""
+    alpha, n, R, m = 0.2, 40, 4, 60
+    hits = 0
+    for r in range(R):
+        ts = fit_templates([Curve(c.angle_deg, c.torque_Nm, label="ok") for c in _vdi("ok", n, [40, r])])
+        ps = [classify_curve(_plain(c), ts, guard=False, alpha=alpha).p_value for c in _vdi("ok", m, [41, r])]
+        hits += sum(p <= alpha for p in ps)
+    frac = hits / (R * m)
+    sd = math.sqrt(alpha * (1 - alpha) * (1 / (R * m) + 1 / (R * (n + 2))))
+    assert abs(frac - alpha) <= 3 * sd, (frac, sd)
+
+
+def test_cli_defaults_one_class_csv_and_flags(tmp_path, capsys):
+    good = tmp_path / "good"
+    good.mkdir()
+    for i, c in enumerate(_vdi("ok", 14, 20)):
+        write_csv_curve(good / f"g{i:02d}.csv", _plain(c))
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    for cls in ("cross_thread", "free_spin", "rehit", "stripped"):
+        write_csv_curve(bad / f"{cls}.csv", _plain(_vdi(cls, 1, 21)[0]))
+    tj = tmp_path / "t.json"
+    for flag in ("-o", "--out", "--output"):
+        assert main(["quality", "fit", str(good), "--good", flag, str(tj)]) == 0
+    capsys.readouterr()
+    assert main(["quality", "classify", str(tj), str(bad), "--json"]) == 0  # no flag needed to be safe
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 4 and all(r["label"] != "ok" for r in rows)
+    assert all(r["p_value"] is not None and r["reason"] and r["direction"] for r in rows)
+    for extra in (["--guard"], ["--no-guard"], ["--alpha", "0.05"]):
+        assert main(["quality", "classify", str(tj), str(bad), "--json", *extra]) == 0
+        assert all(r["label"] != "ok" for r in json.loads(capsys.readouterr().out))
+    png = tmp_path / "p.png"
+    assert main(["quality", "plot", str(tj), str(bad), str(good / "g00.csv"), "--out", str(png)]) == 0
+    assert png.stat().st_size > 5000
+    with pytest.raises(SystemExit) as e:
+        main(["quality", "classify", str(tj), str(bad), "--alpha", "2"])
+    assert e.value.code == 2
+    capsys.readouterr()
+    assert main(["quality", "fit", str(good), "-o", str(tj)]) == 2  # plain CSV carries no label
+    assert "screwcell: error:" in capsys.readouterr().err
+
+
+def test_every_quality_flag_has_a_sentence_of_help():
+    parser = build_parser()
+    q = next(a for a in parser._subparsers._group_actions[0].choices.items() if a[0] == "quality")[1]
+    verbs = q._subparsers._group_actions[0]
+    helps = {c.dest: c.help for c in verbs._choices_actions}
+    assert set(helps) == {"fit", "classify", "evaluate", "plot"}
+    for name, sp in verbs.choices.items():
+        assert helps[name][0].isupper() and helps[name].endswith(".")
+        for act in sp._actions:
+            if act.dest == "help":
+                continue
+            assert act.help and act.help[0].isupper() and act.help.endswith("."), (name, act.dest, act.help)
