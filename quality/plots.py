@@ -55,6 +55,7 @@ def plot_curves(ax, curves, verdicts=None, ts=None, labels=None, target_Nm: floa
         ax.plot(a, t, lw=0.9, color=colour, alpha=0.85, label=text if i < MAX_LEGEND else None)
         step = oc.step if oc.step is not None else detect_phases(t)
         names = tuple(oc.step_names) if oc.step is not None and oc.step_names else ("rundown", "final rise")
+        names = names + tuple(f"step {j + 1}" for j in range(len(names), int(step.max()) + 1))
         for b in np.nonzero(np.diff(step) != 0)[0] + 1:
             ax.plot(a[b], t[b], "|", color="k", ms=8, mew=1.0)
             s = int(step[b])

@@ -112,7 +112,11 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
             label, reason = UNKNOWN, (f"nearest template {near.label!r} at {dt[k]:.3g}, beyond its reject radius "
                                       f"{near.reject_radius:.3g}; p = {p:.3g}")
         else:
-            label, reason = near.label, f"nearest template {near.label!r} at {dt[k]:.3g}; p = {p:.3g}"
+            label, reason = near.label, (f"nearest template {near.label!r} at {dt[k]:.3g} (nearest ok template "
+                                         f"at {d_ok:.3g}); p = {p:.3g}")
+    m = len(acc["component_scores"])
+    if label != ts.ok_label and p <= m / (acc["n"] + 1) + 1e-12:
+        reason += f" (the smallest p {acc['n']} good runs can give: beyond every one of them)"
     if not exact:
         reason += (f" [{acc['n']} good runs are too few for alpha {a:g}: limits from the largest taught deviations"
                    f" and their tail]")
