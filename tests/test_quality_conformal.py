@@ -69,6 +69,21 @@ def test_sign_conventions_give_the_same_verdict(good_vdi, sa, st):
         assert "own direction" in v.direction
 
 
+def test_any_sampling_rate_and_early_stop(good_vdi):
+    """Every third sample (a slower export; the controller still records the shut-off sample that
+    stopped it) changes no verdict; a run cut off before its final rise (the controller stopped
+    early) is never ok."""
+    for c in _vdi("ok", 4, 15) + _vdi("stripped", 2, 16):
+        ref = classify_curve(_plain(c), good_vdi)
+        idx = np.unique(np.r_[np.arange(0, len(c), 3), len(c) - 1])
+        slow = classify_curve(Curve(c.angle_deg[idx], c.torque_Nm[idx]), good_vdi)
+        assert slow.label == ref.label
+    for c in _vdi("ok", 4, 17):
+        k = int(np.argmax(c.step == 1))
+        cut = classify_curve(Curve(c.angle_deg[: k // 2], c.torque_Nm[: k // 2]), good_vdi)
+        assert cut.label != "ok", cut.reason
+
+
 def test_unlike_every_template_is_never_ok(good_vdi):
     a = np.linspace(0, 2000, 400)
     for t in (np.full(400, 0.5), np.sin(a / 50.0) + 1.0, np.linspace(0, 3.0, 400)):

@@ -60,4 +60,6 @@ def test_simulated_screw_is_judged_from_its_curve(templates, fault, lateral, exp
     assert v.label == expect
     assert set(v.distances) == set(templates["M3"].labels)
     assert v.reverse_out == (expect != "ok")
+    # the observer passes the whole verdict through: p-value, direction, reason
+    assert v.p_value is not None and 0 < v.p_value <= 1 and v.reason and v.direction.startswith("as recorded")
     assert len(v.curve) > 20 and np.all(np.isfinite(v.curve.torque_Nm))
