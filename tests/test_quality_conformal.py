@@ -148,3 +148,19 @@ def test_every_quality_flag_has_a_sentence_of_help():
             if act.dest == "help":
                 continue
             assert act.help and act.help[0].isupper() and act.help.endswith("."), (name, act.dest, act.help)
+
+
+def test_old_templates_file_falls_back_to_the_guarded_previous_rule(good_vdi, tmp_path):
+    from quality.templates import TemplateSet
+    d = good_vdi.to_json()
+    d.pop("acceptance")
+    old = TemplateSet.from_json(d)
+    c = _vdi("stripped", 1, 30)[0]
+    v = classify_curve(_plain(c), old)
+    assert v.label != "ok" and v.p_value is None and "previous method" in v.reason
+
+
+def test_fit_refuses_a_bad_alpha():
+    from models.errors import InputError
+    with pytest.raises(InputError, match="alpha"):
+        fit_templates([Curve([0, 1, 2], [0, 1, 2], label="ok")], alpha=0.0)
