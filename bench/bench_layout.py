@@ -7,7 +7,8 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import bench_out, checkout_line, load_line  # noqa: E402  (puts this checkout first)
 
 from planning.job import DEFAULT_FOV_MM  # noqa: E402
 from planning.panel_generators import GENERATORS  # noqa: E402

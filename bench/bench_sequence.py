@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.distance import cdist
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import bench_out, checkout_line, load_line  # noqa: E402  (puts this checkout first)
 
 from planning.panel_generators import clustered_panel, uniform_panel  # noqa: E402
 from planning.sequence import Feeder, row_by_row  # noqa: E402

@@ -16,11 +16,11 @@ import io
 import json
 import pstats
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import bench_out, checkout_line, load_line  # noqa: E402  (puts this checkout first)
 
 from cell.simulate import LOG, read_log, run_simulation  # noqa: E402
 
@@ -70,35 +70,39 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="3 holes per panel")
     ap.add_argument("--max-holes", type=int, default=None, help="holes per panel (default: 3 quick, all full)")
     ap.add_argument("--no-profile", action="store_true")
-    ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON (always written to the run folder)")
     args = ap.parse_args(argv)
     max_holes = args.max_holes if args.max_holes is not None else (3 if args.quick else None)
     rows = []
-    with tempfile.TemporaryDirectory(prefix="bench_simulate_") as tmp:
-        for label, scen in CASES:
-            r = timed_run(scen, max_holes, Path(tmp) / scen)
-            r["label"] = label
-            rows.append(r)
-            print(f"  ran {label} ({scen}): {r['holes']} holes, {r['wall_s']:.0f} s wall", flush=True)
-        print(f"\nWhole-cell simulation speed ({'quick: ' if args.quick else ''}{max_holes or 'all'} holes per panel; "
-              "RTF = simulated / wall-clock time, > 1 = faster than real time)")
-        head = (f"{'panel':<12} {'scenario':<9} {'holes':>5} {'ok':>3} {'sim s':>7} {'wall s':>7} {'RTF':>5} "
-                f"{'build s':>7} {'1st hole wall s':>15} {'s/hole sim':>10} {'s/hole wall':>11} {'hole RTF':>8}")
-        print(head)
-        print("-" * len(head))
-        for r in rows:
-            hole_rtf = r["hole_sim_s"] / r["hole_wall_s"] if r["hole_wall_s"] == r["hole_wall_s"] and r["hole_wall_s"] > 0 else float("nan")
-            print(f"{r['label']:<12} {r['scenario']:<9} {r['holes']:>5} {r['ok']:>3} {r['sim_s']:>7.1f} {r['wall_s']:>7.1f} "
-                  f"{r['rtf']:>5.2f} {r['build_s']:>7.1f} {r['to_first_hole_wall_s']:>15.1f} {r['hole_sim_s']:>10.2f} "
-                  f"{r['hole_wall_s']:>11.2f} {hole_rtf:>8.2f}" + (f"  stopped: {r['error']}" if r["error"] else ""))
-        print("(1st hole wall s: framing, nine-point and offset calibration, plan and the first screw; "
-              "s/hole: the steady state after it)")
-        if args.json:
-            Path(args.json).write_text(json.dumps(rows, indent=2))
-        if not args.no_profile:
-            scen, n = CASES[0][1], 1
-            print(f"\nProfile: {scen}, {n} hole (cProfile, top 15 by cumulative time)")
-            print(profile_run(scen, n, Path(tmp) / "profile"))
+    tmp = bench_out("simulate", fresh=True)   # the runs' records are kept: out/bench/simulate/<stamp>/
+    print(checkout_line("cell"))
+    print(load_line())
+    print(f"runs in {tmp}")
+    for label, scen in CASES:
+        r = timed_run(scen, max_holes, Path(tmp) / scen)
+        r["label"] = label
+        rows.append(r)
+        print(f"  ran {label} ({scen}): {r['holes']} holes, {r['wall_s']:.0f} s wall", flush=True)
+    print(f"\nWhole-cell simulation speed ({'quick: ' if args.quick else ''}{max_holes or 'all'} holes per panel; "
+          "RTF = simulated / wall-clock time, > 1 = faster than real time)")
+    head = (f"{'panel':<12} {'scenario':<9} {'holes':>5} {'ok':>3} {'sim s':>7} {'wall s':>7} {'RTF':>5} "
+            f"{'build s':>7} {'1st hole wall s':>15} {'s/hole sim':>10} {'s/hole wall':>11} {'hole RTF':>8}")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        hole_rtf = r["hole_sim_s"] / r["hole_wall_s"] if r["hole_wall_s"] == r["hole_wall_s"] and r["hole_wall_s"] > 0 else float("nan")
+        print(f"{r['label']:<12} {r['scenario']:<9} {r['holes']:>5} {r['ok']:>3} {r['sim_s']:>7.1f} {r['wall_s']:>7.1f} "
+              f"{r['rtf']:>5.2f} {r['build_s']:>7.1f} {r['to_first_hole_wall_s']:>15.1f} {r['hole_sim_s']:>10.2f} "
+              f"{r['hole_wall_s']:>11.2f} {hole_rtf:>8.2f}" + (f"  stopped: {r['error']}" if r["error"] else ""))
+    print("(1st hole wall s: framing, nine-point and offset calibration, plan and the first screw; "
+          "s/hole: the steady state after it)")
+    (tmp / "rows.json").write_text(json.dumps(rows, indent=2))
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2))
+    if not args.no_profile:
+        scen, n = CASES[0][1], 1
+        print(f"\nProfile: {scen}, {n} hole (cProfile, top 15 by cumulative time)")
+        print(profile_run(scen, n, Path(tmp) / "profile"))
     return 0 if all(r["holes"] for r in rows) else 1
 
 

@@ -27,6 +27,31 @@ CONDITIONS = {
 }
 
 
+# Centre error (rms px, max px) measured on exactly these frames (seeds below) at commit cc107af
+# (bench helper, issue 14); each test allows 1.5x its own measured
+# level, so a regression of more than half the measured error fails. The spec limits
+# (<= 0.1 px rms, <= 0.3 px max; docs/perception.md) stay as the outer bound.
+MEASURED_FAST = {
+    "clean": (0.0067, 0.0124),
+    "ramp40_vignette_noise_texture": (0.0089, 0.0170),
+    "ramp40_other_direction": (0.0116, 0.0218),
+    "dark_chamfer": (0.0376, 0.0639),
+    "very_dark_chamfer": (0.0642, 0.1649),
+    "chamfer_like_surface": (0.0165, 0.0300),
+    "blur": (0.0163, 0.0234),
+    "dim": (0.0306, 0.0592),
+    "colour": (0.0093, 0.0191),
+}
+MEASURED_FULL = {"ramp40_vignette_noise_texture": (0.0113, 0.0195), "dark_chamfer": (0.0173, 0.0292)}
+MARGIN = 1.5
+
+
+def _within_measured(errs, measured):
+    rms, mx = float(np.sqrt(np.mean(errs ** 2))), float(errs.max())
+    assert rms <= min(MARGIN * measured[0], 0.1) and mx <= min(MARGIN * measured[1], 0.3), \
+        f"rms {rms:.4f} px, max {mx:.4f} px; measured {measured[0]:.4f} / {measured[1]:.4f} px"
+
+
 def _score(truth, det):
     """Match truth to detections (nearest within half a bore); centre errors of complete holes."""
     errs, sizes_ok, n_complete = [], 0, 0
@@ -63,7 +88,7 @@ def test_fast_camera_conditions(name):
     det = detect_holes(img, mm_per_px=FAST_MM_PER_PX)
     errs, sizes_ok, n = _score(truth, det)
     assert n >= 10
-    assert np.sqrt(np.mean(errs ** 2)) <= 0.1 and errs.max() <= 0.3, errs
+    _within_measured(errs, MEASURED_FAST[name])
     assert sizes_ok == n
 
 
@@ -76,7 +101,8 @@ def test_full_camera(name):
     img, truth = render_holes(layout, FULL_SHAPE, FULL_MM_PER_PX, cond)
     det = detect_holes(img, mm_per_px=FULL_MM_PER_PX)
     errs, sizes_ok, n = _score(truth, det)
-    assert np.sqrt(np.mean(errs ** 2)) <= 0.1 and errs.max() <= 0.3, errs
+    assert n >= 8
+    _within_measured(errs, MEASURED_FULL[name])
     assert sizes_ok == n
 
 
@@ -87,10 +113,11 @@ def test_diameters_and_unknown_scale():
     assert len(det) == 3 and all(h.size is None for h in det)
     for t in truth:
         h = min(det, key=lambda h: np.hypot(h.row_px - t.row_px, h.col_px - t.col_px))
-        assert np.hypot(h.row_px - t.row_px, h.col_px - t.col_px) < 0.1
+        # measured: centres <= 0.011 px, bore -0.33 %, countersink +0.12 % (1.5x allowed)
+        assert np.hypot(h.row_px - t.row_px, h.col_px - t.col_px) < 0.016
         # blur of the measurement level shrinks a radius by ~sigma^2/2r: well under 1 %
-        assert h.bore_px == pytest.approx(t.bore_px, rel=0.03)
-        assert h.countersink_px == pytest.approx(t.countersink_px, rel=0.03)
+        assert h.bore_px == pytest.approx(t.bore_px, rel=0.005)
+        assert h.countersink_px == pytest.approx(t.countersink_px, rel=0.002)
 
 
 def test_border_cut_hole_is_flagged():
@@ -134,7 +161,7 @@ def test_cli_detect_json(tmp_path, capsys):
     for h in out["holes"]:
         assert set(h) >= {"row_px", "col_px", "bore_px", "countersink_px", "complete", "size", "confidence"}
     m3 = min(out["holes"], key=lambda h: abs(h["row_px"] - 300.25))
-    assert m3["size"] == "M3" and abs(m3["col_px"] - 400.5) < 0.1
+    assert m3["size"] == "M3" and abs(m3["col_px"] - 400.5) < 0.01 and abs(m3["row_px"] - 300.25) < 0.01  # measured 0.0054
     assert main(["detect", str(path)]) == 0
     assert "2 hole(s)" in capsys.readouterr().out
 

@@ -8,14 +8,16 @@ from perception.synthetic import FAST_SHAPE, FULL_SHAPE, Conditions, render_hole
 HARD = dict(texture_dn=6.0, noise_dn=4.0, ramp=0.4, vignetting=0.3)
 
 
-@pytest.mark.parametrize("shape, mm_per_px, cond", [
-    (FAST_SHAPE, 0.07, Conditions(seed=1)),
-    (FAST_SHAPE, 0.07, Conditions(blur_px=1.2, seed=2, **HARD)),
-    (FAST_SHAPE, 0.07, Conditions(exposure=0.35, seed=3, **HARD)),
-    (FULL_SHAPE, 0.0175, Conditions(blur_px=2.0, seed=4, **HARD)),
-    (FULL_SHAPE, 0.07, Conditions(seed=5, colour=True, **HARD)),
+# The last value of each case is the worst centre error (px) measured on those two frames at
+# commit cc107af; the test allows 1.5x it (the spec limit 0.1 px stays the outer bound).
+@pytest.mark.parametrize("shape, mm_per_px, cond, measured_px", [
+    (FAST_SHAPE, 0.07, Conditions(seed=1), 0.0046),
+    (FAST_SHAPE, 0.07, Conditions(blur_px=1.2, seed=2, **HARD), 0.0166),
+    (FAST_SHAPE, 0.07, Conditions(exposure=0.35, seed=3, **HARD), 0.0124),
+    (FULL_SHAPE, 0.0175, Conditions(blur_px=2.0, seed=4, **HARD), 0.0363),
+    (FULL_SHAPE, 0.07, Conditions(seed=5, colour=True, **HARD), 0.0068),
 ])
-def test_marker_centre_subpixel(shape, mm_per_px, cond):
+def test_marker_centre_subpixel(shape, mm_per_px, cond, measured_px):
     rng = np.random.default_rng(cond.seed)
     errs = []
     for _ in range(2):
@@ -23,7 +25,7 @@ def test_marker_centre_subpixel(shape, mm_per_px, cond):
         img, truth = render_marker(centre, shape, mm_per_px, cond, square_angle_deg=rng.uniform(0, 90))
         got = find_marker_center(img)
         errs.append(np.hypot(got[0] - truth[0], got[1] - truth[1]))
-    assert max(errs) < 0.1, errs
+    assert max(errs) < min(1.5 * measured_px, 0.1), errs
 
 
 def test_marker_among_holes_and_scale_given():
@@ -36,7 +38,7 @@ def test_marker_among_holes_and_scale_given():
     mixed[500:620, 700:820] = holes_img[500:620, 700:820]
     for s in (None, 0.07):
         got = find_marker_center(mixed, mm_per_px=s)
-        assert np.hypot(got[0] - truth[0], got[1] - truth[1]) < 0.1
+        assert np.hypot(got[0] - truth[0], got[1] - truth[1]) < 0.0085   # measured 0.0056 px
 
 
 def test_no_marker_raises():
@@ -71,4 +73,4 @@ def test_find_dot_center_is_exact_on_a_supersampled_dot_under_a_light_ramp():
         img = bg * (1 - cover) + 12.0 * cover + rng.normal(0, 1.5, (H, W))
         r, c = find_dot_center(np.clip(img, 0, 255).astype(np.uint8), radius)
         errs.append(np.hypot(r - r_true, c - c_true))
-    assert max(errs) < 0.06, errs
+    assert max(errs) < 0.043, errs     # measured 0.028 px at commit cc107af (1.5x)

@@ -206,7 +206,8 @@ def test_exact_photo_maps_every_hole_and_recovers_the_correction():
     true_px = plate_to_px(xy, cam + off, th)
     assert np.max(np.hypot(*(res.correct(tr.predicted) - true_px).T)[:200]) < 1e-6
     assert math.isclose(res.rotation_rad, th, abs_tol=1e-9)
-    assert res.rms_px < 1e-6 and not np.isfinite(res.second_score) or res.margin > 5
+    assert res.rms_px < 1e-6
+    assert not np.isfinite(res.second_score) or res.margin > 5   # no alternative, or a distant one
 
 
 def test_target_absent_is_reported_unmatched_not_replaced_by_a_neighbour():

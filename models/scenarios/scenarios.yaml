@@ -34,23 +34,25 @@ ideal:
   plate: {max_xy_error_mm: 0.0, max_yaw_error_deg: 0.0}
   random_seed: 0
 
-# One of each injected fault, on seven holes of the paper plate (fast camera). Documented outcomes
+# One of each injected fault, on eight holes of the paper plate (fast camera). Documented outcomes
 # (see README "Faults"): missing_screw -> free spin, judged not ok, reversed, hole marked;
 # cross_thread -> an offset error at the bit, cross-threading, judged not ok, reversed;
 # occluded_hole / missing_hole -> hole not found after a re-centred photo, marked failed;
-# already_filled -> rehit, judged not ok; dropped_frame -> the frame is retaken (a note);
-# laser_dropout -> the reading is repeated during framing (counted in the framing record).
+# already_filled -> rehit, judged not ok; worn_thread -> stripping, judged stripped, reversed;
+# dropped_frame -> the frame is retaken (a note); laser_dropout -> the reading is repeated during
+# framing (counted in the framing record). tests/test_faults.py checks every one.
 faults:
   panel: paper_plate
   camera: {name: camera, width: 916, height: 687, focal: !FocalLength {x: 2142.857, y: 2142.857}, renderer_name: vtk}
   servo: {tolerance_mm: 0.025, accept_mm: 0.04}
-  holes: [P205, P204, P305, P304, P203, P202, P303]
+  holes: [P205, P204, P305, P304, P203, P302, P202, P303]
   faults:
     - {kind: missing_screw, hole_id: P205}
     - {kind: cross_thread, hole_id: P204}
     - {kind: occluded_hole, hole_id: P305}
     - {kind: missing_hole, hole_id: P304}
     - {kind: already_filled, hole_id: P203}
+    - {kind: worn_thread, hole_id: P302}
     - {kind: dropped_frame, index: 22}
     - {kind: laser_dropout, index: 4}
   random_seed: 1

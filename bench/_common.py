@@ -1,0 +1,55 @@
+"""What every bench shares: it measures the checkout it sits in (not an installed copy) and
+writes under that checkout's ``out/bench/``.
+
+Import it first, before any project module::
+
+    from _common import REPO, bench_out, checkout_line   # puts REPO first on sys.path
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+if not sys.path or Path(sys.path[0] or ".").resolve() != REPO:
+    sys.path.insert(0, str(REPO))
+os.environ.setdefault("DRAKE_ALLOW_NETWORK", "meshcat")
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def bench_out(name: str, fresh: bool = False) -> Path:
+    """``out/bench/<name>/`` of this checkout (created). ``fresh``: a new time-stamped folder
+    inside it, so a rerun never overwrites an earlier run's records."""
+    d = REPO / "out" / "bench" / name
+    if fresh:
+        d = d / f"{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}-{os.getpid()}"
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def checkout_line(module: str = "perception") -> str:
+    """One line naming the code measured: the imported package's folder and the git commit,
+    so a printed figure can be traced to the code that produced it."""
+    mod = __import__(module)
+    where = Path(mod.__file__).resolve().parent.parent
+    try:
+        rev = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, timeout=10).stdout.strip() or "?"
+        dirty = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        rev, dirty = "?", ""
+    note = "" if where == REPO else f"  WARNING: not this checkout ({REPO})"
+    return f"code: {where} at {rev}{' (modified)' if dirty else ''}{note}"
+
+
+def load_line() -> str:
+    """The machine's load when the bench ran: timings are only comparable as ratios."""
+    try:
+        la = os.getloadavg()
+        return f"machine: {os.cpu_count()} cores, load average {la[0]:.1f} / {la[1]:.1f} / {la[2]:.1f}"
+    except OSError:
+        return f"machine: {os.cpu_count()} cores"
