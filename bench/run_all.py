@@ -1,14 +1,18 @@
 """Run every ``bench/bench_*.py`` one after another (``--quick`` passed on if given), each
-one's output shown as it comes; exit non-zero if any of them fails."""
+one's output shown as it comes and kept in ``out/bench/logs/<stamp>/<bench>.txt``; exit non-zero
+if any of them fails. Every bench imports this checkout (``bench/_common.py``)."""
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 BENCH_DIR = Path(__file__).resolve().parent
+sys.path.insert(0, str(BENCH_DIR))
+from _common import REPO, bench_out, load_line  # noqa: E402
 
 
 def bench_scripts(pattern: str = "bench_*.py") -> list[Path]:
@@ -25,17 +29,28 @@ def main(argv=None) -> int:
         print("run_all: no bench scripts found", file=sys.stderr)
         return 1
     results = []
+    logs = bench_out("logs", fresh=True)
+    print(f"run_all: {len(scripts)} benches of {REPO}; {load_line()}; logs in {logs}", flush=True)
     for path in scripts:
-        cmd = [sys.executable, str(path)] + (["--quick"] if args.quick else [])
+        cmd = [sys.executable, "-u", str(path)] + (["--quick"] if args.quick else [])
         print(f"\n===== {path.name}{' --quick' if args.quick else ''} =====", flush=True)
         t0 = time.perf_counter()
-        rc = subprocess.call(cmd, cwd=BENCH_DIR.parent)
+        with open(logs / f"{path.stem}.txt", "w", encoding="utf-8") as log:
+            proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                    env=dict(os.environ, PYTHONPATH=os.pathsep.join(
+                                        [str(REPO)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])))
+            for line in proc.stdout:
+                sys.stdout.write(line)
+                sys.stdout.flush()
+                log.write(line)
+            rc = proc.wait()
         dt = time.perf_counter() - t0
         results.append((path.name, rc, dt))
         print(f"===== {path.name}: {'ok' if rc == 0 else f'FAILED (exit {rc})'} in {dt:.0f} s =====", flush=True)
     print("\nbench summary")
     for name, rc, dt in results:
         print(f"  {name:<32} {'ok' if rc == 0 else f'FAILED ({rc})':<12} {dt:7.0f} s")
+    (logs / "summary.txt").write_text("".join(f"{n} {rc} {dt:.0f}\n" for n, rc, dt in results))
     failed = [n for n, rc, _ in results if rc != 0]
     if failed:
         print(f"run_all: {len(failed)} bench(es) failed: {', '.join(failed)}", file=sys.stderr)
