@@ -6,7 +6,9 @@ Two offset moves, both planned with the controller's nominal model:
 
 * general IK: the driver axis put over the point by IK with the camera's orientation (all six
   joints move, the flange shifts by the 70 mm camera-driver spacing);
-* J6 half turn: the planner's driver stop (``planning.ik.StopIk.driver``), joints 1-5 unchanged.
+* J6 half turn: the planner's driver stop (``planning.ik.StopIk.driver``), joints 1-5 unchanged;
+* J6 turned back: the alternating cell's other orientation (camera half-turned over the point,
+  then the driver turned back over it), each orientation calibrated on its own.
 
 For each, e(p) = true driver hit - true camera hit (plate plane, mm) at points p over the plate.
 The offset calibration measures e once, at the coupon's press point, and subtracts it, so what
@@ -30,9 +32,10 @@ from _common import bench_out, checkout_line, load_line  # noqa: E402  (puts thi
 from cell.scenario import load_scenario  # noqa: E402
 from cell.station import coupon_layout_F, sample_truth  # noqa: E402
 from models.arm import UR5E_DH, fk_flange  # noqa: E402
-from models.end_effector import tool_frame_offsets  # noqa: E402
-from planning.ik import R_F_TOOL, StopIk  # noqa: E402
+from models.end_effector import WORKING_DISTANCE, tool_frame_offsets  # noqa: E402
+from planning.ik import R_F_DRIVER, R_F_TOOL, StopIk  # noqa: E402
 
+MOVES = ("general IK", "J6 half turn", "J6 turned back")
 GRID = (7, 4)          # 28 points per panel, over the plate inset by 10 %
 
 
@@ -43,10 +46,9 @@ def axis_hit_F(X_FW, dh, q, frame):
     return (o - o[2] / d[2] * d)[:2] * 1e3
 
 
-def general_ik_driver(q_cam, X_WF, p_F_m, frame, iters=30):
-    """Nominal-model IK by Gauss-Newton: the driver axis frame at p (plate face), with the
-    camera stop's orientation, started from the camera stop (every joint moves)."""
-    R_goal = X_WF[:3, :3] @ R_F_TOOL
+def nominal_ik(q0, X_WF, p_F_m, frame, R_F, iters=30):
+    """Nominal-model IK by Gauss-Newton: ``frame`` at p with axes R_F (in {F}), from q0."""
+    R_goal = X_WF[:3, :3] @ R_F
     p_goal = X_WF[:3, :3] @ p_F_m + X_WF[:3, 3]
 
     def residual(q):
@@ -55,7 +57,7 @@ def general_ik_driver(q_cam, X_WF, p_F_m, frame, iters=30):
         w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
         return np.r_[p_goal - T[:3, 3], w]
 
-    q = np.array(q_cam, float)
+    q = np.array(q0, float)
     for _ in range(iters):
         r = residual(q)
         if np.linalg.norm(r) < 1e-12:
@@ -66,7 +68,7 @@ def general_ik_driver(q_cam, X_WF, p_F_m, frame, iters=30):
             dq[k] = 1e-7
             J[:, k] = -(residual(q + dq) - r) / 1e-7
         q = q + np.linalg.lstsq(J, r, rcond=1e-10)[0]
-    assert np.linalg.norm(residual(q)[:3]) < 1e-9, "general IK did not converge"
+    assert np.linalg.norm(residual(q)) < 1e-9, "nominal IK did not converge"
     return q
 
 
@@ -83,20 +85,28 @@ def one_cell(scen_name: str, seed: int, grid) -> dict:
     ys = np.linspace(0.1, 0.9, grid[1]) * p.height_mm
     press = coupon_layout_F(p)["press"]
     pts = [tuple(press)] + [(x, y) for y in ys for x in xs]
-    e = {"general IK": [], "J6 half turn": []}
+    e = {name: [] for name in MOVES}
     nominal_err = 0.0
     j15 = 0.0
     q = None
     for (x, y) in pts:
+        pF = np.array([x, y, 0.0]) * 1e-3
         qc = solver.camera((x, y), q).q
         q = qc
-        moves = {"general IK": general_ik_driver(qc, X_WF, np.array([x, y, 0.0]) * 1e-3, nom["driver_axis"]),
-                 "J6 half turn": solver.driver((x, y), qc).q}
-        j15 = max(j15, float(np.max(np.abs(moves["J6 half turn"][:5] - qc[:5]))))
-        cam_true = axis_hit_F(X_FW, truth.dh_true, qc, true["camera_optical"])
-        for name, qd in moves.items():
-            e[name].append(axis_hit_F(X_FW, truth.dh_true, qd, true["driver_axis"]) - cam_true)
-            nom_e = axis_hit_F(X_FW, UR5E_DH, qd, nom["driver_axis"]) - axis_hit_F(X_FW, UR5E_DH, qc, nom["camera_optical"])
+        qd = solver.driver((x, y), qc).q
+        # the alternating cell's other orientation: camera half-turned over p, then turned back
+        qc_b = nominal_ik(qd, X_WF, pF + [0.0, 0.0, WORKING_DISTANCE], nom["camera_optical"], R_F_DRIVER)
+        qd_b = qc_b.copy()
+        qd_b[5] += np.pi if qd_b[5] < 0 else -np.pi     # the nominal self-check below confirms it is the driver stop
+        pairs = {"general IK": (qc, nominal_ik(qc, X_WF, pF, nom["driver_axis"], R_F_TOOL)),
+                 "J6 half turn": (qc, qd), "J6 turned back": (qc_b, qd_b)}
+        for name in ("J6 half turn", "J6 turned back"):
+            a, b = pairs[name]
+            j15 = max(j15, float(np.max(np.abs(a[:5] - b[:5]))))
+        for name, (a, b) in pairs.items():
+            e[name].append(axis_hit_F(X_FW, truth.dh_true, b, true["driver_axis"])
+                           - axis_hit_F(X_FW, truth.dh_true, a, true["camera_optical"]))
+            nom_e = axis_hit_F(X_FW, UR5E_DH, b, nom["driver_axis"]) - axis_hit_F(X_FW, UR5E_DH, a, nom["camera_optical"])
             nominal_err = max(nominal_err, float(np.hypot(*nom_e)))
     out = {"scenario": scen_name, "panel": p.name, "seed": seed, "points": len(pts) - 1,
            "nominal_model_error_mm": nominal_err, "j6_move_joints_1_5_rad": j15}
@@ -104,9 +114,10 @@ def one_cell(scen_name: str, seed: int, grid) -> dict:
         v = np.array(v)
         mag = np.hypot(*v[1:].T)
         resid = np.hypot(*(v[1:] - v[0]).T)        # after the offset calibration at the coupon
-        out[name] = {"error_min_mm": float(mag.min()), "error_max_mm": float(mag.max()),
+        out[name] = {"coupon_offset_mm": v[0].tolist(), "error_min_mm": float(mag.min()), "error_max_mm": float(mag.max()),
                      "residual_max_mm": float(resid.max()),
                      "spread_mm": float(max(np.hypot(*(a - b)) for a in v[1:] for b in v[1:]))}
+    out["orientation_offset_difference_mm"] = float(np.hypot(*(np.array(e["J6 half turn"][0]) + e["J6 turned back"][0])))
     return out
 
 
@@ -131,13 +142,14 @@ def main(argv=None) -> int:
         for seed in seeds:
             r = one_cell(s, seed, GRID)
             rows.append(r)
-            for name in ("general IK", "J6 half turn"):
+            for name in MOVES:
                 m = r[name]
                 print(f"{s:<12} {seed:>4} {name:<13} {m['error_min_mm']:10.3f} {m['error_max_mm']:10.3f} "
                       f"{m['residual_max_mm']:15.4f} {m['spread_mm']:9.4f}")
-            print(f"{'':<12} {'':>4} (nominal model self-check: {r['nominal_model_error_mm']:.1e} mm; J6 move changes "
-                  f"joints 1-5 by {r['j6_move_joints_1_5_rad']:.1e} rad)")
-    for name in ("general IK", "J6 half turn"):
+            print(f"{'':<12} {'':>4} (the two J6 orientations' coupon offsets differ by "
+                  f"{r['orientation_offset_difference_mm']:.4f} mm beyond a sign change; nominal model self-check: "
+                  f"{r['nominal_model_error_mm']:.1e} mm; J6 moves change joints 1-5 by {r['j6_move_joints_1_5_rad']:.1e} rad)")
+    for name in MOVES:
         lo = min(r[name]["error_min_mm"] for r in rows)
         hi = max(r[name]["error_max_mm"] for r in rows)
         res = max(r[name]["residual_max_mm"] for r in rows)
