@@ -88,6 +88,7 @@ def one_cell(scen_name: str, seed: int, grid) -> dict:
     e = {name: [] for name in MOVES}
     nominal_err = 0.0
     j15 = 0.0
+    absolute = []
     q = None
     for (x, y) in pts:
         pF = np.array([x, y, 0.0]) * 1e-3
@@ -100,6 +101,8 @@ def one_cell(scen_name: str, seed: int, grid) -> dict:
         qd_b[5] += np.pi if qd_b[5] < 0 else -np.pi     # the nominal self-check below confirms it is the driver stop
         pairs = {"general IK": (qc, nominal_ik(qc, X_WF, pF, nom["driver_axis"], R_F_TOOL)),
                  "J6 half turn": (qc, qd), "J6 turned back": (qc_b, qd_b)}
+        for qq, f in ((qc, nom["camera_optical"]), (qd, nom["driver_axis"])):   # cell/sweep.py's definition
+            absolute.append(1e3 * np.linalg.norm((fk_flange(UR5E_DH, qq) @ f - fk_flange(truth.dh_true, qq) @ f)[:3, 3]))
         for name in ("J6 half turn", "J6 turned back"):
             a, b = pairs[name]
             j15 = max(j15, float(np.max(np.abs(a[:5] - b[:5]))))
@@ -109,7 +112,8 @@ def one_cell(scen_name: str, seed: int, grid) -> dict:
             nom_e = axis_hit_F(X_FW, UR5E_DH, b, nom["driver_axis"]) - axis_hit_F(X_FW, UR5E_DH, a, nom["camera_optical"])
             nominal_err = max(nominal_err, float(np.hypot(*nom_e)))
     out = {"scenario": scen_name, "panel": p.name, "seed": seed, "points": len(pts) - 1,
-           "nominal_model_error_mm": nominal_err, "j6_move_joints_1_5_rad": j15}
+           "nominal_model_error_mm": nominal_err, "j6_move_joints_1_5_rad": j15,
+           "arm_absolute_error_mm": float(np.mean(absolute))}
     for name, v in e.items():
         v = np.array(v)
         mag = np.hypot(*v[1:].T)
@@ -146,7 +150,8 @@ def main(argv=None) -> int:
                 m = r[name]
                 print(f"{s:<12} {seed:>4} {name:<13} {m['error_min_mm']:10.3f} {m['error_max_mm']:10.3f} "
                       f"{m['residual_max_mm']:15.4f} {m['spread_mm']:9.4f}")
-            print(f"{'':<12} {'':>4} (the two J6 orientations' coupon offsets differ by "
+            print(f"{'':<12} {'':>4} (arm absolute error {r['arm_absolute_error_mm']:.2f} mm, mean over the camera and "
+                  f"driver stops; the two J6 orientations' coupon offsets differ by "
                   f"{r['orientation_offset_difference_mm']:.4f} mm beyond a sign change; nominal model self-check: "
                   f"{r['nominal_model_error_mm']:.1e} mm; J6 moves change joints 1-5 by {r['j6_move_joints_1_5_rad']:.1e} rad)")
     for name in MOVES:
