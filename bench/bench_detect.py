@@ -133,6 +133,7 @@ def best_time(fn, reps):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="three conditions, two tuning frames, two blurs")
+    ap.add_argument("--frames", type=int, default=1, help="scored frames per condition (seeds 100 + i + 10 k)")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -153,8 +154,11 @@ def main(argv=None) -> int:
               f"minDist {hough_geometry(s)['minDist']:.0f} px")
         print(f"{'condition':<28} {'holes':>5} | {'detect: found':>13} {'fp':>3} {'rms px':>7} {'max px':>7} {'size':>5} "
               f"{'ms':>7} | {'hough: found':>12} {'fp':>4} {'rms px':>7} {'max px':>7} {'ms':>7} | {'ratio':>6}")
-        for name, kw in cases.items():
-            img, truth = frame(shape, s, n, kw, 100 + list(CASES).index(name))   # same frame in --quick
+        for (name, kw), k in itertools.product(cases.items(), range(args.frames)):
+            # seed from the condition's place in CASES: --quick scores the same frames
+            img, truth = frame(shape, s, n, kw, 100 + list(CASES).index(name) + 10 * k)
+            if k:
+                name = f"{name} #{k + 1}"
             # interleaved, best of reps: a load change hits both alike
             t_det = t_h = np.inf
             for _ in range(reps):
