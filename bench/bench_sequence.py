@@ -4,6 +4,7 @@ cycle time vs the baseline for a dense panel (ruckig cost, blow-feed and present
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -54,6 +55,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     sizes = (100,) if args.quick else (100, 500, 1000)
     seeds = (0,) if args.quick else (0, 1)
+    print(checkout_line("planning"))
+    print(load_line() + " (times are comparable only as ratios within this run)")
+    rows = []
     solve_tour(cdist(np.zeros((20, 2)) + np.arange(20)[:, None], np.zeros((20, 2)) + np.arange(20)[:, None]), 0.01)
     print("Euclidean closed tours, uniform random holes on 500 x 200 mm (lengths in mm)")
     print(f"{'holes':>5} {'seed':>4} {'ours':>9} {'t s':>5} {'LKH-3':>9} {'t s':>6} {'gap %':>6} "
@@ -70,6 +74,8 @@ def main(argv=None):
             t_lkh = time.perf_counter() - t
             ort = tour_cost(D, ortools(D, 1 if args.quick else 5))
             base = tour_cost(D, row_by_row(P, 5.0))
+            rows.append({"holes": n, "seed": s, "ours_mm": ours, "t_ours_s": t_ours, "lkh_mm": ref, "t_lkh_s": t_lkh,
+                         "ortools_mm": ort, "row_by_row_mm": base})
             print(f"{n:>5} {s:>4} {ours:>9.1f} {t_ours:>5.2f} {ref:>9.1f} {t_lkh:>6.1f} {100 * (ours / ref - 1):>6.2f} "
                   f"{ort:>9.1f} {100 * (ort / ref - 1):>6.2f} {base:>10.1f} {100 * (1 - ours / base):>9.1f}")
 
@@ -87,6 +93,9 @@ def main(argv=None):
         print(f"{feeder.kind:>9} {len(plan.photos):>6} {len(plan.baseline_layout.photos):>5} {plan.cycle_time_s:>8.1f} "
               f"{plan.baseline_cycle_time_s:>10.1f} {100 * plan.reduction:>6.1f} {ts['layout']:>8.2f} {ts['ik']:>6.2f} "
               f"{ts['sequence']:>6.2f}")
+        rows.append({"feeder": feeder.kind, "photos": len(plan.photos), "cycle_s": plan.cycle_time_s,
+                     "baseline_cycle_s": plan.baseline_cycle_time_s, "timing_s": ts})
+    (bench_out("sequence") / "sequence.json").write_text(json.dumps(rows, indent=1, default=float))
     return 0
 
 
