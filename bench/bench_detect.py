@@ -191,10 +191,15 @@ def main(argv=None) -> int:
               f"max {sm['det_max']:.4f} px; tuned Hough found {sm['h_found']}/{sm['n']} (fp {sm['h_fp']}), rms "
               f"{sm['h_rms']:.3f} px, max {sm['h_max']:.3f} px; detect {sm['det_ms_lo']:.0f}-{sm['det_ms_hi']:.0f} ms per frame; "
               f"Hough/detect time {sm['ratio_lo']:.2f}-{sm['ratio_hi']:.2f}")
-        if sm["ratio_lo"] < 1.0:
-            faster = 1.0 / sm["ratio_lo"], 1.0 / sm["ratio_hi"]
-            print(f"  -> at {label} the tuned Hough is FASTER than detect_holes (by {min(faster):.1f}-{max(faster):.1f}x); "
-                  f"detect_holes is {sm['h_rms'] / sm['det_rms']:.0f}x more accurate and also gives sizes and rims")
+        acc = f"detect_holes is {sm['h_rms'] / sm['det_rms']:.0f}x more accurate and also gives sizes and rims"
+        if sm["ratio_hi"] < 1.0:
+            print(f"  -> at {label} the tuned Hough is FASTER than detect_holes on every frame (by "
+                  f"{1.0 / sm['ratio_hi']:.1f}-{1.0 / sm['ratio_lo']:.1f}x); {acc}")
+        elif sm["ratio_lo"] < 1.0:
+            print(f"  -> at {label} the tuned Hough is faster on some frames (ratio {sm['ratio_lo']:.2f}-"
+                  f"{sm['ratio_hi']:.2f}): detect_holes has no reliable speed advantage here; {acc}")
+        if sm["det_found"] < sm["n"] or sm["det_fp"]:
+            print(f"  -> detect_holes MISSED {sm['n'] - sm['det_found']} and falsely found {sm['det_fp']} at {label}")
     (bench_out("detect") / "detect.json").write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
     return 0
 
