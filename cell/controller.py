@@ -79,10 +79,19 @@ class Emit:
 
 
 @dataclass
-class Probe:
-    """Ask the simulation-only scorer to record the truth now (tag + context)."""
-    tag: str
-    info: dict
+class Compute:
+    """The controller computes (perception, IK, planning): the arm holds still this long. The
+    duration comes from the latency model (``cell.latency``), never from the wall clock."""
+    what: str
+    duration_s: float
+
+
+@dataclass
+class Frame:
+    """The result of ``Photo``: the grey image (copied out of Drake's cache) and its trigger
+    number, the key under which the simulation's scorer records the truth of that instant."""
+    image: np.ndarray
+    number: int
 
 
 @dataclass
@@ -104,7 +113,6 @@ class ControllerState:
     screw_size: str = ""
     verdict_seq: dict = field(default_factory=dict)
     events: list = field(default_factory=list)      # shared, append-only
-    probe: tuple = (0, "", {})
     finished: bool = False
     error: str | None = None
 
@@ -119,7 +127,7 @@ class CellController(LeafSystem):
         super().__init__()
         self._factory = program_factory
         self._plan_move = plan_move
-        self._q_start = np.asarray(q_start, float)
+        q_start = np.asarray(q_start, float)
         w, h = image_size
         self.image_size = (h, w)          # rows, cols
         self.sizes = list(sizes)
@@ -132,7 +140,7 @@ class CellController(LeafSystem):
         from .torque_observer import ObserverVerdict
 
         self._verdicts = {s: self.DeclareAbstractInputPort(f"verdict.{s}", AbstractValue.Make(ObserverVerdict())) for s in self.sizes}
-        self._state = self.DeclareAbstractState(AbstractValue.Make(ControllerState(q_hold=self._q_start.copy())))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(ControllerState(q_hold=q_start.copy())))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
         self.DeclareVectorOutputPort("arm.position_commanded", 6, self._calc_q, {self.all_state_ticket(), self.time_ticket()})
         self.DeclareVectorOutputPort("slide.extend", 1, lambda c, o: o.SetAtIndex(0, self._st(c).slide_extend), {self.all_state_ticket()})
@@ -142,8 +150,6 @@ class CellController(LeafSystem):
         self.DeclareAbstractOutputPort("driver.screw_size", lambda: AbstractValue.Make(""), lambda c, o: o.set_value(self._st(c).screw_size),
                                        {self.all_state_ticket()})
         self.DeclareAbstractOutputPort("controller.events", lambda: AbstractValue.Make([]), lambda c, o: o.set_value(self._st(c).events),
-                                       {self.all_state_ticket()})
-        self.DeclareAbstractOutputPort("controller.probe", lambda: AbstractValue.Make((0, "", {})), lambda c, o: o.set_value(self._st(c).probe),
                                        {self.all_state_ticket()})
         self.DeclareAbstractOutputPort("controller.mode", lambda: AbstractValue.Make(""),
                                        lambda c, o: o.set_value("done" if self._st(c).finished else self._st(c).mode), {self.all_state_ticket()})
@@ -211,8 +217,6 @@ class CellController(LeafSystem):
         elif isinstance(a, Emit):
             a.record.setdefault("t_emit", t)
             s.events.append(a.record)
-        elif isinstance(a, Probe):
-            s.probe = (s.probe[0] + 1, a.tag, dict(a.info))
 
     def _poll(self, s, context, t):
         """(done, result) of the running action."""
@@ -233,7 +237,7 @@ class CellController(LeafSystem):
             if isinstance(a, LaserReading):
                 return True, float(self._laser.Eval(context)[0])
             img = self._img.Eval(context).data
-            return True, np.array(img[:, :, 0], dtype=np.uint8, copy=True)   # copy out of Drake's cache
+            return True, Frame(np.array(img[:, :, 0], dtype=np.uint8, copy=True), s.frame)   # copy out of Drake's cache
         if isinstance(a, Slide):
             target = SLIDE_STROKE if a.extend else 0.0
             return abs(self._slide.Eval(context)[0] - target) < SLIDE_WINDOW_M, None
@@ -256,7 +260,9 @@ class CellController(LeafSystem):
             return True, None
         if isinstance(a, Wait):
             return t >= s.action_t0 + a.duration_s, None
-        return True, None   # Emit, Probe: instantaneous
+        if isinstance(a, Compute):
+            return t >= s.action_t0 + a.duration_s - 1e-9, None
+        return True, None   # Emit: instantaneous
 
 
 class _NoneResult:

@@ -1,19 +1,27 @@
 """The whole cell: station (the world) + controller + torque observers + scorer, one Diagram.
 
 ``MakeCellDiagram`` is what ``screwcell simulate`` runs. The controller side (controller,
-observers) sees only the station's hardware ports; the scorer reads the ``sim.`` ports.
+observers, spindle gate) sees only the station's hardware ports and is built from its own
+``ControllerConfig`` (``controller_config``: what a cell engineer would enter in the real
+controller, derived here from the scenario), never from the Scenario itself, so arm errors,
+faults and the seed cannot leak into it. The scorer (``sim.scorer``) alone reads ``sim.`` ports.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from .controller import PERIOD_S, CellController
+from .latency import Latency
 from .program import CellProgram
 from .scorer import Scorer
 from .station import MakeCellStation, camera_intrinsics, sample_truth
+from .steps.base import ControllerConfig, FeederConfig
+
+CONTROLLER_SIDE = ("controller", "driver.spindle_gate", "observer.")   # system name prefixes
 
 
 class SpindleGate(LeafSystem):
@@ -37,7 +45,27 @@ class Cell:
     scorer: Scorer
     program: CellProgram
     truth: object
-    visualizer: object = None
+    config: ControllerConfig = None
+    q_start: object = None            # initial arm joint angles (the controller's home pose)
+    visualizer: object = None         # set by the run loop when it records
+    meshcat: object = None
+
+
+def controller_config(scenario) -> ControllerConfig:
+    """The controller's own configuration, from the scenario's *nominal* fields only: the
+    camera's nominal intrinsics and size, the laser's datasheet noise, servo tolerances,
+    feeding, calibration modes, the holes to screw and the latency model."""
+    intr = camera_intrinsics(scenario)
+    sv, sd = scenario.servo, scenario.screwdriver
+    return ControllerConfig(
+        image_rows=int(scenario.camera.height), image_cols=int(scenario.camera.width), focal_x_px=float(intr.focal_x()),
+        laser_noise_sigma_mm=float(scenario.laser.noise_sigma_mm),
+        servo_tolerance_mm=sv.tolerance_mm, servo_accept_mm=sv.accept_mm, servo_target_iterations=sv.target_iterations,
+        servo_max_iterations=sv.max_iterations, servo_settle_s=sv.settle_s,
+        feed=sd.feed, feeders=tuple(FeederConfig(f.size, tuple(f.position_mm)) for f in sd.feeders),
+        nine_point=scenario.calibration.nine_point, offset=scenario.calibration.offset,
+        fov_margin_mm=scenario.fov_margin_mm, holes=tuple(scenario.holes), max_holes=int(scenario.max_holes),
+        latency=copy.deepcopy(getattr(scenario, "latency", None) or Latency()))
 
 
 def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=None, templates=None, log=None) -> Cell:
@@ -53,12 +81,11 @@ def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=Non
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeCellStation(scenario, meshcat=meshcat, truth=truth))
     intr = camera_intrinsics(scenario)
-    program = CellProgram(scenario, panel, truth.X_WF_nominal, (scenario.camera.height, scenario.camera.width),
-                          intr.focal_x(), skip_holes=skip_holes, saved_calibration=saved_calibration, log=log)
-    solver = program.solver(truth.X_WF_nominal)
-    q_start = solver.camera((panel.width_mm / 2, panel.height_mm / 2)).q
+    config = controller_config(scenario)
+    program = CellProgram(config, panel, truth.X_WF_nominal, skip_holes=skip_holes, saved_calibration=saved_calibration, log=log)
+    q_start = program.home_q()
     controller = builder.AddNamedSystem("controller", CellController(
-        program.run, q_start, (scenario.camera.width, scenario.camera.height), sizes, plan_move))
+        program.run, q_start, (config.image_cols, config.image_rows), sizes, plan_move))
     for name in ("arm.position_measured", "arm.velocity_estimated", "camera.rgb_image", "laser.distance", "slide.position", "driver.done"):
         builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
     for name in ("arm.position_commanded", "slide.extend", "camera.trigger", "laser.trigger", "driver.spindle_command"):
@@ -73,10 +100,15 @@ def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=Non
         builder.Connect(station.GetOutputPort("driver.controller_step"), obs.GetInputPort("controller_step"))
         builder.Connect(gate.GetOutputPort(f"command.{s}"), obs.GetInputPort("spindle_command"))
         builder.Connect(obs.GetOutputPort("verdict"), controller.GetInputPort(f"verdict.{s}"))
-    scorer = builder.AddNamedSystem("sim.scorer", Scorer(truth.X_WF_true, truth.hole_xyz_W, PERIOD_S, intr, program.centre))
-    builder.Connect(controller.GetOutputPort("controller.probe"), scorer.GetInputPort("probe"))
+    scorer = builder.AddNamedSystem("sim.scorer", Scorer(truth.X_WF_true, truth.hole_xyz_W, PERIOD_S, intr, config.centre_px))
     builder.Connect(station.GetOutputPort("sim.camera_pose"), scorer.GetInputPort("camera_pose"))
     builder.Connect(station.GetOutputPort("sim.bit_hole"), scorer.GetInputPort("bit_hole"))
+    builder.Connect(controller.GetOutputPort("camera.trigger"), scorer.GetInputPort("camera_trigger"))
+    builder.Connect(controller.GetOutputPort("driver.spindle_command"), scorer.GetInputPort("spindle_command"))
+    builder.Connect(controller.GetOutputPort("controller.events"), scorer.GetInputPort("events"))
+    builder.ExportOutput(scorer.GetOutputPort("scored_events"), "sim.scored_events")
+    builder.ExportOutput(controller.GetOutputPort("controller.events"), "controller.events")
+    builder.ExportOutput(controller.GetOutputPort("controller.mode"), "controller.mode")
     diagram = builder.Build()
     diagram.set_name("screwcell")
-    return Cell(diagram, station, controller, scorer, program, truth)
+    return Cell(diagram, station, controller, scorer, program, truth, config, q_start)

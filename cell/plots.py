@@ -7,15 +7,16 @@ from pathlib import Path
 import numpy as np
 
 
-def _save(fig, path: Path):
-    from .simulate import atomic_write
+from .records import atomic_write
 
+
+def _save(fig, path: Path):
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     atomic_write(path, buf.getvalue())
 
 
-def write_plots(out, cell, report, records, events):
+def write_plots(out, panel, report, records, events=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -26,7 +27,7 @@ def write_plots(out, cell, report, records, events):
     _curves(plt, d, out, records)
     _frechet(plt, d, records)
     _positioning(plt, d, records)
-    _plan_map(plt, d, cell, report, records)
+    _plan_map(plt, d, panel, report, records)
     plt.close("all")
 
 
@@ -53,17 +54,25 @@ def _curves(plt, d, out, records):
     _save(fig, d / "curves.png")
 
 
+FRECHET_MARKERS = "osD^v<>ph*"
+
+
 def _frechet(plt, d, records):
-    """Frechet distance of each screw to every template (the paper's Fig. 19)."""
+    """Frechet distance of each screw to every template (the paper's Fig. 19). Each class has
+    its own marker, size and a small sideways offset, hollow markers over filled ones, so that
+    equal distances to two templates never hide one class under the other."""
     rs = [r for r in records if (r.get("verdict") or {}).get("distances")]
     if not rs:
         return
-    labels = sorted({k for r in rs for k in r["verdict"]["distances"]})
+    labels = sorted({k for r in rs for k in r["verdict"]["distances"]}, key=lambda k: (k != "ok", k))
     fig, ax = plt.subplots(figsize=(max(6, 0.25 * len(rs) + 3), 3.8))
     x = np.arange(len(rs))
-    for lab in labels:
+    n = len(labels)
+    for i, lab in enumerate(labels):
         y = [r["verdict"]["distances"].get(lab, np.nan) for r in rs]
-        ax.plot(x, y, "o-" if lab == "ok" else "s--", ms=3, lw=1, label=lab)
+        dx = 0.5 * (i - (n - 1) / 2) / max(n, 1)
+        ax.plot(x + dx, y, ls="-" if lab == "ok" else "--", lw=0.8, alpha=0.6, marker=FRECHET_MARKERS[i % len(FRECHET_MARKERS)],
+                ms=7 - 3.5 * i / max(n - 1, 1), mfc="none" if i else None, mew=1.0, label=lab, zorder=3 + i)
     ax.set_yscale("log")
     ax.set_xticks(x)
     ax.set_xticklabels([r["hole_id"] for r in rs], rotation=90, fontsize=6)
@@ -90,6 +99,9 @@ def _positioning(plt, d, records):
     ax.plot([], [], ":", color="tab:orange", label="camera, measured")
     ax.axhline(0.05, color="tab:red", lw=0.8, ls="--", label="0.05 mm")
     ax.set_yscale("log")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("precise positioning photo")
     ax.set_ylabel("error (mm)")
     ax.legend(fontsize=7)
@@ -97,16 +109,14 @@ def _positioning(plt, d, records):
     _save(fig, d / "positioning.png")
 
 
-def _plan_map(plt, d, cell, report, records):
+def _plan_map(plt, d, panel, report, records):
     """The plate, photos and route, with each hole's result."""
     from matplotlib.patches import Circle, Rectangle
 
-    panel = cell.truth.panel
     plan = report.get("plan") or {}
     fig, ax = plt.subplots(figsize=(11, 11 * panel.height_mm / panel.width_mm + 1.0))
     ax.add_patch(Rectangle((0, 0), panel.width_mm, panel.height_mm, fill=False, lw=1.2, color="0.2"))
-    prog = cell.program
-    fov = (prog.cols * prog.mm_per_px_nominal, prog.rows * prog.mm_per_px_nominal)
+    fov = plan.get("fov_mm") or (0.0, 0.0)
     for k, ph in enumerate(plan.get("photos", [])):
         cx, cy = ph["center_mm"]
         ax.add_patch(Rectangle((cx - fov[0] / 2, cy - fov[1] / 2), *fov, fill=False, lw=0.5, color="tab:blue", alpha=0.5))

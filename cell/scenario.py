@@ -19,6 +19,8 @@ from pydrake.systems.sensors import CameraConfig
 from models import PANELS_DIR, SCENARIOS_DIR
 from models.errors import InputError
 
+from .latency import Latency
+
 SCENARIOS_FILE = SCENARIOS_DIR / "scenarios.yaml"
 
 
@@ -129,6 +131,7 @@ class Scenario:
     holes: typing.List[str] = field(default_factory=list)   # screw only these ids (plan order); empty = all
     max_holes: int = 0                             # 0 = every hole; else the first N in plan order
     random_seed: int = 0
+    latency: Latency = field(default_factory=Latency)   # simulated compute time (cell/latency.py)
 
 
 FAULT_KINDS = ("missing_screw", "cross_thread", "occluded_hole", "missing_hole", "already_filled",

@@ -1,16 +1,38 @@
-"""The scorer: simulation-only truth recorded at the moments the controller asks about.
+"""The scorer: simulation-only truth, joined to the controller's records by trigger number.
 
-When the controller raises a probe (``controller.probe``: after each precise-positioning photo
-and at the start of each tightening), the scorer records the truth at that instant: how far
-the true camera axis is from the true hole centre, and which true hole the bit is over and how
-far off. It runs half a period after the controller, while the arm is standing still.
+The scorer watches two signals on the wire between controller and station -- the camera
+trigger (``camera.trigger``, the frame number) and the spindle command -- and the truth ports
+(``sim.camera_pose``, ``sim.bit_hole``). At each new frame it records where the true servo ray
+meets the true plate; when the spindle starts it records which true hole the bit is over and
+how far off. It runs half a period after the controller, while the arm stands still.
+
+It also reads ``controller.events``: each finished hole's record names the frame of every
+precise photo and the frame before its tightening, and the scorer joins its truth to the
+record by those keys (never by position). Its output ``scored_events`` is the controller's
+events in order, each hole record with a ``truth`` block; the run loop logs from it.
 """
 from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
+
+
+@dataclass
+class ScorerState:
+    frames: dict = field(default_factory=dict)     # frame number -> true servo-ray hit in true {F}, mm
+    tightens: dict = field(default_factory=dict)   # frame number before the tightening -> bit truth
+    trigger: int = 0
+    spindle: float = 0.0
+    seen: int = 0                                  # controller events processed
+    scored: list = field(default_factory=list)     # append-only, shared (see controller.ControllerState)
+
+    def __deepcopy__(self, memo):
+        return copy.copy(self)
 
 
 class Scorer(LeafSystem):
@@ -24,37 +46,52 @@ class Scorer(LeafSystem):
             self._ray_C = np.array([(servo_px[1] - cx) / intrinsics.focal_x(), (servo_px[0] - cy) / intrinsics.focal_y(), 1.0])
         else:
             self._ray_C = np.array([0.0, 0.0, 1.0])
-        self._holes = {k: np.asarray(v, float) for k, v in hole_xyz_W.items()}
-        self._probe = self.DeclareAbstractInputPort("probe", AbstractValue.Make((0, "", {})))
+        self._holes_F = {k: (self._X_FW @ np.asarray(v, float))[:2] * 1e3 for k, v in hole_xyz_W.items()}
         self._cam = self.DeclareAbstractInputPort("camera_pose", AbstractValue.Make(RigidTransform()))
         self._bit = self.DeclareAbstractInputPort("bit_hole", AbstractValue.Make({}))
-        self._seen = self.DeclareAbstractState(AbstractValue.Make([0]))
-        self.records = []      # appended in order; the simulation loop reads it
+        self._trigger = self.DeclareVectorInputPort("camera_trigger", 1)
+        self._spindle = self.DeclareVectorInputPort("spindle_command", 1)
+        self._events = self.DeclareAbstractInputPort("events", AbstractValue.Make([]))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(ScorerState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.5 * period_s, self._update)
+        self.DeclareAbstractOutputPort("scored_events", lambda: AbstractValue.Make([]),
+                                       lambda c, o: o.set_value(c.get_abstract_state(self._state).get_value().scored),
+                                       {self.all_state_ticket()})
 
-    def camera_axis_error(self, context, hole_id):
-        """Distance (mm) in the true plate plane from the true servo ray to the hole centre."""
+    def _ray_hit_F(self, context):
+        """Where the true servo ray meets the true plate plane, mm in the true {F}."""
         X = self._X_FW @ self._cam.Eval(context)
         o, d = X.translation(), X.rotation().matrix() @ self._ray_C
-        hit = o - (o[2] / d[2]) * d
-        h = self._X_FW @ self._holes[hole_id]
-        return float(np.hypot(*(hit[:2] - h[:2])) * 1e3), ((hit[:2] - h[:2]) * 1e3).tolist()
+        return (o - (o[2] / d[2]) * d)[:2] * 1e3
 
     def _update(self, context, state):
-        seq, tag, info = self._probe.Eval(context)
-        seen = context.get_abstract_state(self._seen).get_value()
-        if seq == seen[0]:
-            return
-        rec = {"seq": seq, "tag": tag, "t": context.get_time(), **info}
-        if tag == "precise_photo" and info.get("hole") in self._holes:
-            rec["true_mm"], rec["true_xy_mm"] = self.camera_axis_error(context, info["hole"])
-        elif tag == "tighten":
-            bit = self._bit.Eval(context)
-            rec["screwed_hole_id"] = bit.get("hole_id")
-            rec["bit_error_mm"] = bit.get("error_mm")
-            rec["bit_error_xy_mm"] = bit.get("error_xy_mm")
-            hid = info.get("hole")
-            if hid in self._holes and bit.get("hole_id") != hid:
-                rec["bit_error_mm"] = None   # over another hole: the error to the target is meaningless
-        self.records.append(rec)
-        state.get_mutable_abstract_state(self._seen).set_value([seq])
+        s = state.get_mutable_abstract_state(self._state).get_mutable_value()
+        trig = int(round(self._trigger.Eval(context)[0]))
+        if trig != s.trigger:
+            s.frames[trig] = self._ray_hit_F(context)
+            s.trigger = trig
+        spin = float(self._spindle.Eval(context)[0])
+        if spin > 0.5 >= s.spindle:
+            bit = dict(self._bit.Eval(context))
+            s.tightens[trig] = bit | {"t": context.get_time()}
+        s.spindle = spin
+        events = self._events.Eval(context)
+        for e in events[s.seen:]:
+            s.scored.append(self._join(e, s) if e.get("type") == "hole" else e)
+        s.seen = len(events)
+
+    def _join(self, e, s):
+        hid = e["id"]
+        h = self._holes_F.get(hid)
+        iters = []
+        for it in e.get("iterations", []):
+            hit = s.frames.get(it.get("frame"))
+            iters.append(None if hit is None or h is None else float(np.hypot(*(hit - h))))
+        bit = s.tightens.get(e.get("tighten_after_frame")) if "tighten_after_frame" in e else None
+        truth = {"iterations_true_mm": iters, "screwed_hole_id": None, "bit_error_mm": None, "bit_error_xy_mm": None}
+        if bit is not None:
+            truth["screwed_hole_id"] = bit.get("hole_id")
+            if bit.get("hole_id") == hid:   # over another hole, the error to the target is meaningless
+                truth["bit_error_mm"] = bit.get("error_mm")
+                truth["bit_error_xy_mm"] = bit.get("error_xy_mm")
+        return {**e, "truth": truth}

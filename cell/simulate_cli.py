@@ -13,6 +13,8 @@ def register(subparsers):
     p.add_argument("--no-playback", action="store_true", help="skip the Meshcat recording")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat (its address is printed on stderr; loopback only)")
+    p.add_argument("--meshcat-port", type=int, default=None, metavar="PORT", help="port for --meshcat (default: the first free one from 7000)")
     p.set_defaults(func=_simulate)
     register_sweep(subparsers)
 
@@ -27,7 +29,8 @@ def _simulate(args) -> int:
     else:
         raise InputError(None, "--out", "give a run folder with --out DIR (or --resume DIR)")
     report = run_simulation(args.scenario, out, resume=bool(args.resume), progress=not args.quiet,
-                            playback=not args.no_playback, plots=not args.no_plots, max_holes=args.max_holes)
+                            playback=not args.no_playback, plots=not args.no_plots, max_holes=args.max_holes,
+                            meshcat=args.meshcat, meshcat_port=args.meshcat_port)
     return 0 if not report["summary"].get("error") else 1
 
 

@@ -1,0 +1,288 @@
+"""What every step of the screw program stands on: the controller's config, its knowledge of
+the cell, and its *nominal* kinematics and camera geometry.
+
+A step is a generator that yields controller actions (``cell.controller``) and receives their
+results. Everything a step needs besides its own logic lives here, so that steps import only
+this module and never each other. Every computation is followed by a ``Compute`` action whose
+duration comes from the latency model (``cell.latency``): the arm waits for the controller as
+it would on the cell, and no decision depends on the wall clock.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from models.arm import UR5E_DH, UR5E_LIMITS, fk_flange
+from models.end_effector import WORKING_DISTANCE, tool_frame_offsets
+from models.panel import Panel
+from perception.calibration import eq10_displacement
+from perception.holes import detect_holes
+from perception.marker import MarkerNotFoundError, find_dot_center, find_marker_center
+from perception.registration import register_constellation
+
+from ..controller import Compute, Photo
+from ..latency import Latency
+
+
+@dataclass
+class FeederConfig:
+    size: str
+    position_mm: tuple
+
+
+@dataclass
+class ControllerConfig:
+    """Everything the controller is told (never the world's truth): the camera's nominal
+    intrinsics, the laser's datasheet noise, servo tolerances, feeding, calibration modes, which
+    holes to screw, and how long its computations take."""
+    image_rows: int
+    image_cols: int
+    focal_x_px: float
+    laser_noise_sigma_mm: float = 0.035
+    servo_tolerance_mm: float = 0.02
+    servo_accept_mm: float = 0.03
+    servo_target_iterations: int = 2
+    servo_max_iterations: int = 4
+    servo_settle_s: float = 0.15
+    feed: str = "blow_feed"
+    feeders: tuple = ()                 # FeederConfig per size (presenter feeding)
+    nine_point: str = "procedure"
+    offset: str = "procedure"
+    fov_margin_mm: float = 1.0
+    holes: tuple = ()                   # screw only these ids (plan order); empty = all
+    max_holes: int = 0
+    latency: Latency = field(default_factory=Latency)
+
+    @property
+    def mm_per_px(self) -> float:
+        """Nominal image scale at the working distance (before the nine-point calibration)."""
+        return WORKING_DISTANCE * 1e3 / self.focal_x_px
+
+    @property
+    def centre_px(self) -> tuple:
+        """The servo pixel (row, col): the image centre."""
+        return ((self.image_rows - 1) / 2.0, (self.image_cols - 1) / 2.0)
+
+    @property
+    def fov_mm(self) -> tuple:
+        return (self.image_cols * self.mm_per_px, self.image_rows * self.mm_per_px)
+
+
+@dataclass
+class Knowledge:
+    """What the controller has learnt about the cell (all from its own sensors)."""
+    X_WF: object = None               # estimated workpiece frame (RigidTransform)
+    framing: dict = field(default_factory=dict)
+    affine: object = None             # perception.calibration.AffineCalibration
+    offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # driver lands here, rel. camera axis
+    offset_flipped_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # the same, camera half-turned
+    offset_check_mm: float = float("nan")
+    plan: object = None
+    coupon_shift_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # coupon seen vs drawn
+    cal_q_centre: object = None                        # camera over the marker (nine-point centre)
+    cal_pixels: list = field(default_factory=list)     # the nine-point data, kept to save and refit
+    cal_points: list = field(default_factory=list)
+
+
+class ProgramError(RuntimeError):
+    """The program cannot go on (a calibration step failed): the run stops with this reason."""
+
+
+def flip_j6(q) -> np.ndarray:
+    """The offset move: joint 6 half a turn, in the direction that keeps it nearer zero."""
+    q = np.array(q, float)
+    up, down = q[5] + math.pi, q[5] - math.pi
+    q[5] = up if (abs(up) < abs(down) and up <= UR5E_LIMITS.upper[5]) or down < UR5E_LIMITS.lower[5] else down
+    return q
+
+
+class Kinematics:
+    """The controller's one FK/IK toolbox: the nominal DH forward kinematics of its tool frames
+    and ``planning.ik.StopIk`` (one per estimate of the plate frame) for every stop, including
+    the small in-plane corrections of the offset move."""
+
+    def __init__(self, plate_size_m):
+        self.size_m = tuple(plate_size_m)
+        self.offsets = tool_frame_offsets()
+        self._solvers = {}
+
+    def solver(self, X_WF):
+        from planning.ik import StopIk
+
+        key = np.round(X_WF.GetAsMatrix4(), 12).tobytes()
+        if key not in self._solvers:
+            self._solvers[key] = StopIk(X_WF=X_WF, plate_size_m=self.size_m)
+        return self._solvers[key]
+
+    def tool_pose_W(self, frame, q) -> np.ndarray:
+        """4x4 pose of a tool frame by the nominal model (what the controller believes)."""
+        return fk_flange(UR5E_DH, q) @ self.offsets[frame]
+
+    def camera_target_for(self, frame, p_F_mm, height_m):
+        """The camera stop (point in {F} mm, height m) that puts another tool frame with the
+        camera's orientation (tool X = X_F, tool Y = -Y_F, tool Z = -Z_F) over p at height."""
+        d = self.offsets["camera_optical"][:3, 3] - self.offsets[frame][:3, 3]   # in the tool frame
+        p = np.asarray(p_F_mm, float) + np.array([d[0], -d[1]]) * 1e3
+        return tuple(p), height_m - d[2]
+
+    def shift_q(self, q, frame, d_F_mm, X_WF):
+        """Joint angles that move ``frame`` by d (mm, in the plate plane) with its height and
+        orientation kept: a seeded stop of the one IK (a sub-millimetre correction), with joint
+        6 kept on the seed's winding. The frame is either in its own stop orientation or, half a
+        turn of J6 away, in the camera's (then the camera stop that puts it there is solved)."""
+        from planning.ik import R_F_TOOL, STOP_ORIENTATION
+
+        q = np.asarray(q, float)
+        T_F = X_WF.inverse().GetAsMatrix4() @ self.tool_pose_W(frame, q)
+        p = T_F[:2, 3] * 1e3 + np.asarray(d_F_mm, float)
+        solver = self.solver(X_WF)
+        if np.abs(T_F[:3, :3] - STOP_ORIENTATION.get(frame, np.zeros((3, 3)))).max() < 1e-3:
+            q2 = solver.solve(frame, tuple(p), float(T_F[2, 3]), q).q
+        elif np.abs(T_F[:3, :3] - R_F_TOOL).max() < 1e-3:
+            q2 = solver.solve("camera_optical", *self.camera_target_for(frame, p, float(T_F[2, 3])), q).q
+        else:
+            raise ValueError(f"shift_q: {frame} is in neither its stop nor the camera orientation")
+        q2 = np.array(q2, float)
+        q2[5] = q[5] + (q2[5] - q[5] + math.pi) % (2 * math.pi) - math.pi
+        return q2
+
+
+class ProgramBase:
+    """The state every step shares: config, panel, knowledge, kinematics, camera orientation."""
+
+    def __init__(self, config: ControllerConfig, panel: Panel, X_WF_prior, log=None):
+        self.cfg = config
+        self.panel = panel
+        self.X_WF_prior = X_WF_prior
+        self.rows, self.cols = config.image_rows, config.image_cols
+        self.centre = config.centre_px
+        self.mm_per_px_nominal = config.mm_per_px
+        self.k = Knowledge()
+        self.kin = Kinematics((panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
+        self.lat = config.latency
+        self.log = log or (lambda *a: None)
+        self.laser_dropouts = 0          # single readings without a return, recovered by a re-read
+        self.dropped_frames = 0          # black frames, recognised and retaken
+        self.last_frame = 0              # trigger number of the last frame (joins truth to records)
+        self.notes = []                  # what happened to the current hole besides the plan
+        # +1: camera in its calibrated orientation; -1: half a turn of J6 away. After each screw
+        # the tool stays where the offset move left it, so holes alternate (one half turn per
+        # hole instead of two)
+        self.orient = 1
+        self.q = None                    # the last commanded photo / tool pose
+        self.compute_s = 0.0             # simulated compute time so far (latency model)
+
+    # ------------------------------------------------------------------ compute
+    def compute(self, what: str, seconds: float):
+        """The controller computes: the arm waits this long (simulated, from the latency model)."""
+        if seconds > 0:
+            self.compute_s += float(seconds)
+            yield Compute(what, float(seconds))
+
+    def ik(self, frame, p_F_mm, height_m, q_seed=None, X_WF=None):
+        res = self.kin.solver(self.k.X_WF if X_WF is None else X_WF).solve(frame, tuple(p_F_mm), height_m, q_seed)
+        yield from self.compute("ik", self.lat.ik_s)
+        return res.q
+
+    def shift_q(self, q, frame, d_F_mm):
+        q2 = self.kin.shift_q(q, frame, d_F_mm, self.k.X_WF)
+        yield from self.compute("ik", self.lat.ik_s)
+        return q2
+
+    def camera_q(self, p_F_mm, q_seed=None, orient=None, X_WF=None):
+        """Camera over p (IK on the nominal model) in the given orientation. The half-turned
+        camera pose is the driver-over-p pose turned back by J6."""
+        from models.end_effector import WORKING_DISTANCE as WD
+
+        o = self.orient if orient is None else orient
+        if o > 0:
+            return (yield from self.ik("camera_optical", p_F_mm, WD, q_seed, X_WF))
+        seed = None if q_seed is None else flip_j6(q_seed)
+        q = yield from self.ik("camera_optical", *self.kin.camera_target_for("driver_axis", p_F_mm, 0.0), seed, X_WF)
+        return flip_j6(q)
+
+    # ------------------------------------------------------------------ camera
+    def A(self):
+        """The pixel -> {F} affine for the camera's current orientation: turned half a turn,
+        the image is rotated by pi, so the linear part changes sign."""
+        A = np.array(self.k.affine.matrix, float)
+        A[:, :2] *= self.orient
+        return A
+
+    def eq10(self, rc, A=None):
+        """Eq. 10: the camera move (mm in {F}) that centres pixel rc."""
+        return eq10_displacement(self.A() if A is None else A, rc[0], rc[1], (self.rows, self.cols))
+
+    def photo(self, label=""):
+        """A frame; a dropped (black) one is recognised and retaken once, with a note."""
+        frame = yield Photo(label)
+        img, self.last_frame = frame.image, frame.number
+        if img.max() == 0:
+            self.notes.append(f"camera frame dropped{' (' + label + ')' if label else ''}: retaken")
+            self.dropped_frames += 1
+            self.log("camera frame dropped: retaking")
+            frame = yield Photo(label)
+            img, self.last_frame = frame.image, frame.number
+        return img
+
+    def find_dot(self, img, disc_mm, what, search=None):
+        """Sub-pixel centre of a dark disc: the 6 mm printed marker (edge fit) or a 0.8 mm
+        pressed mark (weighted centroid)."""
+        try:
+            if disc_mm < 2.0:
+                rc = find_dot_center(img, 0.5 * disc_mm / self.mm_per_px_nominal, search)
+            else:
+                rc = find_marker_center(img, self.mm_per_px_nominal, disc_mm=disc_mm)
+        except MarkerNotFoundError:
+            raise ProgramError(f"{what}: no dark {disc_mm} mm disc found in the frame") from None
+        yield from self.compute("marker", self.lat.marker(self.rows * self.cols))
+        return rc
+
+    def predicted_px(self, camera_F_mm, holes):
+        """Where the drawing puts ``holes`` in a frame taken with the camera over ``camera_F_mm``
+        (inverse of Eq. 10: u = u_c - A^-1 (p - c))."""
+        A = self.A()[:, :2]
+        P = np.array([[h.x_mm, h.y_mm] for h in holes], float).reshape(-1, 2)
+        return np.asarray(self.centre)[None, :] - (np.linalg.solve(A, (P - np.asarray(camera_F_mm)[None, :]).T)).T
+
+    def in_view(self, camera_F_mm, bound_mm):
+        half = 0.5 * max(self.cfg.fov_mm) + bound_mm
+        return [h for h in self.panel.holes if abs(h.x_mm - camera_F_mm[0]) < half and abs(h.y_mm - camera_F_mm[1]) < half]
+
+    def look(self, camera_F_mm, bound_mm, correction=None):
+        """Photograph and register. ``correction`` (mm in {F}) is what an earlier photo found
+        the drawing to be off by here, so ``bound_mm`` bounds only what is still unknown.
+        Returns (detections, registration, holes in view)."""
+        img = yield from self.photo()
+        holes = self.in_view(camera_F_mm, bound_mm)
+        dets = detect_holes(img, self.mm_per_px_nominal)
+        shift = np.zeros(2) if correction is None else np.asarray(correction, float)
+        pred = self.predicted_px(np.asarray(camera_F_mm) - shift, holes)
+        reg = register_constellation(dets, holes, pred, self.mm_per_px_nominal, (self.rows, self.cols), max_offset_mm=bound_mm)
+        yield from self.compute("detect", self.lat.detect(self.rows * self.cols) + self.lat.register_s)
+        return dets, reg, holes
+
+    def position_of(self, det, camera_F_mm, orient=None):
+        """A detection's {F} position by Eq. 10 (the rim centre, which has no parallax), for a
+        photo taken in camera orientation ``orient`` (default: the current one)."""
+        r, c = det.countersink_row_px, det.countersink_col_px
+        if not (np.isfinite(r) and np.isfinite(c)):
+            r, c = det.row_px, det.col_px
+        A = self.A()
+        if orient is not None and orient != self.orient:
+            A[:, :2] *= -1
+        return np.asarray(camera_F_mm) + self.eq10((r, c), A)
+
+    def coupon_F(self, key):
+        """A coupon point (drawing of the fixture, nominal {F}) in the estimated {F}."""
+        from ..station import coupon_layout_F
+
+        p_nom = np.r_[coupon_layout_F(self.panel)[key] * 1e-3, 0.0]
+        p = self.k.X_WF.inverse() @ (self.X_WF_prior @ p_nom)
+        # once the marker has been seen, the whole coupon is where the marker was found
+        return p[:2] * 1e3 + self.k.coupon_shift_mm
+
+    def offset_for(self, orient):
+        return self.k.offset_mm if orient > 0 else self.k.offset_flipped_mm

@@ -1,0 +1,203 @@
+"""Three-point framing with the laser (the paper's section 2.2.1).
+
+Three readings far apart level the plate frame and fix its height (repeated until the heights
+agree within the laser noise); bisection on the laser's return across the a-b edge (twice)
+and the x = 0 edge finds the edges. a is their corner, b a point on the a-b edge, c a point of
+the face far from both: ``three_point_frame(a, b, c)`` (Eqs. 1-4). Every point comes from the
+*nominal* model's flange pose, as on a real controller.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from models.end_effector import LASER_NOMINAL_RANGE
+from perception.calibration import three_point_frame
+
+from ..controller import LaserReading, Move
+from .base import ProgramBase, ProgramError
+
+EDGE_BRACKET_MM = 7.0        # edge probes start +- this around the drawing's edge ...
+EDGE_SEARCH_MM = 21.0        # ... and widen in bracket steps up to this (arm + placement error)
+EDGE_RESOLUTION_MM = 0.01
+PLANE_INSET_MM = 12.0
+LASER_CLEARANCE_MM = 2.5     # probe points keep this far from any countersink
+FACE_BAND_M = 1.5e-3         # a laser return within this of the levelled face is "on the face" (the
+                             # nominal model's height error varies by tenths of a mm over the plate)
+
+
+def clear_mask(b: ProgramBase, P, margin_mm=LASER_CLEARANCE_MM):
+    """For points P (N x 2, mm in {F}): True where every countersink is > margin away."""
+    P = np.asarray(P, float).reshape(-1, 2)
+    ok = np.ones(len(P), bool)
+    for (hx, hy), h in zip(b.panel.xy(), b.panel.holes):
+        ok &= np.hypot(P[:, 0] - hx, P[:, 1] - hy) - 0.5 * h.countersink_mm > margin_mm
+    return ok
+
+
+def probe_point(b: ProgramBase, target, search, along):
+    """The point nearest ``target``, moved along axis ``along`` (0: x, 1: y) within +-30 % of
+    the plate, whose neighbourhood (``search`` offsets) is hole-free."""
+    extent = (b.panel.width_mm, b.panel.height_mm)[along]
+    search = np.asarray(search, float).reshape(-1, 2)
+    for d in sorted(np.arange(-0.3 * extent, 0.3 * extent, 2.0), key=abs):
+        p = np.asarray(target, float).copy()
+        p[along] += d
+        if 0 < p[along] < extent and clear_mask(b, p + search).all():
+            return p
+    raise ProgramError(f"no hole-free laser probe point near {target}")
+
+
+def clear_point_near(b: ProgramBase, target, inset_mm=4.0):
+    """The point of the face nearest ``target`` that is clear of every countersink."""
+    W, H = b.panel.width_mm, b.panel.height_mm
+    gx, gy = np.meshgrid(np.arange(inset_mm, W - inset_mm + 0.01, 0.5), np.arange(inset_mm, H - inset_mm + 0.01, 0.5))
+    P = np.column_stack([gx.ravel(), gy.ravel()])
+    P = P[clear_mask(b, P)]
+    if not len(P):
+        raise ProgramError("no hole-free point on the plate face for the laser")
+    return P[int(np.argmin(np.hypot(P[:, 0] - target[0], P[:, 1] - target[1])))]
+
+
+def laser_at(b: ProgramBase, X_WF, p_F_mm, q_seed):
+    """Move the laser over p (mm in the frame estimate X_WF), read it; returns (hit point in
+    world or None, joint angles)."""
+    q = yield from b.ik("camera_optical", *b.kin.camera_target_for("laser_beam", p_F_mm, LASER_NOMINAL_RANGE), q_seed, X_WF)
+    yield Move(q, settle_s=0.05, label="laser")
+    r = yield LaserReading()
+    if r <= 0:   # no return: read again, a real sensor drops single readings
+        r = yield LaserReading()
+        if r <= 0:
+            return None, q
+        b.laser_dropouts += 1
+    T = b.kin.tool_pose_W("laser_beam", q)
+    return T[:3, 3] + r * T[:3, 2], q
+
+
+def on_face(X_WF, hit):
+    """A return from the working face (not the plate's side, grazed at the edge)."""
+    return hit is not None and abs((X_WF.inverse() @ hit)[2]) < FACE_BAND_M
+
+
+def level(b: ProgramBase, q):
+    """Three readings -> plane; tilt the frame estimate onto it; repeat until consistent.
+    Returns (levelled frame, the three face points, height spreads, q)."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    W, H = b.panel.width_mm, b.panel.height_mm
+    sigma = b.cfg.laser_noise_sigma_mm * 1e-3
+    X = b.X_WF_prior
+    ins = PLANE_INSET_MM
+    plane_pts = [clear_point_near(b, p) for p in ((ins + 8, ins), (W - ins - 8, ins), (W / 2, H - ins))]
+    spreads = []
+    for it in range(4):
+        P = []
+        for p in plane_pts:
+            hit, q = yield from laser_at(b, X, p, q)
+            if hit is None:
+                raise ProgramError(f"three-point framing: no laser return at {p} mm")
+            P.append(hit)
+        P = np.array(P)
+        n = np.cross(P[1] - P[0], P[2] - P[0])
+        n /= np.linalg.norm(n) * np.sign(n[2])
+        # heights of the three points along the prior's normal: "consistent readings"
+        z = [float((X.inverse() @ p)[2]) for p in P]
+        spreads.append(max(z) - min(z))
+        R_old = X.rotation().matrix()
+        axis = np.cross(R_old[:, 2], n)
+        ang = math.asin(min(1.0, np.linalg.norm(axis)))
+        R = R_old if ang < 1e-9 else _axis_angle(axis / np.linalg.norm(axis), ang) @ R_old
+        origin = X.translation() + n * float(np.dot(P.mean(axis=0) - X.translation(), n))
+        X = RigidTransform(RotationMatrix(R), origin)
+        yield from b.compute("fit", b.lat.fit_s)
+        if spreads[-1] <= 4 * sigma and it > 0:
+            break
+    return X, P, n, spreads, q
+
+
+def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
+    """Bisection across an edge (``axis`` 1: the y = 0 edge, 0: the x = 0 edge) by laser
+    return from the face (on the plate) / no return or a return from below the face (off
+    it, or grazing its side). Returns the edge point (world) and q."""
+    q_box = [q]
+
+    def probe(s):
+        p = p0.copy()
+        p[axis] = s
+        hit, q_box[0] = yield from laser_at(b, X_WF, p, q_box[0])
+        return hit if on_face(X_WF, hit) else None
+
+    # bracket the edge: inwards (as far as the probe line is clear of holes) until the face
+    # answers, then outwards in bracket steps until it does not
+    inside = inner_mm
+    hit_in = yield from probe(inside)
+    steps = []
+    for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_SEARCH_MM + 0.01, EDGE_BRACKET_MM):
+        p = p0.copy()
+        p[axis] = s
+        if clear_mask(b, p)[0]:
+            steps.append(s)
+    while hit_in is None and steps:
+        inside = steps.pop(0)
+        hit_in = yield from probe(inside)
+    outside = -EDGE_BRACKET_MM
+    hit_out = yield from probe(outside)
+    while hit_out is not None and outside > -EDGE_SEARCH_MM:
+        inside, hit_in = outside, hit_out
+        outside -= EDGE_BRACKET_MM
+        hit_out = yield from probe(outside)
+    if hit_in is None or hit_out is not None:
+        raise ProgramError(f"edge probe: no plate edge within +-{EDGE_SEARCH_MM} mm of {p0} mm (check the plate placement)")
+    while inside - outside > EDGE_RESOLUTION_MM:
+        mid = 0.5 * (inside + outside)
+        hit = yield from probe(mid)
+        if hit is not None:
+            inside, hit_in = mid, hit
+        else:
+            outside = mid
+    # the edge lies between the last return and the first no-return: step half the gap out
+    step = np.zeros(3)
+    step[axis] = -0.5 * (inside - outside) * 1e-3
+    return hit_in + X_WF.rotation().matrix() @ step, q_box[0]
+
+
+def three_point_framing(b: ProgramBase, q):
+    """Sets ``b.k.X_WF`` and ``b.k.framing``; returns the last joint angles."""
+    W, H = b.panel.width_mm, b.panel.height_mm
+    X, P, n, spreads, q = yield from level(b, q)
+    # edge probes: the probe line must be clear of holes from EDGE_SEARCH_MM outside the edge
+    # to a few mm inside it (less on panels whose holes come close to the edge)
+    e_pts = []
+    for target, axis in (((0.2 * W, 0.0), 1), ((0.8 * W, 0.0), 1), ((0.0, 0.5 * H), 0)):
+        p0 = None
+        for inner in (EDGE_BRACKET_MM, 5.0, 3.5):
+            span = np.arange(-EDGE_SEARCH_MM, inner + 0.01, 0.5)
+            search = [np.array([0.0, s]) if axis == 1 else np.array([s, 0.0]) for s in span]
+            try:
+                p0 = probe_point(b, target, search, along=1 - axis)
+                break
+            except ProgramError:
+                continue
+        if p0 is None:
+            raise ProgramError(f"no hole-free laser probe line across the edge near {target} mm")
+        edge, q = yield from find_edge(b, X, p0, axis, q, inner)
+        e_pts.append(edge)
+    e1, e2, e3 = e_pts
+    d = e2 - e1
+    d -= n * np.dot(d, n)
+    d /= np.linalg.norm(d)
+    a = e1 + np.dot(e3 - e1, d) * d
+    c = P[2]
+    X_est = three_point_frame(a, e2, c)
+    yield from b.compute("fit", b.lat.fit_s)
+    b.k.X_WF = X_est
+    b.k.framing = {"laser_dropouts_recovered": b.laser_dropouts, "a_W": a.tolist(), "b_W": e2.tolist(), "c_W": c.tolist(),
+                   "level_iterations": len(spreads), "height_spread_mm": [float(s * 1e3) for s in spreads],
+                   "X_WF": X_est.GetAsMatrix4().tolist()}
+    return q
+
+
+def _axis_angle(axis, angle):
+    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
