@@ -68,7 +68,10 @@ def controller_config(scenario) -> ControllerConfig:
         latency=copy.deepcopy(getattr(scenario, "latency", None) or Latency()))
 
 
-def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=None, templates=None, log=None) -> Cell:
+def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=None, templates=None, log=None,
+                    steps=None) -> Cell:
+    """``steps(program)``, if given, is the generator the controller runs instead of the whole
+    program (``program.run``): one step, or a few, against the real station (tests)."""
     from planning.moves import plan_move
     from quality.templates import default_synthetic_templates
 
@@ -85,7 +88,7 @@ def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=Non
     program = CellProgram(config, panel, truth.X_WF_nominal, skip_holes=skip_holes, saved_calibration=saved_calibration, log=log)
     q_start = program.home_q()
     controller = builder.AddNamedSystem("controller", CellController(
-        program.run, q_start, (config.image_cols, config.image_rows), sizes, plan_move))
+        (lambda c: steps(program)) if steps is not None else program.run, q_start, (config.image_cols, config.image_rows), sizes, plan_move))
     for name in ("arm.position_measured", "arm.velocity_estimated", "camera.rgb_image", "laser.distance", "slide.position", "driver.done"):
         builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
     for name in ("arm.position_commanded", "slide.extend", "camera.trigger", "laser.trigger", "driver.spindle_command"):

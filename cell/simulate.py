@@ -167,8 +167,10 @@ class _Monitor:
                 _save_calibration(self.out, e)
             elif kind == "plan":
                 self.last_hole_t = e.get("t_emit")
-                if self.prog:
-                    self.prog.screwing(e.get("cycle_time_s"), t)
+                if self.prog:   # the plan's prediction for the holes this run will do
+                    n_plan = max(1, len(e.get("sequence", [])))
+                    pred = e.get("cycle_time_s")
+                    self.prog.screwing(pred * e.get("holes_todo", n_plan) / n_plan if pred else None, t)
             elif kind == "hole":
                 rec = hole_record(e, self.out, self.last_hole_t, self.last_hole_wall)
                 self.last_hole_t, self.last_hole_wall = e.get("t_emit"), time.perf_counter()

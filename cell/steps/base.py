@@ -261,7 +261,7 @@ class ProgramBase:
         shift = np.zeros(2) if correction is None else np.asarray(correction, float)
         pred = self.predicted_px(np.asarray(camera_F_mm) - shift, holes)
         reg = register_constellation(dets, holes, pred, self.mm_per_px_nominal, (self.rows, self.cols), max_offset_mm=bound_mm)
-        yield from self.compute("detect", self.lat.detect(self.rows * self.cols) + self.lat.register_s)
+        yield from self.compute("detect", self.lat.detect(self.rows * self.cols, len(dets)) + self.lat.register_s)
         return dets, reg, holes
 
     def position_of(self, det, camera_F_mm, orient=None):
