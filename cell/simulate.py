@@ -9,7 +9,7 @@ Outputs in the run folder:
 * ``plots/`` -- curves against templates, Frechet distances per class, positioning error
   per iteration, and the plan map with each hole's result;
 * ``playback.html`` -- a self-contained Meshcat recording (opens offline);
-* ``run.json`` -- what was run; ``scenario.yaml`` -- the fully resolved scenario
+* ``run.json`` -- what was run; ``resolved_scenario.yaml`` -- the fully resolved scenario
   (``yaml_dump_typed``) and ``panel.yaml`` -- a self-contained copy of the panel, so that
   ``--resume DIR`` works from any directory and replays the same world even if the scenario
   or panel file has changed since.
@@ -35,7 +35,7 @@ from .records import LOG, RunLog, atomic_write, json_default, read_log, write_cu
 from .report import build_report, hole_record
 
 _json_default = json_default
-SCENARIO_FILE, PANEL_FILE = "scenario.yaml", "panel.yaml"
+SCENARIO_FILE, PANEL_FILE = "resolved_scenario.yaml", "panel.yaml"   # not scenario.yaml: a sweep writes its spec there
 
 
 # ---------------------------------------------------------------------------- run folder

@@ -6,6 +6,7 @@ nine-point affine is the true camera geometry, the offset corrections are zero -
 step is checked against an independent expectation, not against itself.
 """
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -172,3 +173,43 @@ def test_offset_shift_moves_the_frame_in_the_plate_plane_and_keeps_its_orientati
             assert np.allclose((T1[:3, 3] - T0[:3, 3]) * 1e3, [d[0], d[1], 0.0], atol=1e-6)
             assert np.abs(T1[:3, :3] - T0[:3, :3]).max() < 1e-8
             assert abs(q1[5] - q0[5]) < 0.1                      # joint 6 keeps its winding
+
+
+def test_eta_counts_only_the_holes_not_the_framing(monkeypatch):
+    """Framing and calibration take 100 s, then one hole 20 s: 9 holes left -> 180 s (the old
+    rate over the whole run said 1080 s). Before the first hole, the plan's prediction (90 s
+    simulated for 10 holes) scaled by the run's real-time factor so far."""
+    import io
+
+    import cell.printing as printing
+
+    clock = [0.0]
+    monkeypatch.setattr(printing.time, "perf_counter", lambda: clock[0])
+    p = printing.Progress(10, stream=io.StringIO())
+    clock[0] = 100.0
+    p.screwing(predicted_sim_s=90.0, sim_t=50.0)
+    clock[0] = 110.0                        # 10 s wall for 5 s simulated: factor 2
+    assert p.eta(sim_t=55.0) == pytest.approx(90.0 * 2 - 10.0)
+    clock[0] = 120.0
+    p.update(done=1)
+    assert p.eta() == pytest.approx(180.0)
+
+
+def test_live_view_binds_the_requested_loopback_port():
+    import socket
+
+    from cell.playback import loopback_url, open_meshcat
+
+    with socket.socket() as s:       # a free port on the loopback interface
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    meshcat = open_meshcat(port)
+    assert meshcat.port() == port and loopback_url(meshcat) == f"http://127.0.0.1:{port}"
+    with socket.socket() as s:       # the port is taken ...
+        with pytest.raises(OSError):
+            s.bind(("127.0.0.1", port))
+    tcp = Path("/proc/net/tcp")
+    if tcp.exists():                 # ... by a listener on 127.0.0.1, not on every interface
+        listening = [line.split()[1] for line in tcp.read_text().splitlines()[1:]
+                     if line.split()[3] == "0A" and int(line.split()[1].split(":")[1], 16) == port]
+        assert listening == ["0100007F:%04X" % port], listening
