@@ -61,7 +61,10 @@ def test_calibration_meets_its_targets(fast_run):
     assert abs(cal["affine"]["scale_error_pct"]) <= 0.2
     assert abs(cal["affine"]["rotation_error_deg"]) <= 0.05
     assert cal["offset"]["check_residual_mm"] <= 0.05
-    assert np.isfinite(cal["frame_error"]["origin_mm"]) and cal["frame_error"]["angle_deg"] < 0.5
+    # the three-point frame comes from the nominal model's flange poses, so it carries the arm's
+    # absolute error (about 2 mm with the default DH errors, docs/cell.md): the design bound is
+    # 3 mm and 0.3 deg (what approximate positioning relies on, checked per hole below)
+    assert cal["frame_error"]["origin_mm"] <= 3.0 and cal["frame_error"]["angle_deg"] <= 0.3, cal["frame_error"]
     # after the three-point frame the camera, sent to a hole's drawing coordinates, sees it within 3 mm
     for r in read_log(out / "log.jsonl"):
         assert r["approx_error_mm"] is not None and r["approx_error_mm"] <= 3.0
@@ -88,7 +91,7 @@ def test_resume_after_sigkill_finishes_every_hole_exactly_once(tmp_path):
     args = SCREWCELL + ["simulate", "--scenario", "fast", "--max-holes", "4", "--out", str(out), "--no-playback", "--no-plots", "--quiet"]
     proc = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     log = out / "log.jsonl"
-    for _ in range(1200):   # poll for up to ~4 minutes (a guard, not a timing check)
+    for _ in range(4500):   # poll for up to ~15 minutes (a guard for a loaded machine, not a timing check)
         if log.exists() and log.read_text().count("\n") >= 2:
             break
         if proc.poll() is not None:
@@ -100,8 +103,12 @@ def test_resume_after_sigkill_finishes_every_hole_exactly_once(tmp_path):
     assert 2 <= len(before) < 4
     with open(log, "a") as f:   # a record half-written at the kill
         f.write('{"type": "hole", "hole_id": "P3')
+    # resume from another directory: the run folder holds the resolved scenario and the panel
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).resolve().parents[1])] + [p for p in [os.environ.get("PYTHONPATH")] if p])
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
     res = subprocess.run(SCREWCELL + ["simulate", "--resume", str(out), "--no-playback", "--no-plots", "--quiet"],
-                         env=env, capture_output=True, text=True, timeout=400)
+                         env=env, capture_output=True, text=True, timeout=400, cwd=elsewhere)
     assert res.returncode == 0, res.stderr[-800:]
     assert "incomplete last record" in res.stderr
     after = log.read_text().splitlines()
@@ -109,6 +116,51 @@ def test_resume_after_sigkill_finishes_every_hole_exactly_once(tmp_path):
     ids = [json.loads(line)["hole_id"] for line in after]
     assert len(ids) == 4 and len(set(ids)) == 4     # every hole exactly once
     assert all(json.loads(line)["verdict"]["label"] for line in after)
+
+
+def _comparable(record):
+    """A log record without what depends on the machine (wall times, the time of logging)."""
+    from cell.report import WALL_KEYS
+
+    r = {k: v for k, v in record.items() if k not in WALL_KEYS}
+    r["timings"] = {k: v for k, v in record["timings"].items() if k not in WALL_KEYS}
+    return r
+
+
+def test_same_scenario_and_seed_give_the_same_records_under_load(fast_run, tmp_path):
+    """A second run of the fast scenario (one hole, no recording, a CPU hog beside it) gives
+    the first hole's log record, the framing, the calibration and the plan exactly as the
+    module's run did: nothing the simulation calls decides by the wall clock."""
+    out, report = fast_run
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        again = run_simulation("fast", tmp_path, max_holes=1, playback=False, plots=False, progress=False)
+    finally:
+        hog.kill()
+        hog.wait()
+    first, second = read_log(out / "log.jsonl")[0], read_log(tmp_path / "log.jsonl")[0]
+    assert _comparable(first) == _comparable(second)
+    for key in ("framing", "calibration"):
+        assert report[key] == again[key]
+    plan_a, plan_b = dict(report["plan"]), dict(again["plan"])
+    assert plan_a.pop("holes_todo") == 3 and plan_b.pop("holes_todo") == 1
+    assert plan_a == plan_b
+
+
+def test_run_folder_keeps_the_resolved_scenario_and_the_panel(fast_run):
+    from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+    from cell.scenario import Scenario, load_scenario
+    from models.panel import load_panel
+
+    out, _ = fast_run
+    kept = yaml_load_typed(schema=Scenario, filename=str(out / "resolved_scenario.yaml"), defaults=Scenario())
+    assert kept.panel == "panel.yaml"
+    fresh = load_scenario("fast")
+    fresh.max_holes, kept.panel = 3, fresh.panel
+    assert yaml_dump_typed(kept, schema=Scenario) == yaml_dump_typed(fresh, schema=Scenario)
+    shipped = load_panel(Path(__file__).resolve().parents[1] / "models" / "panels" / "paper_plate.yaml")
+    assert load_panel(out / "panel.yaml") == shipped
 
 
 BAD_PANELS = {
@@ -150,7 +202,6 @@ def test_after_framing_every_paper_plate_hole_is_within_3_mm_of_the_image_centre
     controller does it) sees the true hole within 3 mm of the image centre: checked for every
     hole by the true arm's kinematics and the true plate pose."""
     from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import MultibodyPlant
 
     from cell.scenario import load_scenario
     from cell.station import sample_truth
