@@ -213,3 +213,24 @@ def test_live_view_binds_the_requested_loopback_port():
         listening = [line.split()[1] for line in tcp.read_text().splitlines()[1:]
                      if line.split()[3] == "0A" and int(line.split()[1].split(":")[1], 16) == port]
         assert listening == ["0100007F:%04X" % port], listening
+
+
+def test_steps_import_only_the_base_and_nothing_reads_the_wall_clock():
+    """No circle can form: a step imports the base and never another step; and nothing the
+    simulation runs (program, steps, controller, scorer) imports a clock."""
+    import ast
+
+    root = Path(__file__).resolve().parents[1] / "cell"
+    steps = {p.stem for p in (root / "steps").glob("*.py")} - {"__init__", "base"}
+    for path in [root / "program.py", root / "controller.py", root / "scorer.py", root / "diagram.py"] + sorted((root / "steps").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                names = [(node.module or "")]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            for name in names:
+                assert name.split(".")[0] not in ("time", "datetime"), (path.name, name)
+                if path.parent.name == "steps":
+                    assert name.split(".")[-1] not in steps, (path.name, name)
