@@ -36,6 +36,10 @@ def register(subparsers):
     p.add_argument("--quiet", action="store_true", help="Show no progress bar.")
     p.add_argument("--json", action="store_true",
                    help="Print the report as JSON on stdout; progress and the summary go to stderr.")
+    p.add_argument("--meshcat", action="store_true",
+                   help="Show the run live in Meshcat; its address is printed on stderr (loopback only).")
+    p.add_argument("--meshcat-port", type=int, default=None, metavar="PORT",
+                   help="The port for --meshcat (default: the first free one from 7000).")
     p.set_defaults(func=_simulate)
     register_sweep(subparsers)
 
@@ -74,22 +78,19 @@ def logged_hole_ids(log: Path) -> set:
 
 
 def remaining_holes(out: Path):
-    """(holes still to do, holes the run plans) of a run folder, from run.json and the log, or
-    None when run.json is not in a form this check knows (the run itself then decides)."""
+    """(holes still to do, holes the run plans) of a run folder, from its kept scenario and panel
+    and its log, or None when the folder is not in a form this check knows (the run then decides)."""
     from models.panel import load_panel
 
-    from .scenario import load_scenario, panel_path
+    from .scenario import panel_path
+    from .simulate import _load_run_folder
 
-    run_json = out / "run.json"
-    if not run_json.exists():
+    if not (out / "run.json").exists():
         raise InputError(str(out), "run.json", "not a screwcell run folder (nothing to resume)")
     try:
-        meta = json.loads(run_json.read_text(encoding="utf-8"))
-        spec = meta["scenario"]
-        limit = meta.get("max_holes")
-        if not isinstance(spec, str) or not (limit is None or (isinstance(limit, int) and limit >= 0)):
+        sc, _spec, limit = _load_run_folder(out)
+        if not (limit is None or (isinstance(limit, int) and limit >= 0)):
             raise TypeError
-        sc = load_scenario(spec)
         ids = load_panel(panel_path(sc)).hole_ids
     except (ValueError, KeyError, TypeError, AttributeError, UnicodeDecodeError, InputError):
         return None
@@ -140,7 +141,8 @@ def _simulate(args) -> int:
         spec = load_scenario(args.scenario, text=args.scenario_text)   # a loaded Scenario: run_simulation takes it as is
 
     kw = dict(resume=bool(args.resume), progress=not args.quiet, playback=not args.no_playback,
-              plots=not args.no_plots, max_holes=args.max_holes)
+              plots=not args.no_plots, max_holes=args.max_holes,
+              meshcat=args.meshcat, meshcat_port=args.meshcat_port)
     if args.json:
         import contextlib
 
