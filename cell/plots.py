@@ -32,25 +32,22 @@ def write_plots(out, panel, report, records, events=None):
 
 
 def _curves(plt, d, out, records):
-    """Angle-torque curves of every screwed hole, per size, coloured by verdict (Figs. 17-18)."""
+    """Angle-torque curves of every screwed hole, per size, in degrees and Nm (Figs. 17-18):
+    coloured by verdict, labelled by hole and curve file, steps named, the size's target torque."""
+    from models.screw_sizes import screw_size
+    from quality.plots import plot_curves
     from quality.readers import read_csv_curve
 
     sizes = sorted({r["size"] for r in records if r.get("curve_file")}, key=lambda s: float(s[1:]))
     if not sizes:
         return
-    fig, axes = plt.subplots(1, len(sizes), figsize=(4.2 * len(sizes), 3.6), squeeze=False)
-    colours = {"ok": "tab:green"}
+    fig, axes = plt.subplots(1, len(sizes), figsize=(4.6 * len(sizes), 4.0), squeeze=False)
     for ax, size in zip(axes[0], sizes):
-        for r in records:
-            if r["size"] != size or not r.get("curve_file"):
-                continue
-            c = read_csv_curve(Path(out) / r["curve_file"])
-            label = (r.get("verdict") or {}).get("label") or "?"
-            ax.plot(c.angle_deg, c.torque_Nm, lw=0.8, color=colours.get(label, "tab:red"), alpha=0.8)
-        ax.set_title(f"{size}: angle-torque (green ok, red not ok)", fontsize=9)
-        ax.set_xlabel("angle (deg)")
-        ax.set_ylabel("torque (Nm)")
-        ax.grid(alpha=0.3)
+        rs = [r for r in records if r["size"] == size and r.get("curve_file")]
+        plot_curves(ax, [read_csv_curve(Path(out) / r["curve_file"]) for r in rs],
+                    verdicts=[(r.get("verdict") or {}).get("label") for r in rs],
+                    labels=[f"{r['hole_id']} ({Path(r['curve_file']).name})" for r in rs],
+                    target_Nm=screw_size(size).target_torque_Nm, title=f"{size}: angle-torque")
     _save(fig, d / "curves.png")
 
 

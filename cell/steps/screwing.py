@@ -55,6 +55,8 @@ def screw(b: ProgramBase, hole, q, rec):
     rec["verdict"] = None if verdict is None else verdict.label
     rec["distances"] = {} if verdict is None else {k: float(v) for k, v in verdict.distances.items()}
     rec["curve"] = None if verdict is None else verdict.curve
+    for key in ("p_value", "direction", "reason", "nearest"):     # why the observer judged so
+        rec[f"verdict_{key}"] = None if verdict is None else getattr(verdict, key, None)
     rec["result"] = "ok" if ok else "failed"
     if not ok:
         rec["reason"] = "no verdict from the torque observer" if verdict is None else f"tightening judged {verdict.label}: reversed out"
