@@ -16,10 +16,18 @@ taught windows are part of the same test (no separate guard constant). Calibrati
 leave-one-out: each good run against the ok templates refitted without it (its cluster refitted
 at the same degrees; a singleton cluster is dropped), with D, W and the medians of the others.
 
-Accept region: s <= radius, radius = the k-th smallest calibration score with
-k = ceil((1 - alpha)(n + 1)). With fewer than 1/alpha - 1 good runs k > n: the radius is then the
-largest score plus a step to a fitted exponential tail (``radius``), and the distribution-free
-guarantee is 1/(n + 1) per component instead of alpha (the verdict says so).
+Accept region (``COMBINE = "max"``, the default): one conformal test of the combined score s,
+radius = the k-th smallest calibration score with k = ceil((1 - alpha)(n + 1)). With fewer than
+1/alpha - 1 good runs k > n: the radius is then the largest score plus a step to a fitted
+exponential tail (``radius``), and the distribution-free guarantee is 1/(n + 1) instead of alpha
+(the verdict says so). ``"bonferroni"`` (files written before the combined score, and a bench
+variant) tests every component at alpha / m and reports p = m x min p_j: with few good runs it
+rejects up to m / (n + 1) of good runs where the combined test rejects 1 / (n + 1).
+
+The calibration runs may be the teaching runs themselves (leave-one-out, ``quality fit``) or a
+separate set of good runs (split conformal, ``templates.calibrate_acceptance``): the synthetic
+templates of the simulated cell keep 8 runs per class for their shapes, as the paper, and
+calibrate on hundreds of fresh good process-model runs so that alpha is attainable.
 """
 from __future__ import annotations
 
@@ -35,6 +43,10 @@ DEFAULT_ALPHA = 0.01
 # deviation, 1 = the fitted tail's alpha quantile. Chosen leave-one-family-out in
 # bench/bench_quality_families.py.
 SMALL_N_TAIL = 0.0
+# How the components are joined into one test: "max" (one conformal test of the largest scaled
+# component) or "bonferroni" (one test per component at alpha / m). Chosen from theory (the
+# small-n cost above), not on data; both are reported side by side in the bench.
+COMBINE = "max"
 PEAK_FLOOR_FRAC = 0.005      # window floor: 0.5 % of the median feature (torque sensor class)
 SHAPE_FLOOR = 1e-3           # normalised-distance floor
 
@@ -66,12 +78,25 @@ def p_value(score: float, scores) -> float:
 
 
 def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = None):
-    """Per-component conformal test, combined by Bonferroni: component j passes when its score
-    is within r_j, the conformal radius of its calibration scores at alpha / m. Returns
-    (ok, combined p-value, radii, index of the worst component, alpha attainable)."""
+    """The conformal test of a curve's component scores against the calibration scores
+    (``acc["combine"]``: "max" = one test of the largest component, the default; "bonferroni" =
+    component j passes within r_j at alpha / m, p = m x min p_j; files without the key are
+    Bonferroni, as they were written). Returns (ok, p-value, radii per component, index of the
+    worst component, alpha attainable)."""
     cols = [finite_or_inf(c) for c in acc["component_scores"]]
-    m = sum(1 for c, col in zip(comps, cols) if col)
     mg = acc.get("margin", SMALL_N_TAIL) if margin is None else margin
+    if acc.get("combine", "bonferroni") == "max":
+        used = [j for j, col in enumerate(cols) if col]
+        if not used:
+            return True, 1.0, [math.inf] * len(comps), 0, False
+        cal = np.max(np.array([cols[j] for j in used], dtype=float), axis=0)
+        c = max(comps[j] for j in used)
+        fin = cal[np.isfinite(cal)]
+        r, exact = radius(fin if fin.size else [-math.inf], alpha, mg)
+        radii = [r if col else math.inf for col in cols]
+        worst = max(used, key=lambda j: comps[j])
+        return bool(c <= r), p_value(c, cal), radii, int(worst), exact
+    m = sum(1 for c, col in zip(comps, cols) if col)
     radii, ps, exact = [], [], True
     for c, col in zip(comps, cols):
         fin = [x for x in col if np.isfinite(x)]
@@ -87,6 +112,13 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
     worst = int(np.argmax(over))
     ok = all(c <= r for c, r in zip(comps, radii))
     return ok, p, radii, worst, exact
+
+
+def n_tests(acc: dict) -> int:
+    """How many conformal tests the p-value combines (its floor is n_tests / (n + 1))."""
+    if acc.get("combine", "bonferroni") == "max":
+        return 1
+    return sum(1 for col in acc["component_scores"] if col)
 
 
 def radius(scores, alpha: float, tail: float = SMALL_N_TAIL) -> tuple[float, bool]:
@@ -147,7 +179,8 @@ def _scales(d: np.ndarray, F: np.ndarray, med: np.ndarray, floors: np.ndarray):
     return sh, lo, hi
 
 
-def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA, use_level: bool = True) -> dict:
+def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA, use_level: bool = True,
+              combine: str = COMBINE, method: str = "leave-one-out conformal") -> dict:
     """Acceptance record from the leave-one-out shape distances and the level features of the
     taught good runs. Run i's calibration score uses scales and medians of the *other* runs, so
     it is scored exactly as a fresh run would be against all of them."""
@@ -158,7 +191,9 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
     floors = np.maximum(PEAK_FLOOR_FRAC * np.abs(med), 1e-9)
     sh, lo, hi = _scales(d_loo, F, med, floors)
     none = [None] * F.shape[1]
-    acc = {"method": "leave-one-out conformal", "alpha": float(alpha), "n": int(n), "scale_shape": sh,
+    if combine not in ("max", "bonferroni"):
+        raise ValueError(f"combine must be 'max' or 'bonferroni', got {combine!r}")
+    acc = {"method": method, "combine": combine, "alpha": float(alpha), "n": int(n), "scale_shape": sh,
            "features": list(FEATURES), "feature_median": [float(x) for x in med],
            "scale_low": [float(x) for x in lo] if use_level else none,
            "scale_high": [float(x) for x in hi] if use_level else none, "margin": SMALL_N_TAIL}

@@ -233,3 +233,14 @@ def synthetic_curves(size: str, per_class: int, rng: np.random.Generator, vary: 
                                     period_s=float(rng.uniform(0.001, 0.003)) if vary else 0.002)
             out.append(c)
     return out
+
+
+def good_curves(size: str, n: int, rng: np.random.Generator) -> list[Curve]:
+    """n good runs of one size under the same varied conditions as ``synthetic_curves``: a
+    calibration set for the accept region, separate from the template runs."""
+    out = []
+    for i in range(n):
+        prm = random_params(rng)
+        out.append(simulate_tightening(ScrewCase(size, None, f"cal{i}"), 0.0, rng, prm,
+                                       period_s=float(rng.uniform(0.001, 0.003))))
+    return out

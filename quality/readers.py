@@ -162,7 +162,7 @@ def read_delimited_curve(path, label: str | None = None) -> Curve:
     if not lineno:
         raise InputError(src, "file", "no samples after the header")
     arr = {q: np.asarray(v) * cols[q][1] for q, v in data.items()}
-    for q in ("angle", "torque", "time"):
+    for q in ("angle", "torque", "time", "step"):
         if q in arr and not np.all(np.isfinite(arr[q])):
             k = int(np.argmax(~np.isfinite(arr[q])))
             raise InputError(src, f"line {lineno[k]}", f"non-finite {cols[q][2]!r}")

@@ -19,12 +19,15 @@ import numpy as np
 
 from models.errors import InputError
 
-from .conformal import DEFAULT_ALPHA, calibrate, features, orient
+from .conformal import COMBINE, DEFAULT_ALPHA, calibrate, features, orient
 from .curve import Curve
 from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
 
 FORMAT = "screwcell.quality.templates/1"
 MAX_DEGREE = 10
+# Good process-model runs the synthetic templates are calibrated on (split conformal): enough
+# that alpha = 0.01 is attainable with either combination (>= 3 / alpha - 1 for Bonferroni).
+SYNTHETIC_CALIBRATION_RUNS = 400
 
 
 def _vander(u: np.ndarray, deg: int) -> np.ndarray:
@@ -198,6 +201,9 @@ class TemplateSet:
     def from_json(d: dict, source: str = "templates") -> "TemplateSet":
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise InputError(source, "format", f"not a screwcell templates file (expected format {FORMAT!r})")
+        bad = _first_non_finite(d)
+        if bad is not None:
+            raise InputError(source, bad, "not a finite number (NaN or infinite): the templates file is damaged")
         try:
             return TemplateSet(Normaliser.from_json(d["normaliser"]), [Template.from_json(t) for t in d["templates"]],
                                str(d.get("screw_type", "default")), str(d.get("ok_label", "ok")),
@@ -217,11 +223,20 @@ class TemplateSet:
     def load(path) -> "TemplateSet":
         path = Path(path)
         try:
-            d = json.loads(path.read_text(encoding="utf-8"))
+            raw = path.read_bytes()
         except OSError as e:
             raise InputError(str(path), "file", f"cannot read: {e}") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise InputError(str(path), "encoding", f"not UTF-8 text (byte 0x{raw[e.start]:02x} at offset "
+                                                    f"{e.start}); a templates file is written by 'quality fit'") from None
+        try:
+            d = json.loads(text, parse_constant=_refuse_constant)
         except json.JSONDecodeError as e:
             raise InputError(str(path), "json", f"invalid JSON ({e.msg} at line {e.lineno})") from None
+        except _NonFinite as e:
+            raise InputError(str(path), "json", f"non-finite number {e} in a templates file") from None
         return TemplateSet.from_json(d, str(path))
 
     def distances(self, curve: Curve) -> dict[str, float]:
@@ -242,6 +257,35 @@ class TemplateSet:
         along its own direction (``conformal.orient``)."""
         X = self.normaliser.transform(orient(curve)[0])
         return len(X), [phase_frechet(X, t.phases) for t in self.templates]
+
+
+class _NonFinite(ValueError):
+    pass
+
+
+def _refuse_constant(name: str):
+    raise _NonFinite(name)
+
+
+def _first_non_finite(v, where: str = "value"):
+    """Dotted path of the first NaN/inf number in parsed JSON (huge literals such as 1e999
+    parse to inf), else None."""
+    if isinstance(v, float):
+        return None if np.isfinite(v) else where
+    if isinstance(v, list):
+        if v and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            bad = np.nonzero(~np.isfinite(np.asarray(v, dtype=float)))[0]
+            return f"{where}[{int(bad[0])}]" if bad.size else None
+        pairs = [(f"{where}[{i}]", x) for i, x in enumerate(v)]
+    elif isinstance(v, dict):
+        pairs = [(f"{k}" if where == "value" else f"{where}.{k}", x) for k, x in v.items()]
+    else:
+        return None
+    for key, x in pairs:
+        r = _first_non_finite(x, key)
+        if r is not None:
+            return r
+    return None
 
 
 def cluster_references(X: list[list[np.ndarray]], k: int) -> list[list[int]]:
@@ -357,6 +401,32 @@ def _ok_acceptance(curves, X, templates, members, ok_label, degree, shape, point
     return calibrate(np.array(d_loo), np.array([features(curves[i]) for i in ok_idx]), alpha, use_peak)
 
 
+def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None = None,
+                         combine: str = COMBINE) -> TemplateSet:
+    """Re-calibrate the ok accept region of ``ts`` on separate good runs (split conformal): each
+    run's distance to its nearest ok template (none of them saw it) and its level features.
+    Why: templates from a handful of runs (8, as the paper) leave alpha unattainable by
+    leave-one-out; a larger set of good runs, not used for the shapes, makes it exact."""
+    if not good:
+        raise InputError("calibrate", "input", "no good runs to calibrate on")
+    a = float(ts.acceptance["alpha"] if alpha is None and ts.acceptance else (alpha or DEFAULT_ALPHA))
+    oks = [t for t in ts.templates if t.label == ts.ok_label]
+    d, F = [], []
+    for c in good:
+        oc = orient(c)[0]
+        X = ts.normaliser.transform(oc)
+        best = np.inf
+        for t in oks:
+            if t.n_phases == len(X):
+                best = min(best, phase_frechet(X, t.phases, best))
+        d.append(best)
+        F.append(features(oc))
+    use_level = not ts.acceptance or ts.acceptance.get("scale_low", [0])[0] is not None
+    ts.acceptance = calibrate(np.array(d), np.array(F), a, use_level, combine,
+                              method=f"split conformal on {len(good)} separate good runs")
+    return ts
+
+
 def _cache_dir() -> Path:
     env = os.environ.get("SCREWCELL_CACHE_DIR")
     if env:
@@ -375,7 +445,8 @@ def synthetic_cache_key(size: str, seed: int, per_class: int, k: int) -> str:
     from .process_model import ProcessParams
 
     h = hashlib.sha256()
-    h.update(json.dumps([FORMAT, size, int(seed), int(per_class), int(k), asdict(ProcessParams())], sort_keys=True).encode())
+    h.update(json.dumps([FORMAT, size, int(seed), int(per_class), int(k), asdict(ProcessParams()),
+                         SYNTHETIC_CALIBRATION_RUNS], sort_keys=True).encode())
     from models import screw_sizes
     from . import conformal
     for mod in (process_model, normalise, frechet, teaching, screw_sizes, conformal):
@@ -387,13 +458,15 @@ def synthetic_cache_key(size: str, seed: int, per_class: int, k: int) -> str:
 def default_synthetic_templates(sizes=("M2", "M3", "M4", "M5"), seed: int = 0, per_class: int = 8,
                                 cache: bool = True) -> dict[str, TemplateSet]:
     """Templates per screw size fitted to process-model curves (8 per class, as in the paper),
-    so a simulated cell can judge screws without user data. Deterministic in seed.
+    so a simulated cell can judge screws without user data; the ok accept region is calibrated
+    on ``SYNTHETIC_CALIBRATION_RUNS`` further good runs (``calibrate_acceptance``), so that alpha
+    holds (8 good runs alone would reject about one good hole in nine). Deterministic in seed.
 
     Fitting takes about a second per size, so results are cached in the user cache directory
     ($SCREWCELL_CACHE_DIR, else $XDG_CACHE_HOME/screwcell or ~/.cache/screwcell), one file per
     size keyed by a hash of the process-model parameters and the code; written atomically; an
     unreadable or unwritable cache just means computing."""
-    from .process_model import synthetic_curves
+    from .process_model import good_curves, synthetic_curves
 
     out = {}
     for k, size in enumerate(sizes):
@@ -406,6 +479,7 @@ def default_synthetic_templates(sizes=("M2", "M3", "M4", "M5"), seed: int = 0, p
                 pass
         rng = np.random.default_rng([seed, k])
         out[size] = fit_templates(synthetic_curves(size, per_class, rng), screw_type=size)
+        calibrate_acceptance(out[size], good_curves(size, SYNTHETIC_CALIBRATION_RUNS, np.random.default_rng([seed, k, 1])))
         if path is not None:
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)

@@ -114,7 +114,7 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
         else:
             label, reason = near.label, (f"nearest template {near.label!r} at {dt[k]:.3g} (nearest ok template "
                                          f"at {d_ok:.3g}); p = {p:.3g}")
-    m = len(acc["component_scores"])
+    m = conformal.n_tests(acc)
     if label != ts.ok_label and p <= m / (acc["n"] + 1) + 1e-12:
         reason += f" (the smallest p {acc['n']} good runs can give: beyond every one of them)"
     if not exact:

@@ -11,7 +11,6 @@ import traceback
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from cell.cli import main
 from models.errors import InputError
@@ -224,5 +223,4 @@ def test_fuzz_quality_readers_through_classify(tmp_path, capsys):
         shutil.copy(src, tmp_path / "cs351.json")
         failures += _fuzz(tmp_path, capsys, "cs351", (tmp_path / "cs351.json").read_bytes(),
                           lambda p: ["quality", "classify", str(tpl), str(p)], ".json")
-    if failures:
-        pytest.xfail("quality readers (helper q's files) gave tracebacks or bad errors:\n" + "\n".join(failures))
+    assert not failures, "\n".join(failures)

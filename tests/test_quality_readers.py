@@ -97,3 +97,34 @@ def test_bad_input_is_one_line_naming_file_and_field(tmp_path, name, text, field
         read_curve(p)
     msg = str(e.value)
     assert "\n" not in msg and str(p) in msg and field in msg
+
+
+def test_templates_file_not_utf8_or_non_finite_is_one_line_error(tmp_path):
+    import json as _json
+
+    from models.errors import InputError
+    from quality import fit_templates
+    from quality.process_model import synthetic_curves
+    from quality.templates import TemplateSet
+
+    ts = fit_templates([c for c in synthetic_curves("M3", 4, np.random.default_rng(5)) if c.label == "ok"])
+    good = tmp_path / "t.json"
+    ts.save(good)
+    assert TemplateSet.load(good).acceptance["n"] == 4
+    text = good.read_text(encoding="utf-8")
+    d = _json.loads(text)
+    cases = {"latin1.json": text.replace('"ok"', '"\u00f6k"', 1).encode("cp1252"),
+             "bom16.json": text.encode("utf-16"),
+             "nan.json": text.replace(str(d["templates"][0]["reject_radius"]), "NaN", 1).encode(),
+             "huge.json": text.replace(str(d["templates"][0]["reject_radius"]), "1e999", 1).encode()}
+    for name, raw in cases.items():
+        p = tmp_path / name
+        p.write_bytes(raw)
+        with pytest.raises(InputError) as e:
+            TemplateSet.load(p)
+        msg = str(e.value)
+        assert name in msg and "\n" not in msg, msg
+        assert ("UTF-8" in msg) if name in ("latin1.json", "bom16.json") else ("finite" in msg), msg
+    d["templates"][0]["phases"][0][1][1] = float("inf")
+    with pytest.raises(InputError, match=r"templates\[0\]\.phases\[0\]\[1\]\[1\]"):
+        TemplateSet.from_json(d, "mem")
