@@ -16,10 +16,12 @@ Methods: ``1-NN`` (raw curve resampled by arc length to 200 points, Fréchet, no
 good-only: reject beyond the largest leave-one-out NN distance), ``windows`` (teaching torque +
 angle windows), ``previous`` (radius verdict as the old CLI default, no guard), ``previous+guard``,
 ``new`` (``classify_curve`` defaults: conformal acceptance).
-Constant chosen leave-one-family-out: ``conformal.SMALL_N_TAIL`` (how far beyond the largest
-taught deviation, towards the fitted exponential tail, the limits reach when there are too few
-good runs for alpha) from a grid,
-minimising 10 x false accepts + false rejects on the *other* three families.
+Constants chosen leave-one-family-out: ``conformal.COMBINE`` (one test of the largest scaled
+component, or one test per component with Bonferroni) and ``conformal.SMALL_N_TAIL`` (how far
+beyond the largest taught deviation, towards the fitted exponential tail, the limits reach when
+there are too few good runs for alpha), from a grid, minimising 10 x false accepts + false
+rejects on the *other* three families. The distances to the templates are computed once per test
+curve and shared by every variant (same verdicts, a fraction of the time).
 Outputs go to ``out/bench_quality/`` (a JSON record and the markdown table).
 """
 import os
@@ -49,6 +51,8 @@ from quality.verdict import UNKNOWN, classify_curve, classify_radius, teaching_l
 
 
 MARGINS = (0.0, 0.25, 0.5, 1.0)      # must contain conformal.SMALL_N_TAIL
+COMBINES = ("max", "bonferroni")     # must contain conformal.COMBINE
+VARIANTS = [(c, m) for c in COMBINES for m in MARGINS]
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 
@@ -136,6 +140,23 @@ def score(truth, pred, multiclass):
     return r
 
 
+def vkey(v) -> str:
+    return f"new@{v[0]}@{v[1]:g}"
+
+
+def memoise_distances(ts) -> None:
+    """The verdict variants differ only after the distances: compute those once per curve."""
+    f, memo = ts.phases_and_distances, {}
+
+    def cached(curve):
+        k = hash((curve.angle_deg.tobytes(), curve.torque_Nm.tobytes(),
+                  None if curve.step is None else curve.step.tobytes()))
+        if k not in memo:
+            memo[k] = f(curve)
+        return memo[k]
+    ts.phases_and_distances = cached
+
+
 def run_case(train, test, steps, good_only, multiclass):
     tr = [bare(c, steps) for c in train]
     for a, c in zip(tr, train):
@@ -143,14 +164,15 @@ def run_case(train, test, steps, good_only, multiclass):
     te = [bare(c, steps) for c in test]
     truth = [c.label for c in test]
     ts = fit_templates(tr)
+    memoise_distances(ts)
     res = {"1-NN": score(truth, nn_predict(tr, te, good_only), multiclass and not good_only),
            "windows": score(truth, [teaching_label(c, ts) for c in te], False),
            "previous": score(truth, [classify_radius(c, ts, guard=False).label for c in te], multiclass and not good_only),
            "previous+guard": score(truth, [classify_radius(c, ts, guard=True).label for c in te],
                                    multiclass and not good_only)}
-    for m in MARGINS:
-        ts.acceptance["margin"] = m
-        res[f"new@{m}"] = score(truth, [classify_curve(c, ts).label for c in te], multiclass and not good_only)
+    for v in VARIANTS:
+        ts.acceptance["combine"], ts.acceptance["margin"] = v
+        res[vkey(v)] = score(truth, [classify_curve(c, ts).label for c in te], multiclass and not good_only)
     return res
 
 
@@ -159,9 +181,23 @@ def mean_rows(rows):
     return {k: {q: float(np.mean([r[k][q] for r in rows])) for q in rows[0][k]} for k in keys}
 
 
+DEFAULT = (conformal.COMBINE, conformal.SMALL_N_TAIL)
+
+
+def variant_table(results) -> str:
+    """Every variant on every family: what the choice saw."""
+    lines = ["| family | teaching | " + " | ".join(f"{c} tail {m:g}" for c, m in VARIANTS) + " |",
+             "|---|---|" + "---|" * len(VARIANTS)]
+    for (fam, good_only), r in results.items():
+        lines.append(f"| {fam} | {'good-only' if good_only else 'labelled'} | " + " | ".join(
+            f"{100 * r[vkey(v)]['binary']:.1f} ({100 * r[vkey(v)]['false_accept']:.1f}, "
+            f"{100 * r[vkey(v)]['false_reject']:.1f})" for v in VARIANTS) + " |")
+    return "\n".join(lines)
+
+
 def render(results, chosen) -> str:
-    """README table: the default configuration (``conformal.SMALL_N_TAIL``) and, beside it, the
-    tail weight chosen on the other three families."""
+    """README table: the default configuration (``conformal.COMBINE``, ``conformal.SMALL_N_TAIL``)
+    and, beside it, the variant chosen on the other three families."""
     cols = list(METHODS[:-1]) + ["new (default)", "new (tail from other families)"]
     lines = ["| family | teaching | n test | " + " | ".join(cols) + " |", "|---|---|---|" + "---|" * len(cols)]
 
@@ -171,9 +207,10 @@ def render(results, chosen) -> str:
             s += f" / {100 * x['multiclass']:.1f}"
         return s + f" (FA {100 * x['false_accept']:.1f}, FR {100 * x['false_reject']:.1f})"
     for (fam, good_only), r in results.items():
-        row = [r[m] for m in METHODS[:-1]] + [r[f"new@{conformal.SMALL_N_TAIL}"], r[f"new@{chosen[fam]}"]]
+        ch = tuple(chosen[fam])
+        row = [r[m] for m in METHODS[:-1]] + [r[vkey(DEFAULT)], r[vkey(ch)]]
         lines.append(f"| {fam} | {'good-only 40' if good_only else 'labelled'} | {int(r['1-NN']['n'])} | "
-                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} @ {chosen[fam]:g} |")
+                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} {ch[0]}, tail {ch[1]:g} |")
     return "\n".join(lines)
 
 
@@ -187,6 +224,8 @@ def main(argv=None):
         rec = json.loads((OUT / "families.json").read_text())
         res = {(k.split("|")[0], k.split("|")[1] == "good-only"): v for k, v in rec["results"].items()}
         print(render(res, rec["chosen_margin"]))
+        print()
+        print(variant_table(res))
         return
     reps = 1 if a.quick else a.repeats
     n_test = 20 if a.quick else 60
@@ -223,19 +262,21 @@ def main(argv=None):
     for held in fams:
         others = [f for f in fams if f != held]
 
-        def cost(m):
-            return np.mean([10 * results[(f, g)][f"new@{m}"]["false_accept"] + results[(f, g)][f"new@{m}"]["false_reject"]
+        def cost(v):
+            return np.mean([10 * results[(f, g)][vkey(v)]["false_accept"] + results[(f, g)][vkey(v)]["false_reject"]
                             for f in others for g in (False, True)])
-        chosen[held] = min(MARGINS, key=cost)
+        chosen[held] = list(min(VARIANTS, key=cost))
     table = render(results, chosen)
-    print("\nmargin chosen on the other families:", chosen)
-    print(f"binary accuracy [/ multi-class] % (false accepts, false rejects %); default tail weight "
-          f"{conformal.SMALL_N_TAIL:g}:\n")
+    print("\nvariant (combine, tail) chosen on the other families:", chosen)
+    print(f"binary accuracy [/ multi-class] % (false accepts, false rejects %); default {DEFAULT[0]}, tail weight "
+          f"{DEFAULT[1]:g}:\n")
     print(table)
+    print("\nevery variant, binary % (FA, FR):\n")
+    print(variant_table(results))
     rec = {"chosen_margin": chosen, "results": {f"{f}|{'good-only' if g else 'labelled'}": v for (f, g), v in results.items()},
            "quick": a.quick, "repeats": reps, "seconds": time.perf_counter() - t0}
     (OUT / "families.json").write_text(json.dumps(rec, indent=1))
-    (OUT / "families.md").write_text(table + "\n")
+    (OUT / "families.md").write_text(table + "\n\n" + variant_table(results) + "\n")
     print(f"\n-> {OUT / 'families.json'}, {OUT / 'families.md'} ({time.perf_counter() - t0:.0f} s)")
 
 

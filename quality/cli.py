@@ -6,13 +6,14 @@ conformal acceptance at alpha 0.01 with the taught shut-off windows in the test;
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 from models.errors import InputError
 
-from .conformal import DEFAULT_ALPHA
+from .conformal import DEFAULT_ALPHA, n_tests
 from .readers import load_curves
-from .templates import TemplateSet, fit_templates
+from .templates import TemplateSet, calibrate_acceptance, fit_templates
 from .verdict import classify_curve, evaluate, teaching_label
 
 
@@ -53,6 +54,9 @@ def register(subparsers) -> None:
     p.add_argument("--shape", choices=("monotone", "free"), default="monotone",
                    help="Constrain rising phases to non-decreasing torque (monotone) or not (free).")
     p.add_argument("--max-per-class", type=int, default=8, help="Largest number of templates per class (default 8).")
+    p.add_argument("--calibrate", nargs="+", metavar="GOOD", default=None,
+                   help="Calibrate the accept region on these further good runs (files or folders, not used for "
+                        "the template shapes) instead of leave-one-out on the teaching runs.")
     p.set_defaults(func=_fit)
 
     for name, fn, hlp in (("classify", _classify, "Label each curve and say why (nearest template, distance, p-value, "
@@ -87,12 +91,16 @@ def _fit(args) -> int:
         for c in curves:
             c.label = "ok"
     ts = fit_templates(curves, degree=args.degree, shape=args.shape, max_per_class=args.max_per_class, alpha=args.alpha)
+    if getattr(args, "calibrate", None):
+        calibrate_acceptance(ts, load_curves(args.calibrate), args.alpha)
     ts.save(args.output)
     n = ts.acceptance["n"]
-    print(f"{len(ts.templates)} templates for labels {ts.labels} from {len(curves)} curves -> {args.output}")
-    m = len(ts.acceptance["component_scores"])
+    print(f"{len(ts.templates)} templates for labels {ts.labels} from {len(curves)} curves -> {args.output}"
+          f" (accept region: {ts.acceptance['method']})")
+    m = n_tests(ts.acceptance)
     if n + 1 < m / args.alpha:
-        print(f"note: {n} good runs are too few for alpha {args.alpha:g} with {m} tests (need {int(m / args.alpha)}); "
+        print(f"note: {n} good runs are too few for alpha {args.alpha:g} with {m} test(s) "
+              f"(need {math.ceil(m / args.alpha) - 1}); "
               f"the limits are the largest taught deviations and their fitted tail")
     return 0
 

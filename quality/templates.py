@@ -409,6 +409,10 @@ def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None
     leave-one-out; a larger set of good runs, not used for the shapes, makes it exact."""
     if not good:
         raise InputError("calibrate", "input", "no good runs to calibrate on")
+    for c in good:
+        if c.label and c.label != ts.ok_label:
+            raise InputError(c.source or "calibrate", "label", f"calibration runs must be good ({ts.ok_label!r}), "
+                                                               f"this one is labelled {c.label!r}")
     a = float(ts.acceptance["alpha"] if alpha is None and ts.acceptance else (alpha or DEFAULT_ALPHA))
     oks = [t for t in ts.templates if t.label == ts.ok_label]
     d, F = [], []

@@ -164,3 +164,28 @@ def test_fit_refuses_a_bad_alpha():
     from models.errors import InputError
     with pytest.raises(InputError, match="alpha"):
         fit_templates([Curve([0, 1, 2], [0, 1, 2], label="ok")], alpha=0.0)
+
+
+def test_fit_calibrate_on_separate_good_runs(tmp_path, capsys):
+    """Split conformal from the CLI: shapes from 8 good runs, accept region from 120 others; then
+    alpha is attainable (no small-n note) and every fault class is still rejected."""
+    good, cal = tmp_path / "good", tmp_path / "cal"
+    good.mkdir()
+    cal.mkdir()
+    for i, c in enumerate(_vdi("ok", 8, 50)):
+        write_csv_curve(good / f"g{i}.csv", _plain(c))
+    for i, c in enumerate(_vdi("ok", 120, 51)):
+        write_csv_curve(cal / f"c{i:03d}.csv", _plain(c))
+    tj = tmp_path / "t.json"
+    assert main(["quality", "fit", str(good), "--good", "--calibrate", str(cal), "-o", str(tj)]) == 0
+    out = capsys.readouterr().out
+    assert "split conformal on 120" in out and "too few" not in out
+    rows = []
+    for cls in ("cross_thread", "free_spin", "rehit", "stripped"):
+        write_csv_curve(tmp_path / f"{cls}.csv", _plain(_vdi(cls, 1, 52)[0]))
+        assert main(["quality", "classify", str(tj), str(tmp_path / f"{cls}.csv"), "--json"]) == 0
+        rows += json.loads(capsys.readouterr().out)
+    assert all(r["label"] != "ok" for r in rows)
+    (cal / "bad.json").write_text("{}")
+    assert main(["quality", "fit", str(good), "--good", "--calibrate", str(cal), "-o", str(tj)]) == 2
+    assert "screwcell: error:" in capsys.readouterr().err
