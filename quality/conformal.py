@@ -16,13 +16,15 @@ taught windows are part of the same test (no separate guard constant). Calibrati
 leave-one-out: each good run against the ok templates refitted without it (its cluster refitted
 at the same degrees; a singleton cluster is dropped), with D, W and the medians of the others.
 
-Accept region (``COMBINE = "max"``, the default): one conformal test of the combined score s,
-radius = the k-th smallest calibration score with k = ceil((1 - alpha)(n + 1)). With fewer than
-1/alpha - 1 good runs k > n: the radius is then the largest score plus a step to a fitted
-exponential tail (``radius``), and the distribution-free guarantee is 1/(n + 1) instead of alpha
-(the verdict says so). ``"bonferroni"`` (files written before the combined score, and a bench
-variant) tests every component at alpha / m and reports p = m x min p_j: with few good runs it
-rejects up to m / (n + 1) of good runs where the combined test rejects 1 / (n + 1).
+Accept region (``COMBINE = "bonferroni"``, the default): every component j is tested on its own
+at alpha / m, radius r_j = the k-th smallest of its calibration scores with
+k = ceil((1 - alpha / m)(n + 1)); p = min(1, m x min p_j). With fewer than m/alpha - 1 good runs
+k > n: the radius is then the largest score plus a step to a fitted exponential tail
+(``radius``), and the distribution-free guarantee is 1/(n + 1) per component instead of alpha
+(the verdict says so). ``"max"`` (one conformal test of the combined score s) costs only
+1/(n + 1) with few good runs instead of up to m/(n + 1), but one radius then widens every window
+as far as the most spread component needs: measured leave-one-family-out it let 43 % of CS351
+NOK runs through as plain CSV from 40 good runs (Bonferroni: 11.5 %), so it is a variant only.
 
 The calibration runs may be the teaching runs themselves (leave-one-out, ``quality fit``) or a
 separate set of good runs (split conformal, ``templates.calibrate_acceptance``): the synthetic
@@ -43,10 +45,10 @@ DEFAULT_ALPHA = 0.01
 # deviation, 1 = the fitted tail's alpha quantile. Chosen leave-one-family-out in
 # bench/bench_quality_families.py.
 SMALL_N_TAIL = 0.0
-# How the components are joined into one test: "max" (one conformal test of the largest scaled
-# component) or "bonferroni" (one test per component at alpha / m). Chosen from theory (the
-# small-n cost above), not on data; both are reported side by side in the bench.
-COMBINE = "max"
+# How the components are joined into one test: "bonferroni" (one test per component at
+# alpha / m) or "max" (one conformal test of the largest scaled component). Chosen
+# leave-one-family-out in bench/bench_quality_families.py: Bonferroni on every held-out family.
+COMBINE = "bonferroni"
 PEAK_FLOOR_FRAC = 0.005      # window floor: 0.5 % of the median feature (torque sensor class)
 SHAPE_FLOOR = 1e-3           # normalised-distance floor
 
@@ -79,7 +81,7 @@ def p_value(score: float, scores) -> float:
 
 def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = None):
     """The conformal test of a curve's component scores against the calibration scores
-    (``acc["combine"]``: "max" = one test of the largest component, the default; "bonferroni" =
+    (``acc["combine"]``: "max" = one test of the largest component; "bonferroni" (the default) =
     component j passes within r_j at alpha / m, p = m x min p_j; files without the key are
     Bonferroni, as they were written). Returns (ok, p-value, radii per component, index of the
     worst component, alpha attainable)."""
