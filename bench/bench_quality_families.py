@@ -52,7 +52,8 @@ from quality.verdict import UNKNOWN, classify_curve, classify_radius, teaching_l
 
 MARGINS = (0.0, 0.25, 0.5, 1.0)      # must contain conformal.SMALL_N_TAIL
 COMBINES = ("max", "bonferroni")     # must contain conformal.COMBINE
-VARIANTS = [(c, m) for c in COMBINES for m in MARGINS]
+# (combine, tail weight, taught-failure bounds); bounds only act in labelled teaching
+VARIANTS = [(c, m, b) for c in COMBINES for m in MARGINS for b in (False, True)]
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 
@@ -141,7 +142,7 @@ def score(truth, pred, multiclass):
 
 
 def vkey(v) -> str:
-    return f"new@{v[0]}@{v[1]:g}"
+    return f"new@{v[0]}@{v[1]:g}" + ("@bounds" if v[2] else "")
 
 
 def memoise_distances(ts) -> None:
@@ -171,7 +172,7 @@ def run_case(train, test, steps, good_only, multiclass):
            "previous+guard": score(truth, [classify_radius(c, ts, guard=True).label for c in te],
                                    multiclass and not good_only)}
     for v in VARIANTS:
-        ts.acceptance["combine"], ts.acceptance["margin"] = v
+        ts.acceptance["combine"], ts.acceptance["margin"], ts.acceptance["failure_bounds"] = v
         res[vkey(v)] = score(truth, [classify_curve(c, ts).label for c in te], multiclass and not good_only)
     return res
 
@@ -181,12 +182,14 @@ def mean_rows(rows):
     return {k: {q: float(np.mean([r[k][q] for r in rows])) for q in rows[0][k]} for k in keys}
 
 
-DEFAULT = (conformal.COMBINE, conformal.SMALL_N_TAIL)
+DEFAULT = {False: (conformal.COMBINE, conformal.SMALL_N_TAIL_LABELLED, True),
+           True: (conformal.COMBINE, conformal.SMALL_N_TAIL, True)}   # by good_only
 
 
 def variant_table(results) -> str:
     """Every variant on every family: what the choice saw."""
-    lines = ["| family | teaching | " + " | ".join(f"{c} tail {m:g}" for c, m in VARIANTS) + " |",
+    lines = ["| family | teaching | " + " | ".join(f"{c} tail {m:g}{' bounds' if b else ''}" for c, m, b in VARIANTS)
+             + " |",
              "|---|---|" + "---|" * len(VARIANTS)]
     for (fam, good_only), r in results.items():
         lines.append(f"| {fam} | {'good-only' if good_only else 'labelled'} | " + " | ".join(
@@ -207,10 +210,11 @@ def render(results, chosen) -> str:
             s += f" / {100 * x['multiclass']:.1f}"
         return s + f" (FA {100 * x['false_accept']:.1f}, FR {100 * x['false_reject']:.1f})"
     for (fam, good_only), r in results.items():
-        ch = tuple(chosen[fam])
-        row = [r[m] for m in METHODS[:-1]] + [r[vkey(DEFAULT)], r[vkey(ch)]]
+        ch = tuple(chosen[f"{fam}|{'good-only' if good_only else 'labelled'}"])
+        row = [r[m] for m in METHODS[:-1]] + [r[vkey(DEFAULT[good_only])], r[vkey(ch)]]
         lines.append(f"| {fam} | {'good-only 40' if good_only else 'labelled'} | {int(r['1-NN']['n'])} | "
-                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} {ch[0]}, tail {ch[1]:g} |")
+                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} {ch[0]}, tail {ch[1]:g}"
+                     + (", bounds" if ch[2] and not good_only else "") + " |")
     return "\n".join(lines)
 
 
@@ -256,20 +260,21 @@ def main(argv=None):
                     print(f"  {fam:11s} {'good-only' if good_only else 'labelled':9s} rep {rep}: "
                           f"{len(tr)} train, {len(te)} test, {time.perf_counter() - t0:5.0f} s", flush=True)
             results[(fam, good_only)] = mean_rows(rows)
-    # leave-one-family-out choice of the margin
+    # leave-one-family-out choice of the variant, per protocol (taught failures exist or not)
     fams = list(families)
     chosen = {}
     for held in fams:
         others = [f for f in fams if f != held]
-
-        def cost(v):
-            return np.mean([10 * results[(f, g)][vkey(v)]["false_accept"] + results[(f, g)][vkey(v)]["false_reject"]
-                            for f in others for g in (False, True)])
-        chosen[held] = list(min(VARIANTS, key=cost))
+        for g in (False, True):
+            def cost(v):
+                return np.mean([10 * results[(f, g)][vkey(v)]["false_accept"] + results[(f, g)][vkey(v)]["false_reject"]
+                                for f in others])
+            chosen[f"{held}|{'good-only' if g else 'labelled'}"] = list(min(VARIANTS, key=cost))
     table = render(results, chosen)
     print("\nvariant (combine, tail) chosen on the other families:", chosen)
-    print(f"binary accuracy [/ multi-class] % (false accepts, false rejects %); default {DEFAULT[0]}, tail weight "
-          f"{DEFAULT[1]:g}:\n")
+    print(f"binary accuracy [/ multi-class] % (false accepts, false rejects %); default {conformal.COMBINE}, tail "
+          f"weight {conformal.SMALL_N_TAIL:g} good-only, {conformal.SMALL_N_TAIL_LABELLED:g} labelled with "
+          f"taught-failure bounds:\n")
     print(table)
     print("\nevery variant, binary % (FA, FR):\n")
     print(variant_table(results))

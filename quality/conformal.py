@@ -49,6 +49,10 @@ SMALL_N_TAIL = 0.0
 # alpha / m) or "max" (one conformal test of the largest scaled component). Chosen
 # leave-one-family-out in bench/bench_quality_families.py: Bonferroni on every held-out family.
 COMBINE = "bonferroni"
+# Labelled teaching: taught failure runs bound the accept region (``failure_bound``), so the
+# limits may reach further beyond the largest taught deviation, towards the fitted tail, without
+# letting a taught failure's neighbourhood in. Chosen leave-one-family-out like SMALL_N_TAIL.
+SMALL_N_TAIL_LABELLED = 0.0
 PEAK_FLOOR_FRAC = 0.005      # window floor: 0.5 % of the median feature (torque sensor class)
 SHAPE_FLOOR = 1e-3           # normalised-distance floor
 
@@ -123,6 +127,44 @@ def n_tests(acc: dict) -> int:
     return sum(1 for col in acc["component_scores"] if col)
 
 
+def sides(feats, acc: dict) -> list[int]:
+    """Side of every component: +1 for the shape (a distance), the sign of the deviation from the
+    taught median for each level feature."""
+    return [1] + [1 if f - m > 0 else -1 for f, m in zip(feats, acc["feature_median"])]
+
+
+def failure_bound(comps: list[float], sds: list[int], acc: dict, radii: list[float]):
+    """A taught failure run inside the accept region, beyond every taught good run on one
+    component (on its side), moves that edge to halfway between the failure and the most extreme
+    good run: a curve nearer to the failure than to any good run there is not ok. Returns
+    (component, its limit, failure index) for the first bound the curve crosses, else None.
+    Why: with few good runs the limits extend past them; labelled teaching shows where
+    failures sit in that gap. A failure among the good runs bounds nothing (no taught good run
+    is ever excluded)."""
+    fs = acc.get("failure_scores")
+    if not fs or not acc.get("failure_bounds", True):
+        return None
+    cols = [finite_or_inf(c) for c in acc["component_scores"]]
+    csd = acc.get("component_sides") or [[1] * len(c) for c in cols]
+    m = len(cols)
+    for q, (fc, fsd) in enumerate(zip(fs, acc["failure_sides"])):
+        fc = finite_or_inf(fc)[:m]
+        if not all(c <= r for c, r in zip(fc, radii)):
+            continue            # already outside: nothing to bound
+        best = None
+        for j in range(m):
+            good = [c for c, sd in zip(cols[j], csd[j]) if sd == fsd[j] and np.isfinite(c)]
+            g = max(good, default=0.0)
+            if fc[j] > g and (best is None or fc[j] / max(radii[j], 1e-12) > best[2]):
+                best = (j, 0.5 * (fc[j] + g), fc[j] / max(radii[j], 1e-12))
+        if best is None:
+            continue
+        j, lim, _ = best
+        if sds[j] == fsd[j] and comps[j] >= lim:
+            return j, lim, q
+    return None
+
+
 def radius(scores, alpha: float, tail: float = SMALL_N_TAIL) -> tuple[float, bool]:
     """(accept radius on the score, True if alpha is attainable with this many scores).
 
@@ -182,7 +224,7 @@ def _scales(d: np.ndarray, F: np.ndarray, med: np.ndarray, floors: np.ndarray):
 
 
 def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA, use_level: bool = True,
-              combine: str = COMBINE, method: str = "leave-one-out conformal") -> dict:
+              combine: str = COMBINE, method: str = "leave-one-out conformal", failures=None) -> dict:
     """Acceptance record from the leave-one-out shape distances and the level features of the
     taught good runs. Run i's calibration score uses scales and medians of the *other* runs, so
     it is scored exactly as a fresh run would be against all of them."""
@@ -212,6 +254,17 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
         _, cs_i, cf_i = score(d_loo[i], F[i], a_i)
         cal.append([cs_i] + cf_i)
     acc["component_scores"] = [_json_safe(col) for col in np.array(cal, dtype=float).reshape(n, -1).T]
+    acc["component_sides"] = [[1] * n] + [[1 if x > 0 else -1 for x in col] for col in (F - med).T]
+    if failures is not None and len(failures[0]):
+        # taught failure runs (labelled teaching): scored as a fresh curve would be
+        fsc, fsd = [], []
+        for d_f, f_f in zip(*failures):
+            _, cs_f, cf_f = score(d_f, f_f, acc)
+            fsc.append(_json_safe([cs_f] + cf_f))
+            fsd.append(sides(f_f, acc))
+        acc["failure_scores"], acc["failure_sides"] = fsc, fsd
+        acc["margin"] = SMALL_N_TAIL_LABELLED
+        acc["failure_bounds"] = True
     acc["components"] = ["shape"] + list(FEATURES)
     acc["d_loo"] = _json_safe(d_loo)
     acc["feature_loo"] = F.tolist()

@@ -398,7 +398,13 @@ def _ok_acceptance(curves, X, templates, members, ok_label, degree, shape, point
                 t = fit_template(ok_label, [X[j] for j in rest], degree, shape, points, fixed_degrees=t.degrees)
             best = min(best, phase_frechet(X[i], t.phases, best))
         d_loo.append(best)
-    return calibrate(np.array(d_loo), np.array([features(curves[i]) for i in ok_idx]), alpha, use_peak)
+    # taught failures that stopped like a good run: their nearest-ok-template distance and levels
+    fail = [i for i, c in enumerate(curves) if c.label != ok_label]
+    d_f = [min((phase_frechet(X[i], templates[k].phases) for k in ok_t if templates[k].n_phases == len(X[i])),
+               default=np.inf) for i in fail]
+    F_f = [features(curves[i]) for i in fail]
+    return calibrate(np.array(d_loo), np.array([features(curves[i]) for i in ok_idx]), alpha, use_peak,
+                     failures=(d_f, F_f))
 
 
 def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None = None,

@@ -79,6 +79,9 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
     _, cs, cf = conformal.score(d_ok, feats, acc)
     comps = ([cs] + cf)[:len(acc["component_scores"])]
     inside, p, radii, worst, exact = conformal.decide(comps, acc, a)
+    bound = conformal.failure_bound(comps, conformal.sides(feats, acc), acc, radii) if inside else None
+    if bound is not None:
+        inside, worst = False, bound[0]
     names = ["shape"] + ["shut-off torque", "angle to shut-off"]
     units = ["", "Nm", "deg"]
     wins = [conformal.feature_window(acc, j, radii[j + 1]) if j + 1 < len(radii) else (-np.inf, np.inf)
@@ -93,7 +96,17 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
     else:
         if near.label == ts.ok_label:
             failed = names[worst]
-            if worst == 0:
+            if bound is not None:
+                jb, lim, q = bound
+                if jb == 0:
+                    edge = f"Fréchet {d_ok:.3g} to the nearest ok template, limit {lim * acc['scale_shape']:.3g}"
+                else:
+                    f = jb - 1
+                    sc = acc["scale_high"][f] if feats[f] > acc["feature_median"][f] else -acc["scale_low"][f]
+                    edge = f"{feats[f]:.4g} {units[jb]}, limit {acc['feature_median'][f] + lim * sc:.4g} {units[jb]}"
+                why = (f"{failed} {edge}: nearer to taught failure run {q + 1} than to any taught good run "
+                       f"(inside the conformal limits, beyond every good run there)")
+            elif worst == 0:
                 why = (f"shape: Fréchet {d_ok:.3g} to the nearest ok template, taught limit "
                        f"{radii[0] * acc['scale_shape']:.3g}")
             else:

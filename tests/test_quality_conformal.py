@@ -190,3 +190,22 @@ def test_fit_calibrate_on_separate_good_runs(tmp_path, capsys):
     (cal / "bad.json").write_text("{}")
     assert main(["quality", "fit", str(good), "--good", "--calibrate", str(cal), "-o", str(tj)]) == 2
     assert "screwcell: error:" in capsys.readouterr().err
+
+
+def test_taught_failure_bounds_the_gap_beyond_the_good_runs():
+    """Hand calculation: good runs' angle scores reach 1.0 on the low side, a taught failure sits
+    at 1.2 (inside the radius 1.5): the low edge moves to 1.1, halfway; the high side and a
+    failure among the good runs bound nothing."""
+    from quality.conformal import failure_bound
+    acc = {"component_scores": [[0.2, 0.5, 0.9], [0.3, 1.0, 0.6]], "component_sides": [[1, 1, 1], [1, -1, -1]],
+           "failure_scores": [[0.4, 1.2], [0.1, 0.5]], "failure_sides": [[1, -1], [1, -1]]}
+    radii = [1.0, 1.5]
+    assert failure_bound([0.3, 1.15], [1, -1], acc, radii)[:2] == (1, pytest.approx(1.1))
+    assert failure_bound([0.3, 1.05], [1, -1], acc, radii) is None
+    assert failure_bound([0.3, 1.15], [1, 1], acc, radii) is None        # other side: no failure there
+    acc["failure_bounds"] = False
+    assert failure_bound([0.3, 1.15], [1, -1], acc, radii) is None
+    acc["failure_bounds"] = True
+    acc["failure_scores"] = [[0.1, 0.5]]                                 # among the good runs
+    acc["failure_sides"] = [[1, -1]]
+    assert failure_bound([0.3, 1.4], [1, -1], acc, radii) is None
