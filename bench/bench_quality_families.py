@@ -53,7 +53,7 @@ from quality.verdict import UNKNOWN, classify_curve, classify_radius, teaching_l
 MARGINS = (0.0, 0.25, 0.5, 1.0)      # must contain conformal.SMALL_N_TAIL
 COMBINES = ("max", "bonferroni")     # must contain conformal.COMBINE
 # (combine, tail weight, taught-failure bounds); bounds only act in labelled teaching
-VARIANTS = [(c, m, b) for c in COMBINES for m in MARGINS for b in (False, True)]
+VARIANTS = [(c, m, b) for c in COMBINES for m in MARGINS for b in (True, False)]   # ties: bounds on
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 

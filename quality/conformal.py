@@ -51,8 +51,11 @@ SMALL_N_TAIL = 0.0
 COMBINE = "bonferroni"
 # Labelled teaching: taught failure runs bound the accept region (``failure_bound``), so the
 # limits may reach further beyond the largest taught deviation, towards the fitted tail, without
-# letting a taught failure's neighbourhood in. Chosen leave-one-family-out like SMALL_N_TAIL.
-SMALL_N_TAIL_LABELLED = 0.0
+# letting a taught failure's neighbourhood in. Grid 0, 0.25, 0.5, 1 in
+# bench/bench_quality_families.py, by 10 x false accepts + false rejects: 0.5 when chosen on
+# CS351 CSV + vdi2230 + forming (held out: CS351 JSON) and on JSON + vdi2230 + forming (held out:
+# CSV), 0 and 1 on the other two hold-outs; 0.5 on all four together.
+SMALL_N_TAIL_LABELLED = 0.5
 PEAK_FLOOR_FRAC = 0.005      # window floor: 0.5 % of the median feature (torque sensor class)
 SHAPE_FLOOR = 1e-3           # normalised-distance floor
 
