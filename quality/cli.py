@@ -92,7 +92,7 @@ def _fit(args) -> int:
             c.label = "ok"
     ts = fit_templates(curves, degree=args.degree, shape=args.shape, max_per_class=args.max_per_class, alpha=args.alpha)
     if getattr(args, "calibrate", None):
-        calibrate_acceptance(ts, load_curves(args.calibrate), args.alpha)
+        calibrate_acceptance(ts, load_curves(args.calibrate), args.alpha, failures=curves)
     ts.save(args.output)
     n = ts.acceptance["n"]
     print(f"{len(ts.templates)} templates for labels {ts.labels} from {len(curves)} curves -> {args.output}"

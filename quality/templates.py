@@ -408,9 +408,10 @@ def _ok_acceptance(curves, X, templates, members, ok_label, degree, shape, point
 
 
 def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None = None,
-                         combine: str = COMBINE) -> TemplateSet:
+                         combine: str = COMBINE, failures: list[Curve] | None = None) -> TemplateSet:
     """Re-calibrate the ok accept region of ``ts`` on separate good runs (split conformal): each
-    run's distance to its nearest ok template (none of them saw it) and its level features.
+    run's distance to its nearest ok template (none of them saw it) and its level features;
+    ``failures`` (the taught failure runs) bound it as in ``fit_templates``.
     Why: templates from a handful of runs (8, as the paper) leave alpha unattainable by
     leave-one-out; a larger set of good runs, not used for the shapes, makes it exact."""
     if not good:
@@ -421,19 +422,24 @@ def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None
                                                                f"this one is labelled {c.label!r}")
     a = float(ts.acceptance["alpha"] if alpha is None and ts.acceptance else (alpha or DEFAULT_ALPHA))
     oks = [t for t in ts.templates if t.label == ts.ok_label]
-    d, F = [], []
-    for c in good:
-        oc = orient(c)[0]
-        X = ts.normaliser.transform(oc)
-        best = np.inf
-        for t in oks:
-            if t.n_phases == len(X):
-                best = min(best, phase_frechet(X, t.phases, best))
-        d.append(best)
-        F.append(features(oc))
+    def d_and_f(curves):
+        d, F = [], []
+        for c in curves:
+            oc = orient(c)[0]
+            X = ts.normaliser.transform(oc)
+            best = np.inf
+            for t in oks:
+                if t.n_phases == len(X):
+                    best = min(best, phase_frechet(X, t.phases, best))
+            d.append(best)
+            F.append(features(oc))
+        return d, F
+    d, F = d_and_f(good)
+    fails = [c for c in (failures or []) if c.label != ts.ok_label]
     use_level = not ts.acceptance or ts.acceptance.get("scale_low", [0])[0] is not None
     ts.acceptance = calibrate(np.array(d), np.array(F), a, use_level, combine,
-                              method=f"split conformal on {len(good)} separate good runs")
+                              method=f"split conformal on {len(good)} separate good runs",
+                              failures=d_and_f(fails) if fails else None)
     return ts
 
 
@@ -488,8 +494,10 @@ def default_synthetic_templates(sizes=("M2", "M3", "M4", "M5"), seed: int = 0, p
             except (OSError, ValueError, InputError):
                 pass
         rng = np.random.default_rng([seed, k])
-        out[size] = fit_templates(synthetic_curves(size, per_class, rng), screw_type=size)
-        calibrate_acceptance(out[size], good_curves(size, SYNTHETIC_CALIBRATION_RUNS, np.random.default_rng([seed, k, 1])))
+        train = synthetic_curves(size, per_class, rng)
+        out[size] = fit_templates(train, screw_type=size)
+        calibrate_acceptance(out[size], good_curves(size, SYNTHETIC_CALIBRATION_RUNS, np.random.default_rng([seed, k, 1])),
+                             failures=train)
         if path is not None:
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)
