@@ -16,10 +16,20 @@ taught windows are part of the same test (no separate guard constant). Calibrati
 leave-one-out: each good run against the ok templates refitted without it (its cluster refitted
 at the same degrees; a singleton cluster is dropped), with D, W and the medians of the others.
 
-Accept region: s <= radius, radius = the k-th smallest calibration score with
-k = ceil((1 - alpha)(n + 1)). With fewer than 1/alpha - 1 good runs k > n: the radius is then the
-largest score plus a step to a fitted exponential tail (``radius``), and the distribution-free
-guarantee is 1/(n + 1) per component instead of alpha (the verdict says so).
+Accept region (``COMBINE = "bonferroni"``, the default): every component j is tested on its own
+at alpha / m, radius r_j = the k-th smallest of its calibration scores with
+k = ceil((1 - alpha / m)(n + 1)); p = min(1, m x min p_j). With fewer than m/alpha - 1 good runs
+k > n: the radius is then the largest score plus a step to a fitted exponential tail
+(``radius``), and the distribution-free guarantee is 1/(n + 1) per component instead of alpha
+(the verdict says so). ``"max"`` (one conformal test of the combined score s) costs only
+1/(n + 1) with few good runs instead of up to m/(n + 1), but one radius then widens every window
+as far as the most spread component needs: measured leave-one-family-out it let 43 % of CS351
+NOK runs through as plain CSV from 40 good runs (Bonferroni: 11.5 %), so it is a variant only.
+
+The calibration runs may be the teaching runs themselves (leave-one-out, ``quality fit``) or a
+separate set of good runs (split conformal, ``templates.calibrate_acceptance``): the synthetic
+templates of the simulated cell keep 8 runs per class for their shapes, as the paper, and
+calibrate on hundreds of fresh good process-model runs so that alpha is attainable.
 """
 from __future__ import annotations
 
@@ -35,6 +45,17 @@ DEFAULT_ALPHA = 0.01
 # deviation, 1 = the fitted tail's alpha quantile. Chosen leave-one-family-out in
 # bench/bench_quality_families.py.
 SMALL_N_TAIL = 0.0
+# How the components are joined into one test: "bonferroni" (one test per component at
+# alpha / m) or "max" (one conformal test of the largest scaled component). Chosen
+# leave-one-family-out in bench/bench_quality_families.py: Bonferroni on every held-out family.
+COMBINE = "bonferroni"
+# Labelled teaching: taught failure runs bound the accept region (``failure_bound``), so the
+# limits may reach further beyond the largest taught deviation, towards the fitted tail, without
+# letting a taught failure's neighbourhood in. Grid 0, 0.25, 0.5, 1 in
+# bench/bench_quality_families.py, by 10 x false accepts + false rejects: 0.5 when chosen on
+# CS351 CSV + vdi2230 + forming (held out: CS351 JSON) and on JSON + vdi2230 + forming (held out:
+# CSV), 0 and 1 on the other two hold-outs; 0.5 on all four together.
+SMALL_N_TAIL_LABELLED = 0.5
 PEAK_FLOOR_FRAC = 0.005      # window floor: 0.5 % of the median feature (torque sensor class)
 SHAPE_FLOOR = 1e-3           # normalised-distance floor
 
@@ -66,12 +87,25 @@ def p_value(score: float, scores) -> float:
 
 
 def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = None):
-    """Per-component conformal test, combined by Bonferroni: component j passes when its score
-    is within r_j, the conformal radius of its calibration scores at alpha / m. Returns
-    (ok, combined p-value, radii, index of the worst component, alpha attainable)."""
+    """The conformal test of a curve's component scores against the calibration scores
+    (``acc["combine"]``: "max" = one test of the largest component; "bonferroni" (the default) =
+    component j passes within r_j at alpha / m, p = m x min p_j; files without the key are
+    Bonferroni, as they were written). Returns (ok, p-value, radii per component, index of the
+    worst component, alpha attainable)."""
     cols = [finite_or_inf(c) for c in acc["component_scores"]]
-    m = sum(1 for c, col in zip(comps, cols) if col)
     mg = acc.get("margin", SMALL_N_TAIL) if margin is None else margin
+    if acc.get("combine", "bonferroni") == "max":
+        used = [j for j, col in enumerate(cols) if col]
+        if not used:
+            return True, 1.0, [math.inf] * len(comps), 0, False
+        cal = np.max(np.array([cols[j] for j in used], dtype=float), axis=0)
+        c = max(comps[j] for j in used)
+        fin = cal[np.isfinite(cal)]
+        r, exact = radius(fin if fin.size else [-math.inf], alpha, mg)
+        radii = [r if col else math.inf for col in cols]
+        worst = max(used, key=lambda j: comps[j])
+        return bool(c <= r), p_value(c, cal), radii, int(worst), exact
+    m = sum(1 for c, col in zip(comps, cols) if col)
     radii, ps, exact = [], [], True
     for c, col in zip(comps, cols):
         fin = [x for x in col if np.isfinite(x)]
@@ -87,6 +121,51 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
     worst = int(np.argmax(over))
     ok = all(c <= r for c, r in zip(comps, radii))
     return ok, p, radii, worst, exact
+
+
+def n_tests(acc: dict) -> int:
+    """How many conformal tests the p-value combines (its floor is n_tests / (n + 1))."""
+    if acc.get("combine", "bonferroni") == "max":
+        return 1
+    return sum(1 for col in acc["component_scores"] if col)
+
+
+def sides(feats, acc: dict) -> list[int]:
+    """Side of every component: +1 for the shape (a distance), the sign of the deviation from the
+    taught median for each level feature."""
+    return [1] + [1 if f - m > 0 else -1 for f, m in zip(feats, acc["feature_median"])]
+
+
+def failure_bound(comps: list[float], sds: list[int], acc: dict, radii: list[float]):
+    """A taught failure run inside the accept region, beyond every taught good run on one
+    component (on its side), moves that edge to halfway between the failure and the most extreme
+    good run: a curve nearer to the failure than to any good run there is not ok. Returns
+    (component, its limit, failure index) for the first bound the curve crosses, else None.
+    Why: with few good runs the limits extend past them; labelled teaching shows where
+    failures sit in that gap. A failure among the good runs bounds nothing (no taught good run
+    is ever excluded)."""
+    fs = acc.get("failure_scores")
+    if not fs or not acc.get("failure_bounds", True):
+        return None
+    cols = [finite_or_inf(c) for c in acc["component_scores"]]
+    csd = acc.get("component_sides") or [[1] * len(c) for c in cols]
+    m = len(cols)
+    for q, (fc, fsd) in enumerate(zip(fs, acc["failure_sides"])):
+        fc = finite_or_inf(fc)[:m]
+        if not all(c <= r for c, r in zip(fc, radii)):
+            continue            # already outside: nothing to bound
+        best = None
+        for j in range(m):
+            good = [c for c, sd in zip(cols[j], csd[j]) if sd == fsd[j] and np.isfinite(c)]
+            g = max(good, default=0.0)
+            if fc[j] > g and (best is None or fc[j] / max(radii[j], 1e-12) > best[2]):
+                best = (j, 0.5 * (fc[j] + g), fc[j] / max(radii[j], 1e-12))
+        if best is None:
+            continue
+        j, lim, _ = best
+        if sds[j] == fsd[j] and comps[j] >= lim:
+            return j, lim, q
+    return None
 
 
 def radius(scores, alpha: float, tail: float = SMALL_N_TAIL) -> tuple[float, bool]:
@@ -147,7 +226,8 @@ def _scales(d: np.ndarray, F: np.ndarray, med: np.ndarray, floors: np.ndarray):
     return sh, lo, hi
 
 
-def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA, use_level: bool = True) -> dict:
+def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA, use_level: bool = True,
+              combine: str = COMBINE, method: str = "leave-one-out conformal", failures=None) -> dict:
     """Acceptance record from the leave-one-out shape distances and the level features of the
     taught good runs. Run i's calibration score uses scales and medians of the *other* runs, so
     it is scored exactly as a fresh run would be against all of them."""
@@ -158,7 +238,9 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
     floors = np.maximum(PEAK_FLOOR_FRAC * np.abs(med), 1e-9)
     sh, lo, hi = _scales(d_loo, F, med, floors)
     none = [None] * F.shape[1]
-    acc = {"method": "leave-one-out conformal", "alpha": float(alpha), "n": int(n), "scale_shape": sh,
+    if combine not in ("max", "bonferroni"):
+        raise ValueError(f"combine must be 'max' or 'bonferroni', got {combine!r}")
+    acc = {"method": method, "combine": combine, "alpha": float(alpha), "n": int(n), "scale_shape": sh,
            "features": list(FEATURES), "feature_median": [float(x) for x in med],
            "scale_low": [float(x) for x in lo] if use_level else none,
            "scale_high": [float(x) for x in hi] if use_level else none, "margin": SMALL_N_TAIL}
@@ -175,6 +257,17 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
         _, cs_i, cf_i = score(d_loo[i], F[i], a_i)
         cal.append([cs_i] + cf_i)
     acc["component_scores"] = [_json_safe(col) for col in np.array(cal, dtype=float).reshape(n, -1).T]
+    acc["component_sides"] = [[1] * n] + [[1 if x > 0 else -1 for x in col] for col in (F - med).T]
+    if failures is not None and len(failures[0]):
+        # taught failure runs (labelled teaching): scored as a fresh curve would be
+        fsc, fsd = [], []
+        for d_f, f_f in zip(*failures):
+            _, cs_f, cf_f = score(d_f, f_f, acc)
+            fsc.append(_json_safe([cs_f] + cf_f))
+            fsd.append(sides(f_f, acc))
+        acc["failure_scores"], acc["failure_sides"] = fsc, fsd
+        acc["margin"] = SMALL_N_TAIL_LABELLED
+        acc["failure_bounds"] = True
     acc["components"] = ["shape"] + list(FEATURES)
     acc["d_loo"] = _json_safe(d_loo)
     acc["feature_loo"] = F.tolist()

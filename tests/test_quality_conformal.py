@@ -164,3 +164,48 @@ def test_fit_refuses_a_bad_alpha():
     from models.errors import InputError
     with pytest.raises(InputError, match="alpha"):
         fit_templates([Curve([0, 1, 2], [0, 1, 2], label="ok")], alpha=0.0)
+
+
+def test_fit_calibrate_on_separate_good_runs(tmp_path, capsys):
+    """Split conformal from the CLI: shapes from 8 good runs, accept region from 120 others; then
+    alpha 0.05 is attainable with three Bonferroni tests (needs 59; no small-n note) and every
+    fault class is still rejected."""
+    good, cal = tmp_path / "good", tmp_path / "cal"
+    good.mkdir()
+    cal.mkdir()
+    for i, c in enumerate(_vdi("ok", 8, 50)):
+        write_csv_curve(good / f"g{i}.csv", _plain(c))
+    for i, c in enumerate(_vdi("ok", 120, 51)):
+        write_csv_curve(cal / f"c{i:03d}.csv", _plain(c))
+    tj = tmp_path / "t.json"
+    assert main(["quality", "fit", str(good), "--good", "--calibrate", str(cal), "--alpha", "0.05", "-o", str(tj)]) == 0
+    out = capsys.readouterr().out
+    assert "split conformal on 120" in out and "too few" not in out
+    rows = []
+    for cls in ("cross_thread", "free_spin", "rehit", "stripped"):
+        write_csv_curve(tmp_path / f"{cls}.csv", _plain(_vdi(cls, 1, 52)[0]))
+        assert main(["quality", "classify", str(tj), str(tmp_path / f"{cls}.csv"), "--json"]) == 0
+        rows += json.loads(capsys.readouterr().out)
+    assert all(r["label"] != "ok" for r in rows)
+    (cal / "bad.json").write_text("{}")
+    assert main(["quality", "fit", str(good), "--good", "--calibrate", str(cal), "-o", str(tj)]) == 2
+    assert "screwcell: error:" in capsys.readouterr().err
+
+
+def test_taught_failure_bounds_the_gap_beyond_the_good_runs():
+    """Hand calculation: good runs' angle scores reach 1.0 on the low side, a taught failure sits
+    at 1.2 (inside the radius 1.5): the low edge moves to 1.1, halfway; the high side and a
+    failure among the good runs bound nothing."""
+    from quality.conformal import failure_bound
+    acc = {"component_scores": [[0.2, 0.5, 0.9], [0.3, 1.0, 0.6]], "component_sides": [[1, 1, 1], [1, -1, -1]],
+           "failure_scores": [[0.4, 1.2], [0.1, 0.5]], "failure_sides": [[1, -1], [1, -1]]}
+    radii = [1.0, 1.5]
+    assert failure_bound([0.3, 1.15], [1, -1], acc, radii)[:2] == (1, pytest.approx(1.1))
+    assert failure_bound([0.3, 1.05], [1, -1], acc, radii) is None
+    assert failure_bound([0.3, 1.15], [1, 1], acc, radii) is None        # other side: no failure there
+    acc["failure_bounds"] = False
+    assert failure_bound([0.3, 1.15], [1, -1], acc, radii) is None
+    acc["failure_bounds"] = True
+    acc["failure_scores"] = [[0.1, 0.5]]                                 # among the good runs
+    acc["failure_sides"] = [[1, -1]]
+    assert failure_bound([0.3, 1.4], [1, -1], acc, radii) is None
