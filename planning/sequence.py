@@ -21,10 +21,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.distance import cdist
 
 from .moves import duration_matrix, move_duration
-from .tsp import solve_path, solve_tour, tour_cost
+from .tsp import solve_path, solve_tour, solve_tour_xy, tour_cost, tour_length_xy
 
 
 @dataclass(frozen=True)
@@ -82,17 +81,25 @@ class HoleOrder:
     q: np.ndarray | None = None     # driver joint configurations (ruckig cost only)
 
 
-def order_holes(points_mm, cost="euclidean", time_limit_s=0.8, seed=0, X_WF=None, plate_size_m=(0.5, 0.2, 0.005),
-                q_seed=None, row_band_mm=5.0) -> HoleOrder:
+def order_holes(points_mm, cost="euclidean", time_limit_s=None, seed=0, X_WF=None, plate_size_m=(0.5, 0.2, 0.005),
+                q_seed=None, row_band_mm=5.0, iterations=None) -> HoleOrder:
     """Closed tour over the holes alone (blow-feed driver, no camera).
 
-    ``cost="euclidean"``: plate distance in mm (the TSP-literature comparison);
-    ``cost="ruckig"``: joint-space move time between the driver stops (s), from IK."""
+    ``cost="euclidean"``: plate distance in mm (the TSP-literature comparison), solved on the
+    coordinates with no n x n matrix (memory linear in the holes);
+    ``cost="ruckig"``: joint-space move time between the driver stops (s), from IK.
+    ``iterations``: kicks of the tour search (default ``tsp.default_kicks(n)``);
+    ``time_limit_s`` is deprecated and mapped to kicks at a fixed rate."""
     P = np.asarray(points_mm, float).reshape(-1, 2)
     base = row_by_row(P, row_band_mm)
     if cost == "euclidean":
-        D = cdist(P, P)
-        Q = None
+        if len(P) == 0:
+            return HoleOrder(np.zeros(0, int), 0.0, 0.0, cost, 0.0, None)
+        from .tsp import kick_budget
+
+        tour, c = solve_tour_xy(P, iterations=kick_budget(len(P), iterations, time_limit_s), seed=seed,
+                                start=int(base[0]))
+        return HoleOrder(tour, c, c, cost, tour_length_xy(P, base), None)
     elif cost == "ruckig":
         from .ik import _solver_for
 
@@ -107,9 +114,8 @@ def order_holes(points_mm, cost="euclidean", time_limit_s=0.8, seed=0, X_WF=None
         raise ValueError(f"cost must be 'euclidean' or 'ruckig', not {cost!r}")
     if len(P) == 0:
         return HoleOrder(np.zeros(0, int), 0.0, 0.0, cost, 0.0, Q)
-    tour, c = solve_tour(D, time_limit_s=time_limit_s, seed=seed, start=int(base[0]))
-    E = cdist(P, P) if cost != "euclidean" else D
-    return HoleOrder(tour, tour_cost(E, tour), c, cost, tour_cost(D, base), Q)
+    tour, c = solve_tour(D, time_limit_s=time_limit_s, seed=seed, start=int(base[0]), iterations=iterations)
+    return HoleOrder(tour, tour_length_xy(P, tour), c, cost, tour_cost(D, base), Q)
 
 
 # ------------------------------------------------------------------ the full job
@@ -181,13 +187,15 @@ class Sequence:
 
 
 def sequence_job(stops: JobStops, photo_members, feeder: Feeder = BLOW_FEED, times: CycleTimes = CycleTimes(),
-                 seed=0) -> Sequence:
-    """Order photos (closed tour from home) and holes within each photo; predicted cycle time."""
+                 seed=0, iterations=None) -> Sequence:
+    """Order photos (closed tour from home) and holes within each photo; predicted cycle time.
+    ``iterations``: kicks of the photo-tour search (default ``tsp.default_kicks``); the hole
+    paths inside the photos are exact or run their own fixed budget."""
     n_ph = len(photo_members)
     Q = np.vstack([stops.home[None, :], stops.photo])
     D = duration_matrix(Q)
     if n_ph + 1 > 3:
-        tour, _ = solve_tour(D, time_limit_s=min(0.5, 0.02 + 0.002 * n_ph), seed=seed, start=0)
+        tour, _ = solve_tour(D, seed=seed, start=0, iterations=iterations)
     else:
         tour = np.arange(n_ph + 1)
     order = [int(k) - 1 for k in tour[1:]]

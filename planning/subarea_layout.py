@@ -17,8 +17,10 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import Bounds, LinearConstraint, milp
@@ -87,41 +89,135 @@ def candidate_sets(xy, a, b):
     Centres start at cx = x_i + a_i, cy = y_j + b_j. A set S is kept only if no other hole's
     box meets the region R_S of centres that cover all of S (else S plus that hole is
     realisable, and sliding puts a superset in the list). Each kept centre is moved to the
-    middle of R_S: the same holes, with the most slack."""
-    xy = np.asarray(xy, dtype=float)
+    middle of R_S: the same holes, with the most slack. Strips, rows and the maximality test
+    use sorted windows and a grid of hole boxes, so the work grows with n times the holes near
+    one photo, not n^2."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     n = len(xy)
-    x, y = xy[:, 0], xy[:, 1]
-    order_x = np.argsort(x)
-    xs_sorted = x[order_x]
-    amax = float(a.max())
+    if n == 0:
+        return _as_matrix([], [], 0)
+    idx, ptr, cen = _maximal_sets(np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]),
+                                  np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float), _EPS)
     sets, centres, seen = [], [], set()
-    for cx in np.unique(x + a):
-        strip = np.flatnonzero(np.abs(x - cx) <= a + _EPS)
-        if strip.size == 0:
+    for k in range(len(ptr) - 1):
+        members = idx[ptr[k]:ptr[k + 1]]
+        key = members.tobytes()
+        if key in seen:
             continue
-        ys, bs = y[strip], b[strip]
-        cys = np.unique(ys + bs)
-        M = np.abs(ys[None, :] - cys[:, None]) <= bs[None, :] + _EPS          # (rows, strip)
-        lo_x = np.where(M, (x - a)[strip][None, :], -np.inf).max(axis=1)
-        hi_x = np.where(M, (x + a)[strip][None, :], np.inf).min(axis=1)
-        lo_y = np.where(M, (ys - bs)[None, :], -np.inf).max(axis=1)
-        hi_y = np.where(M, (ys + bs)[None, :], np.inf).min(axis=1)
-        # holes whose x-box can meet some R_S: |x_k - cx| <= a_k + 2 amax
-        w0, w1 = np.searchsorted(xs_sorted, [cx - 3 * amax, cx + 3 * amax])
-        win = order_x[w0:w1]
-        xw, yw, aw, bw = x[win], y[win], a[win], b[win]
-        meets = ((xw[None, :] - aw[None, :] <= hi_x[:, None] + _EPS) & (xw[None, :] + aw[None, :] >= lo_x[:, None] - _EPS)
-                 & (yw[None, :] - bw[None, :] <= hi_y[:, None] + _EPS) & (yw[None, :] + bw[None, :] >= lo_y[:, None] - _EPS))
-        maximal = meets.sum(axis=1) == M.sum(axis=1)
-        for r in np.flatnonzero(maximal):
-            members = strip[M[r]]
-            key = members.tobytes()
-            if key in seen:
-                continue
-            seen.add(key)
-            sets.append(members)
-            centres.append((0.5 * (lo_x[r] + hi_x[r]), 0.5 * (lo_y[r] + hi_y[r])))
+        seen.add(key)
+        sets.append(members)
+        centres.append(cen[k])
     return _as_matrix(sets, centres, n)
+
+
+@nb.njit(cache=True)
+def _maximal_sets(x, y, a, b, eps):
+    """Every maximal coverable set (sorted hole indices, CSR) and the middle of its centre region;
+    a set may appear more than once."""
+    n = x.shape[0]
+    amax, bmax = a.max(), b.max()
+    ox = np.argsort(x)
+    xs = x[ox]
+    # grid of holes for the maximality test: cells 2 amax x 2 bmax
+    x0, y0 = x.min(), y.min()
+    cwx, cwy = max(2 * amax, 1e-6), max(2 * bmax, 1e-6)
+    gx = int((x.max() - x0) / cwx) + 1
+    gy = int((y.max() - y0) / cwy) + 1
+    cell = np.empty(n, np.int64)
+    cnt = np.zeros(gx * gy + 1, np.int64)
+    for i in range(n):
+        c = int((x[i] - x0) / cwx) * gy + int((y[i] - y0) / cwy)
+        cell[i] = c
+        cnt[c + 1] += 1
+    first = np.cumsum(cnt)
+    fill = first[:-1].copy()
+    items = np.empty(n, np.int64)
+    for i in range(n):
+        items[fill[cell[i]]] = i
+        fill[cell[i]] += 1
+    cap = 16 * n + 64
+    out = np.empty(cap, np.int64)
+    ptr = [0]
+    cen_x = [0.0]
+    cen_y = [0.0]
+    cen_x.pop()
+    cen_y.pop()
+    m_out = 0
+    cxs = np.unique(x + a)
+    strip = np.empty(n, np.int64)
+    for cx in cxs:
+        lo = np.searchsorted(xs, cx - amax - eps)
+        hi = np.searchsorted(xs, cx + amax + eps, side="right")
+        ns = 0
+        for k in range(lo, hi):
+            i = ox[k]
+            if abs(x[i] - cx) <= a[i] + eps:
+                strip[ns] = i
+                ns += 1
+        if ns == 0:
+            continue
+        st = strip[:ns].copy()
+        sy = y[st]
+        o = np.argsort(sy)
+        st = st[o]
+        sy = sy[o]
+        cys = np.unique(sy + b[st])
+        for cy in cys:
+            l0 = np.searchsorted(sy, cy - bmax - eps)
+            h0 = np.searchsorted(sy, cy + bmax + eps, side="right")
+            m = 0
+            lo_x, hi_x, lo_y, hi_y = -np.inf, np.inf, -np.inf, np.inf
+            for k in range(l0, h0):
+                i = st[k]
+                if abs(y[i] - cy) <= b[i] + eps:
+                    m += 1
+                    lo_x = max(lo_x, x[i] - a[i])
+                    hi_x = min(hi_x, x[i] + a[i])
+                    lo_y = max(lo_y, y[i] - b[i])
+                    hi_y = min(hi_y, y[i] + b[i])
+            if m == 0:
+                continue
+            # maximal: no box other than the members' meets R_S
+            meets = 0
+            i0 = max(0, int((lo_x - amax - eps - x0) / cwx))
+            i1 = min(gx - 1, int((hi_x + amax + eps - x0) / cwx))
+            j0 = max(0, int((lo_y - bmax - eps - y0) / cwy))
+            j1 = min(gy - 1, int((hi_y + bmax + eps - y0) / cwy))
+            for ci in range(i0, i1 + 1):
+                for cj in range(j0, j1 + 1):
+                    cc = ci * gy + cj
+                    for q in range(first[cc], first[cc + 1]):
+                        k = items[q]
+                        if (x[k] - a[k] <= hi_x + eps and x[k] + a[k] >= lo_x - eps
+                                and y[k] - b[k] <= hi_y + eps and y[k] + b[k] >= lo_y - eps):
+                            meets += 1
+                    if meets > m:
+                        break
+                if meets > m:
+                    break
+            if meets != m:
+                continue
+            if m_out + m > cap:
+                cap = 2 * (m_out + m)
+                bigger = np.empty(cap, np.int64)
+                bigger[:m_out] = out[:m_out]
+                out = bigger
+            t = m_out
+            for k in range(l0, h0):
+                i = st[k]
+                if abs(y[i] - cy) <= b[i] + eps:
+                    out[t] = i
+                    t += 1
+            out[m_out:t] = np.sort(out[m_out:t])
+            m_out = t
+            ptr.append(m_out)
+            cen_x.append(0.5 * (lo_x + hi_x))
+            cen_y.append(0.5 * (lo_y + hi_y))
+    cen = np.empty((len(cen_x), 2))
+    for k in range(len(cen_x)):
+        cen[k, 0] = cen_x[k]
+        cen[k, 1] = cen_y[k]
+    return out[:m_out], np.array(ptr, np.int64), cen
 
 
 def _as_matrix(sets, centres, n):
@@ -146,30 +242,86 @@ def essential_rows(A) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
-def ilp_cover(A, time_limit_s=2.0):
-    """Exact minimum set cover on the candidate matrix A (M x N). Returns
-    (chosen indices, lower bound, optimal?, solver status message)."""
+DEFAULT_NODE_LIMIT = 2000    # branch-and-bound nodes per independent group of holes
+NODES_PER_SECOND = 1000      # deprecated time_limit_s -> node_limit, a fixed rate (never measured at run time)
+
+
+def node_budget(node_limit=None, time_limit_s=None) -> int:
+    """Branch-and-bound nodes per group: ``node_limit`` if given, else the deprecated
+    ``time_limit_s`` at ``NODES_PER_SECOND``, else ``DEFAULT_NODE_LIMIT``."""
+    if node_limit is not None:
+        return max(1, int(node_limit))
+    if time_limit_s is not None:
+        warnings.warn("time_limit_s is deprecated: the photo ILP runs on a node budget (node_limit=); "
+                      "it is mapped to nodes at a fixed rate", DeprecationWarning, stacklevel=3)
+        return max(1, int(round(NODES_PER_SECOND * float(time_limit_s))))
+    return DEFAULT_NODE_LIMIT
+
+
+def cover_groups(A):
+    """Independent groups of holes: connected components of the graph in which two holes are
+    joined when one candidate covers both. No photo serves two groups, so the minimum cover is
+    the sum of the groups' minima and so is any valid lower bound. Returns a list of
+    (candidate indices, hole indices), largest first."""
+    from scipy.sparse.csgraph import connected_components
+
     m, n = A.shape
-    if n == 0:
-        return np.zeros(0, int), 0, True, "empty"
+    B = sp.bmat([[None, A.astype(np.int8)], [A.T.astype(np.int8), None]], format="csr")
+    k, lab = connected_components(B, directed=False)
+    cand_lab, hole_lab = lab[:m], lab[m:]
+    c_order, h_order = np.argsort(cand_lab, kind="stable"), np.argsort(hole_lab, kind="stable")
+    c_split = np.searchsorted(cand_lab[c_order], np.arange(k + 1))
+    h_split = np.searchsorted(hole_lab[h_order], np.arange(k + 1))
+    groups = [(c_order[c_split[g]:c_split[g + 1]], h_order[h_split[g]:h_split[g + 1]]) for g in range(k)]
+    groups = [gr for gr in groups if len(gr[1])]
+    groups.sort(key=lambda gr: (-len(gr[1]), int(gr[1][0])))
+    return groups
+
+
+def _ilp_group(A, node_limit):
+    """Minimum cover of one group: (chosen rows of A, integer lower bound, optimal?, status)."""
+    m, n = A.shape
+    if m == 1:
+        return np.zeros(1, int), 1, True, 0
     rows = essential_rows(A)
     cons = LinearConstraint(A.T.tocsr()[rows].astype(float), lb=np.ones(len(rows)), ub=np.full(len(rows), np.inf))
     res = milp(np.ones(m), constraints=cons, integrality=np.ones(m), bounds=Bounds(0, 1),
-               options={"time_limit": float(time_limit_s), "disp": False, "mip_rel_gap": 0.0})
-    if res.x is None:
-        chosen = greedy_cover(A)
-        bound = res.get("mip_dual_bound", None)
-        lb = int(math.ceil(bound - 1e-6)) if bound is not None and np.isfinite(bound) else lp_bound(A)
-        return chosen, lb, False, res.message
-    chosen = np.flatnonzero(res.x > 0.5)
+               options={"node_limit": int(node_limit), "disp": False, "mip_rel_gap": 0.0})
+    greedy = greedy_cover(A)
+    chosen = np.flatnonzero(res.x > 0.5) if res.x is not None else greedy
+    if len(greedy) < len(chosen):
+        chosen = greedy
     bound = getattr(res, "mip_dual_bound", None)
-    if bound is None or not np.isfinite(bound):
-        bound = lp_bound(A)
-    lb = int(math.ceil(bound - 1e-6))
-    optimal = res.status == 0 or lb >= len(chosen)
-    if optimal:
-        lb = len(chosen)
-    return chosen, lb, bool(optimal), res.message
+    lb = int(math.ceil(bound - 1e-6)) if bound is not None and np.isfinite(bound) else 1
+    lb = max(1, min(lb, len(chosen)))
+    return chosen, lb, bool(res.status == 0 or lb >= len(chosen)), res.status
+
+
+def ilp_cover(A, time_limit_s=None, node_limit=None, progress=None):
+    """Exact minimum set cover on the candidate matrix A (M x N), group by independent group
+    (``cover_groups``), each a HiGHS ILP (``scipy.optimize.milp``) on a branch-and-bound node
+    budget: a deterministic work limit, so the same panel gives the same photos under any
+    machine load. A group that runs out of nodes keeps its best cover (ILP incumbent or greedy)
+    and its dual bound. Returns (chosen indices, lower bound, optimal?, status message)."""
+    m, n = A.shape
+    if n == 0:
+        return np.zeros(0, int), 0, True, "empty"
+    nodes = node_budget(node_limit, time_limit_s)
+    A = A.tocsr()
+    chosen, lb, n_opt = [], 0, 0
+    groups = cover_groups(A)
+    for g, (cand, holes) in enumerate(groups):
+        ch, lb_g, opt_g, _ = _ilp_group(A[cand][:, holes], nodes)
+        chosen.append(cand[ch])
+        lb += lb_g
+        n_opt += opt_g
+        if progress is not None:
+            progress(g + 1, len(groups))
+    chosen = np.sort(np.concatenate(chosen))
+    optimal = n_opt == len(groups)
+    msg = (f"{len(groups)} independent groups, {n_opt} solved to optimality"
+           + ("" if optimal else f", {len(groups) - n_opt} at the {nodes}-node budget"))
+    return chosen, (len(chosen) if optimal else lb), optimal, msg
 
 
 def lp_bound(A) -> int:
@@ -213,20 +365,33 @@ def grid_centres(extent_mm, fov_mm, margin_mm, max_countersink_mm):
 
 
 def assign_nearest(xy, a, b, centres):
-    """Each hole goes to the covering photo whose centre is nearest (edge holes image worse)."""
-    xy = np.asarray(xy, dtype=float)
+    """Each hole goes to the covering photo whose centre is nearest (edge holes image worse).
+    Only centres within hypot(a_i, b_i) can cover hole i: a KD-tree finds them, so memory stays
+    linear in the holes."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     centres = np.asarray(centres, dtype=float).reshape(-1, 2)
-    d = np.hypot(xy[:, None, 0] - centres[None, :, 0], xy[:, None, 1] - centres[None, :, 1])
-    cov = (np.abs(xy[:, None, 0] - centres[None, :, 0]) <= a[:, None] + 1e-7) & \
-          (np.abs(xy[:, None, 1] - centres[None, :, 1]) <= b[:, None] + 1e-7)
-    if not cov.any(axis=1).all():
-        bad = int(np.flatnonzero(~cov.any(axis=1))[0])
-        raise RuntimeError(f"hole {bad} is covered by no photo")
-    d[~cov] = np.inf
-    return np.argmin(d, axis=1)
+    owner = np.full(len(xy), -1, dtype=int)
+    if len(centres) == 0:
+        if len(xy):
+            raise RuntimeError("hole 0 is covered by no photo")
+        return owner
+    near = cKDTree(centres).query_ball_point(xy, r=np.hypot(a, b) + 1e-6)
+    for i, ks in enumerate(near):
+        if not ks:
+            continue
+        ks = np.asarray(ks, dtype=int)
+        c = centres[ks]
+        ok = (np.abs(c[:, 0] - xy[i, 0]) <= a[i] + 1e-7) & (np.abs(c[:, 1] - xy[i, 1]) <= b[i] + 1e-7)
+        if ok.any():
+            d = np.where(ok, np.hypot(c[:, 0] - xy[i, 0], c[:, 1] - xy[i, 1]), np.inf)
+            j = np.flatnonzero(d == d.min())
+            owner[i] = int(ks[j].min())          # ties: the lowest centre index, as argmin did
+    if np.any(owner < 0):
+        raise RuntimeError(f"hole {int(np.flatnonzero(owner < 0)[0])} is covered by no photo")
+    return owner
 
 
-def constellation_ambiguity(xy, sizes, members, fov_mm, center, match_tol_mm=1.0, max_shift_mm=None):
+def constellation_ambiguity(xy, sizes, members, fov_mm, center, match_tol_mm=1.0, max_shift_mm=None, tree=None):
     """Fig. 1 risk of one photo, as two numbers.
 
     * ``landing_tolerance_mm``: the largest camera landing error e for which the servo's rule
@@ -246,7 +411,7 @@ def constellation_ambiguity(xy, sizes, members, fov_mm, center, match_tol_mm=1.0
     W, H = fov_mm
     if max_shift_mm is None:
         max_shift_mm = 0.5 * min(W, H)
-    tree = cKDTree(xy)
+    tree = cKDTree(xy) if tree is None else tree
     P = xy[members]
     if len(xy) > 1:
         dnn, _ = tree.query(P, k=2)
@@ -281,10 +446,13 @@ def constellation_ambiguity(xy, sizes, members, fov_mm, center, match_tol_mm=1.0
 
 def _photos(panel_xy, sizes, ids, a, b, centres, fov_mm, match_tol_mm):
     owner = assign_nearest(panel_xy, a, b, centres)
+    by_owner = np.argsort(owner, kind="stable")
+    split = np.searchsorted(owner[by_owner], np.arange(len(centres) + 1))
+    tree = cKDTree(panel_xy)
     photos = []
     x, y = panel_xy[:, 0], panel_xy[:, 1]
     for k, c in enumerate(centres):
-        members = np.flatnonzero(owner == k)
+        members = by_owner[split[k]:split[k + 1]]
         if members.size == 0:
             continue    # every hole is nearer another photo: this one is redundant
         # re-centre on the middle of its own holes, as far as they all stay covered
@@ -292,15 +460,19 @@ def _photos(panel_xy, sizes, ids, a, b, centres, fov_mm, match_tol_mm):
         lo_y, hi_y = np.max(y[members] - b[members]), np.min(y[members] + b[members])
         mid = (0.5 * (x[members].min() + x[members].max()), 0.5 * (y[members].min() + y[members].max()))
         c = (float(np.clip(mid[0], lo_x, hi_x)), float(np.clip(mid[1], lo_y, hi_y)))
-        land, amb, shift = constellation_ambiguity(panel_xy, sizes, members, fov_mm, c, match_tol_mm)
+        land, amb, shift = constellation_ambiguity(panel_xy, sizes, members, fov_mm, c, match_tol_mm, tree=tree)
         photos.append(Photo((float(c[0]), float(c[1])), tuple(ids[i] for i in members),
                             tuple(int(i) for i in members), land, amb, shift))
     return photos
 
 
-def subarea_layout(panel, fov_mm, margin_mm=1.0, method="ilp", time_limit_s=2.0, match_tol_mm=1.0) -> Layout:
-    """Choose the photos for ``panel``: ``method`` is "ilp" (exact, or bounded on a time limit),
-    "greedy" or "grid" (the paper's overlapping grid over the plate)."""
+def subarea_layout(panel, fov_mm, margin_mm=1.0, method="ilp", time_limit_s=None, match_tol_mm=1.0,
+                   node_limit=None) -> Layout:
+    """Choose the photos for ``panel``: ``method`` is "ilp" (exact, or bounded on a node
+    budget), "greedy" or "grid" (the paper's overlapping grid over the plate).
+    ``node_limit``: branch-and-bound nodes per independent group of holes (default
+    ``DEFAULT_NODE_LIMIT``); ``time_limit_s`` is deprecated and mapped to nodes at a fixed rate.
+    ``solve_time_s`` is reported for information only: nothing depends on it."""
     xy = panel.xy()
     ids = [h.id for h in panel.holes]
     sizes = np.array([h.size for h in panel.holes])
@@ -320,13 +492,13 @@ def subarea_layout(panel, fov_mm, margin_mm=1.0, method="ilp", time_limit_s=2.0,
         chosen = greedy_cover(A)
         lb, optimal, msg = 0, False, "greedy"
     elif method == "ilp":
-        chosen, lb, optimal, msg = ilp_cover(A, max(0.05, time_limit_s - t_cand))
+        chosen, lb, optimal, msg = ilp_cover(A, node_limit=node_budget(node_limit, time_limit_s))
     else:
         raise InputError(panel.name, "method", f"unknown layout method {method!r} (ilp, greedy, grid)")
     sel = centres[chosen]
     info = {"candidate_time_s": t_cand, "solver": msg, "source": method}
     if method == "ilp" and not optimal:
-        # time limit: keep the best known cover (the ILP incumbent, greedy or the grid)
+        # node budget: keep the best known cover (per-group ILP incumbents or greedy, global greedy, grid)
         for name, alt in (("greedy", centres[greedy_cover(A)]), ("grid", _grid_for_panel(panel, D, fov_mm, margin_mm))):
             alt = alt[np.unique(assign_nearest(xy, a, b, alt))]
             if len(alt) < len(sel):
