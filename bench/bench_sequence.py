@@ -1,9 +1,13 @@
 """Screw sequence: tour length against LKH-3 (elkai) and OR-Tools guided local search, and
 against the paper's row-by-row order, at 100/500/1000 holes (Euclidean); planning time and
-cycle time vs the baseline for a dense panel (ruckig cost, blow-feed and presenter feeders)."""
+cycle time vs the baseline for a dense panel (ruckig cost, blow-feed and presenter feeders).
+
+Imports the checkout it sits in; the tables also go to out/bench_sequence.txt. Our tours run on
+the default kick budget (deterministic); times are wall seconds on a shared machine."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -11,11 +15,24 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.distance import cdist
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from planning.panel_generators import clustered_panel, uniform_panel  # noqa: E402
 from planning.sequence import Feeder, row_by_row  # noqa: E402
-from planning.tsp import solve_tour, tour_cost  # noqa: E402
+from planning.tsp import default_kicks, solve_tour, tour_cost  # noqa: E402
+
+
+class _Tee:
+    """print() to the terminal and to a file under out/."""
+
+    def __init__(self, path):
+        path.parent.mkdir(exist_ok=True)
+        self.f = open(path, "w")
+
+    def __call__(self, *a, **kw):
+        print(*a, **kw, flush=True)
+        print(*a, **kw, file=self.f, flush=True)
 
 
 def lkh(D, runs=1):
@@ -51,41 +68,44 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
+    print_ = _Tee(ROOT / "out" / "bench_sequence.txt")
     sizes = (100,) if args.quick else (100, 500, 1000)
     seeds = (0,) if args.quick else (0, 1)
-    solve_tour(cdist(np.zeros((20, 2)) + np.arange(20)[:, None], np.zeros((20, 2)) + np.arange(20)[:, None]), 0.01)
-    print("Euclidean closed tours, uniform random holes on 500 x 200 mm (lengths in mm)")
-    print(f"{'holes':>5} {'seed':>4} {'ours':>9} {'t s':>5} {'LKH-3':>9} {'t s':>6} {'gap %':>6} "
+    solve_tour(cdist(np.zeros((20, 2)) + np.arange(20)[:, None], np.zeros((20, 2)) + np.arange(20)[:, None]), iterations=10)
+    print_(f"Euclidean closed tours, uniform random holes on 500 x 200 mm (lengths in mm); ours: default budget "
+           f"({', '.join(f'{default_kicks(n)} kicks at {n}' for n in sizes)})")
+    print_(f"{'holes':>5} {'seed':>4} {'ours':>9} {'t s':>5} {'LKH-3':>9} {'t s':>6} {'gap %':>6} "
           f"{'OR-Tools':>9} {'gap %':>6} {'row-by-row':>10} {'vs rows %':>9}")
     for n in sizes:
         for s in seeds:
             P = uniform_panel(n, seed=s).xy()
             D = cdist(P, P)
             t = time.perf_counter()
-            _, ours = solve_tour(D, time_limit_s=0.8, seed=s)
+            _, ours = solve_tour(D, seed=s)
             t_ours = time.perf_counter() - t
             t = time.perf_counter()
             ref = tour_cost(D, lkh(D))
             t_lkh = time.perf_counter() - t
             ort = tour_cost(D, ortools(D, 1 if args.quick else 5))
             base = tour_cost(D, row_by_row(P, 5.0))
-            print(f"{n:>5} {s:>4} {ours:>9.1f} {t_ours:>5.2f} {ref:>9.1f} {t_lkh:>6.1f} {100 * (ours / ref - 1):>6.2f} "
+            print_(f"{n:>5} {s:>4} {ours:>9.1f} {t_ours:>5.2f} {ref:>9.1f} {t_lkh:>6.1f} {100 * (ours / ref - 1):>6.2f} "
                   f"{ort:>9.1f} {100 * (ort / ref - 1):>6.2f} {base:>10.1f} {100 * (1 - ours / base):>9.1f}")
 
     from planning.job import plan_job
 
     n = 150 if args.quick else 400
     panel = clustered_panel(n, seed=2)
-    print(f"\nFull plan, {panel.name} ({n} holes), ruckig move cost")
-    print(f"{'feeder':>9} {'photos':>6} {'grid':>5} {'cycle s':>8} {'baseline s':>10} {'less %':>6} "
+    print_(f"\nFull plan, {panel.name} ({n} holes), ruckig move cost")
+    print_(f"{'feeder':>9} {'photos':>6} {'grid':>5} {'cycle s':>8} {'baseline s':>10} {'less %':>6} "
           f"{'t layout':>8} {'t IK':>6} {'t seq':>6}")
     sizes_ = sorted({h.size for h in panel.holes})
     for feeder in (Feeder("blow"), Feeder("presenter", {sz: (60.0 + 90 * k, -40.0) for k, sz in enumerate(sizes_)})):
         plan = plan_job(panel, feeder=feeder)
         ts = plan.timing_s
-        print(f"{feeder.kind:>9} {len(plan.photos):>6} {len(plan.baseline_layout.photos):>5} {plan.cycle_time_s:>8.1f} "
+        print_(f"{feeder.kind:>9} {len(plan.photos):>6} {len(plan.baseline_layout.photos):>5} {plan.cycle_time_s:>8.1f} "
               f"{plan.baseline_cycle_time_s:>10.1f} {100 * plan.reduction:>6.1f} {ts['layout']:>8.2f} {ts['ik']:>6.2f} "
               f"{ts['sequence']:>6.2f}")
+    print_(f"(wall seconds on a shared machine, load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     return 0
 
 

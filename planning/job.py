@@ -66,14 +66,22 @@ def _stops(solver: StopIk, panel, centres, q_seed, feeder: Feeder):
 
 
 def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_MM, feeder: Feeder | None = None,
-             q_seed=None, times: CycleTimes = CycleTimes(), time_limit_s=2.0, seed=0, plant=None, diagram=None) -> Plan:
-    """Plan a panel: optimal photos (ILP), cycle-time sequence, IK of every stop."""
+             q_seed=None, times: CycleTimes = CycleTimes(), time_limit_s=None, seed=0, plant=None, diagram=None,
+             node_limit=None, tour_iterations=None) -> Plan:
+    """Plan a panel: optimal photos (ILP), cycle-time sequence, IK of every stop.
+
+    Reproducible: the photo ILP runs on ``node_limit`` branch-and-bound nodes per independent
+    group (default ``subarea_layout.DEFAULT_NODE_LIMIT``) and the photo tour on
+    ``tour_iterations`` kicks (default ``tsp.default_kicks``); nothing depends on the wall
+    clock, so the same panel and seed give the same plan under any load. ``time_limit_s`` is
+    deprecated: still accepted, it is mapped to a node budget at a fixed rate. ``timing_s`` is
+    informational only."""
     import time
 
     feeder = feeder or BLOW_FEED
     t = {}
     t0 = time.perf_counter()
-    layout = subarea_layout(panel, fov_mm, margin_mm, "ilp", time_limit_s)
+    layout = subarea_layout(panel, fov_mm, margin_mm, "ilp", time_limit_s=time_limit_s, node_limit=node_limit)
     grid = subarea_layout(panel, fov_mm, margin_mm, "grid")
     t["layout"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -90,7 +98,7 @@ def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_M
     t["ik"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     members = [list(p.hole_index) for p in layout.photos]
-    seq = sequence_job(stops, members, feeder, times, seed)
+    seq = sequence_job(stops, members, feeder, times, seed, iterations=tour_iterations)
     gstops = JobStops(stops.home, grid_q, stops.camera, stops.driver, stops.sizes, stops.feeder)
     base = baseline_sequence(gstops, grid_centres, [list(p.hole_index) for p in grid.photos], panel.xy(), feeder, times)
     t["sequence"] = time.perf_counter() - t0

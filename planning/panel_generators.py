@@ -13,11 +13,18 @@ from models.screw_sizes import SCREW_SIZES
 DEFAULT_SIZES = ("M2", "M2.5", "M3", "M4", "M5")
 
 
-def _place(rng, n, width, height, sizes, propose, gap_mm, max_tries):
-    """Rejection sampling with a spatial hash (cell = largest countersink + gap)."""
-    cell = max(SCREW_SIZES[s].countersink_mm for s in sizes) + gap_mm
+def _place(rng, n, width, height, sizes, propose, gap_mm, max_tries, fixed=((), ())):
+    """Rejection sampling with a spatial hash (cell = largest countersink + gap); ``fixed``
+    (xy, names) are holes already placed, which the new ones must clear too."""
+    cell = max(SCREW_SIZES[s].countersink_mm for s in tuple(sizes) + tuple(fixed[1])) + gap_mm
     buckets: dict[tuple[int, int], list[int]] = {}
     xy, rad, names = [], [], []
+    for (x, y), s in zip(*fixed):
+        buckets.setdefault((int(x // cell), int(y // cell)), []).append(len(xy))
+        xy.append((x, y))
+        rad.append(0.5 * SCREW_SIZES[s].countersink_mm)
+        names.append(s)
+    n = n + len(xy)
     tries = 0
     while len(xy) < n:
         tries += 1
@@ -111,6 +118,51 @@ def grid_panel(nx, ny, pitch_mm=10.0, margin_mm=10.0, size="M3", thickness_mm=5.
     w = 2 * margin_mm + (nx - 1) * pitch_mm
     h = 2 * margin_mm + (ny - 1) * pitch_mm
     return _panel(f"grid{nx}x{ny}", w, h, thickness_mm, xy, [size] * len(xy))
+
+
+def radar_panel(n, seed=0, sizes=("M2", "M2.5", "M3"), extra_fraction=0.04, edge_pitch_mm=30.0, margin_mm=20.0,
+                gap_mm=1.0, thickness_mm=6.0) -> Panel:
+    """A radar mounting plate with about ``n`` holes: a lattice of module footprints (T/R
+    modules, each fastened by four screws at the corners of its footprint; footprint 14-30 x
+    10-22 mm, 8-14 mm between modules, one screw size, all drawn from ``seed``), cover screws
+    (M3) around the border every ``edge_pitch_mm``, and ``extra_fraction`` of the holes at
+    random (brackets, connectors). The plate is sized to hold them, aspect about 3:2."""
+    rng = np.random.default_rng(seed)
+    w, h = round(rng.uniform(14, 30) * 2) / 2, round(rng.uniform(10, 22) * 2) / 2
+    g = round(rng.uniform(8, 14) * 2) / 2
+    size = sizes[rng.integers(len(sizes))]
+    px, py = w + g, h + g
+    n_extra = int(round(extra_fraction * n))
+    m = max(1, (n - n_extra) // 4)
+    for _ in range(3):                   # the border screws depend on the plate size
+        cols = max(1, int(round(np.sqrt(m * 1.5 * py / px))))
+        rows = int(np.ceil(m / cols))
+        W, H = cols * px + 2 * margin_mm, rows * py + 2 * margin_mm
+        n_edge = 2 * (int(W // edge_pitch_mm) + int(H // edge_pitch_mm))
+        m = max(1, (n - n_extra - n_edge) // 4)
+    cols = max(1, int(round(np.sqrt(m * 1.5 * py / px))))
+    rows = int(np.ceil(m / cols))
+    W, H = cols * px + 2 * margin_mm, rows * py + 2 * margin_mm
+    xy, names = [], []
+    for k in range(m):
+        cx = margin_mm + (k % cols + 0.5) * px
+        cy = margin_mm + (k // cols + 0.5) * py
+        for sx in (-0.5, 0.5):
+            for sy in (-0.5, 0.5):
+                xy.append((cx + sx * w, cy + sy * h))
+                names.append(size)
+    inset = 6.0
+    for x in np.arange(edge_pitch_mm / 2, W - inset, edge_pitch_mm)[: int(W // edge_pitch_mm)]:
+        xy += [(float(x), inset), (float(x), H - inset)]
+        names += ["M3", "M3"]
+    for y in np.arange(edge_pitch_mm / 2, H - inset, edge_pitch_mm)[: int(H // edge_pitch_mm)]:
+        xy += [(inset, float(y)), (W - inset, float(y))]
+        names += ["M3", "M3"]
+    n_extra = max(0, n - len(xy))
+    extra, extra_names = _place(rng, n_extra, W, H, ("M2", "M3", "M4"),
+                                lambda: (rng.uniform(0, W), rng.uniform(0, H)), gap_mm, 400 * n_extra + 1000,
+                                fixed=(xy, names))
+    return _panel(f"radar{n}_s{seed}", W, H, thickness_mm, extra, extra_names)
 
 
 GENERATORS = {"uniform": uniform_panel, "clustered": clustered_panel, "edge": edge_heavy_panel}

@@ -297,21 +297,32 @@ def _ilp_group(A, node_limit):
     return chosen, lb, bool(res.status == 0 or lb >= len(chosen)), res.status
 
 
-def ilp_cover(A, time_limit_s=None, node_limit=None, progress=None):
-    """Exact minimum set cover on the candidate matrix A (M x N), group by independent group
-    (``cover_groups``), each a HiGHS ILP (``scipy.optimize.milp``) on a branch-and-bound node
-    budget: a deterministic work limit, so the same panel gives the same photos under any
-    machine load. A group that runs out of nodes keeps its best cover (ILP incumbent or greedy)
-    and its dual bound. Returns (chosen indices, lower bound, optimal?, status message)."""
+def ilp_cover(A, time_limit_s=None, node_limit=None, progress=None, window_holes=None, xy=None, centres=None):
+    """Minimum set cover on the candidate matrix A (M x N), group by independent group
+    (``cover_groups``). A group of up to ``window_holes`` holes (default ``WINDOW_HOLES``) is one
+    HiGHS ILP (``scipy.optimize.milp``) on a branch-and-bound node budget: a deterministic work
+    limit, so the same panel gives the same photos under any machine load. A larger group is
+    covered tile by tile and re-optimised (``_large_group_cover``), bounded by its LP relaxation. A group that
+    runs out of nodes keeps its best cover (ILP incumbent or greedy) and its dual bound.
+    Returns (chosen indices, lower bound, optimal?, status message)."""
     m, n = A.shape
     if n == 0:
         return np.zeros(0, int), 0, True, "empty"
     nodes = node_budget(node_limit, time_limit_s)
+    window = int(window_holes or WINDOW_HOLES)
     A = A.tocsr()
-    chosen, lb, n_opt = [], 0, 0
+    chosen, lb, n_opt, n_big = [], 0, 0, 0
     groups = cover_groups(A)
     for g, (cand, holes) in enumerate(groups):
-        ch, lb_g, opt_g, _ = _ilp_group(A[cand][:, holes], nodes)
+        Ag = A[cand][:, holes]
+        if len(holes) <= window:
+            ch, lb_g, opt_g, _ = _ilp_group(Ag, nodes)
+        else:
+            n_big += 1
+            pts = np.asarray(xy, float)[holes] if xy is not None else np.column_stack([np.arange(len(holes)), np.zeros(len(holes))])
+            cen = np.asarray(centres, float)[cand] if centres is not None else pts[Ag.tocsr().indices[Ag.tocsr().indptr[:-1]]]
+            ch, lb_g = _large_group_cover(Ag, cen, pts, TILE_HOLES, nodes)
+            opt_g = lb_g >= len(ch)
         chosen.append(cand[ch])
         lb += lb_g
         n_opt += opt_g
@@ -320,17 +331,104 @@ def ilp_cover(A, time_limit_s=None, node_limit=None, progress=None):
     chosen = np.sort(np.concatenate(chosen))
     optimal = n_opt == len(groups)
     msg = (f"{len(groups)} independent groups, {n_opt} solved to optimality"
-           + ("" if optimal else f", {len(groups) - n_opt} at the {nodes}-node budget"))
+           + ("" if optimal else f", {len(groups) - n_opt} not closed ({n_big} above {window} holes: tiles + LP bound)"))
     return chosen, (len(chosen) if optimal else lb), optimal, msg
 
 
-def lp_bound(A) -> int:
-    """ceil of the LP relaxation: a proven lower bound on the number of photos."""
+WINDOW_HOLES = 400           # groups up to this size are one ILP; larger ones go tile by tile
+TILE_HOLES = 1500            # holes per tile of a large group (re-optimisation tiles: twice that)
+LNS_PASSES = 2               # re-optimisation sweeps over a large group (two tile offsets each)
+
+
+def _lp(A):
+    """LP relaxation (HiGHS interior point): (certified integer bound, primal x). The bound comes
+    from the dual: any y >= 0 with A y <= 1 on every candidate proves sum(y) photos, so the
+    solver's dual is scaled to be exactly feasible before it is summed (no tolerance can
+    overclaim)."""
     from scipy.optimize import linprog
 
     m, n = A.shape
-    res = linprog(np.ones(m), A_ub=-A.T.tocsr().astype(float), b_ub=-np.ones(n), bounds=(0, 1), method="highs")
-    return int(math.ceil(res.fun - 1e-6)) if res.status == 0 else 0
+    A = A.tocsr().astype(float)
+    res = linprog(np.ones(m), A_ub=-A.T.tocsr(), b_ub=-np.ones(n), bounds=(0, None), method="highs-ipm")
+    if res.status != 0:
+        return 1, np.zeros(m)
+    y = np.maximum(-np.asarray(res.ineqlin.marginals, float), 0.0)
+    load = float((A @ y).max()) if m else 1.0
+    return max(1, int(math.ceil(y.sum() / max(1.0, load) - 1e-9))), np.asarray(res.x, float)
+
+
+def _tiles(pts, holes_per_tile, offset=0.0):
+    """Tile index of each point on a square grid sized for about ``holes_per_tile`` points per
+    tile, shifted by ``offset`` tiles; tiles are numbered row by row, serpentine."""
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    area = max(float(np.prod(np.maximum(hi - lo, 1.0))), 1.0)
+    s = math.sqrt(area * holes_per_tile / max(len(pts), 1))
+    ij = np.floor((pts - lo) / s + offset).astype(int)
+    ncol = int(ij[:, 0].max()) + 1
+    col = np.where(ij[:, 1] % 2 == 0, ij[:, 0], ncol - 1 - ij[:, 0])
+    return ij[:, 1] * ncol + col
+
+
+def _large_group_cover(A, centres, xy, window, nodes):
+    """Cover a group too large for one ILP; returns (chosen rows of A, certified LP bound).
+
+    1. LP relaxation: its certified bound, and every candidate at x = 1 is taken.
+    2. The remaining holes tile by tile (about ``window`` = ``TILE_HOLES`` holes each): an exact ILP over every
+       candidate that covers one of the tile's still uncovered holes.
+    3. ``LNS_PASSES`` re-optimisation sweeps over tiles at two offsets: the photos centred in a
+       tile, and the holes only they cover, are re-solved exactly; kept only if fewer.
+    All steps are deterministic work; no optimality claim beyond the bound."""
+    m, n = A.shape
+    Ar, Ac = A.tocsr(), A.tocsc()
+    lb, x = _lp(Ar)
+    count = np.zeros(n, dtype=np.int64)
+    chosen = np.zeros(m, dtype=bool)
+
+    def take(rows, sign=1):
+        for k in rows:
+            chosen[k] = sign > 0
+            count[Ar.indices[Ar.indptr[k]:Ar.indptr[k + 1]]] += sign
+
+    def solve(holes):
+        sub = Ac[:, holes].tocsr()
+        cand = np.flatnonzero(np.diff(sub.indptr) > 0)
+        ch, _, _, _ = _ilp_group(sub[cand], nodes)
+        return cand[ch]
+
+    take(np.flatnonzero(x > 1 - 1e-6))
+    tile = _tiles(xy, window)
+    for t in np.unique(tile):
+        todo = np.flatnonzero((tile == t) & (count == 0))
+        if len(todo):
+            take(solve(todo))
+    ctile_base = centres
+    for _ in range(LNS_PASSES):
+        for off in (0.5, 0.0):
+            pts = np.vstack([xy, ctile_base])
+            tiles_all = _tiles(pts, 2 * window, off)
+            ct = tiles_all[n:]
+            for t in np.unique(ct[chosen]):
+                P = np.flatnonzero(chosen & (ct == t))
+                if len(P) < 2:
+                    continue
+                own = np.zeros(n, dtype=np.int64)
+                for k in P:
+                    own[Ar.indices[Ar.indptr[k]:Ar.indptr[k + 1]]] += 1
+                excl = np.flatnonzero((own > 0) & (own == count))
+                if len(excl) == 0:
+                    take(P, -1)
+                    continue
+                new = solve(excl)
+                if len(new) < len(P):
+                    take(P, -1)
+                    take(new)
+    out = np.flatnonzero(chosen)
+    return out, min(lb, len(out))
+
+
+def lp_bound(A) -> int:
+    """ceil of the LP relaxation, certified from the dual (``_lp``): a proven lower bound."""
+    return _lp(A)[0] if A.shape[1] else 0
 
 
 def greedy_cover(A) -> np.ndarray:
@@ -492,7 +590,7 @@ def subarea_layout(panel, fov_mm, margin_mm=1.0, method="ilp", time_limit_s=None
         chosen = greedy_cover(A)
         lb, optimal, msg = 0, False, "greedy"
     elif method == "ilp":
-        chosen, lb, optimal, msg = ilp_cover(A, node_limit=node_budget(node_limit, time_limit_s))
+        chosen, lb, optimal, msg = ilp_cover(A, node_limit=node_budget(node_limit, time_limit_s), xy=xy, centres=centres)
     else:
         raise InputError(panel.name, "method", f"unknown layout method {method!r} (ilp, greedy, grid)")
     sel = centres[chosen]

@@ -29,7 +29,7 @@ from scipy.spatial import cKDTree
 
 EXACT_MAX_STOPS = 12
 KICKS_PER_NODE = 100          # default budget: kicks = KICKS_PER_NODE * n, within the bounds below
-MIN_KICKS, MAX_KICKS = 2_000, 1_000_000
+MIN_KICKS, MAX_KICKS = 2_000, 300_000
 KICKS_PER_SECOND = 60_000     # deprecated time_limit_s -> kicks (measured rate, 1000 holes, this machine)
 _NO_D = np.zeros((0, 0))
 _NO_X = np.zeros((0, 2))
@@ -79,7 +79,7 @@ def neighbour_lists(D, k=10) -> np.ndarray:
     return np.ascontiguousarray(idx[rows, order]).astype(np.int64)
 
 
-def neighbour_lists_xy(P, k=8) -> np.ndarray:
+def neighbour_lists_xy(P, k=10) -> np.ndarray:
     """K nearest other points of every point (KD-tree, O(n k) memory)."""
     P = np.asarray(P, float)
     n = len(P)
@@ -431,7 +431,7 @@ def solve_tour(D, time_limit_s=None, seed=0, k=10, start=0, iterations=None):
     return tour, tour_cost(D, tour)
 
 
-def solve_tour_xy(P, iterations=None, seed=0, k=8, start=0):
+def solve_tour_xy(P, iterations=None, seed=0, k=10, start=0):
     """Closed Euclidean tour over the points P (n, 2) without a distance matrix: memory O(n k).
     Returns (tour starting at ``start``, length)."""
     X = np.ascontiguousarray(np.asarray(P, dtype=np.float64).reshape(-1, 2))

@@ -104,14 +104,21 @@ def test_ilp_never_worse_than_grid_or_greedy():
         assert ilp.n_photos <= subarea_layout(p, FOV, 1.0, "grid").n_photos
 
 
-def test_time_limited_ilp_reports_a_valid_bound():
-    p = uniform_panel(600, seed=7)
-    lay = subarea_layout(p, FOV, 1.0, "ilp", time_limit_s=0.3)
+def test_node_limited_ilp_reports_a_valid_bound():
+    """A small node budget on a panel that needs branching: the cover stays valid, the bound
+    stays below it and above the certified LP bound (the hand-proved optimum is checked in
+    test_planning_budgets.py)."""
+    from planning.subarea_layout import lp_bound
+
+    p = uniform_panel(200, seed=7)
+    lay = subarea_layout(p, FOV, 1.0, "ilp", node_limit=1)
     _check_cover(p, lay)
-    assert lay.lower_bound <= lay.n_photos
+    D = np.array([h.countersink_mm for h in p.holes])
+    _, A = candidate_sets(p.xy(), *half_widths(D, FOV, 1.0))
+    full = subarea_layout(p, FOV, 1.0, "ilp")
+    assert full.optimal
+    assert lp_bound(A) <= lay.lower_bound <= full.n_photos <= lay.n_photos
     assert lay.optimal == (lay.lower_bound == lay.n_photos)
-    # the LP bound of the same instance is a valid lower bound, so it cannot exceed any cover
-    assert lay.lower_bound >= 1
 
 
 def test_grid_matches_hand_count():

@@ -1,0 +1,203 @@
+"""Planning at radar scale: photo layout for 5,000 holes (proven gap), screw order for 10,000
+holes against LKH-3, and memory per hole at several sizes.
+
+Layout: the ILP planner (independent groups, tiles + re-optimisation, certified LP bound) on
+radar plates (a lattice of module footprints, border screws, a few random holes), and, for
+honesty, on the clustered and uniform generators at the same size; beside the paper's grid
+and the greedy cover measured in the same run. Tour: ``solve_tour_xy`` (coordinates, no
+matrix) against LKH-3 (elkai, one run, default parameters) and the paper's row-by-row order.
+Memory: peak RSS of one planning call in a fresh process above the RSS just before it, per hole.
+
+Every algorithm runs on a deterministic work budget (nodes, kicks); the times printed are CPU
+seconds of this process (all threads) and wall seconds, both as measured on a shared machine.
+Outputs: out/bench_radar_planning.json (and the printed tables).
+
+    python bench/bench_radar_planning.py [--quick] [--no-lkh]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+
+from planning.job import DEFAULT_FOV_MM  # noqa: E402
+from planning.panel_generators import clustered_panel, radar_panel, uniform_panel  # noqa: E402
+from planning.sequence import row_by_row  # noqa: E402
+from planning.subarea_layout import subarea_layout  # noqa: E402
+from planning.tsp import default_kicks, solve_tour_xy, tour_length_xy  # noqa: E402
+
+OUT = ROOT / "out"
+
+
+def _clock():
+    return time.process_time(), time.perf_counter()
+
+
+def _since(t):
+    c, w = _clock()
+    return c - t[0], w - t[1]
+
+
+def layout_panel(kind, n, seed):
+    if kind == "radar":
+        return radar_panel(n, seed=seed)
+    # the same hole density as the radar plate of that size (about 1 hole per 170 mm^2)
+    side = np.sqrt(n * 170.0 / 1.5)
+    W, H = round(1.5 * side), round(side)
+    if kind == "clustered":
+        return clustered_panel(n, W, H, seed=seed, n_clusters=max(2, n // 25))
+    return uniform_panel(n, W, H, seed=seed)
+
+
+def bench_layout(n, kinds, seeds, rows):
+    print(f"\nPhoto layout, {n} holes, FOV {DEFAULT_FOV_MM[0]:.1f} x {DEFAULT_FOV_MM[1]:.1f} mm, margin 1 mm "
+          f"(CPU s = this process, all threads; wall s on the shared machine)")
+    print(f"{'panel':>10} {'seed':>4} {'plate mm':>11} {'photos':>6} {'bound':>5} {'gap %':>6} {'CPU s':>6} {'wall s':>6} "
+          f"{'grid':>5} {'greedy':>6} {'ILP/grid':>8} {'ILP/greedy':>10}  groups")
+    for kind in kinds:
+        for seed in seeds:
+            p = layout_panel(kind, n, seed)
+            t = _clock()
+            lay = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "ilp")
+            cpu, wall = _since(t)
+            grid = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "grid")
+            greedy = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "greedy")
+            row = {"panel": kind, "seed": seed, "holes": len(p.holes), "plate_mm": [p.width_mm, p.height_mm],
+                   "photos": lay.n_photos, "lower_bound": lay.lower_bound, "gap": lay.gap, "cpu_s": cpu,
+                   "wall_s": wall, "grid_photos": grid.n_photos, "greedy_photos": greedy.n_photos,
+                   "solver": lay.info.get("solver", "")}
+            rows.append(row)
+            print(f"{kind:>10} {seed:>4} {p.width_mm:>5.0f}x{p.height_mm:<5.0f} {lay.n_photos:>6} {lay.lower_bound:>5} "
+                  f"{100 * lay.gap:>6.2f} {cpu:>6.2f} {wall:>6.2f} {grid.n_photos:>5} {greedy.n_photos:>6} "
+                  f"{lay.n_photos / grid.n_photos:>8.3f} {lay.n_photos / greedy.n_photos:>10.3f}  {row['solver']}",
+                  flush=True)
+
+
+def lkh_tour(P):
+    """LKH-3 through elkai (one run, default parameters), coordinates in micrometres."""
+    import elkai
+
+    sol = elkai.Coordinates2D({i: (float(x * 1000), float(y * 1000)) for i, (x, y) in enumerate(P)}).solve_tsp(runs=1)
+    return np.array(sol[:-1], dtype=int)
+
+
+def bench_tour(n, seeds, use_lkh, rows):
+    try:
+        import elkai  # noqa: F401
+        have_lkh = use_lkh
+    except ImportError:
+        have_lkh = False
+        print("elkai (LKH-3) is not importable: install the bench extras; LKH columns skipped")
+    print(f"\nScrew order, {n} holes, Euclidean closed tour (mm); ours: {default_kicks(n)} kicks (default budget)")
+    print(f"{'panel':>8} {'seed':>4} {'ours mm':>10} {'CPU s':>6} {'wall s':>6} {'LKH-3 mm':>10} {'CPU s':>7} "
+          f"{'wall s':>7} {'vs LKH %':>8} {'rows mm':>10} {'vs rows %':>9}")
+    for kind in ("radar", "uniform"):
+        for seed in seeds:
+            P = layout_panel(kind, n, seed).xy()
+            t = _clock()
+            tour, L = solve_tour_xy(P, seed=seed)
+            cpu, wall = _since(t)
+            assert sorted(tour) == list(range(len(P)))
+            base = tour_length_xy(P, row_by_row(P, 5.0))
+            ref = lkh_cpu = lkh_wall = float("nan")
+            if have_lkh:
+                t = _clock()
+                ref = tour_length_xy(P, lkh_tour(P))
+                lkh_cpu, lkh_wall = _since(t)
+            rows.append({"panel": kind, "seed": seed, "holes": len(P), "ours_mm": L, "cpu_s": cpu, "wall_s": wall,
+                         "lkh_mm": ref, "lkh_cpu_s": lkh_cpu, "lkh_wall_s": lkh_wall, "rows_mm": base})
+            print(f"{kind:>8} {seed:>4} {L:>10.1f} {cpu:>6.2f} {wall:>6.2f} {ref:>10.1f} {lkh_cpu:>7.1f} {lkh_wall:>7.1f} "
+                  f"{100 * (L / ref - 1):>8.2f} {base:>10.1f} {100 * (1 - L / base):>9.1f}", flush=True)
+
+
+def _status_kb(field):
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1])
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
+def _reset_peak():
+    """Reset the RSS high-water mark (Linux: ``5 > /proc/self/clear_refs``), so the peak that
+    follows belongs to the planner, not to the imports or the JIT."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        return True
+    except OSError:
+        return False
+
+
+def memory_child(what, n):
+    """Run in a fresh process: peak RSS of one planning call above the RSS just before it."""
+    P = layout_panel("radar", n, 0)
+    if what == "tour":
+        solve_tour_xy(P.xy()[:50], iterations=10)          # JIT load, outside the measurement
+    else:
+        subarea_layout(layout_panel("radar", 300, 1), DEFAULT_FOV_MM, 1.0, "ilp")
+    reset = _reset_peak()
+    base = _status_kb("VmRSS")
+    if what == "tour":
+        solve_tour_xy(P.xy(), seed=0)
+    else:
+        subarea_layout(P, DEFAULT_FOV_MM, 1.0, "ilp")
+    print(json.dumps({"what": what, "holes": len(P.holes), "base_kb": base, "peak_kb": _status_kb("VmHWM"),
+                      "peak_reset": reset}))
+
+
+def bench_memory(sizes, rows):
+    print("\nMemory: peak RSS of one planning call above the RSS before it (fresh process, after imports and JIT; "
+          "radar plates)")
+    print(f"{'planner':>8} {'holes':>6} {'extra MB':>9} {'kB/hole':>8}")
+    for what, ns in sizes.items():
+        for n in ns:
+            out = subprocess.run([sys.executable, __file__, "--memory-child", what, str(n)], capture_output=True,
+                                 text=True, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+            if out.returncode != 0:
+                print(f"{what:>8} {n:>6} failed: {out.stderr.strip().splitlines()[-1:]}")
+                continue
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            extra = (r["peak_kb"] - r["base_kb"]) / 1024
+            rows.append({**r, "extra_mb": extra, "kb_per_hole": 1024 * extra / r["holes"]})
+            print(f"{what:>8} {r['holes']:>6} {extra:>9.1f} {1024 * extra / r['holes']:>8.2f}", flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="one seed, 2,000 / 4,000 holes, radar panels only")
+    ap.add_argument("--no-lkh", action="store_true", help="skip LKH-3 (it takes minutes at 10,000 holes)")
+    ap.add_argument("--memory-child", nargs=2, metavar=("WHAT", "N"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.memory_child:
+        memory_child(args.memory_child[0], int(args.memory_child[1]))
+        return 0
+    OUT.mkdir(exist_ok=True)
+    solve_tour_xy(np.random.default_rng(0).uniform(0, 100, (60, 2)), iterations=10)     # JIT outside the timings
+    subarea_layout(radar_panel(300, seed=1), DEFAULT_FOV_MM, 1.0, "ilp")
+    print(f"load average at start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    result = {"layout": [], "tour": [], "memory": [], "command": " ".join([Path(sys.executable).name] + sys.argv)}
+    if args.quick:
+        bench_layout(2000, ("radar",), (0,), result["layout"])
+        bench_tour(4000, (0,), not args.no_lkh, result["tour"])
+        bench_memory({"layout": (500, 2000), "tour": (1000, 4000)}, result["memory"])
+    else:
+        bench_layout(5000, ("radar", "clustered", "uniform"), (0, 1, 2), result["layout"])
+        bench_tour(10000, (0,), not args.no_lkh, result["tour"])
+        bench_memory({"layout": (1000, 2500, 5000), "tour": (1000, 2500, 5000, 10000)}, result["memory"])
+    path = OUT / "bench_radar_planning.json"
+    path.write_text(json.dumps(result, indent=1))
+    print(f"\nwrote {path.relative_to(ROOT)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
