@@ -278,7 +278,7 @@ def cover_groups(A):
     return groups
 
 
-def _ilp_group(A, node_limit):
+def _ilp_group(A, node_limit, rel_gap=0.0):
     """Minimum cover of one group: (chosen rows of A, integer lower bound, optimal?, status)."""
     m, n = A.shape
     if m == 1:
@@ -286,7 +286,7 @@ def _ilp_group(A, node_limit):
     rows = essential_rows(A)
     cons = LinearConstraint(A.T.tocsr()[rows].astype(float), lb=np.ones(len(rows)), ub=np.full(len(rows), np.inf))
     res = milp(np.ones(m), constraints=cons, integrality=np.ones(m), bounds=Bounds(0, 1),
-               options={"node_limit": int(node_limit), "disp": False, "mip_rel_gap": 0.0})
+               options={"node_limit": int(node_limit), "disp": False, "mip_rel_gap": float(rel_gap)})
     greedy = greedy_cover(A)
     chosen = np.flatnonzero(res.x > 0.5) if res.x is not None else greedy
     if len(greedy) < len(chosen):
@@ -338,6 +338,8 @@ def ilp_cover(A, time_limit_s=None, node_limit=None, progress=None, window_holes
 WINDOW_HOLES = 400           # groups up to this size are one ILP; larger ones go tile by tile
 TILE_HOLES = 1500            # holes per tile of a large group (re-optimisation tiles: twice that)
 LNS_PASSES = 2               # re-optimisation sweeps over a large group (two tile offsets each)
+TILE_NODE_LIMIT = 100        # nodes per tile ILP (no optimality is claimed for a large group)
+TILE_REL_GAP = 0.01          # a tile ILP stops within 1 % of its own bound
 
 
 def _lp(A):
@@ -392,7 +394,7 @@ def _large_group_cover(A, centres, xy, window, nodes):
     def solve(holes):
         sub = Ac[:, holes].tocsr()
         cand = np.flatnonzero(np.diff(sub.indptr) > 0)
-        ch, _, _, _ = _ilp_group(sub[cand], nodes)
+        ch, _, _, _ = _ilp_group(sub[cand], min(nodes, TILE_NODE_LIMIT), TILE_REL_GAP)
         return cand[ch]
 
     take(np.flatnonzero(x > 1 - 1e-6))
