@@ -177,6 +177,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="one seed, 2,000 / 4,000 holes, radar panels only")
     ap.add_argument("--no-lkh", action="store_true",
                     help="skip LKH-3 (default parameters take more than 15 CPU minutes at 10,000 holes)")
+    ap.add_argument("--part", choices=("layout", "tour", "memory"), action="append",
+                    help="run only this part (repeatable; default: all three)")
     ap.add_argument("--memory-child", nargs=2, metavar=("WHAT", "N"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.memory_child:
@@ -187,16 +189,23 @@ def main(argv=None):
     subarea_layout(radar_panel(300, seed=1), DEFAULT_FOV_MM, 1.0, "ilp")
     print(f"load average at start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     result = {"layout": [], "tour": [], "memory": [], "command": " ".join([Path(sys.executable).name] + sys.argv)}
+    parts = set(args.part or ("layout", "tour", "memory"))
     if args.quick:
-        bench_layout(2000, ("radar",), (0,), result["layout"])
-        bench_tour(4000, (0,), not args.no_lkh, result["tour"])
-        bench_memory({"layout": (500, 2000), "tour": (1000, 4000)}, result["memory"])
+        if "layout" in parts:
+            bench_layout(2000, ("radar",), (0,), result["layout"])
+        if "tour" in parts:
+            bench_tour(4000, (0,), not args.no_lkh, result["tour"])
+        if "memory" in parts:
+            bench_memory({"layout": (500, 2000), "tour": (1000, 4000)}, result["memory"])
     else:
-        bench_layout(5000, ("radar",), (0, 1, 2), result["layout"])
-        bench_layout(2000, ("clustered", "uniform"), (0,), result["layout"])
-        bench_tour(10000, (0,), not args.no_lkh, result["tour"])
-        bench_memory({"layout": (1000, 2500, 5000), "tour": (1000, 2500, 5000, 10000)}, result["memory"])
-    path = OUT / "bench_radar_planning.json"
+        if "layout" in parts:
+            bench_layout(5000, ("radar",), (0, 1, 2), result["layout"])
+            bench_layout(2000, ("clustered", "uniform"), (0,), result["layout"])
+        if "tour" in parts:
+            bench_tour(10000, (0,), not args.no_lkh, result["tour"])
+        if "memory" in parts:
+            bench_memory({"layout": (1000, 2500, 5000), "tour": (1000, 2500, 5000, 10000)}, result["memory"])
+    path = OUT / ("bench_radar_planning.json" if not args.part else f"bench_radar_planning_{'_'.join(sorted(parts))}.json")
     path.write_text(json.dumps(result, indent=1))
     print(f"\nwrote {path.relative_to(ROOT)}")
     return 0
