@@ -16,6 +16,15 @@ Every configuration is a full ``run_simulation`` in its own folder (``scenario.y
 its ``log.jsonl`` and ``report.json``), so any result can be rerun and inspected alone.
 ``sweep.json`` is rewritten after each configuration (atomically), and ``sweep.png`` shows
 success rate and error against arm error, one line per plate level.
+
+Every configuration is a full ``run_simulation``, run as one Ray task (``cell.sweep_ray``) in a
+private folder on its worker and stored whole, as its own folder (``scenario.yaml`` beside its
+``log.jsonl`` and ``report.json``), once it has finished, so any result can be rerun and
+inspected alone. The sweep folder, its journal ``results.jsonl`` (appended and fsynced as each
+configuration completes; ``--resume`` never reruns what is in it), ``sweep.json`` and
+``sweep.png`` belong to ``cell.sweep_driver``; the figures to ``cell.sweep_report``.
+A configuration's result depends only on its scenario and seed: the worker process runs that
+one configuration and exits, and nothing in it reads the clock or the engine.
 """
 from __future__ import annotations
 
@@ -23,33 +32,54 @@ import contextlib
 import copy
 import json
 import math
-import sys
 import time
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
 from models.errors import InputError
 
+from .sweep_report import _public, aggregate, config_result, format_table, wilson_interval, write_plot  # noqa: F401
+
 DEFAULT_ARM_ERRORS_MM = (0.0, 2.0, 4.0, 6.0, 8.0)
 DEFAULT_PLATE_ERRORS = ("0:0", "3:1", "5:2")
 SCALE_REL_TOL = 0.01          # measured arm error within 1 % of the requested level
 SWEEP_JSON = "sweep.json"
 SWEEP_PNG = "sweep.png"
+SWEEP_RUN = "sweep_run.json"          # the sweep's settings, written once, read by --resume
+BASE_SCENARIO = "base_scenario.yaml"  # the base scenario as loaded, so a resume uses the same one
+RESULTS = "results.jsonl"             # one line per finished configuration, appended and fsynced
+DEFAULT_SCENARIO = "fast"
+DEFAULT_OUT = "out/sweep"
 
 
 # ---------------------------------------------------------------------------- arguments
 def add_arguments(p) -> None:
-    p.add_argument("--scenario", default="fast", help="base scenario name or YAML file (default: fast)")
-    p.add_argument("--arm-error-mm", nargs="+", default=[str(x) for x in DEFAULT_ARM_ERRORS_MM], metavar="MM",
+    # the sweep's definition: None = not given, so that --resume can refuse a changed definition
+    p.add_argument("--scenario", default=None, help=f"base scenario name or YAML file (default: {DEFAULT_SCENARIO})")
+    p.add_argument("--arm-error-mm", nargs="+", default=None, metavar="MM",
                    help="arm absolute error levels, mm (nominal vs true tool position; default 0 2 4 6 8)")
-    p.add_argument("--plate-error", nargs="+", default=list(DEFAULT_PLATE_ERRORS), metavar="MM:DEG",
+    p.add_argument("--plate-error", nargs="+", default=None, metavar="MM:DEG",
                    help="plate placement error bounds, xy mm : yaw deg (default 0:0 3:1 5:2)")
-    p.add_argument("--seeds", default="1", help="seeds per configuration (default 1)")
-    p.add_argument("--max-holes", default="4", help="holes per run in plan order, 0 = all (default 4)")
-    p.add_argument("--out", default="out/sweep", help="sweep folder (default out/sweep)")
+    p.add_argument("--seeds", default=None, help="seeds per configuration (default 1)")
+    p.add_argument("--max-holes", default=None, help="holes per run in plan order, 0 = all (default 4)")
+    p.add_argument("--out", default=None, help=f"sweep folder (default {DEFAULT_OUT})")
     p.add_argument("--json", action="store_true", help="print sweep.json instead of the table")
+    # how it runs (never changes a result)
+    p.add_argument("--workers", default=None, metavar="N",
+                   help="configurations run at once, as Ray tasks (default: all cores, or the cluster's CPUs)")
+    p.add_argument("--address", default=None, metavar="HOST:PORT",
+                   help="join this running Ray cluster instead of starting a local Ray (see docs/sweep.md)")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue an interrupted sweep; finished configurations are never rerun")
+    p.add_argument("--force", action="store_true",
+                   help="start a new sweep in a folder that holds one: the old folder is moved aside")
+
+
+def run(args) -> int:
+    from .sweep_driver import run as run_sweep
+
+    return run_sweep(args)
 
 
 def parse_arm_levels(values) -> list[float]:
@@ -230,149 +260,7 @@ def plate_error_drawn(truth) -> dict:
             "yaw_deg": float(math.degrees(dX.rotation().ToRollPitchYaw().yaw_angle()))}
 
 
-# ---------------------------------------------------------------------------- aggregation
-def _stats(values) -> dict:
-    v = np.array([x for x in values if x is not None and np.isfinite(x)], float)
-    if not len(v):
-        return {"n": 0}
-    return {"n": int(len(v)), "mean": float(v.mean()), "p95": float(np.percentile(v, 95)), "max": float(v.max())}
-
-
-def config_result(cfg: dict, planned: int, records: list[dict], report: dict | None, error: str | None) -> dict:
-    """One configuration's figures from its hole log records (and report, if the run ended).
-    Holes planned but never reached (the run stopped early) count as failures."""
-    holes = [r for r in records if r.get("type", "hole") == "hole"]
-    ok = [r for r in holes if r.get("result") == "ok"]
-    reasons = Counter((r.get("reason") or r.get("result") or "failed") for r in holes if r.get("result") != "ok")
-    summary = (report or {}).get("summary", {})
-    cal = (report or {}).get("calibration", {})
-    stop = error or summary.get("error")
-    if planned > len(holes):
-        reasons[f"not reached ({stop or 'run ended'})"] += planned - len(holes)
-    wrong = [r.get("hole_id", r.get("id")) for r in holes
-             if r.get("wrong_hole") or (r.get("screwed_hole_id") and r.get("screwed_hole_id") != r.get("hole_id", r.get("id")))]
-    return cfg | {
-        "planned": planned, "done": len(holes), "ok": len(ok), "failed": planned - len(ok),
-        "success_rate": len(ok) / planned if planned else None,
-        "wrong_hole": len(wrong), "wrong_hole_ids": wrong,
-        "precise_iterations": dict(sorted(Counter(int(r.get("precise_iterations") or 0) for r in ok).items())),
-        "final_error_mm": _stats([r.get("final_error_mm") for r in holes if r.get("screwed_hole_id")]),
-        "camera_error_mm": _stats([r.get("camera_error_mm") for r in ok]),
-        "failure_reasons": dict(reasons),
-        "frame_error": cal.get("frame_error"),
-        "affine": {k: cal["affine"].get(k) for k in ("rms_mm", "scale_error_pct", "rotation_error_deg")} if cal.get("affine") else None,
-        "sim_time_s": summary.get("sim_time_s"), "wall_time_s": summary.get("wall_time_s"),
-        "real_time_factor": summary.get("real_time_factor"),
-        "error": stop,
-        "_final_errors": [r.get("final_error_mm") for r in holes if r.get("screwed_hole_id")],
-    }
-
-
-def aggregate(results: list[dict]) -> dict:
-    """Pool the seeds of each (arm level, plate level): success rate over all planned holes,
-    iteration histogram, final-error statistics; and the sweep totals."""
-    groups = {}
-    for r in results:
-        groups.setdefault((r["arm_error_mm"], r["plate_xy_mm"], r["plate_yaw_deg"]), []).append(r)
-    rows = []
-    for (arm, xy, yaw), rs in sorted(groups.items(), key=lambda kv: (kv[0][1], kv[0][2], kv[0][0])):
-        planned = sum(r["planned"] for r in rs)
-        ok = sum(r["ok"] for r in rs)
-        iters = Counter()
-        reasons = Counter()
-        for r in rs:
-            iters.update({int(k): v for k, v in r["precise_iterations"].items()})
-            reasons.update(r["failure_reasons"])
-        finals = [x for r in rs for x in r.get("_final_errors", [])]
-        frame = [r["frame_error"]["origin_mm"] for r in rs if r.get("frame_error")]
-        rows.append({"arm_error_mm": arm, "plate_xy_mm": xy, "plate_yaw_deg": yaw, "seeds": len(rs),
-                     "arm_error_measured_mm": float(np.mean([r.get("arm_error_measured_mm", arm) for r in rs])),
-                     "planned": planned, "ok": ok, "success_rate": ok / planned if planned else None,
-                     "wrong_hole": sum(r["wrong_hole"] for r in rs),
-                     "precise_iterations": dict(sorted(iters.items())),
-                     "final_error_mm": _stats(finals), "failure_reasons": dict(reasons),
-                     "frame_error_mm": _stats(frame),
-                     "sim_time_s": float(sum(r.get("sim_time_s") or 0 for r in rs)),
-                     "wall_time_s": float(sum(r.get("wall_time_s") or 0 for r in rs))})
-    planned = sum(r["planned"] for r in results)
-    ok = sum(r["ok"] for r in results)
-    totals = {"configs": len(results), "planned": planned, "ok": ok,
-              "success_rate": ok / planned if planned else None,
-              "wrong_hole": sum(r["wrong_hole"] for r in results),
-              "final_error_mm": _stats([x for r in results for x in r.get("_final_errors", [])]),
-              "configs_stopped_early": sum(1 for r in results if r.get("error"))}
-    return {"rows": rows, "totals": totals}
-
-
-# ---------------------------------------------------------------------------- output
-def format_table(agg: dict) -> str:
-    head = (f"{'arm mm':>7} {'meas':>5} {'plate':>7} {'ok/plan':>8} {'succ':>5} {'iters 0/1/2/3+':>15} "
-            f"{'err mean':>9} {'p95':>7} {'max':>7} {'wrong':>5} {'frame mm':>8} {'sim s':>6} {'wall s':>6}  failures")
-    lines = [head, "-" * len(head)]
-    for r in agg["rows"]:
-        it = r["precise_iterations"]
-        hist = "/".join(str(it.get(k, 0)) for k in (0, 1, 2)) + f"/{sum(v for k, v in it.items() if k >= 3)}"
-        fe = r["final_error_mm"]
-        f = lambda k: f"{fe[k]:.4f}" if fe.get("n") else "--"
-        fr = r["frame_error_mm"]
-        why = "; ".join(f"{k} x{v}" for k, v in r["failure_reasons"].items())
-        sr = f"{100 * r['success_rate']:.0f}%" if r["success_rate"] is not None else "--"
-        lines.append(f"{r['arm_error_mm']:>7g} {r['arm_error_measured_mm']:>5.2f} {r['plate_xy_mm']:>3g}:{r['plate_yaw_deg']:<3g} "
-                     f"{r['ok']:>3}/{r['planned']:<4} {sr:>5} {hist:>15} {f('mean'):>9} {f('p95'):>7} {f('max'):>7} "
-                     f"{r['wrong_hole']:>5} {fr['mean'] if fr.get('n') else float('nan'):>8.3f} {r['sim_time_s']:>6.0f} {r['wall_time_s']:>6.0f}  {why}")
-    t = agg["totals"]
-    lines.append(f"total: {t['ok']}/{t['planned']} holes ok over {t['configs']} configs, "
-                 f"{t['wrong_hole']} screws into a wrong hole, {t['configs_stopped_early']} runs stopped early")
-    return "\n".join(lines)
-
-
-def write_plot(agg: dict, path: Path, title: str) -> None:
-    import io
-
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .simulate import atomic_write
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    by_plate = {}
-    for r in agg["rows"]:
-        by_plate.setdefault((r["plate_xy_mm"], r["plate_yaw_deg"]), []).append(r)
-    for (xy, yaw), rows in by_plate.items():
-        rows = sorted(rows, key=lambda r: r["arm_error_mm"])
-        x = [r["arm_error_measured_mm"] for r in rows]
-        label = f"plate +-{xy:g} mm / +-{yaw:g} deg"
-        axes[0].plot(x, [100 * (r["success_rate"] or 0) for r in rows], "o-", label=label)
-        mean = [r["final_error_mm"].get("mean", np.nan) for r in rows]
-        mx = [r["final_error_mm"].get("max", np.nan) for r in rows]
-        line, = axes[1].plot(x, mean, "o-", label=f"{label}: mean")
-        axes[1].plot(x, mx, "v--", color=line.get_color(), alpha=0.7, label=f"{label}: max")
-    axes[0].set_xlabel("arm absolute error (mm, measured)")
-    axes[0].set_ylabel("holes screwed OK (%)")
-    axes[0].set_ylim(-5, 105)
-    axes[0].grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
-    axes[1].axhline(0.05, color="k", lw=0.8, ls=":", label="0.05 mm target")
-    axes[1].set_xlim(axes[0].get_xlim())   # same arm-error axis, even where no hole was screwed
-    axes[1].set_xlabel("arm absolute error (mm, measured)")
-    axes[1].set_ylabel("true screwdriver-axis error (mm)")
-    axes[1].grid(alpha=0.3)
-    axes[1].legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
-
-
-def _public(results):
-    return [{k: v for k, v in r.items() if not k.startswith("_")} for r in results]
-
-
-# ---------------------------------------------------------------------------- the sweep
+# ---------------------------------------------------------------------------- one configuration
 def run_config(base, cfg: dict, cfg_dir: Path, poses, arm_base, max_holes: int) -> dict:
     """Scale the arm for this seed, write the scenario, run the cell, read its log."""
     from .simulate import LOG, read_log, run_simulation
@@ -416,59 +304,46 @@ def run_config(base, cfg: dict, cfg_dir: Path, poses, arm_base, max_holes: int) 
     return res
 
 
-def run(args) -> int:
+PANEL_TOKEN = "__sweep_panel__"
+
+
+def config_task(base_yaml: str, panel_text: str | None, panel_ref: str, cfg: dict, final_dir: str,
+                poses, arm_base, max_holes: int) -> dict:
+    """One configuration on a worker, in a private temporary folder on the worker's own disk;
+    returns its result and every file of its folder, which the driver writes into the sweep
+    folder. No shared filesystem is assumed, and a configuration cut short leaves nothing
+    half-written in the sweep folder. A panel given as a file travels as text."""
+    import shutil
+    import tempfile
+
+    from pydrake.common.yaml import yaml_dump_typed
+
     from .scenario import load_scenario
     from .simulate import atomic_write
 
-    arm_levels = parse_arm_levels(args.arm_error_mm)
-    plate_levels = [parse_plate_level(x) for x in args.plate_error]
-    if len(set(plate_levels)) != len(plate_levels):
-        raise InputError("--plate-error", None, "levels repeat")
-    n_seeds = _int_arg("--seeds", args.seeds, 1)
-    max_holes = _int_arg("--max-holes", args.max_holes, 0)
-    base = load_scenario(args.scenario)
-    out = Path(args.out)
+    tmp = Path(tempfile.mkdtemp(prefix="screwcell-sweep-"))
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise InputError(str(out), "--out", f"cannot create the sweep folder: {e.strerror}") from None
-    configs = sweep_configs(arm_levels, plate_levels, n_seeds, base.random_seed)
-    err = sys.stderr
-    print(f"sweep: {len(configs)} configs ({len(arm_levels)} arm x {len(plate_levels)} plate x {n_seeds} seeds) "
-          f"of scenario {args.scenario!r}, {max_holes or 'all'} holes each, into {out}", file=err)
-    t0 = time.perf_counter()
-    poses = working_poses(base)
-    arm_base = base_arm_errors(base)
-    results = []
-    meta = {"scenario": str(args.scenario), "arm_error_mm": arm_levels,
-            "plate_error": [{"xy_mm": a, "yaw_deg": b} for a, b in plate_levels], "seeds": n_seeds,
-            "max_holes": max_holes,
-            "arm_error_definition": "mean |nominal - true| position of camera centre and bit tip over "
-                                    f"{len(poses)} camera/driver stops above the plate, same joint angles",
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S")}
-    for i, cfg in enumerate(configs):
-        res = run_config(base, cfg, out / cfg["name"], poses, arm_base, max_holes)
-        results.append(res)
-        agg = aggregate(results)
-        atomic_write(out / SWEEP_JSON, json.dumps(meta | {"complete": i + 1 == len(configs), "configs": _public(results)} | agg,
-                                                 indent=2))
-        el = time.perf_counter() - t0
-        eta = el / (i + 1) * (len(configs) - i - 1)
-        sr = res["success_rate"]
-        flag = f"  !!! {res['wrong_hole']} WRONG HOLE(S): {res['wrong_hole_ids']}" if res["wrong_hole"] else ""
-        print(f"sweep: [{i + 1}/{len(configs)}] {cfg['name']}: arm {res['arm_error_measured_mm']:.2f} mm, "
-              f"{res['ok']}/{res['planned']} ok ({100 * sr:.0f}%)" + (f", stopped: {res['error']}" if res.get("error") else "")
-              + f"  {el:.0f}s elapsed, ETA {eta:.0f}s{flag}", file=err)
-    agg = aggregate(results)
-    write_plot(agg, out / SWEEP_PNG, f"screwcell sweep: {args.scenario}, {max_holes or 'all'} holes x {n_seeds} seed(s) per point")
-    if args.json:
-        print((out / SWEEP_JSON).read_text())
-    else:
-        print(format_table(agg))
-        print(f"sweep: wrote {out / SWEEP_JSON} and {out / SWEEP_PNG}")
-    wrong = agg["totals"]["wrong_hole"]
-    if wrong:
-        print(f"sweep: ERROR: {wrong} screw(s) went into a WRONG HOLE -- the Figure-1 failure "
-              f"(configs: {', '.join(r['name'] for r in results if r['wrong_hole'])})", file=err)
-        return 1
-    return 0
+        local_panel = panel_ref
+        if panel_text is not None:
+            local_panel = str(tmp / "panel.yaml")
+            (tmp / "panel.yaml").write_text(panel_text)
+        (tmp / "base.yaml").write_text(base_yaml.replace(PANEL_TOKEN, local_panel))
+        base = load_scenario(str(tmp / "base.yaml"))
+        run_dir = tmp / "run"
+        res = run_config(base, cfg, run_dir, poses, arm_base, max_holes)
+        # the folder's own records name the driver's panel and folder, so it reruns from there
+        if panel_text is not None:
+            sc = load_scenario(str(run_dir / "scenario.yaml"))
+            sc.panel = panel_ref
+            atomic_write(run_dir / "scenario.yaml", yaml_dump_typed(sc))
+        run_json = run_dir / "run.json"
+        if run_json.exists():
+            meta = json.loads(run_json.read_text())
+            meta["scenario"] = str(Path(final_dir) / "scenario.yaml")
+            atomic_write(run_json, json.dumps(meta, indent=2))
+        files = {str(f.relative_to(run_dir)): f.read_bytes() for f in sorted(run_dir.rglob("*")) if f.is_file()}
+        return {"result": res, "files": files}
+    except InputError as e:      # exceptions with their own constructor do not travel well: send the line
+        return {"input_error": str(e)}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

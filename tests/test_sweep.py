@@ -1,6 +1,9 @@
-"""The sweep's configuration generation, arm-error measure and scaling, and aggregation
-(no cell simulation here: the sweep itself is run by hand, see docs/sweep.md)."""
+"""The sweep's configuration generation, arm-error measure and scaling, aggregation and
+Wilson intervals; and one tiny real sweep on a local Ray (2 configurations of 1 hole), run with
+1 and with 2 workers and resumed, shared by the engine tests through module fixtures."""
+import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -119,3 +122,175 @@ def test_aggregate_pools_seeds_per_level():
     assert (t["configs"], t["planned"], t["ok"], t["wrong_hole"]) == (4, 8, 7, 0)
     text = sweep.format_table(agg)
     assert "0/1/2/3+" in text and "7/8 holes ok" in text
+
+
+# ---------------------------------------------------------------------------- Wilson interval
+@pytest.mark.parametrize("k,n,lo,hi", [
+    (8, 10, 0.490, 0.943),          # hand: p=.8, z^2/n=.38415 -> (0.8+0.19207 -+ 1.96*0.16001)/1.38415
+    (81, 263, 0.2553, 0.3662),      # Newcombe (1998) Stat. Med. 17:857, Table II, method 3 (score)
+    (15, 148, 0.0624, 0.1605),
+    (0, 20, 0.0, 0.1611),
+    (1, 29, 0.0061, 0.1718),
+])
+def test_wilson_interval_matches_published_values(k, n, lo, hi):
+    got = sweep.wilson_interval(k, n)
+    tol = 5e-4 if round(lo, 3) == lo and round(hi, 3) == hi else 5e-5
+    assert got[0] == pytest.approx(lo, abs=tol) and got[1] == pytest.approx(hi, abs=tol)
+
+
+def test_wilson_interval_agrees_with_scipy_and_brackets_the_rate():
+    from scipy.stats import binomtest
+
+    for k, n in ((0, 1), (3, 7), (30, 30), (199, 200)):
+        ref = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        got = sweep.wilson_interval(k, n)
+        assert got == pytest.approx([ref.low, ref.high], abs=1e-12)
+        assert got[0] <= k / n <= got[1]
+    assert sweep.wilson_interval(0, 0) is None
+
+
+def test_rows_carry_their_interval():
+    cfg = sweep.sweep_configs([2], [(0, 0)], 1, base_seed=1)[0]
+    recs = [_rec(f"H{k}", "ok", 0.01) for k in range(8)] + [_rec("X", "failed"), _rec("Y", "failed")]
+    res = sweep.config_result(cfg, 10, recs, None, None) | {"arm_error_measured_mm": 2.0}
+    agg = sweep.aggregate([res])
+    assert agg["rows"][0]["success_ci95"] == pytest.approx(sweep.wilson_interval(8, 10))
+    assert agg["totals"]["success_ci95"] == pytest.approx([0.4902, 0.9433], abs=1e-4)
+    assert "49-94%" in sweep.format_table(agg)
+
+
+# ---------------------------------------------------------------------------- on Ray
+# The fast cell with the nominal camera-driver offset (no mark-and-look calibration): half the
+# simulated time of a 1-hole run, for the suite's budget; the engine does not care what it runs.
+QUICK = """quick:
+  panel: paper_plate
+  camera: {name: camera, width: 916, height: 687, focal: !FocalLength {x: 2142.857, y: 2142.857}, renderer_name: vtk}
+  servo: {tolerance_mm: 0.025, accept_mm: 0.04}
+  calibration: {offset: nominal}
+  arm_errors: {sigma_tool_mm: 0.0}
+  random_seed: 1
+"""
+WALL_KEYS = {"wall_time_s", "real_time_factor", "config_wall_s", "worker"}
+
+
+@pytest.fixture(scope="module")
+def ray_local():
+    """One embedded Ray (2 CPUs) for the module; the sweeps below find it and leave it running."""
+    from cell.sweep_ray import Engine
+
+    eng = Engine(workers=2)
+    yield eng
+    eng.ray.shutdown()
+
+
+def _sweep(*argv):
+    from cell.cli import main
+
+    return main(["sweep", *argv])
+
+
+@pytest.fixture(scope="module")
+def two_sweeps(ray_local, tmp_path_factory):
+    """The same 2 configurations (arm 0 and 2 mm, plate +-3 mm / 1 deg, 1 hole) with 1 and with
+    2 workers."""
+    d = tmp_path_factory.mktemp("sweeps")
+    spec = d / "quick.yaml"
+    spec.write_text(QUICK)
+    outs = {}
+    for w in (2, 1):
+        outs[w] = d / f"w{w}"
+        rc = _sweep("--scenario", f"{spec}:quick", "--arm-error-mm", "0", "2", "--plate-error", "3:1",
+                    "--max-holes", "1", "--workers", str(w), "--out", str(outs[w]))
+        assert rc == 0
+    return outs
+
+
+def _comparable(out):
+    data = json.loads((out / sweep.SWEEP_JSON).read_text())
+    configs = [{k: v for k, v in c.items() if k not in WALL_KEYS} for c in data["configs"]]
+    rows = [{k: v for k, v in r.items() if k not in WALL_KEYS} for r in data["rows"]]
+    logs = {}
+    for c in data["configs"]:
+        for line in (out / c["folder"] / "log.jsonl").read_text().splitlines():
+            rec = json.loads(line)
+            rec.pop("logged_at")
+            rec["timings"].pop("wall_s")
+            logs.setdefault(c["name"], []).append(rec)
+    return data, configs, rows, logs
+
+
+def test_results_do_not_depend_on_the_worker_count(two_sweeps):
+    d2, c2, r2, l2 = _comparable(two_sweeps[2])
+    d1, c1, r1, l1 = _comparable(two_sweeps[1])
+    assert [c["name"] for c in c1] == ["arm0mm_plate3mm1deg_seed1", "arm2mm_plate3mm1deg_seed1"]
+    assert c1 == c2 and r1 == r2 and l1 == l2          # every figure and every hole record, bit for bit
+    assert all(c["planned"] == 1 and c["done"] == 1 for c in c1)
+    assert d1["engine"]["name"] == "ray" and d1["engine"]["workers"] == 1 and d2["engine"]["workers"] == 2
+    import ray
+
+    assert d2["engine"]["version"] == ray.__version__ and d2["engine"]["bind"] == "127.0.0.1"
+    assert d1["complete"] and d1["totals"]["configs"] == 2
+    for key in ("scenario", "arm_error_mm", "plate_error", "seeds", "max_holes", "arm_error_definition", "started",
+                "configs", "rows", "totals"):
+        assert key in d1
+    folder = two_sweeps[1] / c1[1]["folder"]
+    assert {"scenario.yaml", "log.jsonl", "report.json", "run.json", "simulate.txt"} <= {p.name for p in folder.iterdir()}
+    assert json.loads((folder / "run.json").read_text())["scenario"] == str(folder / "scenario.yaml")
+
+
+def test_resume_reruns_only_what_was_not_recorded(two_sweeps, capsys):
+    src = two_sweeps[1]
+    out = src.parent / "resumed"
+    shutil.copytree(src, out)
+    for p in out.rglob("*"):                             # the copy's records name the copy
+        if p.name == "run.json":
+            p.write_text(p.read_text().replace(str(src), str(out)))
+    journal = out / sweep.RESULTS
+    first, second = journal.read_bytes().splitlines(keepends=True)
+    kept = json.loads(first)["name"]
+    journal.write_bytes(first + second[:40])             # killed while writing the second record
+    kept_log = (out / kept / "log.jsonl").stat()
+    capsys.readouterr()
+    assert _sweep("--resume", str(out), "--workers", "1") == 0
+    err = capsys.readouterr().err
+    assert "1 already done, 1 to run" in err and "incomplete last record" in err
+    lines = journal.read_bytes().splitlines(keepends=True)
+    assert len(lines) == 2 and lines[0] == first         # the finished one is not rerun, its record untouched
+    assert (out / kept / "log.jsonl").stat().st_mtime_ns == kept_log.st_mtime_ns
+    assert _comparable(out)[1:] == _comparable(src)[1:]
+    assert list((out / "superseded").iterdir())          # the old folder of the rerun one is moved aside
+    # nothing left: no engine is started, nothing changes
+    before = journal.read_bytes()
+    assert _sweep("--resume", str(out)) == 0
+    assert journal.read_bytes() == before and "engine:" not in capsys.readouterr().err
+
+
+def test_a_sweep_folder_is_never_overwritten(two_sweeps, capsys):
+    out = two_sweeps[2]
+    capsys.readouterr()
+    assert _sweep("--scenario", "fast", "--out", str(out)) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds a sweep already" in err[0] and f"--resume {out}" in err[0]
+    assert _sweep("--resume", str(out), "--seeds", "3") == 2
+    assert "drop --seeds" in capsys.readouterr().err
+
+
+def test_ray_listens_on_loopback_only(ray_local):
+    import psutil
+
+    me = psutil.Process()
+    pids = {me.pid} | {p.pid for p in me.children(recursive=True)}
+    listening = [c for c in psutil.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN and c.pid in pids]
+    assert listening, "no Ray server found"
+    assert all(c.laddr.ip in ("127.0.0.1", "::ffff:127.0.0.1", "::1") for c in listening), listening
+    assert ray_local.record()["bind"] == "127.0.0.1"
+
+
+@pytest.mark.parametrize("argv,field", [(["--workers", "0"], "--workers"), (["--workers", "two"], "--workers"),
+                                        (["--address", "headnode"], "--address"),
+                                        (["--address", "h:99999"], "--address"),
+                                        (["--resume", "/nonexistent/sweep"], "sweep_run.json")])
+def test_bad_engine_arguments_are_one_line_errors(argv, field, capsys, tmp_path):
+    assert _sweep(*argv, *([] if "--resume" in argv else ["--out", str(tmp_path / "s")])) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("screwcell: error:") and field in err[0]
