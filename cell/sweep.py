@@ -32,6 +32,7 @@ import contextlib
 import copy
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -305,6 +306,25 @@ def run_config(base, cfg: dict, cfg_dir: Path, poses, arm_base, max_holes: int) 
 
 
 PANEL_TOKEN = "__sweep_panel__"
+SCRATCH = "screwcell-sweep-"
+
+
+def _clear_stale_scratch() -> None:
+    """Remove the scratch folders of tasks whose process is gone (a cancelled task is killed
+    before it can clean up); they hold nothing that was recorded."""
+    import shutil
+    import tempfile
+
+    for d in Path(tempfile.gettempdir()).glob(f"{SCRATCH}*-*"):
+        try:
+            pid = int(d.name[len(SCRATCH):].split("-", 1)[0])
+            os.kill(pid, 0)
+        except ValueError:
+            continue
+        except ProcessLookupError:
+            shutil.rmtree(d, ignore_errors=True)
+        except PermissionError:   # someone else's live process
+            continue
 
 
 def config_task(base_yaml: str, panel_text: str | None, panel_ref: str, cfg: dict, final_dir: str,
@@ -321,7 +341,8 @@ def config_task(base_yaml: str, panel_text: str | None, panel_ref: str, cfg: dic
     from .scenario import load_scenario
     from .simulate import atomic_write
 
-    tmp = Path(tempfile.mkdtemp(prefix="screwcell-sweep-"))
+    _clear_stale_scratch()
+    tmp = Path(tempfile.mkdtemp(prefix=f"{SCRATCH}{os.getpid()}-"))
     try:
         local_panel = panel_ref
         if panel_text is not None:

@@ -79,7 +79,7 @@ class Engine:
                       runtime_env=_runtime_env(local))
             try:
                 if local:
-                    cpus = workers or os.cpu_count() or 1
+                    cpus = workers or available_cores()
                     ray.init(address="local", num_cpus=cpus, _node_ip_address="127.0.0.1", **kw)
                 else:
                     ray.init(address=self.address, **kw)
@@ -131,6 +131,14 @@ class Engine:
     def shutdown(self) -> None:
         if self.owned and self.ray.is_initialized():
             self.ray.shutdown()
+
+
+def available_cores() -> int:
+    """The cores this process may use (a container's or taskset's share, not the machine's)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
 
 
 def worker_versions() -> dict:
