@@ -43,6 +43,25 @@ def parse_address(text: str | None) -> str | None:
     return t
 
 
+def _host_port(address: str) -> tuple[str, int]:
+    hostport = address[len("ray://"):] if address.startswith("ray://") else address
+    host, _, port = hostport.rpartition(":")
+    return host.strip("[]"), int(port)
+
+
+def is_loopback(address: str | None) -> bool:
+    return address is None or _host_port(address)[0] in ("127.0.0.1", "localhost", "::1")
+
+
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A TCP connect to the head first: ``ray.init`` retries an unreachable address for ever."""
+    host, port = _host_port(address)
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as e:
+        raise InputError("--address", address, f"no Ray head answers there ({e.strerror or type(e).__name__})") from None
+
+
 def _quiet_env(local: bool) -> None:
     """Environment Ray reads at import: no usage statistics; loopback only when embedded."""
     os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
@@ -67,7 +86,11 @@ class Engine:
     def __init__(self, workers: int | None = None, address: str | None = None):
         self.address = parse_address(address)
         local = self.address is None
-        _quiet_env(local)
+        # a head on this machine's loopback: the driver must stay on loopback too, or Ray turns
+        # 127.0.0.1 into the routable address, where such a head does not listen
+        _quiet_env(is_loopback(self.address))
+        if self.address:
+            check_reachable(self.address)
         import ray
 
         self.ray = ray
