@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -85,13 +86,21 @@ def _store_folder(out: Path, name: str, files: dict) -> None:
     for rel, data in files.items():
         f = part / rel
         f.parent.mkdir(parents=True, exist_ok=True)
-        f.write_bytes(data)
+        with open(f, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
     final = out / name
     if final.exists():
         aside = out / "superseded" / f"{name}.{time.strftime('%Y%m%dT%H%M%S')}"
         aside.parent.mkdir(exist_ok=True)
         final.rename(aside)
     part.rename(final)
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        os.fsync(fd)          # the rename itself, before the journal says done
+    finally:
+        os.close(fd)
 
 
 def _write_summary(out, meta, configs, done, engine, complete):
@@ -119,11 +128,12 @@ def run(args) -> int:
 
     from .scenario import load_scenario
     from .simulate import RunLog, atomic_write, read_log
-    from .sweep_ray import Engine, parse_address, worker_versions
+    from .sweep_ray import Engine, check_reachable, parse_address, worker_versions
 
     st = _settings(args)
     workers = _int_arg("--workers", args.workers, 1) if args.workers is not None else None
-    parse_address(args.address)
+    if parse_address(args.address):
+        check_reachable(args.address)     # before anything is written
     out = st["out"]
     base = load_scenario(str(out / BASE_SCENARIO) if st["resume"] else st["scenario"])
     configs = sweep_configs(st["arm_levels"], st["plate_levels"], st["n_seeds"], base.random_seed)
