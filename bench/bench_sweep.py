@@ -39,7 +39,7 @@ def run_sweep(workers: int, out: Path, scenario: str, arms, plates, holes: int) 
     data = json.loads((out / "sweep.json").read_text())
     cfg_wall = [c["config_wall_s"] for c in data["configs"]]
     return {"workers": workers, "wall_s": wall, "load": (load0, os.getloadavg()[0]), "data": data,
-            "config_wall_mean_s": sum(cfg_wall) / len(cfg_wall), "cmd": " ".join(cmd[1:])}
+            "config_wall_mean_s": sum(cfg_wall) / len(cfg_wall), "cmd": "screwcell " + " ".join(cmd[3:])}
 
 
 def comparable(data: dict):
@@ -70,7 +70,8 @@ def main(argv=None) -> int:
     print(f"speed-up 1 -> 2 workers: {ratio:.2f}x (target >= {TARGET}x: {'met' if ratio >= TARGET else 'NOT met'}"
           f"{'' if max(one['load'] + two['load']) < 1.5 else '; machine loaded by other jobs, see the load average'})")
     print(f"results identical with 1 and 2 workers (wall times aside): {'yes' if same else 'NO'}")
-    print(f"command: {two['cmd']}")
+    print(f"each run: {two['cmd']}  (and --workers 1)")
+    print(f"reproduce: python bench/bench_sweep.py{' --quick' if args.quick else ''}")
     return 0 if same else 1
 
 
