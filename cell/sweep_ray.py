@@ -72,6 +72,9 @@ def _quiet_env(local: bool) -> None:
 def _runtime_env(local: bool) -> dict:
     env_vars = {k: os.environ[k] for k in ("DRAKE_ALLOW_NETWORK",) if k in os.environ}
     env_vars["RAY_USAGE_STATS_ENABLED"] = "0"
+    # one CPU per task: Ray sets OMP_NUM_THREADS=1; Mesa's llvmpipe (the headless EGL renderer)
+    # would otherwise start one render thread per core in every worker
+    env_vars["LP_NUM_THREADS"] = os.environ.get("LP_NUM_THREADS", "1")
     if local:
         tail = os.environ.get("PYTHONPATH")
         env_vars["PYTHONPATH"] = str(PROJECT_ROOT) + (os.pathsep + tail if tail else "")
