@@ -12,7 +12,8 @@ def register(subparsers):
     sub = p.add_subparsers(dest="model_verb", metavar="ACTION")
     sub.required = True
     e = sub.add_parser("export", help="write DIR/cell.dmd.yaml, its URDF/SDFormat files and a package.xml")
-    e.add_argument("--out", required=True, metavar="DIR", help="folder to write (a Drake package: screwcell_cell)")
+    e.add_argument("--out", "-o", "--output", dest="out", required=True, metavar="DIR",
+                   help="The folder to write (a Drake package, screwcell_cell); -o, --out and --output are the same flag.")
     e.add_argument("--scenario", default="default", help="scenario name or YAML file (default: default)")
     e.add_argument("--scenario-text", default=None, metavar="YAML", help="YAML applied over the scenario, typed")
     e.add_argument("--true", action="store_true", help="the scenario's sampled true cell instead of the nominal one")

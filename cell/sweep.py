@@ -64,7 +64,8 @@ def add_arguments(p) -> None:
                    help="plate placement error bounds, xy mm : yaw deg (default 0:0 3:1 5:2)")
     p.add_argument("--seeds", default=None, help="seeds per configuration (default 1)")
     p.add_argument("--max-holes", default=None, help="holes per run in plan order, 0 = all (default 4)")
-    p.add_argument("--out", default=None, help=f"sweep folder (default {DEFAULT_OUT})")
+    p.add_argument("--out", "-o", "--output", dest="out", default=None, metavar="DIR",
+                   help=f"The sweep folder (default {DEFAULT_OUT}); -o, --out and --output are the same flag.")
     p.add_argument("--json", action="store_true", help="print sweep.json instead of the table")
     # how it runs (never changes a result)
     p.add_argument("--workers", default=None, metavar="N",

@@ -36,8 +36,11 @@ def add_plan_arguments(p) -> None:
                    help="Order the holes alone as a closed tour, without photos or joint values.")
     p.add_argument("--cost", choices=("ruckig", "euclidean"), default="ruckig",
                    help="Move cost for --order-only: time-optimal joint moves (ruckig) or straight-line mm.")
-    p.add_argument("--time-limit", type=float, default=2.0,
-                   help="Time limit of the photo-layout ILP in seconds (default 2.0).")
+    p.add_argument("--node-limit", type=int, default=None,
+                   help="Branch-and-bound nodes per independent group of the photo-layout ILP "
+                        "(a deterministic work budget; default: the planner's, 2000).")
+    p.add_argument("--time-limit", type=float, default=None,
+                   help="Deprecated: a time limit in seconds, mapped to a node budget (1000 nodes per second).")
     p.add_argument("--plot", nargs="?", const="", default=None, metavar="PNG",
                    help="Draw plate, photos, feeders and route into a PNG (default file: <panel>_plan.png).")
     p.add_argument("--json", action="store_true", help="Print the plan as JSON on stdout instead of text.")
@@ -156,8 +159,10 @@ def run_plan(args, context: PlanContext | None = None) -> int:
         raise InputError(args.panel, "--fov-mm", "W and H must be > 0")
     if not math.isfinite(margin) or margin < 0:
         raise InputError(args.panel, "--margin-mm", "must be >= 0")
-    if not math.isfinite(args.time_limit) or args.time_limit <= 0:
+    if args.time_limit is not None and (not math.isfinite(args.time_limit) or args.time_limit <= 0):
         raise InputError(None, "--time-limit", f"must be > 0 s, got {args.time_limit}")
+    if args.node_limit is not None and args.node_limit < 1:
+        raise InputError(None, "--node-limit", f"must be >= 1, got {args.node_limit}")
     if not panel.holes:
         raise InputError(args.panel, "panel.holes", "no holes to plan")
     plot_path = None
@@ -186,7 +191,7 @@ def run_plan(args, context: PlanContext | None = None) -> int:
             raise InputError(ctx.label or args.scenario, f"feeder.{missing[0]}", "no presenter feeder for this screw size")
     try:
         plan = plan_job(panel, X_WF=ctx.X_WF, fov_mm=fov, margin_mm=margin, feeder=feeder, times=times,
-                        time_limit_s=args.time_limit)
+                        time_limit_s=args.time_limit, node_limit=args.node_limit)
         feeder_q = {}
         if feeder.kind == "presenter":
             from .ik import _solver_for
