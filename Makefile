@@ -7,6 +7,10 @@ BENCH_STAMP := $(VENV)/.bench-installed
 OUT ?= out/demo
 SCENARIO ?= default
 export DRAKE_ALLOW_NETWORK ?= meshcat
+# one BLAS thread per process: threaded BLAS on 2 shared cores made template fits 20-70x slower
+export OPENBLAS_NUM_THREADS ?= 1
+# test processes: the suite's simulations run two at a time on a 2-core machine
+TEST_WORKERS ?= 2
 
 .PHONY: demo test bench setup clean
 
@@ -27,7 +31,7 @@ demo: $(STAMP)
 	$(VENV)/bin/screwcell simulate --scenario $(SCENARIO) --out $(OUT)
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(BENCH_STAMP)
 	$(PY) bench/run_all.py $(BENCH_ARGS)
