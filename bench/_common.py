@@ -53,3 +53,15 @@ def load_line() -> str:
         return f"machine: {os.cpu_count()} cores, load average {la[0]:.1f} / {la[1]:.1f} / {la[2]:.1f}"
     except OSError:
         return f"machine: {os.cpu_count()} cores"
+
+
+class Tee:
+    """print() to the terminal and to a file (a bench's printed record under ``out/bench/``)."""
+
+    def __init__(self, path: Path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.f = open(path, "w")
+
+    def __call__(self, *a, **kw):
+        print(*a, **kw, flush=True)
+        print(*a, **kw, file=self.f, flush=True)

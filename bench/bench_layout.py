@@ -10,24 +10,12 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import Tee, bench_out, checkout_line, load_line  # noqa: E402  (puts this checkout first)
 
 from planning.job import DEFAULT_FOV_MM  # noqa: E402
 from planning.panel_generators import GENERATORS  # noqa: E402
 from planning.subarea_layout import subarea_layout  # noqa: E402
-
-
-class _Tee:
-    """print() to the terminal and to a file under out/."""
-
-    def __init__(self, path):
-        path.parent.mkdir(exist_ok=True)
-        self.f = open(path, "w")
-
-    def __call__(self, *a, **kw):
-        print(*a, **kw, flush=True)
-        print(*a, **kw, file=self.f, flush=True)
 
 
 def main(argv=None):
@@ -37,7 +25,9 @@ def main(argv=None):
                     help="branch-and-bound nodes per independent group (default: the planner's)")
     ap.add_argument("--time-limit", type=float, default=None, help="deprecated: mapped to a node budget")
     args = ap.parse_args(argv)
-    out = _Tee(ROOT / "out" / "bench_layout.txt")
+    out = Tee(bench_out("layout") / "bench_layout.txt")
+    out(checkout_line("planning"))
+    out(load_line() + " (times are comparable only as ratios within this run)")
     sizes = (50, 150) if args.quick else (50, 150, 300, 1000)
     out(f"FOV {DEFAULT_FOV_MM[0]:.1f} x {DEFAULT_FOV_MM[1]:.1f} mm, margin 1 mm")
     out(f"{'holes':>5} {'layout':>9} {'ILP':>4} {'bound':>5} {'opt':>4} {'t_ILP s':>8} {'grid':>5} {'greedy':>6} "

@@ -15,24 +15,12 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.distance import cdist
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import Tee, bench_out, checkout_line, load_line  # noqa: E402  (puts this checkout first)
 
 from planning.panel_generators import clustered_panel, uniform_panel  # noqa: E402
 from planning.sequence import Feeder, row_by_row  # noqa: E402
 from planning.tsp import default_kicks, solve_tour, tour_cost  # noqa: E402
-
-
-class _Tee:
-    """print() to the terminal and to a file under out/."""
-
-    def __init__(self, path):
-        path.parent.mkdir(exist_ok=True)
-        self.f = open(path, "w")
-
-    def __call__(self, *a, **kw):
-        print(*a, **kw, flush=True)
-        print(*a, **kw, file=self.f, flush=True)
 
 
 def lkh(D, runs=1):
@@ -68,7 +56,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
-    print_ = _Tee(ROOT / "out" / "bench_sequence.txt")
+    print_ = Tee(bench_out("sequence") / "bench_sequence.txt")
+    print_(checkout_line("planning"))
+    print_(load_line() + " (times are comparable only as ratios within this run)")
     sizes = (100,) if args.quick else (100, 500, 1000)
     seeds = (0,) if args.quick else (0, 1)
     solve_tour(cdist(np.zeros((20, 2)) + np.arange(20)[:, None], np.zeros((20, 2)) + np.arange(20)[:, None]), iterations=10)
