@@ -18,6 +18,13 @@ from models.errors import InputError
 OUTPUT_FLAGS = ("-o", "--output", "--out")   # one output flag across verbs; every spelling works
 
 
+def _add_result_flags(p) -> None:
+    """--json and the output file, the same on every calibration method."""
+    p.add_argument("--json", action="store_true", help="Print the result as JSON on stdout instead of text.")
+    p.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
+                   help="Also write the JSON result to this file.")
+
+
 def register(subparsers) -> None:
     cal = subparsers.add_parser("calibrate", help="Calibration maths on measured data (paper section 2.2).",
                                 description="Calibration maths on measured data (paper section 2.2).")
@@ -29,9 +36,7 @@ def register(subparsers) -> None:
                                           "row_px,col_px,x_mm,y_mm. Points the robust cross-check rejects are "
                                           "left out of the fit; both fits' residuals are shown.")
     nine.add_argument("table", metavar="TABLE.csv", help="The nine (or more) marker pixels and camera positions.")
-    nine.add_argument("--json", action="store_true", help="Print the result as JSON on stdout instead of text.")
-    nine.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
-                      help="Also write the JSON result to this file.")
+    _add_result_flags(nine)
     nine.add_argument("--outlier-threshold-mm", type=float, default=None,
                       help="Residual above which a point is an outlier, in mm (default: robust, at least 0.02 mm).")
     nine.set_defaults(func=_nine_point)
@@ -43,9 +48,7 @@ def register(subparsers) -> None:
                                            "each point was meant to be on the plate; a point off the line it is "
                                            "meant for is refused.")
     three.add_argument("points", metavar="POINTS.csv", help="The probe points in the robot base frame, in mm.")
-    three.add_argument("--json", action="store_true", help="Print the result as JSON on stdout instead of text.")
-    three.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
-                       help="Also write the JSON result to this file.")
+    _add_result_flags(three)
     three.add_argument("--edge-points", type=int, default=2,
                        help="How many leading rows lie on the X edge (least-squares variant; default 2).")
     three.add_argument("--line-tolerance-mm", type=float, default=None,
