@@ -51,6 +51,9 @@ SWEEP_RUN = "sweep_run.json"          # the sweep's settings, written once, read
 BASE_SCENARIO = "base_scenario.yaml"  # the base scenario as loaded, so a resume uses the same one
 RESULTS = "results.jsonl"             # one line per finished configuration, appended and fsynced
 DEFAULT_SCENARIO = "fast"
+POPULATION_ARM_MAX_MM = 8.0
+POPULATION_PLATE = "5:2"
+ARM_BIN_MM = 2.0              # population rows: cells pooled per 2 mm of drawn arm error
 DEFAULT_OUT = "out/sweep"
 
 
@@ -64,6 +67,16 @@ def add_arguments(p) -> None:
                    help="plate placement error bounds, xy mm : yaw deg (default 0:0 3:1 5:2)")
     p.add_argument("--seeds", default=None, help="seeds per configuration (default 1)")
     p.add_argument("--max-holes", default=None, help="holes per run in plan order, 0 = all (default 4)")
+    p.add_argument("--population", default=None, metavar="N",
+                   help="a Monte-Carlo population of N cells instead of the grid: cell k has seed --seed-start + k, "
+                        "its arm error drawn uniformly in 0..--arm-error-max-mm and its plate placement uniformly "
+                        "inside --plate-error-max, both from its seed")
+    p.add_argument("--seed-start", default=None, metavar="S",
+                   help="first seed of the population (default: the base scenario's random_seed)")
+    p.add_argument("--arm-error-max-mm", default=None, metavar="MM",
+                   help=f"population: upper end of the arm error draw (default {POPULATION_ARM_MAX_MM:g})")
+    p.add_argument("--plate-error-max", default=None, metavar="MM:DEG",
+                   help=f"population: plate placement bounds (default {POPULATION_PLATE})")
     p.add_argument("--out", "-o", "--output", dest="out", default=None, metavar="DIR",
                    help=f"The sweep folder (default {DEFAULT_OUT}); -o, --out and --output are the same flag.")
     p.add_argument("--json", action="store_true", help="print sweep.json instead of the table")
@@ -136,6 +149,22 @@ def sweep_configs(arm_levels_mm, plate_levels, n_seeds: int, base_seed: int) -> 
                                 "seed": int(seed),
                                 "name": f"arm{arm:g}mm_plate{xy:g}mm{yaw:g}deg_seed{seed}"})
     return configs
+
+
+def population_configs(n: int, seed_start: int, arm_max_mm: float, plate: tuple) -> list[dict]:
+    """N cells, cell k with seed ``seed_start + k``; its arm error level is drawn uniformly in
+    [0, arm_max_mm] from that seed alone (its own stream, so a cell is the same cell in any
+    population that holds its seed), its plate placement inside ``plate`` by the scenario's
+    own draw from the same seed. Rows pool the cells per ``ARM_BIN_MM`` of arm error."""
+    xy, yaw = plate
+    out = []
+    for k in range(n):
+        seed = int(seed_start) + k
+        arm = round(float(np.random.default_rng([seed, 15]).uniform(0.0, arm_max_mm)), 3)
+        out.append({"arm_error_mm": arm, "plate_xy_mm": float(xy), "plate_yaw_deg": float(yaw), "seed": seed,
+                    "arm_bin_mm": float(min(math.floor(arm / ARM_BIN_MM) * ARM_BIN_MM, max(arm_max_mm - ARM_BIN_MM, 0.0))),
+                    "name": f"cell{seed}_arm{arm:.3f}mm_plate{xy:g}mm{yaw:g}deg"})
+    return out
 
 
 def working_poses(scenario) -> list[np.ndarray]:

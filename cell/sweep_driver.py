@@ -24,30 +24,57 @@ from pathlib import Path
 from models.errors import InputError
 
 from .sweep import (BASE_SCENARIO, DEFAULT_ARM_ERRORS_MM, DEFAULT_OUT, DEFAULT_PLATE_ERRORS, DEFAULT_SCENARIO, PANEL_TOKEN,
-                    RESULTS, SWEEP_JSON, SWEEP_PNG, SWEEP_RUN, _int_arg, base_arm_errors, parse_arm_levels,
-                    parse_plate_level, sweep_configs, working_poses)
+                    POPULATION_ARM_MAX_MM, POPULATION_PLATE, RESULTS, SWEEP_JSON, SWEEP_PNG, SWEEP_RUN, _int_arg,
+                    base_arm_errors, parse_arm_levels, parse_plate_level, population_configs, sweep_configs,
+                    working_poses)
 from .sweep_report import _public, aggregate, format_table, write_plot
 
 
 
 def _settings(args) -> dict:
     """The sweep's definition, from the flags (new sweep) or from DIR/sweep_run.json (--resume)."""
+    pop_flags = (("--population", getattr(args, "population", None)), ("--seed-start", getattr(args, "seed_start", None)),
+                 ("--arm-error-max-mm", getattr(args, "arm_error_max_mm", None)),
+                 ("--plate-error-max", getattr(args, "plate_error_max", None)))
     given = [f for f, v in (("--scenario", args.scenario), ("--arm-error-mm", args.arm_error_mm),
                             ("--plate-error", args.plate_error), ("--seeds", args.seeds),
-                            ("--max-holes", args.max_holes), ("--out", args.out)) if v is not None]
+                            ("--max-holes", args.max_holes), ("--out", args.out)) + pop_flags if v is not None]
     if args.resume:
         if given:
             raise InputError("--resume", args.resume, f"takes the sweep's settings from its folder; drop {', '.join(given)}")
         out = Path(args.resume)
         try:
             meta = json.loads((out / SWEEP_RUN).read_text())
-            return {"out": out, "resume": True, "scenario": meta["scenario"], "arm_levels": meta["arm_error_mm"],
-                    "plate_levels": [(p["xy_mm"], p["yaw_deg"]) for p in meta["plate_error"]],
-                    "n_seeds": meta["seeds"], "max_holes": meta["max_holes"], "meta": meta}
+            st = {"out": out, "resume": True, "scenario": meta["scenario"], "arm_levels": meta["arm_error_mm"],
+                  "plate_levels": [(p["xy_mm"], p["yaw_deg"]) for p in meta["plate_error"]],
+                  "n_seeds": meta["seeds"], "max_holes": meta["max_holes"], "meta": meta}
+            if meta.get("population"):
+                pop = meta["population"]
+                st["population"] = {"cells": int(pop["cells"]), "seed_start": int(pop["seed_start"]),
+                                    "arm_error_max_mm": float(pop["arm_error_max_mm"]),
+                                    "plate": (float(pop["plate_xy_mm"]), float(pop["plate_yaw_deg"]))}
+            return st
         except FileNotFoundError:
             raise InputError(str(out / SWEEP_RUN), None, "not a resumable sweep folder") from None
         except (ValueError, KeyError, TypeError) as e:
             raise InputError(str(out / SWEEP_RUN), None, f"unreadable sweep settings ({e})") from None
+    if getattr(args, "population", None) is not None:
+        clash = [f for f, v in (("--arm-error-mm", args.arm_error_mm), ("--plate-error", args.plate_error),
+                                ("--seeds", args.seeds)) if v is not None]
+        if clash:
+            raise InputError(clash[0], None, "a --population draws each cell's errors; give --arm-error-max-mm "
+                                             "and --plate-error-max instead")
+        n = _int_arg("--population", args.population, 1)
+        arm_max = parse_arm_levels([args.arm_error_max_mm if args.arm_error_max_mm is not None else str(POPULATION_ARM_MAX_MM)])[0]
+        plate = parse_plate_level(args.plate_error_max or POPULATION_PLATE)
+        seed_start = _int_arg("--seed-start", args.seed_start, 0) if args.seed_start is not None else None
+        return {"out": Path(args.out or DEFAULT_OUT), "resume": False, "scenario": args.scenario or DEFAULT_SCENARIO,
+                "arm_levels": [], "plate_levels": [plate], "n_seeds": 1,
+                "max_holes": _int_arg("--max-holes", args.max_holes if args.max_holes is not None else "4", 0),
+                "population": {"cells": n, "seed_start": seed_start, "arm_error_max_mm": arm_max, "plate": plate}}
+    for f, v in pop_flags[1:]:
+        if v is not None:
+            raise InputError(f, str(v), "only with --population N")
     plate_levels = [parse_plate_level(x) for x in (args.plate_error or DEFAULT_PLATE_ERRORS)]
     if len(set(plate_levels)) != len(plate_levels):
         raise InputError("--plate-error", None, "levels repeat")
@@ -136,7 +163,13 @@ def run(args) -> int:
         check_reachable(args.address)     # before anything is written
     out = st["out"]
     base = load_scenario(str(out / BASE_SCENARIO) if st["resume"] else st["scenario"])
-    configs = sweep_configs(st["arm_levels"], st["plate_levels"], st["n_seeds"], base.random_seed)
+    pop = st.get("population")
+    if pop:
+        if pop["seed_start"] is None:
+            pop["seed_start"] = int(base.random_seed)
+        configs = population_configs(pop["cells"], pop["seed_start"], pop["arm_error_max_mm"], pop["plate"])
+    else:
+        configs = sweep_configs(st["arm_levels"], st["plate_levels"], st["n_seeds"], base.random_seed)
     _prepare_folder(st, args.force)
     poses = working_poses(base)
     arm_base = base_arm_errors(base)
@@ -149,6 +182,12 @@ def run(args) -> int:
                 "arm_error_definition": "mean |nominal - true| position of camera centre and bit tip over "
                                         f"{len(poses)} camera/driver stops above the plate, same joint angles",
                 "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "configs": [c["name"] for c in configs]}
+        if pop:
+            meta["population"] = {"cells": pop["cells"], "seed_start": pop["seed_start"],
+                                  "arm_error_max_mm": pop["arm_error_max_mm"], "plate_xy_mm": pop["plate"][0],
+                                  "plate_yaw_deg": pop["plate"][1],
+                                  "draw": "arm error uniform in [0, arm_error_max_mm] from numpy default_rng([seed, 15]); "
+                                          "plate placement uniform inside the bounds by the scenario's own draw"}
         atomic_write(out / BASE_SCENARIO, yaml_dump_typed(base))
         atomic_write(out / SWEEP_RUN, json.dumps(meta, indent=2))
     meta = {k: v for k, v in meta.items() if k != "configs"}
@@ -170,8 +209,10 @@ def run(args) -> int:
     err = sys.stderr
     resume_cmd = f"screwcell sweep --resume {out}" + (f" --address {args.address}" if args.address else "") \
         + (f" --workers {workers}" if workers else "")
-    print(f"sweep: {len(configs)} configs ({len(st['arm_levels'])} arm x {len(st['plate_levels'])} plate x "
-          f"{st['n_seeds']} seeds) of scenario {st['scenario']!r}, {st['max_holes'] or 'all'} holes each, into {out}"
+    shape = (f"population of {pop['cells']} cells, seeds {pop['seed_start']}-{pop['seed_start'] + pop['cells'] - 1}, "
+             f"arm 0-{pop['arm_error_max_mm']:g} mm, plate +-{pop['plate'][0]:g} mm / +-{pop['plate'][1]:g} deg") if pop else \
+        f"{len(st['arm_levels'])} arm x {len(st['plate_levels'])} plate x {st['n_seeds']} seeds"
+    print(f"sweep: {len(configs)} configs ({shape}) of scenario {st['scenario']!r}, {st['max_holes'] or 'all'} holes each, into {out}"
           + (f"; {len(done)} already done, {len(todo)} to run" if done else ""), file=err)
     engine = Engine(workers, args.address) if todo else None
     rec = engine.record() if engine else _previous_engine(out)
@@ -235,8 +276,12 @@ def run(args) -> int:
         engine.shutdown()
     results = _write_summary(out, meta, configs, done, rec, len(done) == len(configs))
     agg = aggregate(results)
-    write_plot(agg, out / SWEEP_PNG, f"screwcell sweep: {st['scenario']}, {st['max_holes'] or 'all'} holes x "
-                                     f"{st['n_seeds']} seed(s) per point")
+    if pop:
+        write_plot(agg | {"_cells": results}, out / SWEEP_PNG, f"screwcell sweep: {st['scenario']}, population of {pop['cells']} cells "
+                                         f"(seeds {pop['seed_start']}+), {st['max_holes'] or 'all'} holes each")
+    else:
+        write_plot(agg, out / SWEEP_PNG, f"screwcell sweep: {st['scenario']}, {st['max_holes'] or 'all'} holes x "
+                                         f"{st['n_seeds']} seed(s) per point")
     if args.json:
         print((out / SWEEP_JSON).read_text())
     else:

@@ -75,8 +75,8 @@ def aggregate(results: list[dict]) -> dict:
     """Pool the seeds of each (arm level, plate level): success rate over all planned holes,
     iteration histogram, final-error statistics; and the sweep totals."""
     groups = {}
-    for r in results:
-        groups.setdefault((r["arm_error_mm"], r["plate_xy_mm"], r["plate_yaw_deg"]), []).append(r)
+    for r in results:     # a population's cells pool per bin of drawn arm error
+        groups.setdefault((r.get("arm_bin_mm", r["arm_error_mm"]), r["plate_xy_mm"], r["plate_yaw_deg"]), []).append(r)
     rows = []
     for (arm, xy, yaw), rs in sorted(groups.items(), key=lambda kv: (kv[0][1], kv[0][2], kv[0][0])):
         planned = sum(r["planned"] for r in rs)
@@ -106,7 +106,48 @@ def aggregate(results: list[dict]) -> dict:
               "wrong_hole": sum(r["wrong_hole"] for r in results),
               "final_error_mm": _stats([x for r in results for x in r.get("_final_errors", [])]),
               "configs_stopped_early": sum(1 for r in results if r.get("error"))}
-    return {"rows": rows, "totals": totals}
+    out = {"rows": rows, "totals": totals}
+    if any("arm_bin_mm" in r for r in results):
+        out["population"] = population_summary(results)
+    return out
+
+
+TARGET_MM = 0.05              # the paper's accuracy: every screwed hole within this (true bit error)
+WORST_CELLS = 10
+
+
+def population_summary(results: list[dict]) -> dict:
+    """A Monte-Carlo population's figures: holes and whole cells OK with Wilson intervals (the
+    cell figure does not assume the holes of one cell independent), the distribution of the
+    true bit error of every screwed hole, how many exceed 0.05 mm, and the worst cells."""
+    finals = np.array([x for r in results for x in r.get("_final_errors", []) if x is not None and np.isfinite(x)], float)
+    cells_ok = [r for r in results if r["ok"] == r["planned"] and not r["wrong_hole"]
+                and max([x for x in r.get("_final_errors", []) if x is not None] or [0.0]) <= TARGET_MM]
+    planned = sum(r["planned"] for r in results)
+    ok = sum(r["ok"] for r in results)
+
+    def cell_max(r):
+        v = [x for x in r.get("_final_errors", []) if x is not None and np.isfinite(x)]
+        return max(v) if v else None
+
+    worst = sorted(results, key=lambda r: (-(r["wrong_hole"]), -(r["planned"] - r["ok"]), -(cell_max(r) or 0.0)))
+    dist = {"n": int(len(finals))}
+    if len(finals):
+        dist |= {"mean": float(finals.mean()), "p50": float(np.percentile(finals, 50)),
+                 "p95": float(np.percentile(finals, 95)), "p99": float(np.percentile(finals, 99)),
+                 "max": float(finals.max()), "over_target": int((finals > TARGET_MM).sum()),
+                 "histogram_mm": {"edges": [round(float(e), 4) for e in np.arange(0.0, max(0.08, finals.max()) + 0.005, 0.005)]}}
+        dist["histogram_mm"]["counts"] = np.histogram(finals, bins=dist["histogram_mm"]["edges"])[0].tolist()
+    return {"cells": len(results), "seeds": [min(r["seed"] for r in results), max(r["seed"] for r in results)] if results else [],
+            "holes_planned": planned, "holes_ok": ok, "success_rate": ok / planned if planned else None,
+            "success_ci95": wilson_interval(ok, planned), "wrong_hole": sum(r["wrong_hole"] for r in results),
+            "cells_all_ok_within_target": len(cells_ok), "cell_success_ci95": wilson_interval(len(cells_ok), len(results)),
+            "target_mm": TARGET_MM, "final_error_mm": dist,
+            "arm_error_measured_mm": _stats([r.get("arm_error_measured_mm") for r in results]),
+            "worst_cells": [{"name": r["name"], "seed": r["seed"], "arm_error_mm": r.get("arm_error_measured_mm", r["arm_error_mm"]),
+                             "plate_error_drawn": r.get("plate_error_drawn"), "ok": r["ok"], "planned": r["planned"],
+                             "wrong_hole": r["wrong_hole"], "max_final_error_mm": cell_max(r),
+                             "failure_reasons": r["failure_reasons"]} for r in worst[:WORST_CELLS]]}
 
 
 # ---------------------------------------------------------------------------- output
@@ -132,6 +173,21 @@ def format_table(agg: dict) -> str:
     ci = f" (95% CI {100 * ci[0]:.0f}-{100 * ci[1]:.0f}%)" if ci else ""
     lines.append(f"total: {t['ok']}/{t['planned']} holes ok{ci} over {t['configs']} configs, "
                  f"{t['wrong_hole']} screws into a wrong hole, {t['configs_stopped_early']} runs stopped early")
+    pop = agg.get("population")
+    if pop:
+        d = pop["final_error_mm"]
+        cc = pop["cell_success_ci95"]
+        lines.append(f"population: seeds {pop['seeds'][0]}-{pop['seeds'][1]}, {pop['cells_all_ok_within_target']}/{pop['cells']} "
+                     f"cells with every hole ok and within {pop['target_mm']} mm (95% CI {100 * cc[0]:.1f}-{100 * cc[1]:.1f}%)")
+        if d.get("n"):
+            lines.append(f"true bit error over {d['n']} screwed holes: mean {d['mean']:.4f}, p50 {d['p50']:.4f}, p95 {d['p95']:.4f}, "
+                         f"p99 {d['p99']:.4f}, max {d['max']:.4f} mm; {d['over_target']} over {pop['target_mm']} mm")
+        lines.append("worst cells:")
+        for w in pop["worst_cells"][:5]:
+            why = "; ".join(f"{k} x{v}" for k, v in w["failure_reasons"].items())
+            mx = f"{w['max_final_error_mm']:.4f}" if w["max_final_error_mm"] is not None else "--"
+            lines.append(f"  {w['name']}: arm {w['arm_error_mm']:.2f} mm, {w['ok']}/{w['planned']} ok, max {mx} mm"
+                         + (f", {w['wrong_hole']} WRONG" if w["wrong_hole"] else "") + (f"  {why}" if why else ""))
     return "\n".join(lines)
 
 
@@ -145,6 +201,8 @@ def write_plot(agg: dict, path: Path, title: str) -> None:
 
     from .simulate import atomic_write
 
+    if agg.get("population"):
+        return _write_population_plot(agg, path, title, plt)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     by_plate = {}
     for r in agg["rows"]:
@@ -172,6 +230,54 @@ def write_plot(agg: dict, path: Path, title: str) -> None:
     axes[1].set_ylabel("true screwdriver-axis error (mm)")
     axes[1].grid(alpha=0.3)
     axes[1].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write(path, buf.getvalue())
+
+
+def _write_population_plot(agg, path, title, plt):
+    """Population: success per arm-error bin (Wilson 95 %), the bit error histogram with the
+    0.05 mm target, and each cell's worst bit error against its arm error."""
+    import io
+
+    from .simulate import atomic_write
+
+    pop = agg["population"]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    rows = sorted(agg["rows"], key=lambda r: r["arm_error_mm"])
+    x = [r["arm_error_mm"] + 1.0 for r in rows]
+    sr = np.array([100 * (r["success_rate"] or 0) for r in rows])
+    lo = np.array([100 * (r["success_ci95"] or [0, 0])[0] for r in rows])
+    hi = np.array([100 * (r["success_ci95"] or [0, 0])[1] for r in rows])
+    axes[0].errorbar(x, sr, yerr=[sr - lo, hi - sr], fmt="o", capsize=3)
+    for xi, r in zip(x, rows):
+        axes[0].annotate(f"{r['ok']}/{r['planned']}", (xi, 2), ha="center", fontsize=7)
+    axes[0].set_xlabel("arm absolute error bin (mm, centre)")
+    axes[0].set_ylabel("holes screwed OK (%, Wilson 95 % interval)")
+    axes[0].set_ylim(-5, 105)
+    axes[0].grid(alpha=0.3)
+    d = pop["final_error_mm"]
+    if d.get("n"):
+        e = d["histogram_mm"]["edges"]
+        axes[1].bar(e[:-1], d["histogram_mm"]["counts"], width=np.diff(e), align="edge", edgecolor="k", lw=0.4)
+    axes[1].axvline(pop["target_mm"], color="r", ls=":", label=f"{pop['target_mm']} mm target")
+    axes[1].set_xlabel("true screwdriver-axis error per screwed hole (mm)")
+    axes[1].set_ylabel("holes")
+    axes[1].legend(fontsize=8)
+    axes[1].grid(alpha=0.3)
+    axes[2].axhline(pop["target_mm"], color="r", ls=":")
+    for r in agg.get("_cells", []):
+        v = [t for t in r.get("_final_errors", []) if t is not None]
+        y = max(v) if v else 0.0
+        bad = r["ok"] < r["planned"]
+        axes[2].plot(r.get("arm_error_measured_mm", r["arm_error_mm"]), y, "x" if bad else "o",
+                     color="r" if bad else "C0", ms=5 if bad else 3)
+    axes[2].set_xlabel("arm absolute error (mm, measured)")
+    axes[2].set_ylabel("worst true bit error of the cell (mm; x: a hole failed)")
+    axes[2].grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
     buf = io.BytesIO()

@@ -4,22 +4,90 @@ Per photo: the photo, hole detection and registration of its constellation to th
 (one rigid correction, refused when ambiguous: never "the hole nearest the centre", the
 paper's Fig. 1 failure). Per hole: approximate positioning from the rim centre (Eq. 10); a hole
 the registration does not give is looked for once in a re-centred photo. Then precise
-positioning: photo, registration with a 2 mm bound, ``target_identity_check``, Eq. 10 move,
-until the measured error is below the tolerance.
+positioning: photo, registration, ``target_identity_check``, Eq. 10 move, until the measured
+error is below the tolerance.
+
+Bounds follow this cell's measured errors (``ServoErrors``): a registration's prior bound is
+the larger of a floor and ``BOUND_FACTOR`` times the largest error of its kind measured so far
+(the coupon's shift and the sub-area photos' drawing offsets; the precise step's first
+correction). A position measured in one camera orientation is converted to the other by the
+nine-point step's half-turn residual (``flip_shift_mm``). A refused registration is retried on
+the same photo within a wider bound (``widen``): a correction accepted there is unique within
+the wider bound, so a refusal never becomes a guess; one still refused fails the hole.
+Why a bound must not be tight either: a true correction outside the bound leaves only wrong
+ones to choose from (docs/sweep.md, "Why seed 21 failed").
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from perception.registration import target_identity_check
+from perception.registration import register_constellation, target_identity_check
 
 from ..controller import Move
 from .base import ProgramBase
 
-SUBAREA_BOUND_MM = 7.5       # what the drawing may be off by in a sub-area photo
-PRECISE_BOUND_MM = 2.0       # ... in a precise photo, after the drawing offset found here
+SUBAREA_BOUND_MM = 7.5       # least bound of a sub-area photo (what the drawing may be off by)
+PRECISE_BOUND_MM = 2.0       # least bound of a precise photo, after the drawing offset found here
+BOUND_FACTOR = 2.0           # a bound covers this many times the largest error of its kind seen so far
+WIDEN_FACTOR = 2.0           # a refused registration is retried within a bound this much wider ...
+MAX_WIDENINGS = 2            # ... at most this many times
+
+
+@dataclass
+class ServoErrors:
+    """The errors this cell has shown the servo so far (mm), which its bounds follow."""
+    drawing_mm: list = field(default_factory=list)        # coupon shift, sub-area drawing offsets
+    first_move_mm: list = field(default_factory=list)     # precise step's first correction per hole
+    widened: int = 0
+
+    def subarea_bound(self) -> float:
+        return max([SUBAREA_BOUND_MM] + [BOUND_FACTOR * e for e in self.drawing_mm])
+
+    def precise_bound(self) -> float:
+        return max([PRECISE_BOUND_MM] + [BOUND_FACTOR * e for e in self.first_move_mm])
+
+
+def servo_errors(b: ProgramBase) -> ServoErrors:
+    st = getattr(b, "_servo_errors", None)
+    if st is None:
+        st = b._servo_errors = ServoErrors(drawing_mm=[float(np.hypot(*b.k.coupon_shift_mm))])
+    return st
+
+
+def flip_shift(b: ProgramBase) -> np.ndarray:
+    return np.asarray(getattr(b.k, "flip_shift_mm", np.zeros(2)), float)
+
+
+def to_orient(b: ProgramBase, p, src: int, dst: int) -> np.ndarray:
+    """A position measured with the camera in orientation ``src``, as the camera in ``dst``
+    measures it (the half-turn residual apart)."""
+    p = np.asarray(p, float)
+    if src == dst:
+        return p
+    return p + flip_shift(b) if dst < 0 else p - flip_shift(b)
+
+
+def widen(b: ProgramBase, dets, reg, camera_F_mm, bound_mm, limit_mm, correction=None, what=""):
+    """A refused registration retried on the same detections within wider bounds (up to
+    ``limit_mm``); an ambiguous one is not (a wider bound only adds alternatives). Returns
+    (registration, bound it was decided within)."""
+    n = 0
+    while reg.refused and not reg.reason.startswith("ambiguous") and n < MAX_WIDENINGS and bound_mm < limit_mm:
+        first = reg.reason
+        bound_mm = min(limit_mm, bound_mm * WIDEN_FACTOR)
+        holes = b.in_view(camera_F_mm, bound_mm)
+        shift = np.zeros(2) if correction is None else np.asarray(correction, float)
+        pred = b.predicted_px(np.asarray(camera_F_mm) - shift, holes)
+        reg = register_constellation(dets, holes, pred, b.mm_per_px_nominal, (b.rows, b.cols), max_offset_mm=bound_mm)
+        yield from b.compute("register", b.lat.register_s)
+        n += 1
+        b.notes.append(f"{what}registration refused ({first}); retried within {bound_mm:.2f} mm: "
+                       + ("accepted" if not reg.refused else f"refused ({reg.reason})"))
+    if n:
+        servo_errors(b).widened += 1
+    return reg, bound_mm
 
 
 @dataclass
@@ -38,7 +106,11 @@ def subarea_photo(b: ProgramBase, pi, centre_mm):
     b.q = yield from b.camera_q(c, b.q)
     yield Move(b.q, label="photo")
     b.notes = []
-    dets, reg, _ = yield from b.look(c, bound_mm=SUBAREA_BOUND_MM)
+    st = servo_errors(b)
+    bound = st.subarea_bound()
+    corr = to_orient(b, np.zeros(2), 1, b.orient)       # the half-turned camera sees the drawing shifted
+    dets, reg, _ = yield from b.look(c, bound_mm=bound, correction=corr)
+    reg, bound = yield from widen(b, dets, reg, c, bound, WIDEN_FACTOR ** MAX_WIDENINGS * bound, corr, "sub-area photo: ")
     notes = [f"sub-area photo {pi}: {n}" for n in b.notes]
     if reg.refused:
         notes.append(f"sub-area photo {pi}: registration refused ({reg.reason}); holes re-centred one by one")
@@ -48,23 +120,30 @@ def subarea_photo(b: ProgramBase, pi, centre_mm):
 def approximate(b: ProgramBase, view: SubareaView, hole, rec):
     """The hole's {F} position measured in the sub-area photo (or a re-centred one); None
     with ``rec['reason']`` set when it is not found."""
+    st = servo_errors(b)
     chk = target_identity_check(view.reg, hole.id, view.dets, b.centre)
     if chk.ok:
         target = b.position_of(view.dets[chk.detection_index], view.centre_mm, view.orient)
         # where the hole would appear if the camera were sent to its drawing coordinates
-        rec["approx_error_mm"] = float(np.hypot(*(target - [hole.x_mm, hole.y_mm])))
-        return target
+        drawn = np.array([hole.x_mm, hole.y_mm])
+        rec["approx_error_mm"] = float(np.hypot(*(target - drawn)))
+        st.drawing_mm.append(float(np.hypot(*(to_orient(b, target, view.orient, 1) - drawn))))
+        # measured in the sub-area photo's orientation; the camera may have turned since
+        return to_orient(b, target, view.orient, b.orient)
     # re-centred photo over where the registration (or the drawing) says the hole is
     guess = np.array([hole.x_mm, hole.y_mm])
     if not view.reg.refused:
         o = b.orient
         b.orient = view.orient      # the sub-area photo's geometry
         px = view.reg.correct(b.predicted_px(view.centre_mm, [hole]))[0]
-        guess = view.centre_mm + b.eq10(px)
+        guess = to_orient(b, view.centre_mm + b.eq10(px), view.orient, o)
         b.orient = o
     q = yield from b.camera_q(guess, b.q)
     yield Move(q, label="recentre")
-    d2, reg2, _ = yield from b.look(guess, bound_mm=SUBAREA_BOUND_MM)
+    bound = st.subarea_bound()
+    corr = to_orient(b, np.zeros(2), 1, b.orient) if view.reg.refused else None
+    d2, reg2, _ = yield from b.look(guess, bound_mm=bound, correction=corr)
+    reg2, _ = yield from widen(b, d2, reg2, guess, bound, WIDEN_FACTOR ** MAX_WIDENINGS * bound, corr, "re-centred photo: ")
     chk2 = target_identity_check(reg2, hole.id, d2, b.centre)
     if not chk2.ok:
         rec["reason"] = f"hole not found: {chk2.reason} (first photo: {chk.reason})"
@@ -80,12 +159,19 @@ def precise(b: ProgramBase, hole, target, rec):
     Each iteration records the trigger number of its frame (``frame``), the key the scorer's
     truth is joined on."""
     cfg = b.cfg
+    st = servo_errors(b)
     drawing_offset = target - np.array([hole.x_mm, hole.y_mm])
     q = b.q
+    bound0 = st.precise_bound()
+    rec["precise_bound_mm"] = bound0
     for it in range(cfg.servo_max_iterations + 1):
         q = yield from b.camera_q(target, q)
         yield Move(q, settle_s=cfg.servo_settle_s, label="precise")
-        dets, reg, _ = yield from b.look(target, bound_mm=PRECISE_BOUND_MM, correction=drawing_offset)
+        dets, reg, _ = yield from b.look(target, bound_mm=bound0, correction=drawing_offset)
+        reg, bound = yield from widen(b, dets, reg, target, bound0, max(bound0, st.subarea_bound()), drawing_offset,
+                                      f"precise photo {it}: ")
+        if not reg.refused and bound > bound0:
+            rec["precise_bound_mm"] = bound
         chk = target_identity_check(reg, hole.id, dets, b.centre)
         if not chk.ok:
             rec["reason"] = f"precise positioning: {chk.reason}"
@@ -95,6 +181,8 @@ def precise(b: ProgramBase, hole, target, rec):
         # orientation error
         move = b.position_of(dets[chk.detection_index], target) - target
         err = float(np.hypot(*move))
+        if it == 0:
+            st.first_move_mm.append(err)      # the approximate step's observed error
         rec["iterations"].append({"measured_mm": err, "frame": b.last_frame})
         if err <= cfg.servo_tolerance_mm:
             break
