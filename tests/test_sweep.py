@@ -294,3 +294,52 @@ def test_bad_engine_arguments_are_one_line_errors(argv, field, capsys, tmp_path)
     assert _sweep(*argv, *([] if "--resume" in argv else ["--out", str(tmp_path / "s")])) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("screwcell: error:") and field in err[0]
+
+
+# ---------------------------------------------------------------------------- population (issue 15)
+def test_population_cells_are_consecutive_seeds_with_their_own_uniform_draw():
+    cells = sweep.population_configs(400, 1000, 8.0, (5.0, 2.0))
+    assert [c["seed"] for c in cells] == list(range(1000, 1400))
+    assert len({c["name"] for c in cells}) == 400
+    arm = np.array([c["arm_error_mm"] for c in cells])
+    assert arm.min() >= 0 and arm.max() <= 8.0
+    # uniform on [0, 8]: mean 4, sd 8/sqrt(12) = 2.31; 400 draws -> mean within 4 +- 3 * 0.115
+    assert abs(arm.mean() - 4.0) < 0.35 and abs(arm.std() - 8 / math.sqrt(12)) < 0.3
+    # a cell depends on its seed only, not on the population it is part of
+    assert sweep.population_configs(5, 1003, 8.0, (5.0, 2.0))[0] == cells[3]
+    assert all(c["arm_bin_mm"] in (0.0, 2.0, 4.0, 6.0) and c["arm_bin_mm"] <= c["arm_error_mm"] for c in cells)
+    assert all((c["plate_xy_mm"], c["plate_yaw_deg"]) == (5.0, 2.0) for c in cells)
+
+
+def test_population_summary_counts_cells_errors_and_worst_first():
+    cells = sweep.population_configs(4, 1000, 8.0, (5.0, 2.0))
+    recs = [[_rec("A", "ok", 0.01, 1), _rec("B", "ok", 0.02, 1)],
+            [_rec("A", "ok", 0.06, 1), _rec("B", "ok", 0.02, 1)],            # over 0.05 mm: cell not ok
+            [_rec("A", "ok", 0.03, 1), _rec("B", "failed", None, 0, reason="hole not found")],
+            [_rec("A", "ok", 0.04, 1), _rec("B", "ok", 0.01, 2)]]
+    results = [sweep.config_result(c, 2, r, None, None) | {"arm_error_measured_mm": c["arm_error_mm"]}
+               for c, r in zip(cells, recs)]
+    agg = sweep.aggregate(results)
+    pop = agg["population"]
+    assert (pop["holes_ok"], pop["holes_planned"], pop["wrong_hole"]) == (7, 8, 0)
+    assert pop["success_ci95"] == sweep.wilson_interval(7, 8)
+    assert pop["cells_all_ok_within_target"] == 2 and pop["cell_success_ci95"] == sweep.wilson_interval(2, 4)
+    d = pop["final_error_mm"]
+    assert d["n"] == 7 and d["max"] == pytest.approx(0.06) and d["over_target"] == 1
+    assert sum(d["histogram_mm"]["counts"]) == 7
+    assert pop["worst_cells"][0]["seed"] == 1002          # a failed hole ranks before a large error
+    assert pop["worst_cells"][1]["seed"] == 1001
+    assert sum(r["planned"] for r in agg["rows"]) == 8    # rows pool per arm bin
+    text = sweep.format_table(agg)
+    assert "2/4 cells with every hole ok" in text and "worst cells:" in text
+
+
+def test_population_flags_are_checked(tmp_path, capsys):
+    from cell.cli import main
+
+    for argv, field in ((["--population", "0"], "--population"), (["--population", "3", "--seeds", "2"], "--seeds"),
+                        (["--seed-start", "5"], "--seed-start"),
+                        (["--population", "3", "--plate-error-max", "5"], "--plate-error")):
+        assert main(["sweep", *argv, "--out", str(tmp_path / "s")]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("screwcell: error:") and field in err and len(err.strip().splitlines()) == 1

@@ -1,0 +1,134 @@
+"""The servo on every cell (issue 15): bounds that follow the cell's errors, recovery from a
+refused registration that never turns into a guess, and the hard corner of the sweep.
+
+Unit part: a synthetic photo of the paper plate whose drawing is off by a known amount (the
+expectation is the generator's truth). Integration part: the sweep's own configuration runner
+on seed 21 at 6 mm arm error and +-5 mm / +-2 deg plate, 2 holes: before this issue its second
+hole (taken after the offset move, camera half-turned) was refused every time (docs/sweep.md).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from cell.steps.base import ControllerConfig, ProgramBase
+from cell.steps.positioning import PRECISE_BOUND_MM, ServoErrors, to_orient, widen
+from models.end_effector import WORKING_DISTANCE
+from models.panel import load_panel
+from models.screw_sizes import SCREW_SIZES
+from perception.calibration import nine_point_affine
+from perception.holes import DetectedHole
+from perception.registration import register_constellation, target_identity_check
+
+ROOT = Path(__file__).resolve().parents[1]
+ROWS, COLS, FOCAL = 687, 916, 2142.857          # the `fast` camera
+
+
+def drive(gen):
+    """Run a step generator whose actions need no answer (Compute only)."""
+    try:
+        while True:
+            gen.send(None)
+    except StopIteration as e:
+        return e.value
+
+
+@pytest.fixture
+def program():
+    panel = load_panel(ROOT / "models" / "panels" / "paper_plate.yaml")
+    b = ProgramBase(ControllerConfig(image_rows=ROWS, image_cols=COLS, focal_x_px=FOCAL), panel, RigidTransform())
+    s = WORKING_DISTANCE * 1e3 / FOCAL
+    A = np.array([[0.0, -s], [s, 0.0]])                       # columns along X_F, rows along -Y_F
+    centre = np.array(b.centre)
+    cams = np.array([[x, y] for x in (-10.0, 0.0, 10.0) for y in (-8.0, 0.0, 8.0)])
+    marker = np.array([0.0, 0.0])
+    pixels = centre - np.linalg.solve(A, (marker - cams).T).T   # the marker seen from each camera stop
+    b.k.affine = nine_point_affine(pixels, cams)
+    return b
+
+
+def photo(b, camera_mm, drawing_off_mm, drop=()):
+    """Detections of every drawing hole in view when the plate really is ``drawing_off_mm`` away
+    from the drawing (exact centres, true sizes)."""
+    holes = b.in_view(camera_mm, 15.0)
+    px = b.predicted_px(np.asarray(camera_mm) - np.asarray(drawing_off_mm), holes)
+    dets, ids = [], []
+    for h, (r, c) in zip(holes, px):
+        rad = 0.5 * h.countersink_mm / b.mm_per_px_nominal
+        if h.id in drop or not (rad + 1 <= r <= ROWS - 2 - rad and rad + 1 <= c <= COLS - 2 - rad):
+            continue
+        dets.append(DetectedHole(r, c, SCREW_SIZES[h.size].bore_mm / b.mm_per_px_nominal, 2 * rad, True, h.size,
+                                 0.9, r, c, r, c))
+        ids.append(h.id)
+    return dets, ids
+
+
+def register(b, dets, camera_mm, bound_mm):
+    holes = b.in_view(camera_mm, bound_mm)
+    return register_constellation(dets, holes, b.predicted_px(camera_mm, holes), b.mm_per_px_nominal, (ROWS, COLS),
+                                  max_offset_mm=bound_mm)
+
+
+def test_orientation_conversion_is_the_measured_shift_and_round_trips(program):
+    program.k.flip_shift_mm = np.array([2.3, -0.4])
+    p = np.array([10.0, 20.0])
+    assert np.allclose(to_orient(program, p, 1, -1), p + [2.3, -0.4])
+    assert np.allclose(to_orient(program, to_orient(program, p, 1, -1), -1, 1), p)
+    assert np.allclose(to_orient(program, p, -1, -1), p)
+
+
+def test_bounds_follow_the_largest_measured_error_never_below_the_floor():
+    st = ServoErrors(drawing_mm=[1.0])
+    assert st.subarea_bound() == 7.5 and st.precise_bound() == PRECISE_BOUND_MM
+    st.drawing_mm.append(5.0)
+    st.first_move_mm += [0.3, 1.4]
+    assert st.subarea_bound() == pytest.approx(10.0) and st.precise_bound() == pytest.approx(2.8)
+
+
+def test_a_refusal_for_the_bound_is_retried_wider_and_then_maps_every_hole_right(program):
+    b = program
+    hole = b.panel.holes[len(b.panel.holes) // 2]
+    cam = np.array([hole.x_mm, hole.y_mm])
+    off = np.array([2.3, -0.5])                  # seed 21's half-turn residual, past the 2 mm bound
+    dets, ids = photo(b, cam, off)
+    assert len(dets) >= 1
+    reg = register(b, dets, cam, PRECISE_BOUND_MM)
+    assert reg.refused                            # the issue's failure, reproduced
+    reg2, bound = drive(widen(b, dets, reg, cam, PRECISE_BOUND_MM, 7.5))
+    assert not reg2.refused and bound == pytest.approx(2 * PRECISE_BOUND_MM)
+    assert reg2.mapping == ids                    # every detection carries its true id
+    t_mm = np.hypot(*reg2.translation_px) * b.mm_per_px_nominal
+    assert t_mm == pytest.approx(math.hypot(*off), abs=0.05)
+    assert any("retried within 4.00 mm: accepted" in n for n in b.notes)
+
+
+def test_a_missing_target_stays_missing_after_widening_never_a_neighbour(program):
+    b = program
+    hole = b.panel.holes[len(b.panel.holes) // 2]
+    cam = np.array([hole.x_mm, hole.y_mm])
+    dets, ids = photo(b, cam, [2.3, -0.5], drop={hole.id})
+    reg = register(b, dets, cam, PRECISE_BOUND_MM)
+    reg2, _ = drive(widen(b, dets, reg, cam, PRECISE_BOUND_MM, 7.5))
+    chk = target_identity_check(reg2, hole.id, dets, b.centre)
+    assert not chk.ok and chk.detection_index is None
+    assert hole.id not in reg2.mapping
+
+
+def test_hard_corner_seed21_at_6mm_every_hole_located_none_wrong(tmp_path):
+    """The sweep's configuration runner (no Ray), 2 holes: the second is the one the offset
+    move half-turned the camera for."""
+    from cell import sweep
+    from cell.scenario import load_scenario
+
+    base = load_scenario("fast")
+    base.random_seed = 21
+    cfg = sweep.sweep_configs([6.0], [(5.0, 2.0)], 1, base_seed=21)[0]
+    res = sweep.run_config(base, cfg, tmp_path / cfg["name"], sweep.working_poses(base), sweep.base_arm_errors(base), 2)
+    assert res["error"] is None
+    assert res["wrong_hole"] == 0
+    assert (res["ok"], res["planned"]) == (2, 2), res["failure_reasons"]
+    assert res["camera_error_mm"]["max"] <= 0.03      # the servo's accept tolerance, true
