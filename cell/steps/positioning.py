@@ -69,12 +69,21 @@ def to_orient(b: ProgramBase, p, src: int, dst: int) -> np.ndarray:
     return p + flip_shift(b) if dst < 0 else p - flip_shift(b)
 
 
+def _retry(reg, bound_mm) -> bool:
+    """Worth a wider bound: not an ambiguity (a wider bound only adds alternatives). Within the
+    sub-area floor (the range the registration is validated on) any other refusal is retried;
+    beyond it only a refusal that says the prior bound held nothing."""
+    if not reg.refused or reg.reason.startswith("ambiguous"):
+        return False
+    return bound_mm < SUBAREA_BOUND_MM or "prior bound" in reg.reason
+
+
 def widen(b: ProgramBase, dets, reg, camera_F_mm, bound_mm, limit_mm, correction=None, what=""):
     """A refused registration retried on the same detections within wider bounds (up to
-    ``limit_mm``); an ambiguous one is not (a wider bound only adds alternatives). Returns
-    (registration, bound it was decided within)."""
+    ``limit_mm``); see ``_retry`` for which refusals. Returns (registration, bound it was
+    decided within)."""
     n = 0
-    while reg.refused and not reg.reason.startswith("ambiguous") and n < MAX_WIDENINGS and bound_mm < limit_mm:
+    while _retry(reg, bound_mm) and n < MAX_WIDENINGS and bound_mm < limit_mm:
         first = reg.reason
         bound_mm = min(limit_mm, bound_mm * WIDEN_FACTOR)
         holes = b.in_view(camera_F_mm, bound_mm)
@@ -110,7 +119,7 @@ def subarea_photo(b: ProgramBase, pi, centre_mm):
     bound = st.subarea_bound()
     corr = to_orient(b, np.zeros(2), 1, b.orient)       # the half-turned camera sees the drawing shifted
     dets, reg, _ = yield from b.look(c, bound_mm=bound, correction=corr)
-    reg, bound = yield from widen(b, dets, reg, c, bound, WIDEN_FACTOR ** MAX_WIDENINGS * bound, corr, "sub-area photo: ")
+    reg, bound = yield from widen(b, dets, reg, c, bound, WIDEN_FACTOR * bound, corr, "sub-area photo: ")
     notes = [f"sub-area photo {pi}: {n}" for n in b.notes]
     if reg.refused:
         notes.append(f"sub-area photo {pi}: registration refused ({reg.reason}); holes re-centred one by one")
@@ -143,7 +152,7 @@ def approximate(b: ProgramBase, view: SubareaView, hole, rec):
     bound = st.subarea_bound()
     corr = to_orient(b, np.zeros(2), 1, b.orient) if view.reg.refused else None
     d2, reg2, _ = yield from b.look(guess, bound_mm=bound, correction=corr)
-    reg2, _ = yield from widen(b, d2, reg2, guess, bound, WIDEN_FACTOR ** MAX_WIDENINGS * bound, corr, "re-centred photo: ")
+    reg2, _ = yield from widen(b, d2, reg2, guess, bound, WIDEN_FACTOR * bound, corr, "re-centred photo: ")
     chk2 = target_identity_check(reg2, hole.id, d2, b.centre)
     if not chk2.ok:
         rec["reason"] = f"hole not found: {chk2.reason} (first photo: {chk.reason})"
