@@ -15,7 +15,7 @@ nine-point step's half-turn residual (``flip_shift_mm``). A refused registration
 the same photo within a wider bound (``widen``): a correction accepted there is unique within
 the wider bound, so a refusal never becomes a guess; one still refused fails the hole.
 Why a bound must not be tight either: a true correction outside the bound leaves only wrong
-ones to choose from (docs/sweep.md, "Why seed 21 failed").
+ones to choose from (docs/sweep.md, "Issue 15").
 """
 from __future__ import annotations
 
@@ -107,6 +107,7 @@ class SubareaView:
     reg: object
     orient: int
     notes: list
+    correction_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # the prediction's known shift
 
 
 def subarea_photo(b: ProgramBase, pi, centre_mm):
@@ -123,7 +124,7 @@ def subarea_photo(b: ProgramBase, pi, centre_mm):
     notes = [f"sub-area photo {pi}: {n}" for n in b.notes]
     if reg.refused:
         notes.append(f"sub-area photo {pi}: registration refused ({reg.reason}); holes re-centred one by one")
-    return SubareaView(int(pi), c, dets, reg, b.orient, notes)
+    return SubareaView(int(pi), c, dets, reg, b.orient, notes, corr)
 
 
 def approximate(b: ProgramBase, view: SubareaView, hole, rec):
@@ -144,7 +145,7 @@ def approximate(b: ProgramBase, view: SubareaView, hole, rec):
     if not view.reg.refused:
         o = b.orient
         b.orient = view.orient      # the sub-area photo's geometry
-        px = view.reg.correct(b.predicted_px(view.centre_mm, [hole]))[0]
+        px = view.reg.correct(b.predicted_px(view.centre_mm - view.correction_mm, [hole]))[0]
         guess = to_orient(b, view.centre_mm + b.eq10(px), view.orient, o)
         b.orient = o
     q = yield from b.camera_q(guess, b.q)
