@@ -52,8 +52,10 @@ from quality.verdict import UNKNOWN, classify_curve, classify_radius, teaching_l
 
 MARGINS = (0.0, 0.25, 0.5, 1.0)      # must contain conformal.SMALL_N_TAIL
 COMBINES = ("max", "bonferroni")     # must contain conformal.COMBINE
-# (combine, tail weight, taught-failure bounds); bounds only act in labelled teaching
-VARIANTS = [(c, m, b) for c in COMBINES for m in MARGINS for b in (True, False)]   # ties: bounds on
+FRACS = (0.85, 0.7, 1.0)             # angle threshold / median shut-off; must contain conformal.ANGLE_THRESHOLD_FRAC
+# (angle threshold, combine, tail weight, taught-failure bounds); bounds only act in labelled
+# teaching (measured last pass: never worse, so always on); ties go to the first in this order
+VARIANTS = [(f, c, m, True) for f in FRACS for c in COMBINES for m in MARGINS]
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 
@@ -142,7 +144,30 @@ def score(truth, pred, multiclass):
 
 
 def vkey(v) -> str:
-    return f"new@{v[0]}@{v[1]:g}" + ("@bounds" if v[2] else "")
+    return f"new@thr{v[0]:g}@{v[1]}@{v[2]:g}" + ("@bounds" if v[3] else "")
+
+
+def vname(v) -> str:
+    return f"angle to {v[0]:g} x shut-off, {v[1]}, tail {v[2]:g}" + (", bounds" if v[3] else "")
+
+
+def recalibrations(ts, tr):
+    """The template set's acceptance recalibrated for every angle threshold of FRACS: same
+    leave-one-out shape distances, level features measured to the other threshold."""
+    from quality.conformal import orient
+    acc0 = ts.acceptance
+    cur = [orient(c)[0] for c in tr]
+    ok = [c for c in cur if c.label == ts.ok_label]
+    bad = [c for c in cur if c.label != ts.ok_label]
+    d_loo = np.array(conformal.finite_or_inf(acc0["d_loo"]))
+    d_f = conformal.finite_or_inf(acc0.get("failure_distances", []))
+    out = {}
+    for f in FRACS:
+        thr = conformal.angle_threshold([c.torque_Nm.max() for c in ok], f)
+        F = np.array([conformal.features(c, thr) for c in ok])
+        fails = (d_f, [conformal.features(c, thr) for c in bad]) if bad else None
+        out[f] = conformal.calibrate(d_loo, F, acc0["alpha"], failures=fails, threshold_Nm=thr)
+    return out
 
 
 def memoise_distances(ts) -> None:
@@ -171,8 +196,10 @@ def run_case(train, test, steps, good_only, multiclass):
            "previous": score(truth, [classify_radius(c, ts, guard=False).label for c in te], multiclass and not good_only),
            "previous+guard": score(truth, [classify_radius(c, ts, guard=True).label for c in te],
                                    multiclass and not good_only)}
+    accs = recalibrations(ts, tr)
     for v in VARIANTS:
-        ts.acceptance["combine"], ts.acceptance["margin"], ts.acceptance["failure_bounds"] = v
+        ts.acceptance = dict(accs[v[0]])
+        ts.acceptance["combine"], ts.acceptance["margin"], ts.acceptance["failure_bounds"] = v[1:]
         res[vkey(v)] = score(truth, [classify_curve(c, ts).label for c in te], multiclass and not good_only)
     return res
 
@@ -182,19 +209,19 @@ def mean_rows(rows):
     return {k: {q: float(np.mean([r[k][q] for r in rows])) for q in rows[0][k]} for k in keys}
 
 
-DEFAULT = {False: (conformal.COMBINE, conformal.SMALL_N_TAIL_LABELLED, True),
-           True: (conformal.COMBINE, conformal.SMALL_N_TAIL, True)}   # by good_only
+DEFAULT = {False: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL_LABELLED, True),
+           True: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL, True)}   # by good_only
 
 
 def variant_table(results) -> str:
-    """Every variant on every family: what the choice saw."""
-    lines = ["| family | teaching | " + " | ".join(f"{c} tail {m:g}{' bounds' if b else ''}" for c, m, b in VARIANTS)
-             + " |",
-             "|---|---|" + "---|" * len(VARIANTS)]
-    for (fam, good_only), r in results.items():
-        lines.append(f"| {fam} | {'good-only' if good_only else 'labelled'} | " + " | ".join(
-            f"{100 * r[vkey(v)]['binary']:.1f} ({100 * r[vkey(v)]['false_accept']:.1f}, "
-            f"{100 * r[vkey(v)]['false_reject']:.1f})" for v in VARIANTS) + " |")
+    """Every variant on every family (one row per variant): what the choice saw."""
+    keys = list(results)
+    lines = ["| variant | " + " | ".join(f"{f} {'good-only' if g else 'labelled'}" for f, g in keys) + " |",
+             "|---|" + "---|" * len(keys)]
+    for v in VARIANTS:
+        lines.append(f"| {vname(v)} | " + " | ".join(
+            f"{100 * results[k][vkey(v)]['binary']:.1f} ({100 * results[k][vkey(v)]['false_accept']:.1f}, "
+            f"{100 * results[k][vkey(v)]['false_reject']:.1f})" for k in keys) + " |")
     return "\n".join(lines)
 
 
@@ -213,8 +240,8 @@ def render(results, chosen) -> str:
         ch = tuple(chosen[f"{fam}|{'good-only' if good_only else 'labelled'}"])
         row = [r[m] for m in METHODS[:-1]] + [r[vkey(DEFAULT[good_only])], r[vkey(ch)]]
         lines.append(f"| {fam} | {'good-only 40' if good_only else 'labelled'} | {int(r['1-NN']['n'])} | "
-                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} {ch[0]}, tail {ch[1]:g}"
-                     + (", bounds" if ch[2] and not good_only else "") + " |")
+                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} angle to {ch[0]:g}, {ch[1]}, "
+                     f"tail {ch[2]:g}" + (", bounds" if ch[3] and not good_only else "") + " |")
     return "\n".join(lines)
 
 
@@ -272,7 +299,8 @@ def main(argv=None):
             chosen[f"{held}|{'good-only' if g else 'labelled'}"] = list(min(VARIANTS, key=cost))
     table = render(results, chosen)
     print("\nvariant (combine, tail) chosen on the other families:", chosen)
-    print(f"binary accuracy [/ multi-class] % (false accepts, false rejects %); default {conformal.COMBINE}, tail "
+    print(f"binary accuracy [/ multi-class] % (false accepts, false rejects %); default angle to "
+          f"{conformal.ANGLE_THRESHOLD_FRAC:g} x shut-off, {conformal.COMBINE}, tail "
           f"weight {conformal.SMALL_N_TAIL:g} good-only, {conformal.SMALL_N_TAIL_LABELLED:g} labelled with "
           f"taught-failure bounds:\n")
     print(table)

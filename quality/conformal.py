@@ -56,6 +56,12 @@ COMBINE = "bonferroni"
 # CS351 CSV + vdi2230 + forming (held out: CS351 JSON) and on JSON + vdi2230 + forming (held out:
 # CSV), 0 and 1 on the other two hold-outs; 0.5 on all four together.
 SMALL_N_TAIL_LABELLED = 0.5
+# Fewest exceedances the exponential tail's scale is estimated from (the top quarter of the
+# scores when there are more): its relative standard error is 1 / sqrt(k), and the step to the
+# alpha quantile multiplies it by log(k / (n alpha)) (about 6 with 8 good runs), so two
+# exceedances (the old minimum) let one spread-out pair of good runs open the limits several
+# fold (measured on the forming family: shape limit 5.7 x the largest taught distance).
+TAIL_MIN_EXCESSES = 4
 PEAK_FLOOR_FRAC = 0.005      # window floor: 0.5 % of the median feature (torque sensor class)
 SHAPE_FLOOR = 1e-3           # normalised-distance floor
 
@@ -174,7 +180,8 @@ def radius(scores, alpha: float, tail: float = SMALL_N_TAIL) -> tuple[float, boo
     Attainable (n >= 1/alpha - 1): the conformal quantile, distribution-free. Otherwise the
     largest score plus ``tail`` x the step to an exponential tail fitted to the top quarter of
     the scores (peaks over threshold: P(S > u + x) = k/n exp(-x/g)) at level alpha: the step
-    grows when the good runs are few or their top scores spread, and vanishes with many runs."""
+    grows when the good runs are few or their top scores spread, and vanishes with many runs
+    (the exceedances: the top quarter, at least ``TAIL_MIN_EXCESSES``)."""
     s = np.sort(np.asarray(scores, dtype=float))
     n = s.size
     if n == 0:
@@ -184,7 +191,7 @@ def radius(scores, alpha: float, tail: float = SMALL_N_TAIL) -> tuple[float, boo
         return float(s[k - 1]), True
     top = s[-1]
     if n >= 3 and tail > 0:
-        kt = max(2, math.ceil(n / 4))
+        kt = max(TAIL_MIN_EXCESSES, math.ceil(n / 4))
         kt = min(kt, n - 1)
         u = s[n - kt - 1]
         g = float(np.mean(s[n - kt:] - u))
@@ -194,14 +201,50 @@ def radius(scores, alpha: float, tail: float = SMALL_N_TAIL) -> tuple[float, boo
 
 
 FEATURES = ("peak_Nm", "angle_to_peak_deg")
+# The angle a controller's angle window watches is measured up to a threshold torque, this share
+# of the taught good runs' median shut-off torque (1.0: up to the peak itself, as before). Why:
+# the angle from the threshold to the peak is the final step's own play (a two-stage program's
+# pause, the overshoot), which widens the window without telling good from bad; where the joint
+# reaches its clamp torque does. Grid 1.0, 0.85, 0.7, 0.5 in bench/bench_quality_families.py,
+# chosen leave-one-family-out (see docs/quality.md).
+ANGLE_THRESHOLD_FRAC = 0.85
 
 
-def features(curve: Curve) -> np.ndarray:
+def threshold_angle(curve: Curve, threshold_Nm: float) -> float:
+    """Angle turned from the first sample to the last upward crossing of ``threshold_Nm`` before
+    the peak (interpolated between samples); the angle to the peak when the run never reached
+    the threshold (its shut-off torque is then outside the window anyway)."""
+    a, t = curve.angle_deg, curve.torque_Nm
+    k = int(np.argmax(t))
+    below = np.nonzero(t[: k + 1] < threshold_Nm)[0]
+    if t[k] < threshold_Nm or below.size == 0:
+        return float(a[k] - a[0]) if below.size else 0.0
+    i = int(below[-1])
+    f = (threshold_Nm - t[i]) / (t[i + 1] - t[i])
+    return float(a[i] + f * (a[i + 1] - a[i]) - a[0])
+
+
+def features(curve: Curve, threshold_Nm: float | None = None) -> np.ndarray:
     """Level features of an oriented curve: the shut-off (peak) torque and the angle turned from
-    the first sample to it -- what a controller's torque and angle windows watch."""
+    the first sample to the threshold torque (to the peak without one) -- what a controller's
+    torque and angle windows watch."""
     t = curve.torque_Nm
     k = int(np.argmax(t))
-    return np.array([float(t[k]), float(curve.angle_deg[k] - curve.angle_deg[0])])
+    ang = float(curve.angle_deg[k] - curve.angle_deg[0]) if threshold_Nm is None else threshold_angle(curve, threshold_Nm)
+    return np.array([float(t[k]), ang])
+
+
+def angle_threshold(peaks, frac: float | None = None) -> float | None:
+    """The threshold torque of the angle feature from the taught good runs' shut-off torques
+    (None = up to the peak)."""
+    f = ANGLE_THRESHOLD_FRAC if frac is None else float(frac)
+    return None if f >= 1.0 else float(f * np.median(np.asarray(peaks, dtype=float)))
+
+
+def acc_features(curve: Curve, acc: dict) -> np.ndarray:
+    """The level features a calibration record was taught with (files written before the
+    threshold existed measure the angle to the peak)."""
+    return features(curve, acc.get("angle_threshold_Nm"))
 
 
 def score(d_shape: float, feats, acc: dict) -> tuple[float, float, list[float]]:
@@ -227,7 +270,8 @@ def _scales(d: np.ndarray, F: np.ndarray, med: np.ndarray, floors: np.ndarray):
 
 
 def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA, use_level: bool = True,
-              combine: str = COMBINE, method: str = "leave-one-out conformal", failures=None) -> dict:
+              combine: str = COMBINE, method: str = "leave-one-out conformal", failures=None,
+              threshold_Nm: float | None = None) -> dict:
     """Acceptance record from the leave-one-out shape distances and the level features of the
     taught good runs. Run i's calibration score uses scales and medians of the *other* runs, so
     it is scored exactly as a fresh run would be against all of them."""
@@ -241,7 +285,8 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
     if combine not in ("max", "bonferroni"):
         raise ValueError(f"combine must be 'max' or 'bonferroni', got {combine!r}")
     acc = {"method": method, "combine": combine, "alpha": float(alpha), "n": int(n), "scale_shape": sh,
-           "features": list(FEATURES), "feature_median": [float(x) for x in med],
+           "features": list(FEATURES) if threshold_Nm is None else ["peak_Nm", "angle_to_threshold_deg"],
+           "angle_threshold_Nm": threshold_Nm, "feature_median": [float(x) for x in med],
            "scale_low": [float(x) for x in lo] if use_level else none,
            "scale_high": [float(x) for x in hi] if use_level else none, "margin": SMALL_N_TAIL}
     cal = []
@@ -266,6 +311,7 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
             fsc.append(_json_safe([cs_f] + cf_f))
             fsd.append(sides(f_f, acc))
         acc["failure_scores"], acc["failure_sides"] = fsc, fsd
+        acc["failure_distances"] = _json_safe(failures[0])
         acc["margin"] = SMALL_N_TAIL_LABELLED
         acc["failure_bounds"] = True
     acc["components"] = ["shape"] + list(FEATURES)

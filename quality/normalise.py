@@ -32,31 +32,88 @@ RISE_MIN_FRAC = 0.4
 RISE_SPREADS = 3.0
 
 
-def detect_phases(torque: np.ndarray, rise_frac: float = 0.25) -> np.ndarray:
-    """Phase index per sample for curves without controller steps: 0 = rundown, 1 = final rise.
-
-    Head contact = the last sample before the peak whose torque is below
-    rundown level + rise_frac * (peak - rundown level); rundown level = median torque of the
-    first half of the samples before the peak. A curve whose peak is not clearly above its
-    rundown level (free spin: drag and ripple only) is one phase: the rise must exceed
-    RISE_MIN_FRAC of the peak and RISE_SPREADS x the rundown's interquartile range."""
-    t = np.asarray(torque, dtype=float)
+def _has_rise(t: np.ndarray) -> tuple[bool, int, float]:
+    """(a final rise stands clear of the rundown, index of the peak, rundown level)."""
     n = t.size
-    step = np.zeros(n, dtype=np.int64)
     if n < 4:
-        return step
+        return False, 0, 0.0
     k = int(np.argmax(t))
     base = float(np.median(t[: max(1, k // 2)])) if k > 0 else float(t[0])
     peak = float(t[k])
     head = t[: max(1, k // 2)]
     spread = float(np.subtract(*np.percentile(head, [75, 25]))) if head.size >= 4 else 0.0
-    if k == 0 or peak - base < max(RISE_MIN_FRAC * max(abs(peak), 1e-12), RISE_SPREADS * spread):
+    ok = k > 0 and peak - base >= max(RISE_MIN_FRAC * max(abs(peak), 1e-12), RISE_SPREADS * spread)
+    return ok, k, base
+
+
+def detect_phases(torque: np.ndarray, rise_frac: float = 0.25, angle: np.ndarray | None = None) -> np.ndarray:
+    """Phase index per sample for curves without controller steps: 0 = rundown, 1 = final rise.
+
+    A curve whose peak is not clearly above its rundown level (free spin: drag and ripple only)
+    is one phase: the rise must exceed RISE_MIN_FRAC of the peak and RISE_SPREADS x the
+    rundown's interquartile range (rundown level = median torque of the first half of the
+    samples before the peak). Head contact, with the angle: the first sample past the knee of a
+    continuous two-segment linear fit of torque against angle up to the peak
+    (``seating_knee_angle``), where the joint's stiffness takes over from the thread's drag
+    whatever the rundown level. Without the angle (old callers): the last sample before the peak
+    below rundown level + rise_frac x (peak - rundown level)."""
+    t = np.asarray(torque, dtype=float)
+    step = np.zeros(t.size, dtype=np.int64)
+    rise, k, base = _has_rise(t)
+    if not rise:
         return step
-    level = base + rise_frac * (peak - base)
-    below = np.nonzero(t[:k] < level)[0]
-    c = int(below[-1]) + 1 if below.size else 0
+    if angle is not None:
+        a = np.asarray(angle, dtype=float)
+        c = _first_past(a, k, seating_knee_angle(a, t, k))
+    else:
+        level = base + rise_frac * (float(t[k]) - base)
+        below = np.nonzero(t[:k] < level)[0]
+        c = int(below[-1]) + 1 if below.size else 0
     step[c:] = 1
     return step
+
+
+def _first_past(a: np.ndarray, k: int, ac: float) -> int:
+    past = np.nonzero(a[1: k + 1] > ac)[0]
+    return int(past[0]) + 1 if past.size else k
+
+
+def seating_knee(a: np.ndarray, t: np.ndarray, k: int) -> int:
+    """Index of the first sample past the seating knee (``seating_knee_angle``)."""
+    return _first_past(np.asarray(a, dtype=float), k, seating_knee_angle(a, t, k))
+
+
+def seating_knee_angle(a: np.ndarray, t: np.ndarray, k: int, grid: int = 64) -> float:
+    """Angle of the seating knee: the break point a_c of the continuous two-segment linear fit
+    t ~ b0 + b1 a + b2 max(0, a - a_c) over samples 0..k, by least squares over a_c: a coarse
+    grid of samples, every sample between the best one's neighbours, then a_c between samples
+    (so the knee does not jump with the sampling rate)."""
+    a, t = np.asarray(a[: k + 1], dtype=float), np.asarray(t[: k + 1], dtype=float)
+    n = a.size
+    if n < 6:
+        return float(a[max(0, n - 1)])
+    S = (n, a.sum(), (a * a).sum(), t.sum(), (a * t).sum(), (t * t).sum())
+
+    def sse(ac):
+        H = np.maximum(0.0, a[None, :] - ac[:, None])
+        G = np.empty((ac.size, 3, 3))
+        G[:, 0, 0], G[:, 0, 1], G[:, 1, 1] = S[0], S[1], S[2]
+        G[:, 1, 0] = S[1]
+        G[:, 0, 2] = G[:, 2, 0] = H.sum(1)
+        G[:, 1, 2] = G[:, 2, 1] = H @ a
+        G[:, 2, 2] = np.einsum("ij,ij->i", H, H)
+        G += np.eye(3) * 1e-12 * max(1.0, S[2])
+        r = np.stack([np.full(ac.size, S[3]), np.full(ac.size, S[4]), H @ t], 1)
+        beta = np.linalg.solve(G, r[..., None])[..., 0]
+        return S[5] - (beta * r).sum(1)
+
+    cands = np.unique(np.linspace(1, n - 2, min(grid, n - 2)).round().astype(int))
+    j = int(np.argmin(sse(a[cands])))
+    fine = np.arange(cands[max(j - 1, 0)], cands[min(j + 1, len(cands) - 1)] + 1)
+    i = int(fine[int(np.argmin(sse(a[fine])))])
+    lo, hi = a[max(i - 1, 0)], a[min(i + 1, n - 1)]
+    ac = np.linspace(min(lo, hi), max(lo, hi), 33)
+    return float(ac[int(np.argmin(sse(ac)))])
 
 
 def _resample(X: np.ndarray, n: int) -> np.ndarray:
@@ -85,7 +142,17 @@ def release_end(a: np.ndarray, t: np.ndarray) -> int:
 def curve_phases(curve: Curve, trim_release: bool = True) -> list[tuple[np.ndarray, np.ndarray]]:
     """Raw (angle, torque) per phase; angle relative to the phase start."""
     a, t = curve.angle_deg, curve.torque_Nm
-    step = curve.step if curve.step is not None else detect_phases(t)
+    if curve.step is not None:
+        step = curve.step
+    else:
+        step = detect_phases(t, angle=a)
+        if step.max() > 0:
+            # the knee between samples: one interpolated point ends the rundown, starts the rise
+            k = int(np.argmax(t))
+            ac = seating_knee_angle(a, t, k)
+            c = int(np.argmax(step > 0))
+            tc = float(np.interp(ac, a[c - 1: c + 1], t[c - 1: c + 1])) if c > 0 and a[c] > a[c - 1] else float(t[c])
+            a, t, step = np.insert(a, c, ac), np.insert(t, c, tc), np.insert(step, c, 0)
     if trim_release:
         e = release_end(a, t)
         a, t, step = a[:e], t[:e], step[:e]

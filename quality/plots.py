@@ -53,7 +53,7 @@ def plot_curves(ax, curves, verdicts=None, ts=None, labels=None, target_Nm: floa
         p = _p_of(v)
         text = f"{name}: {lab}" + (f" (p={p:.2g})" if p is not None else "") if lab else name
         ax.plot(a, t, lw=0.9, color=colour, alpha=0.85, label=text if i < MAX_LEGEND else None)
-        step = oc.step if oc.step is not None else detect_phases(t)
+        step = oc.step if oc.step is not None else detect_phases(t, angle=a)
         names = tuple(oc.step_names) if oc.step is not None and oc.step_names else ("rundown", "final rise")
         names = names + tuple(f"step {j + 1}" for j in range(len(names), int(step.max()) + 1))
         for b in np.nonzero(np.diff(step) != 0)[0] + 1:
@@ -73,9 +73,13 @@ def plot_curves(ax, curves, verdicts=None, ts=None, labels=None, target_Nm: floa
         aw = feature_window(acc, 1, r[2]) if len(r) > 2 else None
         if tw and aw and all(np.isfinite(tw)) and all(np.isfinite(aw)):
             from matplotlib.patches import Rectangle
+            thr = acc.get("angle_threshold_Nm")
+            at = "" if thr is None else f" (angle to {thr:.3g} Nm)"
             ax.add_patch(Rectangle((aw[0], tw[0]), aw[1] - aw[0], tw[1] - tw[0], fill=False, ls="--", lw=1.2,
                                    color="tab:blue", label=f"taught window {tw[0]:.3g}-{tw[1]:.3g} Nm, "
-                                                           f"{aw[0]:.0f}-{aw[1]:.0f} deg"))
+                                                           f"{aw[0]:.0f}-{aw[1]:.0f} deg{at}"))
+            if thr is not None:
+                ax.plot([aw[0], aw[1]], [thr, thr], color="tab:blue", lw=2.0, alpha=0.6)
         if target_Nm is None:
             target_Nm = acc["feature_median"][0]
             tlabel = f"taught shut-off (median) {target_Nm:.3g} Nm"

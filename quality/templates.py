@@ -19,7 +19,7 @@ import numpy as np
 
 from models.errors import InputError
 
-from .conformal import COMBINE, DEFAULT_ALPHA, calibrate, features, orient
+from .conformal import COMBINE, DEFAULT_ALPHA, angle_threshold, calibrate, features, orient
 from .curve import Curve
 from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
 
@@ -402,9 +402,10 @@ def _ok_acceptance(curves, X, templates, members, ok_label, degree, shape, point
     fail = [i for i, c in enumerate(curves) if c.label != ok_label]
     d_f = [min((phase_frechet(X[i], templates[k].phases) for k in ok_t if templates[k].n_phases == len(X[i])),
                default=np.inf) for i in fail]
-    F_f = [features(curves[i]) for i in fail]
-    return calibrate(np.array(d_loo), np.array([features(curves[i]) for i in ok_idx]), alpha, use_peak,
-                     failures=(d_f, F_f))
+    thr = angle_threshold([curves[i].torque_Nm.max() for i in ok_idx])
+    F_f = [features(curves[i], thr) for i in fail]
+    return calibrate(np.array(d_loo), np.array([features(curves[i], thr) for i in ok_idx]), alpha, use_peak,
+                     failures=(d_f, F_f), threshold_Nm=thr)
 
 
 def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None = None,
@@ -422,6 +423,8 @@ def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None
                                                                f"this one is labelled {c.label!r}")
     a = float(ts.acceptance["alpha"] if alpha is None and ts.acceptance else (alpha or DEFAULT_ALPHA))
     oks = [t for t in ts.templates if t.label == ts.ok_label]
+    thr = angle_threshold([orient(c)[0].torque_Nm.max() for c in good])
+
     def d_and_f(curves):
         d, F = [], []
         for c in curves:
@@ -432,14 +435,14 @@ def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None
                 if t.n_phases == len(X):
                     best = min(best, phase_frechet(X, t.phases, best))
             d.append(best)
-            F.append(features(oc))
+            F.append(features(oc, thr))
         return d, F
     d, F = d_and_f(good)
     fails = [c for c in (failures or []) if c.label != ts.ok_label]
     use_level = not ts.acceptance or ts.acceptance.get("scale_low", [0])[0] is not None
     ts.acceptance = calibrate(np.array(d), np.array(F), a, use_level, combine,
                               method=f"split conformal on {len(good)} separate good runs",
-                              failures=d_and_f(fails) if fails else None)
+                              failures=d_and_f(fails) if fails else None, threshold_Nm=thr)
     return ts
 
 

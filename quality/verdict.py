@@ -75,28 +75,40 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
     near = ts.templates[k]
     ok_same = [j for j, t in enumerate(ts.templates) if t.label == ts.ok_label and t.n_phases == nph]
     d_ok = min((dt[j] for j in ok_same), default=np.inf)
-    feats = conformal.features(oc)
+    feats = conformal.acc_features(oc, acc)
     _, cs, cf = conformal.score(d_ok, feats, acc)
     comps = ([cs] + cf)[:len(acc["component_scores"])]
     inside, p, radii, worst, exact = conformal.decide(comps, acc, a)
     bound = conformal.failure_bound(comps, conformal.sides(feats, acc), acc, radii) if inside else None
     if bound is not None:
         inside, worst = False, bound[0]
-    names = ["shape"] + ["shut-off torque", "angle to shut-off"]
+    # a failure template that stopped after another number of phases may still be nearer than
+    # every ok template (phases detected from the curve alone can split a run differently)
+    k_all = min(every, key=lambda j: dt[j])
+    rival = k_all if ts.templates[k_all].label != ts.ok_label and dt[k_all] < d_ok else None
+    thr = acc.get("angle_threshold_Nm")
+    names = ["shape", "shut-off torque", "angle to shut-off"]     # stable keys ('failed', component_scores)
+    angle_what = "angle to shut-off" if thr is None else f"angle to {thr:.3g} Nm"
+    disp = names[:2] + [angle_what]
     units = ["", "Nm", "deg"]
     wins = [conformal.feature_window(acc, j, radii[j + 1]) if j + 1 < len(radii) else (-np.inf, np.inf)
             for j in range(len(feats))]
     failed = ""
     if not same:
         label, reason, failed = UNKNOWN, f"stopped after {nph} phases, no template did", "phases"
-    elif near.label == ts.ok_label and inside:
+    elif near.label == ts.ok_label and inside and rival is None:
         label, reason = ts.ok_label, (f"nearest template {near.label!r} at {dt[k]:.3g}; p = {p:.3g} > alpha {a:g}; "
                                       f"shut-off {feats[0]:.3g} Nm in {wins[0][0]:.3g}-{wins[0][1]:.3g} Nm, "
-                                      f"{feats[1]:.4g} deg in {wins[1][0]:.4g}-{wins[1][1]:.4g} deg")
+                                      f"{angle_what} {feats[1]:.4g} deg in {wins[1][0]:.4g}-{wins[1][1]:.4g} deg")
     else:
         if near.label == ts.ok_label:
             failed = names[worst]
-            if bound is not None:
+            if inside:          # only the rival failure template stopped it
+                failed = names[0]
+                rt = ts.templates[rival]
+                why = (f"shape: nearer to taught failure template {rt.label!r} ({rt.n_phases} phases) at "
+                       f"{dt[rival]:.3g} than to any ok template ({d_ok:.3g})")
+            elif bound is not None:
                 jb, lim, q = bound
                 if jb == 0:
                     edge = f"Fréchet {d_ok:.3g} to the nearest ok template, limit {lim * acc['scale_shape']:.3g}"
@@ -104,16 +116,16 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
                     f = jb - 1
                     sc = acc["scale_high"][f] if feats[f] > acc["feature_median"][f] else -acc["scale_low"][f]
                     edge = f"{feats[f]:.4g} {units[jb]}, limit {acc['feature_median'][f] + lim * sc:.4g} {units[jb]}"
-                why = (f"{failed} {edge}: nearer to taught failure run {q + 1} than to any taught good run "
+                why = (f"{disp[jb]} {edge}: nearer to taught failure run {q + 1} than to any taught good run "
                        f"(inside the conformal limits, beyond every good run there)")
             elif worst == 0:
                 why = (f"shape: Fréchet {d_ok:.3g} to the nearest ok template, taught limit "
                        f"{radii[0] * acc['scale_shape']:.3g}")
             else:
                 j = worst - 1
-                why = (f"{failed} {feats[j]:.4g} {units[worst]} outside the taught window "
+                why = (f"{disp[worst]} {feats[j]:.4g} {units[worst]} outside the taught window "
                        f"{wins[j][0]:.4g}-{wins[j][1]:.4g} {units[worst]}")
-            fails = [j for j in same if ts.templates[j].label != ts.ok_label]
+            fails = [j for j in same if ts.templates[j].label != ts.ok_label] + ([rival] if rival is not None else [])
             j = min(fails, key=lambda q: dt[q]) if fails else None
             if j is not None and dt[j] <= ts.templates[j].reject_radius:
                 label = ts.templates[j].label
@@ -135,7 +147,8 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
                    f" and their tail]")
     tok = teaching_ok(oc, ts.teaching) if ts.teaching else None
     extra = {"component_scores": dict(zip(names, map(float, comps))), "radii": [float(x) for x in radii],
-             "peak_Nm": float(feats[0]), "angle_to_peak_deg": float(feats[1]),
+             "peak_Nm": float(feats[0]), "angle_to_peak_deg": float(conformal.features(oc)[1]),
+             "angle_feature": angle_what, "angle_deg": float(feats[1]), "angle_threshold_Nm": thr,
              "taught_peak_window_Nm": [float(x) for x in wins[0]], "taught_angle_window_deg": [float(x) for x in wins[1]],
              "taught_shape_limit": float(radii[0] * acc["scale_shape"]), "n_phases": int(nph), "alpha": a}
     return Verdict(label, distances, near.label, float(dt[k]), tok, reason, extra, float(p), direction,
