@@ -55,7 +55,10 @@ COMBINES = ("max", "bonferroni")     # must contain conformal.COMBINE
 FRACS = (0.85, 0.7, 1.0)             # angle threshold / median shut-off; must contain conformal.ANGLE_THRESHOLD_FRAC
 # (angle threshold, combine, tail weight, taught-failure bounds); bounds only act in labelled
 # teaching (measured last pass: never worse, so always on); ties go to the first in this order
-VARIANTS = [(f, c, m, True) for f in FRACS for c in COMBINES for m in MARGINS]
+FRACS = FRACS[:2]
+NEARESTS = ("runs", "templates")     # must contain verdict.NEAREST
+# (angle threshold, combine, tail weight, taught-failure bounds, nearest runs or templates)
+VARIANTS = [(f, c, m, True, n) for n in NEARESTS for f in FRACS for c in COMBINES for m in MARGINS]
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 
@@ -144,11 +147,11 @@ def score(truth, pred, multiclass):
 
 
 def vkey(v) -> str:
-    return f"new@thr{v[0]:g}@{v[1]}@{v[2]:g}" + ("@bounds" if v[3] else "")
+    return f"new@thr{v[0]:g}@{v[1]}@{v[2]:g}" + ("@bounds" if v[3] else "") + f"@{v[4]}"
 
 
 def vname(v) -> str:
-    return f"angle to {v[0]:g} x shut-off, {v[1]}, tail {v[2]:g}" + (", bounds" if v[3] else "")
+    return f"nearest {v[4]}, angle to {v[0]:g} x shut-off, {v[1]}, tail {v[2]:g}" + (", bounds" if v[3] else "")
 
 
 def recalibrations(ts, tr):
@@ -172,15 +175,16 @@ def recalibrations(ts, tr):
 
 def memoise_distances(ts) -> None:
     """The verdict variants differ only after the distances: compute those once per curve."""
-    f, memo = ts.phases_and_distances, {}
+    for name in ("phases_and_distances", "exemplar_distances"):
+        f, memo = getattr(ts, name), {}
 
-    def cached(curve):
-        k = hash((curve.angle_deg.tobytes(), curve.torque_Nm.tobytes(),
-                  None if curve.step is None else curve.step.tobytes()))
-        if k not in memo:
-            memo[k] = f(curve)
-        return memo[k]
-    ts.phases_and_distances = cached
+        def cached(curve, f=f, memo=memo):
+            k = hash((curve.angle_deg.tobytes(), curve.torque_Nm.tobytes(),
+                      None if curve.step is None else curve.step.tobytes()))
+            if k not in memo:
+                memo[k] = f(curve)
+            return memo[k]
+        setattr(ts, name, cached)
 
 
 def run_case(train, test, steps, good_only, multiclass):
@@ -197,10 +201,14 @@ def run_case(train, test, steps, good_only, multiclass):
            "previous+guard": score(truth, [classify_radius(c, ts, guard=True).label for c in te],
                                    multiclass and not good_only)}
     accs = recalibrations(ts, tr)
+    from quality import verdict
+    keep = verdict.NEAREST
     for v in VARIANTS:
         ts.acceptance = dict(accs[v[0]])
-        ts.acceptance["combine"], ts.acceptance["margin"], ts.acceptance["failure_bounds"] = v[1:]
+        ts.acceptance["combine"], ts.acceptance["margin"], ts.acceptance["failure_bounds"] = v[1:4]
+        verdict.NEAREST = v[4]
         res[vkey(v)] = score(truth, [classify_curve(c, ts).label for c in te], multiclass and not good_only)
+    verdict.NEAREST = keep
     return res
 
 
@@ -209,8 +217,9 @@ def mean_rows(rows):
     return {k: {q: float(np.mean([r[k][q] for r in rows])) for q in rows[0][k]} for k in keys}
 
 
-DEFAULT = {False: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL_LABELLED, True),
-           True: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL, True)}   # by good_only
+from quality.verdict import NEAREST  # noqa: E402
+DEFAULT = {False: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL_LABELLED, True, NEAREST),
+           True: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL, True, NEAREST)}
 
 
 def variant_table(results) -> str:
@@ -240,8 +249,8 @@ def render(results, chosen) -> str:
         ch = tuple(chosen[f"{fam}|{'good-only' if good_only else 'labelled'}"])
         row = [r[m] for m in METHODS[:-1]] + [r[vkey(DEFAULT[good_only])], r[vkey(ch)]]
         lines.append(f"| {fam} | {'good-only 40' if good_only else 'labelled'} | {int(r['1-NN']['n'])} | "
-                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} angle to {ch[0]:g}, {ch[1]}, "
-                     f"tail {ch[2]:g}" + (", bounds" if ch[3] and not good_only else "") + " |")
+                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} nearest {ch[4]}, angle to "
+                     f"{ch[0]:g}, {ch[1]}, tail {ch[2]:g}" + (", bounds" if ch[3] and not good_only else "") + " |")
     return "\n".join(lines)
 
 

@@ -186,6 +186,9 @@ class TemplateSet:
     meta: dict = field(default_factory=dict)
     window_guard: bool = False          # set when a failure class is shape-inseparable from ok
     acceptance: dict | None = None      # conformal calibration of the ok class (quality.conformal)
+    # the teaching runs themselves, normalised (label, points per phase): a curve nearer to a taught
+    # failure run than to every taught good run is not ok (``verdict.NEAREST = "runs"``)
+    exemplars: list | None = None
 
     @property
     def labels(self) -> list[str]:
@@ -195,7 +198,9 @@ class TemplateSet:
         return {"format": FORMAT, "screw_type": self.screw_type, "ok_label": self.ok_label,
                 "reject_factor": self.reject_factor, "normaliser": self.normaliser.to_json(),
                 "templates": [t.to_json() for t in self.templates], "teaching": self.teaching, "meta": self.meta,
-                "window_guard": self.window_guard, "acceptance": self.acceptance}
+                "window_guard": self.window_guard, "acceptance": self.acceptance,
+                "exemplars": None if self.exemplars is None else
+                [{"label": lab, "phases": [p.round(6).tolist() for p in P]} for lab, P in self.exemplars]}
 
     @staticmethod
     def from_json(d: dict, source: str = "templates") -> "TemplateSet":
@@ -208,7 +213,10 @@ class TemplateSet:
             return TemplateSet(Normaliser.from_json(d["normaliser"]), [Template.from_json(t) for t in d["templates"]],
                                str(d.get("screw_type", "default")), str(d.get("ok_label", "ok")),
                                float(d.get("reject_factor", 2.0)), d.get("teaching"), dict(d.get("meta", {})),
-                               bool(d.get("window_guard", False)), d.get("acceptance"))
+                               bool(d.get("window_guard", False)), d.get("acceptance"),
+                               None if d.get("exemplars") is None else
+                               [(str(e["label"]), [np.asarray(p, dtype=float).reshape(-1, 2) for p in e["phases"]])
+                                for e in d["exemplars"]])
         except (KeyError, TypeError, ValueError) as e:
             raise InputError(source, "templates", f"malformed templates file ({e})") from None
 
@@ -248,6 +256,23 @@ class TemplateSet:
             if d < out.get(t.label, np.inf):
                 out[t.label] = d
         return out
+
+    def exemplar_distances(self, curve: Curve) -> tuple[float, float, str]:
+        """(nearest taught good run, nearest taught failure run, that failure's label); inf
+        without exemplars. Runs compete one to one, so a failure class taught from single
+        runs is not favoured over the ok class's averaged templates."""
+        if not self.exemplars:
+            return np.inf, np.inf, ""
+        X = self.normaliser.transform(orient(curve)[0])
+        d_ok, d_f, lab_f = np.inf, np.inf, ""
+        for lab, P in self.exemplars:
+            if lab == self.ok_label:
+                d_ok = min(d_ok, phase_frechet(X, P, d_ok))
+            else:
+                d = phase_frechet(X, P, d_f)
+                if d < d_f:
+                    d_f, lab_f = d, lab
+        return float(d_ok), float(d_f), lab_f
 
     def template_distances(self, curve: Curve) -> list[float]:
         return self.phases_and_distances(curve)[1]
@@ -371,6 +396,7 @@ def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", m
             claims = any(len(X[i]) == t.n_phases and phase_frechet(X[i], t.phases) < own[i] for i in ok_refs)
             t.shape_separable = not (inside or claims)
     ts.window_guard = any(not t.shape_separable for t in templates)
+    ts.exemplars = [(c.label, X[i]) for i, c in enumerate(curves)]
     ts.teaching = fit_teaching([c for c in curves if c.label == ok_label], norm)
     ts.acceptance = _ok_acceptance(curves, X, templates, members, ok_label, degree, shape, points_per_phase,
                                    alpha, use_peak)

@@ -23,6 +23,13 @@ from .teaching import guard_ok, teaching_ok
 from .templates import TemplateSet
 
 UNKNOWN = "unknown"
+# What a curve must be nearer to, to be ok: "runs" = a taught good run rather than any taught
+# failure run (one to one: a failure class taught from single runs gets single-run templates,
+# which sit nearer to unusual good curves than the ok class's averaged templates do);
+# "templates" = an ok template rather than any failure template (the paper's rule as first
+# built). Chosen leave-one-family-out in bench/bench_quality_families.py; template files without
+# the teaching runs use "templates".
+NEAREST = "runs"
 
 
 @dataclass
@@ -94,16 +101,28 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
     wins = [conformal.feature_window(acc, j, radii[j + 1]) if j + 1 < len(radii) else (-np.inf, np.inf)
             for j in range(len(feats))]
     failed = ""
+    runs = NEAREST == "runs" and bool(ts.exemplars)
+    if runs:
+        e_ok, e_f, e_lab = ts.exemplar_distances(oc)
+        shape_ok = not e_f < e_ok
+    else:
+        shape_ok = near.label == ts.ok_label and rival is None
     if not same:
         label, reason, failed = UNKNOWN, f"stopped after {nph} phases, no template did", "phases"
-    elif near.label == ts.ok_label and inside and rival is None:
-        label, reason = ts.ok_label, (f"nearest template {near.label!r} at {dt[k]:.3g}; p = {p:.3g} > alpha {a:g}; "
+    elif inside and shape_ok:
+        label, reason = ts.ok_label, (f"nearest template {near.label!r} at {dt[k]:.3g}"
+                                      + (f", nearest taught run good ({e_ok:.3g})" if runs else "") +
+                                      f"; p = {p:.3g} > alpha {a:g}; "
                                       f"shut-off {feats[0]:.3g} Nm in {wins[0][0]:.3g}-{wins[0][1]:.3g} Nm, "
                                       f"{angle_what} {feats[1]:.4g} deg in {wins[1][0]:.4g}-{wins[1][1]:.4g} deg")
     else:
-        if near.label == ts.ok_label:
+        if near.label == ts.ok_label or (runs and inside):
             failed = names[worst]
-            if inside:          # only the rival failure template stopped it
+            if inside and runs:     # only a taught failure run nearer than every good run stopped it
+                failed = names[0]
+                why = (f"shape: nearer to a taught {e_lab!r} run ({e_f:.3g}) than to any taught good run "
+                       f"({e_ok:.3g})")
+            elif inside:        # only the rival failure template stopped it
                 failed = names[0]
                 rt = ts.templates[rival]
                 why = (f"shape: nearer to taught failure template {rt.label!r} ({rt.n_phases} phases) at "
@@ -126,6 +145,8 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
                 why = (f"{disp[worst]} {feats[j]:.4g} {units[worst]} outside the taught window "
                        f"{wins[j][0]:.4g}-{wins[j][1]:.4g} {units[worst]}")
             fails = [j for j in same if ts.templates[j].label != ts.ok_label] + ([rival] if rival is not None else [])
+            if runs and inside:
+                fails = [j for j in fails if ts.templates[j].label == e_lab] or fails
             j = min(fails, key=lambda q: dt[q]) if fails else None
             if j is not None and dt[j] <= ts.templates[j].reject_radius:
                 label = ts.templates[j].label

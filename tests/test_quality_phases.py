@@ -7,7 +7,7 @@ import pytest
 
 from quality import Curve
 from quality.conformal import radius, threshold_angle
-from quality.normalise import detect_phases, seating_knee
+from quality.normalise import detect_phases, phase_frechet, seating_knee
 
 
 def _hockey(level, n_run=800, n_rise=60, seat=1500.0, rng=None):
@@ -56,10 +56,14 @@ def test_tail_beyond_the_largest_score_hand_calculation():
     assert exact and r == 298.0                                # k = ceil(0.99 * 301) = 298
 
 
-def test_a_failure_template_of_another_phase_count_nearer_than_every_ok_one_is_not_ok():
+def test_a_failure_nearer_than_every_good_one_is_not_ok(monkeypatch):
+    """Template rule: a failure template of another phase count nearer than every ok template;
+    run rule (the default): a taught failure run nearer than every taught good run."""
+    from quality import verdict
     from quality.process_model import good_curves, synthetic_curves
     from quality.templates import fit_templates
     from quality.verdict import classify_curve
+    monkeypatch.setattr(verdict, "NEAREST", "templates")
     rng = np.random.default_rng(3)
     ts = fit_templates([c for c in synthetic_curves("M3", 4, rng) if c.label in ("ok", "free_spin")])
     c = good_curves("M3", 1, np.random.default_rng(4))[0]
@@ -73,3 +77,11 @@ def test_a_failure_template_of_another_phase_count_nearer_than_every_ok_one_is_n
     v = classify_curve(c, ts)
     assert v.label != "ok" and v.failed == "shape" and "nearer to taught failure template" in v.reason, (v0.reason,
                                                                                                        v.reason)
+    monkeypatch.setattr(verdict, "NEAREST", "runs")
+    assert classify_curve(c, ts).label == "ok"                     # the nearest taught run is good
+    e_ok = ts.exemplar_distances(c)[0]
+    assert e_ok == pytest.approx(min(phase_frechet(ts.normaliser.transform(c), P)
+                                     for lab, P in ts.exemplars if lab == "ok"))
+    ts.exemplar_distances = lambda curve: (e_ok, 0.5 * e_ok, "free_spin")
+    v = classify_curve(c, ts)
+    assert v.label != "ok" and v.failed == "shape" and "taught 'free_spin' run" in v.reason, v.reason
