@@ -43,19 +43,20 @@ DEFAULT_ALPHA = 0.01
 # Weight of the exponential-tail step beyond the largest calibration score when alpha is below
 # 1/(n + 1) (too few good runs for the distribution-free guarantee): 0 = the largest taught
 # deviation, 1 = the fitted tail's alpha quantile. Chosen leave-one-family-out in
-# bench/bench_quality_families.py.
+# bench/bench_quality_families.py: 0 with any family held out but CS351 CSV (1), 0 on all four.
 SMALL_N_TAIL = 0.0
 # How the components are joined into one test: "bonferroni" (one test per component at
 # alpha / m) or "max" (one conformal test of the largest scaled component). Chosen
 # leave-one-family-out in bench/bench_quality_families.py: Bonferroni on every held-out family.
 COMBINE = "bonferroni"
 # Labelled teaching: taught failure runs bound the accept region (``failure_bound``), so the
-# limits may reach further beyond the largest taught deviation, towards the fitted tail, without
-# letting a taught failure's neighbourhood in. Grid 0, 0.25, 0.5, 1 in
-# bench/bench_quality_families.py, by 10 x false accepts + false rejects: 0.5 when chosen on
-# CS351 CSV + vdi2230 + forming (held out: CS351 JSON) and on JSON + vdi2230 + forming (held out:
-# CSV), 0 and 1 on the other two hold-outs; 0.5 on all four together.
-SMALL_N_TAIL_LABELLED = 0.5
+# limits could reach further beyond the largest taught deviation, towards the fitted tail.
+# Grid 0, 0.25, 0.5, 1 in bench/bench_quality_families.py by 10 x false accepts + false rejects:
+# 0 when chosen on the three other families with CS351 JSON, vdi2230 or forming held out, 1 with
+# CS351 CSV held out (the other three have no false accepts to lose), 0 on all four together
+# (0.5 last pass, before the nearest-run rule and the seating knee: every step beyond the largest
+# taught deviation now costs CS351 CSV false accepts, 2.0 % at 0 vs 4.1 % at 0.5).
+SMALL_N_TAIL_LABELLED = 0.0
 # Fewest exceedances the exponential tail's scale is estimated from (the top quarter of the
 # scores when there are more): its relative standard error is 1 / sqrt(k), and the step to the
 # alpha quantile multiplies it by log(k / (n alpha)) (about 6 with 8 good runs), so two
