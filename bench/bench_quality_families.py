@@ -59,6 +59,12 @@ FRACS = FRACS[:2]
 NEARESTS = ("runs", "templates")     # must contain verdict.NEAREST
 # (angle threshold, combine, tail weight, taught-failure bounds, nearest runs or templates)
 VARIANTS = [(f, c, m, True, n) for n in NEARESTS for f in FRACS for c in COMBINES for m in MARGINS]
+if os.environ.get("BENCH_QUALITY_TAILS"):   # per-component tail weights (shape, torque, angle)
+    import itertools
+    VARIANTS = [(FRACS[0], "bonferroni", m, True, "runs") for m in MARGINS] + [
+        (FRACS[0], "bonferroni", w, True, "runs") for w in itertools.product((0.0, 1.0), repeat=3)
+        if len(set(w)) > 1] + [(FRACS[0], "bonferroni", w, True, "runs") for w in
+                                 ((0.5, 0.5, 0.0), (1.0, 0.5, 0.0), (0.5, 1.0, 0.0))]
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 
@@ -146,12 +152,16 @@ def score(truth, pred, multiclass):
     return r
 
 
+def _w(m) -> str:
+    return "/".join(f"{x:g}" for x in m) if isinstance(m, (list, tuple)) else f"{m:g}"
+
+
 def vkey(v) -> str:
-    return f"new@thr{v[0]:g}@{v[1]}@{v[2]:g}" + ("@bounds" if v[3] else "") + f"@{v[4]}"
+    return f"new@thr{v[0]:g}@{v[1]}@{_w(v[2])}" + ("@bounds" if v[3] else "") + f"@{v[4]}"
 
 
 def vname(v) -> str:
-    return f"nearest {v[4]}, angle to {v[0]:g} x shut-off, {v[1]}, tail {v[2]:g}" + (", bounds" if v[3] else "")
+    return f"nearest {v[4]}, angle to {v[0]:g} x shut-off, {v[1]}, tail {_w(v[2])}" + (", bounds" if v[3] else "")
 
 
 def recalibrations(ts, tr):
@@ -250,7 +260,7 @@ def render(results, chosen) -> str:
         row = [r[m] for m in METHODS[:-1]] + [r[vkey(DEFAULT[good_only])], r[vkey(ch)]]
         lines.append(f"| {fam} | {'good-only 40' if good_only else 'labelled'} | {int(r['1-NN']['n'])} | "
                      + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} nearest {ch[4]}, angle to "
-                     f"{ch[0]:g}, {ch[1]}, tail {ch[2]:g}" + (", bounds" if ch[3] and not good_only else "") + " |")
+                     f"{ch[0]:g}, {ch[1]}, tail {_w(ch[2])}" + (", bounds" if ch[3] and not good_only else "") + " |")
     return "\n".join(lines)
 
 
@@ -317,9 +327,10 @@ def main(argv=None):
     print(variant_table(results))
     rec = {"chosen_margin": chosen, "results": {f"{f}|{'good-only' if g else 'labelled'}": v for (f, g), v in results.items()},
            "quick": a.quick, "repeats": reps, "seconds": time.perf_counter() - t0}
-    (OUT / "families.json").write_text(json.dumps(rec, indent=1))
-    (OUT / "families.md").write_text(table + "\n\n" + variant_table(results) + "\n")
-    print(f"\n-> {OUT / 'families.json'}, {OUT / 'families.md'} ({time.perf_counter() - t0:.0f} s)")
+    stem = "families-tails" if os.environ.get("BENCH_QUALITY_TAILS") else "families"
+    (OUT / f"{stem}.json").write_text(json.dumps(rec, indent=1))
+    (OUT / f"{stem}.md").write_text(table + "\n\n" + variant_table(results) + "\n")
+    print(f"\n-> {OUT / (stem + '.json')}, {OUT / (stem + '.md')} ({time.perf_counter() - t0:.0f} s)")
 
 
 if __name__ == "__main__":

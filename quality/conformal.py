@@ -101,6 +101,7 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
     worst component, alpha attainable)."""
     cols = [finite_or_inf(c) for c in acc["component_scores"]]
     mg = acc.get("margin", SMALL_N_TAIL) if margin is None else margin
+    mgs = tail_weights(mg, len(comps))
     if acc.get("combine", "bonferroni") == "max":
         used = [j for j, col in enumerate(cols) if col]
         if not used:
@@ -108,18 +109,18 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
         cal = np.max(np.array([cols[j] for j in used], dtype=float), axis=0)
         c = max(comps[j] for j in used)
         fin = cal[np.isfinite(cal)]
-        r, exact = radius(fin if fin.size else [-math.inf], alpha, mg)
+        r, exact = radius(fin if fin.size else [-math.inf], alpha, max(mgs))
         radii = [r if col else math.inf for col in cols]
         worst = max(used, key=lambda j: comps[j])
         return bool(c <= r), p_value(c, cal), radii, int(worst), exact
     m = sum(1 for c, col in zip(comps, cols) if col)
     radii, ps, exact = [], [], True
-    for c, col in zip(comps, cols):
+    for c, col, w in zip(comps, cols, mgs):
         fin = [x for x in col if np.isfinite(x)]
         if not col:
             radii.append(math.inf); ps.append(1.0)
             continue
-        r, ex = radius(fin or [-math.inf], alpha / max(m, 1), mg)
+        r, ex = radius(fin or [-math.inf], alpha / max(m, 1), w)
         exact &= ex
         radii.append(r)
         ps.append(p_value(c, col))
@@ -128,6 +129,15 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
     worst = int(np.argmax(over))
     ok = all(c <= r for c, r in zip(comps, radii))
     return ok, p, radii, worst, exact
+
+
+def tail_weights(margin, m: int) -> list[float]:
+    """The tail weight of every component: one number for all, or one per component (shape,
+    shut-off torque, angle)."""
+    if isinstance(margin, (list, tuple)):
+        w = [float(x) for x in margin][:m]
+        return w + [w[-1] if w else 0.0] * (m - len(w))
+    return [float(margin)] * m
 
 
 def n_tests(acc: dict) -> int:

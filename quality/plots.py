@@ -66,8 +66,9 @@ def plot_curves(ax, curves, verdicts=None, ts=None, labels=None, target_Nm: floa
         from .conformal import radius
         acc = ts.acceptance
         cols = acc["component_scores"]
-        r = [radius([x for x in col if x is not None], acc["alpha"] / len(cols), acc.get("margin", 0.0))[0]
-             for col in cols]
+        from .conformal import tail_weights
+        r = [radius([x for x in col if x is not None], acc["alpha"] / len(cols), w)[0]
+             for col, w in zip(cols, tail_weights(acc.get("margin", 0.0), len(cols)))]
         from .conformal import feature_window
         tw = feature_window(acc, 0, r[1]) if len(r) > 1 else None
         aw = feature_window(acc, 1, r[2]) if len(r) > 2 else None

@@ -85,3 +85,14 @@ def test_a_failure_nearer_than_every_good_one_is_not_ok(monkeypatch):
     ts.exemplar_distances = lambda curve: (e_ok, 0.5 * e_ok, "free_spin")
     v = classify_curve(c, ts)
     assert v.label != "ok" and v.failed == "shape" and "taught 'free_spin' run" in v.reason, v.reason
+
+
+def test_tail_weight_per_component():
+    from quality.conformal import decide
+    col = [float(x) for x in range(1, 9)]
+    acc = {"component_scores": [col, col], "margin": [0.0, 1.0]}
+    ok, p, radii, worst, exact = decide([7.5, 9.0], acc, 0.01)
+    assert radii[0] == 8.0 and radii[1] == pytest.approx(4.0 + 2.5 * math.log(4 / (8 * 0.005)))
+    assert ok and not exact and p == pytest.approx(min(1.0, 2 * 1 / 9))
+    acc["margin"] = 0.0
+    assert not decide([7.5, 9.0], acc, 0.01)[0]
