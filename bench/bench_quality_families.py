@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import argparse  # noqa: E402
+import itertools  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
 
@@ -59,12 +60,9 @@ FRACS = FRACS[:2]
 NEARESTS = ("runs", "templates")     # must contain verdict.NEAREST
 # (angle threshold, combine, tail weight, taught-failure bounds, nearest runs or templates)
 VARIANTS = [(f, c, m, True, n) for n in NEARESTS for f in FRACS for c in COMBINES for m in MARGINS]
-if os.environ.get("BENCH_QUALITY_TAILS"):   # per-component tail weights (shape, torque, angle)
-    import itertools
-    VARIANTS = [(FRACS[0], "bonferroni", m, True, "runs") for m in MARGINS] + [
-        (FRACS[0], "bonferroni", w, True, "runs") for w in itertools.product((0.0, 1.0), repeat=3)
-        if len(set(w)) > 1] + [(FRACS[0], "bonferroni", w, True, "runs") for w in
-                                 ((0.5, 0.5, 0.0), (1.0, 0.5, 0.0), (0.5, 1.0, 0.0))]
+# per-component tail weights (shape, shut-off torque, angle) at the default threshold and rule
+VARIANTS += [(FRACS[0], "bonferroni", w, True, "runs") for w in itertools.product((0.0, 1.0), repeat=3)
+             if len(set(w)) > 1]
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 
@@ -320,14 +318,14 @@ def main(argv=None):
     print("\nvariant (combine, tail) chosen on the other families:", chosen)
     print(f"binary accuracy [/ multi-class] % (false accepts, false rejects %); default angle to "
           f"{conformal.ANGLE_THRESHOLD_FRAC:g} x shut-off, {conformal.COMBINE}, tail "
-          f"weight {conformal.SMALL_N_TAIL:g} good-only, {conformal.SMALL_N_TAIL_LABELLED:g} labelled with "
+          f"weight {_w(conformal.SMALL_N_TAIL)} good-only, {_w(conformal.SMALL_N_TAIL_LABELLED)} labelled with "
           f"taught-failure bounds:\n")
     print(table)
     print("\nevery variant, binary % (FA, FR):\n")
     print(variant_table(results))
     rec = {"chosen_margin": chosen, "results": {f"{f}|{'good-only' if g else 'labelled'}": v for (f, g), v in results.items()},
            "quick": a.quick, "repeats": reps, "seconds": time.perf_counter() - t0}
-    stem = "families-tails" if os.environ.get("BENCH_QUALITY_TAILS") else "families"
+    stem = "families"
     (OUT / f"{stem}.json").write_text(json.dumps(rec, indent=1))
     (OUT / f"{stem}.md").write_text(table + "\n\n" + variant_table(results) + "\n")
     print(f"\n-> {OUT / (stem + '.json')}, {OUT / (stem + '.md')} ({time.perf_counter() - t0:.0f} s)")

@@ -41,22 +41,24 @@ from .curve import Curve
 
 DEFAULT_ALPHA = 0.01
 # Weight of the exponential-tail step beyond the largest calibration score when alpha is below
-# 1/(n + 1) (too few good runs for the distribution-free guarantee): 0 = the largest taught
-# deviation, 1 = the fitted tail's alpha quantile. Chosen leave-one-family-out in
-# bench/bench_quality_families.py: 0 with any family held out but CS351 CSV (1), 0 on all four.
-SMALL_N_TAIL = 0.0
+# 1/(n + 1) (too few good runs for the distribution-free guarantee), per component (shape,
+# shut-off torque, angle): 0 = the largest taught deviation, 1 = the fitted tail's alpha quantile.
+# Good-only teaching: the shape distance's tail only. Chosen leave-one-family-out in
+# bench/bench_quality_families.py (grid 0, 0.25, 0.5, 1 for all, and 0/1 per component): with
+# CS351 JSON, vdi2230 or forming held out, and on all four together (1 for all with CS351 CSV held
+# out). A tail on the angle window lets CS351 thread-forming aborts in (their 1.2 Nm crossing lies
+# a few degrees before the good runs'), and one on the shape costs no false accept anywhere.
+SMALL_N_TAIL = (1.0, 0.0, 0.0)
 # How the components are joined into one test: "bonferroni" (one test per component at
 # alpha / m) or "max" (one conformal test of the largest scaled component). Chosen
 # leave-one-family-out in bench/bench_quality_families.py: Bonferroni on every held-out family.
 COMBINE = "bonferroni"
 # Labelled teaching: taught failure runs bound the accept region (``failure_bound``), so the
-# limits could reach further beyond the largest taught deviation, towards the fitted tail.
-# Grid 0, 0.25, 0.5, 1 in bench/bench_quality_families.py by 10 x false accepts + false rejects:
-# 0 when chosen on the three other families with CS351 JSON, vdi2230 or forming held out, 1 with
-# CS351 CSV held out (the other three have no false accepts to lose), 0 on all four together
-# (0.5 last pass, before the nearest-run rule and the seating knee: every step beyond the largest
-# taught deviation now costs CS351 CSV false accepts, 2.0 % at 0 vs 4.1 % at 0.5).
-SMALL_N_TAIL_LABELLED = 0.0
+# limits may reach further beyond the largest taught deviation. Same grid and cost (10 x false
+# accepts + false rejects): shape and shut-off torque tails, none on the angle, with CS351 JSON or
+# forming held out and on all four together (shape only with vdi2230 held out, 1 for all with
+# CS351 CSV held out).
+SMALL_N_TAIL_LABELLED = (1.0, 1.0, 0.0)
 # Fewest exceedances the exponential tail's scale is estimated from (the top quarter of the
 # scores when there are more): its relative standard error is 1 / sqrt(k), and the step to the
 # alpha quantile multiplies it by log(k / (n alpha)) (about 6 with 8 good runs), so two
@@ -138,6 +140,10 @@ def tail_weights(margin, m: int) -> list[float]:
         w = [float(x) for x in margin][:m]
         return w + [w[-1] if w else 0.0] * (m - len(w))
     return [float(margin)] * m
+
+
+def _margin_json(m):
+    return [float(x) for x in m] if isinstance(m, (list, tuple)) else float(m)
 
 
 def n_tests(acc: dict) -> int:
@@ -299,7 +305,7 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
            "features": list(FEATURES) if threshold_Nm is None else ["peak_Nm", "angle_to_threshold_deg"],
            "angle_threshold_Nm": threshold_Nm, "feature_median": [float(x) for x in med],
            "scale_low": [float(x) for x in lo] if use_level else none,
-           "scale_high": [float(x) for x in hi] if use_level else none, "margin": SMALL_N_TAIL}
+           "scale_high": [float(x) for x in hi] if use_level else none, "margin": _margin_json(SMALL_N_TAIL)}
     cal = []
     for i in range(n):
         keep = np.arange(n) != i
@@ -323,7 +329,7 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
             fsd.append(sides(f_f, acc))
         acc["failure_scores"], acc["failure_sides"] = fsc, fsd
         acc["failure_distances"] = _json_safe(failures[0])
-        acc["margin"] = SMALL_N_TAIL_LABELLED
+        acc["margin"] = _margin_json(SMALL_N_TAIL_LABELLED)
         acc["failure_bounds"] = True
     acc["components"] = ["shape"] + list(FEATURES)
     acc["d_loo"] = _json_safe(d_loo)
