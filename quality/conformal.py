@@ -9,8 +9,8 @@ curve with p <= alpha is rejected with probability <= alpha when it is in fact g
 Score of a curve (oriented along its own direction, see ``orient``):
     s = max(d / D, (f_j - median_j) / W_j  for each level feature j)
 with d the phase-aligned Fréchet distance to the nearest ok template (the paper's verdict), the
-level features the shut-off torque and the angle turned to it (what a controller's windows
-watch), D the largest leave-one-out d among the taught good runs and W_j the largest deviation
+level features the shut-off torque and the angle turned to a threshold torque
+(``ANGLE_THRESHOLD_FRAC`` x the taught median shut-off; what a controller's windows watch), D the largest leave-one-out d among the taught good runs and W_j the largest deviation
 they showed on that side of the median. So s = 1 is the edge of what the good runs did, and the
 taught windows are part of the same test (no separate guard constant). Calibration scores are
 leave-one-out: each good run against the ok templates refitted without it (its cluster refitted

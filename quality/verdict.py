@@ -2,9 +2,10 @@
 
 ``classify_curve`` (default): the curve is taken along its own direction; only templates that
 stopped after as many phases as the curve compete; the nearest one names the class. ``ok`` needs
-more: the curve's conformal p-value against the taught good runs (``quality.conformal``: the
-nearest-ok-template Fréchet distance and the shut-off torque, each in units of the good runs'
-own scatter) must exceed ``alpha``. A curve unlike every template of its group is therefore never
+more: its nearest taught run must be a good one (``NEAREST``), and its conformal p-value against
+the taught good runs (``quality.conformal``: the nearest-ok-template Fréchet distance, the
+shut-off torque and the angle to the threshold torque, each in units of the good runs' own
+scatter) must exceed ``alpha``. A curve unlike every template of its group is therefore never
 ok. Every verdict carries its p-value, the accept radius, the direction and a reason.
 
 ``classify_radius`` is the previous method (reject radius = 3 x the leave-one-out spread, and
