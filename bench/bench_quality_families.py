@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import argparse  # noqa: E402
+import itertools  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
 
@@ -52,8 +53,16 @@ from quality.verdict import UNKNOWN, classify_curve, classify_radius, teaching_l
 
 MARGINS = (0.0, 0.25, 0.5, 1.0)      # must contain conformal.SMALL_N_TAIL
 COMBINES = ("max", "bonferroni")     # must contain conformal.COMBINE
-# (combine, tail weight, taught-failure bounds); bounds only act in labelled teaching
-VARIANTS = [(c, m, b) for c in COMBINES for m in MARGINS for b in (True, False)]   # ties: bounds on
+FRACS = (0.85, 0.7, 1.0)             # angle threshold / median shut-off; must contain conformal.ANGLE_THRESHOLD_FRAC
+# (angle threshold, combine, tail weight, taught-failure bounds); bounds only act in labelled
+# teaching (measured last pass: never worse, so always on); ties go to the first in this order
+FRACS = FRACS[:2]
+NEARESTS = ("runs", "templates")     # must contain verdict.NEAREST
+# (angle threshold, combine, tail weight, taught-failure bounds, nearest runs or templates)
+VARIANTS = [(f, c, m, True, n) for n in NEARESTS for f in FRACS for c in COMBINES for m in MARGINS]
+# per-component tail weights (shape, shut-off torque, angle) at the default threshold and rule
+VARIANTS += [(FRACS[0], "bonferroni", w, True, "runs") for w in itertools.product((0.0, 1.0), repeat=3)
+             if len(set(w)) > 1]
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 
@@ -141,21 +150,49 @@ def score(truth, pred, multiclass):
     return r
 
 
+def _w(m) -> str:
+    return "/".join(f"{x:g}" for x in m) if isinstance(m, (list, tuple)) else f"{m:g}"
+
+
 def vkey(v) -> str:
-    return f"new@{v[0]}@{v[1]:g}" + ("@bounds" if v[2] else "")
+    return f"new@thr{v[0]:g}@{v[1]}@{_w(v[2])}" + ("@bounds" if v[3] else "") + f"@{v[4]}"
+
+
+def vname(v) -> str:
+    return f"nearest {v[4]}, angle to {v[0]:g} x shut-off, {v[1]}, tail {_w(v[2])}" + (", bounds" if v[3] else "")
+
+
+def recalibrations(ts, tr):
+    """The template set's acceptance recalibrated for every angle threshold of FRACS: same
+    leave-one-out shape distances, level features measured to the other threshold."""
+    from quality.conformal import orient
+    acc0 = ts.acceptance
+    cur = [orient(c)[0] for c in tr]
+    ok = [c for c in cur if c.label == ts.ok_label]
+    bad = [c for c in cur if c.label != ts.ok_label]
+    d_loo = np.array(conformal.finite_or_inf(acc0["d_loo"]))
+    d_f = conformal.finite_or_inf(acc0.get("failure_distances", []))
+    out = {}
+    for f in FRACS:
+        thr = conformal.angle_threshold([c.torque_Nm.max() for c in ok], f)
+        F = np.array([conformal.features(c, thr) for c in ok])
+        fails = (d_f, [conformal.features(c, thr) for c in bad]) if bad else None
+        out[f] = conformal.calibrate(d_loo, F, acc0["alpha"], failures=fails, threshold_Nm=thr)
+    return out
 
 
 def memoise_distances(ts) -> None:
     """The verdict variants differ only after the distances: compute those once per curve."""
-    f, memo = ts.phases_and_distances, {}
+    for name in ("phases_and_distances", "exemplar_distances"):
+        f, memo = getattr(ts, name), {}
 
-    def cached(curve):
-        k = hash((curve.angle_deg.tobytes(), curve.torque_Nm.tobytes(),
-                  None if curve.step is None else curve.step.tobytes()))
-        if k not in memo:
-            memo[k] = f(curve)
-        return memo[k]
-    ts.phases_and_distances = cached
+        def cached(curve, f=f, memo=memo):
+            k = hash((curve.angle_deg.tobytes(), curve.torque_Nm.tobytes(),
+                      None if curve.step is None else curve.step.tobytes()))
+            if k not in memo:
+                memo[k] = f(curve)
+            return memo[k]
+        setattr(ts, name, cached)
 
 
 def run_case(train, test, steps, good_only, multiclass):
@@ -171,9 +208,15 @@ def run_case(train, test, steps, good_only, multiclass):
            "previous": score(truth, [classify_radius(c, ts, guard=False).label for c in te], multiclass and not good_only),
            "previous+guard": score(truth, [classify_radius(c, ts, guard=True).label for c in te],
                                    multiclass and not good_only)}
+    accs = recalibrations(ts, tr)
+    from quality import verdict
+    keep = verdict.NEAREST
     for v in VARIANTS:
-        ts.acceptance["combine"], ts.acceptance["margin"], ts.acceptance["failure_bounds"] = v
+        ts.acceptance = dict(accs[v[0]])
+        ts.acceptance["combine"], ts.acceptance["margin"], ts.acceptance["failure_bounds"] = v[1:4]
+        verdict.NEAREST = v[4]
         res[vkey(v)] = score(truth, [classify_curve(c, ts).label for c in te], multiclass and not good_only)
+    verdict.NEAREST = keep
     return res
 
 
@@ -182,19 +225,20 @@ def mean_rows(rows):
     return {k: {q: float(np.mean([r[k][q] for r in rows])) for q in rows[0][k]} for k in keys}
 
 
-DEFAULT = {False: (conformal.COMBINE, conformal.SMALL_N_TAIL_LABELLED, True),
-           True: (conformal.COMBINE, conformal.SMALL_N_TAIL, True)}   # by good_only
+from quality.verdict import NEAREST  # noqa: E402
+DEFAULT = {False: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL_LABELLED, True, NEAREST),
+           True: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL, True, NEAREST)}
 
 
 def variant_table(results) -> str:
-    """Every variant on every family: what the choice saw."""
-    lines = ["| family | teaching | " + " | ".join(f"{c} tail {m:g}{' bounds' if b else ''}" for c, m, b in VARIANTS)
-             + " |",
-             "|---|---|" + "---|" * len(VARIANTS)]
-    for (fam, good_only), r in results.items():
-        lines.append(f"| {fam} | {'good-only' if good_only else 'labelled'} | " + " | ".join(
-            f"{100 * r[vkey(v)]['binary']:.1f} ({100 * r[vkey(v)]['false_accept']:.1f}, "
-            f"{100 * r[vkey(v)]['false_reject']:.1f})" for v in VARIANTS) + " |")
+    """Every variant on every family (one row per variant): what the choice saw."""
+    keys = list(results)
+    lines = ["| variant | " + " | ".join(f"{f} {'good-only' if g else 'labelled'}" for f, g in keys) + " |",
+             "|---|" + "---|" * len(keys)]
+    for v in VARIANTS:
+        lines.append(f"| {vname(v)} | " + " | ".join(
+            f"{100 * results[k][vkey(v)]['binary']:.1f} ({100 * results[k][vkey(v)]['false_accept']:.1f}, "
+            f"{100 * results[k][vkey(v)]['false_reject']:.1f})" for k in keys) + " |")
     return "\n".join(lines)
 
 
@@ -213,8 +257,8 @@ def render(results, chosen) -> str:
         ch = tuple(chosen[f"{fam}|{'good-only' if good_only else 'labelled'}"])
         row = [r[m] for m in METHODS[:-1]] + [r[vkey(DEFAULT[good_only])], r[vkey(ch)]]
         lines.append(f"| {fam} | {'good-only 40' if good_only else 'labelled'} | {int(r['1-NN']['n'])} | "
-                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} {ch[0]}, tail {ch[1]:g}"
-                     + (", bounds" if ch[2] and not good_only else "") + " |")
+                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} nearest {ch[4]}, angle to "
+                     f"{ch[0]:g}, {ch[1]}, tail {_w(ch[2])}" + (", bounds" if ch[3] and not good_only else "") + " |")
     return "\n".join(lines)
 
 
@@ -272,17 +316,19 @@ def main(argv=None):
             chosen[f"{held}|{'good-only' if g else 'labelled'}"] = list(min(VARIANTS, key=cost))
     table = render(results, chosen)
     print("\nvariant (combine, tail) chosen on the other families:", chosen)
-    print(f"binary accuracy [/ multi-class] % (false accepts, false rejects %); default {conformal.COMBINE}, tail "
-          f"weight {conformal.SMALL_N_TAIL:g} good-only, {conformal.SMALL_N_TAIL_LABELLED:g} labelled with "
+    print(f"binary accuracy [/ multi-class] % (false accepts, false rejects %); default angle to "
+          f"{conformal.ANGLE_THRESHOLD_FRAC:g} x shut-off, {conformal.COMBINE}, tail "
+          f"weight {_w(conformal.SMALL_N_TAIL)} good-only, {_w(conformal.SMALL_N_TAIL_LABELLED)} labelled with "
           f"taught-failure bounds:\n")
     print(table)
     print("\nevery variant, binary % (FA, FR):\n")
     print(variant_table(results))
     rec = {"chosen_margin": chosen, "results": {f"{f}|{'good-only' if g else 'labelled'}": v for (f, g), v in results.items()},
            "quick": a.quick, "repeats": reps, "seconds": time.perf_counter() - t0}
-    (OUT / "families.json").write_text(json.dumps(rec, indent=1))
-    (OUT / "families.md").write_text(table + "\n\n" + variant_table(results) + "\n")
-    print(f"\n-> {OUT / 'families.json'}, {OUT / 'families.md'} ({time.perf_counter() - t0:.0f} s)")
+    stem = "families"
+    (OUT / f"{stem}.json").write_text(json.dumps(rec, indent=1))
+    (OUT / f"{stem}.md").write_text(table + "\n\n" + variant_table(results) + "\n")
+    print(f"\n-> {OUT / (stem + '.json')}, {OUT / (stem + '.md')} ({time.perf_counter() - t0:.0f} s)")
 
 
 if __name__ == "__main__":

@@ -9,8 +9,8 @@ curve with p <= alpha is rejected with probability <= alpha when it is in fact g
 Score of a curve (oriented along its own direction, see ``orient``):
     s = max(d / D, (f_j - median_j) / W_j  for each level feature j)
 with d the phase-aligned Fréchet distance to the nearest ok template (the paper's verdict), the
-level features the shut-off torque and the angle turned to it (what a controller's windows
-watch), D the largest leave-one-out d among the taught good runs and W_j the largest deviation
+level features the shut-off torque and the angle turned to a threshold torque
+(``ANGLE_THRESHOLD_FRAC`` x the taught median shut-off; what a controller's windows watch), D the largest leave-one-out d among the taught good runs and W_j the largest deviation
 they showed on that side of the median. So s = 1 is the edge of what the good runs did, and the
 taught windows are part of the same test (no separate guard constant). Calibration scores are
 leave-one-out: each good run against the ok templates refitted without it (its cluster refitted
@@ -41,21 +41,30 @@ from .curve import Curve
 
 DEFAULT_ALPHA = 0.01
 # Weight of the exponential-tail step beyond the largest calibration score when alpha is below
-# 1/(n + 1) (too few good runs for the distribution-free guarantee): 0 = the largest taught
-# deviation, 1 = the fitted tail's alpha quantile. Chosen leave-one-family-out in
-# bench/bench_quality_families.py.
-SMALL_N_TAIL = 0.0
+# 1/(n + 1) (too few good runs for the distribution-free guarantee), per component (shape,
+# shut-off torque, angle): 0 = the largest taught deviation, 1 = the fitted tail's alpha quantile.
+# Good-only teaching: the shape distance's tail only. Chosen leave-one-family-out in
+# bench/bench_quality_families.py (grid 0, 0.25, 0.5, 1 for all, and 0/1 per component): with
+# CS351 JSON, vdi2230 or forming held out, and on all four together (1 for all with CS351 CSV held
+# out). A tail on the angle window lets CS351 thread-forming aborts in (their 1.2 Nm crossing lies
+# a few degrees before the good runs'), and one on the shape costs no false accept anywhere.
+SMALL_N_TAIL = (1.0, 0.0, 0.0)
 # How the components are joined into one test: "bonferroni" (one test per component at
 # alpha / m) or "max" (one conformal test of the largest scaled component). Chosen
 # leave-one-family-out in bench/bench_quality_families.py: Bonferroni on every held-out family.
 COMBINE = "bonferroni"
 # Labelled teaching: taught failure runs bound the accept region (``failure_bound``), so the
-# limits may reach further beyond the largest taught deviation, towards the fitted tail, without
-# letting a taught failure's neighbourhood in. Grid 0, 0.25, 0.5, 1 in
-# bench/bench_quality_families.py, by 10 x false accepts + false rejects: 0.5 when chosen on
-# CS351 CSV + vdi2230 + forming (held out: CS351 JSON) and on JSON + vdi2230 + forming (held out:
-# CSV), 0 and 1 on the other two hold-outs; 0.5 on all four together.
-SMALL_N_TAIL_LABELLED = 0.5
+# limits may reach further beyond the largest taught deviation. Same grid and cost (10 x false
+# accepts + false rejects): shape and shut-off torque tails, none on the angle, with CS351 JSON or
+# forming held out and on all four together (shape only with vdi2230 held out, 1 for all with
+# CS351 CSV held out).
+SMALL_N_TAIL_LABELLED = (1.0, 1.0, 0.0)
+# Fewest exceedances the exponential tail's scale is estimated from (the top quarter of the
+# scores when there are more): its relative standard error is 1 / sqrt(k), and the step to the
+# alpha quantile multiplies it by log(k / (n alpha)) (about 6 with 8 good runs), so two
+# exceedances (the old minimum) let one spread-out pair of good runs open the limits several
+# fold (measured on the forming family: shape limit 5.7 x the largest taught distance).
+TAIL_MIN_EXCESSES = 4
 PEAK_FLOOR_FRAC = 0.005      # window floor: 0.5 % of the median feature (torque sensor class)
 SHAPE_FLOOR = 1e-3           # normalised-distance floor
 
@@ -94,6 +103,7 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
     worst component, alpha attainable)."""
     cols = [finite_or_inf(c) for c in acc["component_scores"]]
     mg = acc.get("margin", SMALL_N_TAIL) if margin is None else margin
+    mgs = tail_weights(mg, len(comps))
     if acc.get("combine", "bonferroni") == "max":
         used = [j for j, col in enumerate(cols) if col]
         if not used:
@@ -101,18 +111,18 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
         cal = np.max(np.array([cols[j] for j in used], dtype=float), axis=0)
         c = max(comps[j] for j in used)
         fin = cal[np.isfinite(cal)]
-        r, exact = radius(fin if fin.size else [-math.inf], alpha, mg)
+        r, exact = radius(fin if fin.size else [-math.inf], alpha, max(mgs))
         radii = [r if col else math.inf for col in cols]
         worst = max(used, key=lambda j: comps[j])
         return bool(c <= r), p_value(c, cal), radii, int(worst), exact
     m = sum(1 for c, col in zip(comps, cols) if col)
     radii, ps, exact = [], [], True
-    for c, col in zip(comps, cols):
+    for c, col, w in zip(comps, cols, mgs):
         fin = [x for x in col if np.isfinite(x)]
         if not col:
             radii.append(math.inf); ps.append(1.0)
             continue
-        r, ex = radius(fin or [-math.inf], alpha / max(m, 1), mg)
+        r, ex = radius(fin or [-math.inf], alpha / max(m, 1), w)
         exact &= ex
         radii.append(r)
         ps.append(p_value(c, col))
@@ -121,6 +131,19 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
     worst = int(np.argmax(over))
     ok = all(c <= r for c, r in zip(comps, radii))
     return ok, p, radii, worst, exact
+
+
+def tail_weights(margin, m: int) -> list[float]:
+    """The tail weight of every component: one number for all, or one per component (shape,
+    shut-off torque, angle)."""
+    if isinstance(margin, (list, tuple)):
+        w = [float(x) for x in margin][:m]
+        return w + [w[-1] if w else 0.0] * (m - len(w))
+    return [float(margin)] * m
+
+
+def _margin_json(m):
+    return [float(x) for x in m] if isinstance(m, (list, tuple)) else float(m)
 
 
 def n_tests(acc: dict) -> int:
@@ -174,7 +197,8 @@ def radius(scores, alpha: float, tail: float = SMALL_N_TAIL) -> tuple[float, boo
     Attainable (n >= 1/alpha - 1): the conformal quantile, distribution-free. Otherwise the
     largest score plus ``tail`` x the step to an exponential tail fitted to the top quarter of
     the scores (peaks over threshold: P(S > u + x) = k/n exp(-x/g)) at level alpha: the step
-    grows when the good runs are few or their top scores spread, and vanishes with many runs."""
+    grows when the good runs are few or their top scores spread, and vanishes with many runs
+    (the exceedances: the top quarter, at least ``TAIL_MIN_EXCESSES``)."""
     s = np.sort(np.asarray(scores, dtype=float))
     n = s.size
     if n == 0:
@@ -184,7 +208,7 @@ def radius(scores, alpha: float, tail: float = SMALL_N_TAIL) -> tuple[float, boo
         return float(s[k - 1]), True
     top = s[-1]
     if n >= 3 and tail > 0:
-        kt = max(2, math.ceil(n / 4))
+        kt = max(TAIL_MIN_EXCESSES, math.ceil(n / 4))
         kt = min(kt, n - 1)
         u = s[n - kt - 1]
         g = float(np.mean(s[n - kt:] - u))
@@ -194,14 +218,50 @@ def radius(scores, alpha: float, tail: float = SMALL_N_TAIL) -> tuple[float, boo
 
 
 FEATURES = ("peak_Nm", "angle_to_peak_deg")
+# The angle a controller's angle window watches is measured up to a threshold torque, this share
+# of the taught good runs' median shut-off torque (1.0: up to the peak itself, as before). Why:
+# the angle from the threshold to the peak is the final step's own play (a two-stage program's
+# pause, the overshoot), which widens the window without telling good from bad; where the joint
+# reaches its clamp torque does. Grid 1.0, 0.85, 0.7, 0.5 in bench/bench_quality_families.py,
+# chosen leave-one-family-out (see docs/quality.md).
+ANGLE_THRESHOLD_FRAC = 0.85
 
 
-def features(curve: Curve) -> np.ndarray:
+def threshold_angle(curve: Curve, threshold_Nm: float) -> float:
+    """Angle turned from the first sample to the last upward crossing of ``threshold_Nm`` before
+    the peak (interpolated between samples); the angle to the peak when the run never reached
+    the threshold (its shut-off torque is then outside the window anyway)."""
+    a, t = curve.angle_deg, curve.torque_Nm
+    k = int(np.argmax(t))
+    below = np.nonzero(t[: k + 1] < threshold_Nm)[0]
+    if t[k] < threshold_Nm or below.size == 0:
+        return float(a[k] - a[0]) if below.size else 0.0
+    i = int(below[-1])
+    f = (threshold_Nm - t[i]) / (t[i + 1] - t[i])
+    return float(a[i] + f * (a[i + 1] - a[i]) - a[0])
+
+
+def features(curve: Curve, threshold_Nm: float | None = None) -> np.ndarray:
     """Level features of an oriented curve: the shut-off (peak) torque and the angle turned from
-    the first sample to it -- what a controller's torque and angle windows watch."""
+    the first sample to the threshold torque (to the peak without one) -- what a controller's
+    torque and angle windows watch."""
     t = curve.torque_Nm
     k = int(np.argmax(t))
-    return np.array([float(t[k]), float(curve.angle_deg[k] - curve.angle_deg[0])])
+    ang = float(curve.angle_deg[k] - curve.angle_deg[0]) if threshold_Nm is None else threshold_angle(curve, threshold_Nm)
+    return np.array([float(t[k]), ang])
+
+
+def angle_threshold(peaks, frac: float | None = None) -> float | None:
+    """The threshold torque of the angle feature from the taught good runs' shut-off torques
+    (None = up to the peak)."""
+    f = ANGLE_THRESHOLD_FRAC if frac is None else float(frac)
+    return None if f >= 1.0 else float(f * np.median(np.asarray(peaks, dtype=float)))
+
+
+def acc_features(curve: Curve, acc: dict) -> np.ndarray:
+    """The level features a calibration record was taught with (files written before the
+    threshold existed measure the angle to the peak)."""
+    return features(curve, acc.get("angle_threshold_Nm"))
 
 
 def score(d_shape: float, feats, acc: dict) -> tuple[float, float, list[float]]:
@@ -227,7 +287,8 @@ def _scales(d: np.ndarray, F: np.ndarray, med: np.ndarray, floors: np.ndarray):
 
 
 def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA, use_level: bool = True,
-              combine: str = COMBINE, method: str = "leave-one-out conformal", failures=None) -> dict:
+              combine: str = COMBINE, method: str = "leave-one-out conformal", failures=None,
+              threshold_Nm: float | None = None) -> dict:
     """Acceptance record from the leave-one-out shape distances and the level features of the
     taught good runs. Run i's calibration score uses scales and medians of the *other* runs, so
     it is scored exactly as a fresh run would be against all of them."""
@@ -241,9 +302,10 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
     if combine not in ("max", "bonferroni"):
         raise ValueError(f"combine must be 'max' or 'bonferroni', got {combine!r}")
     acc = {"method": method, "combine": combine, "alpha": float(alpha), "n": int(n), "scale_shape": sh,
-           "features": list(FEATURES), "feature_median": [float(x) for x in med],
+           "features": list(FEATURES) if threshold_Nm is None else ["peak_Nm", "angle_to_threshold_deg"],
+           "angle_threshold_Nm": threshold_Nm, "feature_median": [float(x) for x in med],
            "scale_low": [float(x) for x in lo] if use_level else none,
-           "scale_high": [float(x) for x in hi] if use_level else none, "margin": SMALL_N_TAIL}
+           "scale_high": [float(x) for x in hi] if use_level else none, "margin": _margin_json(SMALL_N_TAIL)}
     cal = []
     for i in range(n):
         keep = np.arange(n) != i
@@ -266,7 +328,8 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
             fsc.append(_json_safe([cs_f] + cf_f))
             fsd.append(sides(f_f, acc))
         acc["failure_scores"], acc["failure_sides"] = fsc, fsd
-        acc["margin"] = SMALL_N_TAIL_LABELLED
+        acc["failure_distances"] = _json_safe(failures[0])
+        acc["margin"] = _margin_json(SMALL_N_TAIL_LABELLED)
         acc["failure_bounds"] = True
     acc["components"] = ["shape"] + list(FEATURES)
     acc["d_loo"] = _json_safe(d_loo)
