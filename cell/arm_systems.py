@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 
 class RepeatabilityNoise(LeafSystem):
@@ -25,8 +25,11 @@ class RepeatabilityNoise(LeafSystem):
         self.DeclareVectorOutputPort("position_noisy", nq, self._calc)
 
     def _update(self, context, discrete_state):
-        x = context.get_discrete_state(self._state).get_value().copy()
+        x = context.get_discrete_state(self._state).get_value()
         q = self._cmd.Eval(context)
+        if x[-1] != 0 and np.array_equal(q, x[self._nq:2 * self._nq]):
+            return EventStatus.DidNothing()      # the command holds still: the offset stays
+        x = x.copy()
         moved = np.max(np.abs(q - x[self._nq:2 * self._nq])) > 1e-9
         if moved or x[-1] == 0:
             n = int(x[-1]) + 1
@@ -86,6 +89,8 @@ class SlideCylinder(LeafSystem):
     def _update(self, context, discrete_state):
         p, v = context.get_discrete_state(self._x).get_value()
         target = self._stroke if self._extend.Eval(context)[0] > 0.5 else 0.0
+        if p == target and v == 0.0:
+            return EventStatus.DidNothing()      # resting on an end stop: nothing moves
         d = target - p
         # the fastest speed from which the cushion still stops on the target
         v_stop = np.sign(d) * min(self._vmax, np.sqrt(2 * self._amax * abs(d)))

@@ -25,7 +25,8 @@ CONTROLLER_SIDE = ("controller", "driver.spindle_gate", "observer.")   # system 
 
 
 class SpindleGate(LeafSystem):
-    """Routes the spindle command to the torque observer of the screw size being tightened."""
+    """Routes the spindle command to the torque observer of the screw size being tightened
+    (for separate ``TorqueCurveObserver`` systems; the cell uses ``SizedTorqueObservers``)."""
 
     def __init__(self, sizes):
         super().__init__()
@@ -75,7 +76,7 @@ def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=Non
     from planning.moves import plan_move
     from quality.templates import default_synthetic_templates
 
-    from .torque_observer import TorqueCurveObserver
+    from .torque_observer import SizedTorqueObservers
 
     truth = sample_truth(scenario)
     panel = truth.panel
@@ -93,16 +94,15 @@ def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=Non
         builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
     for name in ("arm.position_commanded", "slide.extend", "camera.trigger", "laser.trigger", "driver.spindle_command"):
         builder.Connect(controller.GetOutputPort(name), station.GetInputPort(name))
-    gate = builder.AddNamedSystem("driver.spindle_gate", SpindleGate(sizes))
-    builder.Connect(controller.GetOutputPort("driver.spindle_command"), gate.GetInputPort("spindle_command"))
-    builder.Connect(controller.GetOutputPort("driver.screw_size"), gate.GetInputPort("screw_size"))
+    # one observer system for every size (the spindle command counts for the size being
+    # tightened, as SpindleGate routes it to separate observers)
+    obs = builder.AddNamedSystem("observer.torque", SizedTorqueObservers({s: templates[s] for s in sizes}))
+    for name in ("torque_Nm", "angle_deg", "controller_step"):
+        builder.Connect(station.GetOutputPort(f"driver.{name}"), obs.GetInputPort(name))
+    builder.Connect(controller.GetOutputPort("driver.spindle_command"), obs.GetInputPort("spindle_command"))
+    builder.Connect(controller.GetOutputPort("driver.screw_size"), obs.GetInputPort("screw_size"))
     for s in sizes:
-        obs = builder.AddNamedSystem(f"observer.{s}", TorqueCurveObserver(templates[s]))
-        builder.Connect(station.GetOutputPort("driver.torque_Nm"), obs.GetInputPort("torque_Nm"))
-        builder.Connect(station.GetOutputPort("driver.angle_deg"), obs.GetInputPort("angle_deg"))
-        builder.Connect(station.GetOutputPort("driver.controller_step"), obs.GetInputPort("controller_step"))
-        builder.Connect(gate.GetOutputPort(f"command.{s}"), obs.GetInputPort("spindle_command"))
-        builder.Connect(obs.GetOutputPort("verdict"), controller.GetInputPort(f"verdict.{s}"))
+        builder.Connect(obs.GetOutputPort(f"verdict.{s}"), controller.GetInputPort(f"verdict.{s}"))
     scorer = builder.AddNamedSystem("sim.scorer", Scorer(truth.X_WF_true, truth.hole_xyz_W, PERIOD_S, intr, config.centre_px))
     builder.Connect(station.GetOutputPort("sim.camera_pose"), scorer.GetInputPort("camera_pose"))
     builder.Connect(station.GetOutputPort("sim.bit_hole"), scorer.GetInputPort("bit_hole"))

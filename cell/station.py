@@ -350,9 +350,11 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     X_TD = tool_frame_offsets(truth.tool_errors_m)["driver_axis"]
     hole_ids = [h.id for h in truth.panel.holes if h.id in truth.drilled]
     bit = builder.AddNamedSystem("sim.bit_truth", BitTruth(
-        plant, "tool_flange", X_TD, {k: truth.hole_xyz_W[k] for k in hole_ids},
-        {h.id: h.size for h in truth.panel.holes}, truth.faults, coupon, SLIDE_STROKE))
-    builder.Connect(plant.get_body_poses_output_port(), bit.GetInputPort("body_poses"))
+        {k: truth.hole_xyz_W[k] for k in hole_ids}, {h.id: h.size for h in truth.panel.holes}, truth.faults, coupon,
+        SLIDE_STROKE))
+    bit_pose = builder.AddNamedSystem("sim.bit_pose", BodyFramePose(int(tool_body.index()), RigidTransform(X_TD)))
+    builder.Connect(plant.get_body_poses_output_port(), bit_pose.get_input_port())
+    builder.Connect(bit_pose.get_output_port(), bit.GetInputPort("driver_pose"))
     builder.Connect(sdemux.get_output_port(0), bit.GetInputPort("slide_position"))
     process = builder.AddNamedSystem("driver.process", ScrewdriverProcess(seed=scenario.random_seed))
     builder.Connect(bit.GetOutputPort("lateral_error_mm"), process.GetInputPort("lateral_error_mm"))

@@ -1,4 +1,5 @@
 """``TorqueCurveObserver``: records the angle-torque curve and publishes the verdict.
+``SizedTorqueObservers``: the same observer for every screw size of a cell in one system.
 
 Samples (angle, torque) while ``spindle_command`` > 0; when the command drops to 0 after a run,
 the recorded curve (copied, never a reference into Drake's cache) is classified against the
@@ -12,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from quality.curve import Curve
 from quality.templates import TemplateSet
@@ -78,25 +79,74 @@ class TorqueCurveObserver(LeafSystem):
     def _update(self, context, state):
         rec = context.get_abstract_state(0).get_value()
         cmd = float(self.get_input_port(2).Eval(context)[0])
-        tq = float(self.get_input_port(0).Eval(context)[0])
-        an = float(self.get_input_port(1).Eval(context)[0])
-        stp = self.get_input_port(3)
-        sv = float(stp.Eval(context)[0]) if stp.HasValue(context) else -1.0
-        if cmd > 0:
-            if rec.running:
-                new = _Rec(True, rec.angle + (an,), rec.torque + (tq,), rec.step + (sv,), rec.verdict)
-            else:  # this tick still sees the idle output of the tool: start empty
-                new = _Rec(True, (), (), (), rec.verdict)
-        elif rec.running:
-            a, t, s_ = rec.angle + (an,), rec.torque + (tq,), rec.step + (sv,)
-            step = None if min(s_) < 0 else np.array(s_, dtype=np.int64)
-            curve = Curve(np.array(a), np.array(t), step=step, source="observer")
-            v = classify_curve(curve, self._ts, guard=self._guard)
-            new = _Rec(False, (), (), (), ObserverVerdict(v.label, dict(v.distances), curve, True, rec.verdict.sequence + 1,
-                                                          v.p_value, v.direction, v.reason, v.nearest))
-        else:
-            return
+        if cmd <= 0 and not rec.running:
+            return EventStatus.DidNothing()     # spindle off: nothing to record, nothing read
+        new = _advance(rec, cmd, context, self.get_input_port(0), self.get_input_port(1), self.get_input_port(3),
+                       self._ts, self._guard)
         state.get_mutable_abstract_state(0).set_value(new)
+        return EventStatus.Succeeded()
 
     def _out(self, context, out):
         out.set_value(context.get_abstract_state(0).get_value().verdict)
+
+
+def _advance(rec: _Rec, cmd: float, context, torque_port, angle_port, step_port, templates, guard) -> _Rec:
+    """One 500 Hz tick of a running (or just stopped) observer."""
+    tq = float(torque_port.Eval(context)[0])
+    an = float(angle_port.Eval(context)[0])
+    sv = float(step_port.Eval(context)[0]) if step_port.HasValue(context) else -1.0
+    if cmd > 0:
+        if rec.running:
+            return _Rec(True, rec.angle + (an,), rec.torque + (tq,), rec.step + (sv,), rec.verdict)
+        return _Rec(True, (), (), (), rec.verdict)   # this tick still sees the idle output of the tool: start empty
+    a, t, s_ = rec.angle + (an,), rec.torque + (tq,), rec.step + (sv,)
+    step = None if min(s_) < 0 else np.array(s_, dtype=np.int64)
+    curve = Curve(np.array(a), np.array(t), step=step, source="observer")
+    v = classify_curve(curve, templates, guard=guard)
+    return _Rec(False, (), (), (), ObserverVerdict(v.label, dict(v.distances), curve, True, rec.verdict.sequence + 1,
+                                                   v.p_value, v.direction, v.reason, v.nearest))
+
+
+class _Bank(dict):
+    """{size: _Rec}; each _Rec is immutable, so a shallow copy is a true copy."""
+
+    def __deepcopy__(self, memo):
+        return _Bank(self)
+
+
+class SizedTorqueObservers(LeafSystem):
+    """One ``TorqueCurveObserver`` per screw size in one system, ticking once per period for all
+    of them: the spindle command counts for the size on ``screw_size`` only (what
+    ``cell.diagram.SpindleGate`` routes to separate observers), and each size has its own curve,
+    verdict and sequence number on ``verdict.<size>``. The verdicts are the separate
+    observers' exactly; an idle tick (spindle off, nothing recording) reads nothing else."""
+
+    def __init__(self, templates: dict, period_s: float = 0.002, guard: bool = True):
+        super().__init__()
+        self._sizes = list(templates)
+        self._ts = dict(templates)
+        self._guard = guard
+        self._tq = self.DeclareVectorInputPort("torque_Nm", 1)
+        self._an = self.DeclareVectorInputPort("angle_deg", 1)
+        self._cmd = self.DeclareVectorInputPort("spindle_command", 1)
+        self._stp = self.DeclareVectorInputPort("controller_step", 1)
+        self._size = self.DeclareAbstractInputPort("screw_size", AbstractValue.Make(""))
+        self._bank = self.DeclareAbstractState(AbstractValue.Make(_Bank({s: _Rec() for s in self._sizes})))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
+        for s in self._sizes:
+            self.DeclareAbstractOutputPort(f"verdict.{s}", lambda: AbstractValue.Make(ObserverVerdict()),
+                                           lambda c, o, s=s: o.set_value(c.get_abstract_state(self._bank).get_value()[s].verdict),
+                                           {self.all_state_ticket()})
+
+    def _update(self, context, state):
+        bank = context.get_abstract_state(self._bank).get_value()
+        cmd = float(self._cmd.Eval(context)[0])
+        size = self._size.Eval(context) if cmd > 0 else None
+        busy = [s for s in self._sizes if bank[s].running or (cmd > 0 and s == size)]
+        if not busy:
+            return EventStatus.DidNothing()
+        new = _Bank(bank)
+        for s in busy:
+            new[s] = _advance(bank[s], cmd if s == size else 0.0, context, self._tq, self._an, self._stp, self._ts[s], self._guard)
+        state.get_mutable_abstract_state(self._bank).set_value(new)
+        return EventStatus.Succeeded()

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from quality.process_model import ScrewCase
 
@@ -46,39 +46,41 @@ class BitState:
 
 
 class BitTruth(LeafSystem):
-    def __init__(self, plant, tool_body_name, X_TD, hole_xyz_W: dict, hole_sizes: dict, faults: dict,
-                 coupon: Coupon, slide_stroke: float, period_s: float = 0.01):
+    """Input ``driver_pose``: the true driver-axis frame in world (``cell.station.BodyFramePose``
+    on the tool body, so the plant's pose list is read once per plant step, not per query).
+    The 100 Hz tick does work only while the bit presses or a screw has just been tightened."""
+
+    def __init__(self, hole_xyz_W: dict, hole_sizes: dict, faults: dict, coupon: Coupon, slide_stroke: float,
+                 period_s: float = 0.01):
         super().__init__()
-        self._plant = plant
-        self._tool_index = plant.GetBodyByName(tool_body_name).index()
-        self._X_TD = RigidTransform(X_TD)                 # true driver-axis frame in the tool body
         self._ids = list(hole_xyz_W)
-        self._xyz = np.array([hole_xyz_W[k] for k in self._ids]).reshape(-1, 3)
+        self._xy = np.array([hole_xyz_W[k] for k in self._ids]).reshape(-1, 3)[:, :2].copy()
         self._sizes = hole_sizes
         self._faults = faults                             # hole id -> fault name
         self._coupon = coupon
         self._stroke = slide_stroke
-        self._poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self._pose = self.DeclareAbstractInputPort("driver_pose", AbstractValue.Make(RigidTransform()))
         self._slide = self.DeclareVectorInputPort("slide_position", 1)
         self._status = self.DeclareAbstractInputPort("process_status", AbstractValue.Make(object()))
         self._state = self.DeclareAbstractState(AbstractValue.Make(BitState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
-        self.DeclareVectorOutputPort("lateral_error_mm", 1, self._calc_lateral)
-        self.DeclareAbstractOutputPort("screw_case", lambda: AbstractValue.Make(ScrewCase()), self._calc_case)
-        self.DeclareAbstractOutputPort("marks", lambda: AbstractValue.Make([]), self._calc_marks)
-        self.DeclareAbstractOutputPort("bit_hole", lambda: AbstractValue.Make({}), self._calc_bit_hole)
+        self.DeclareVectorOutputPort("lateral_error_mm", 1, self._calc_lateral,
+                                     {self.input_port_ticket(self._pose.get_index())})
+        self.DeclareAbstractOutputPort("screw_case", lambda: AbstractValue.Make(ScrewCase()), self._calc_case,
+                                       {self.input_port_ticket(self._pose.get_index()), self.all_state_ticket()})
+        self.DeclareAbstractOutputPort("marks", lambda: AbstractValue.Make([]), self._calc_marks, {self.all_state_ticket()})
+        self.DeclareAbstractOutputPort("bit_hole", lambda: AbstractValue.Make({}), self._calc_bit_hole,
+                                       {self.input_port_ticket(self._pose.get_index())})
 
     # -- geometry
     def bit_axis_W(self, context) -> RigidTransform:
-        X_WT = self._poses.Eval(context)[int(self._tool_index)]
-        return X_WT @ self._X_TD
+        return self._pose.Eval(context)
 
     def _nearest(self, context):
-        X = self.bit_axis_W(context)
-        p = X.translation()
+        p = self.bit_axis_W(context).translation()
         if not len(self._ids):
             return None, np.inf, np.zeros(2)
-        d = self._xyz[:, :2] - p[None, :2]
+        d = self._xy - p[:2]
         k = int(np.argmin(np.einsum("ij,ij->i", d, d)))
         return self._ids[k], float(np.hypot(*d[k])), -d[k]
 
@@ -114,8 +116,14 @@ class BitTruth(LeafSystem):
 
     # -- events
     def _update(self, context, state):
-        st = copy.deepcopy(context.get_abstract_state(self._state).get_value())
+        st0 = context.get_abstract_state(self._state).get_value()
         pressing = self._slide.Eval(context)[0] >= self._stroke - PRESS_DEPTH_M
+        if not pressing and not st0.pressing:
+            status = self._status.Eval(context)
+            if not (getattr(status, "finished", False) and getattr(status, "outcome", None) == "ok" and status.hole_id
+                    and status.hole_id not in st0.filled):
+                return EventStatus.DidNothing()    # nothing pressed, nothing newly filled: no change
+        st = copy.deepcopy(st0)
         if pressing:
             # the mark is where the bit rests at the end of the press: follow it while pressed
             tip = self.bit_axis_W(context).translation()
