@@ -4,6 +4,11 @@ Wraps ``quality.process_model.TighteningProcess`` (VDI 2230 torque model, two-st
 encoder sampling, sensor noise) in a periodic unrestricted update. A new ``hole_id`` on the
 ``screw_case`` input starts a new screw. ``lateral_error_mm`` is simulation-only truth (bit axis
 to true hole centre) and decides cross-threading against ``cross_thread_limit_mm(size)``.
+
+It ticks at 500 Hz only while it has something to do: the spindle turns (or reverses), or a
+finished cycle's done flag is up (it clears when the bit leaves that hole, as before). With the
+spindle off and no cycle to clear it does nothing and reads nothing; a spindle start always
+finds its screw case afresh.
 """
 from __future__ import annotations
 
@@ -11,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
 from quality.process_model import ProcessParams, ScrewCase, TighteningProcess
 
@@ -66,10 +71,14 @@ class ScrewdriverProcess(LeafSystem):
         return np.random.default_rng([self._seed, h & 0xFFFFFFFF, (h >> 32) & 0xFFFFFFFF])
 
     def _update(self, context, state):
-        case = self.get_input_port(2).Eval(context)
         cmd = float(self.get_input_port(0).Eval(context)[0])
-        lat = float(self.get_input_port(1).Eval(context)[0])
         old = context.get_abstract_state(0).get_value()
+        if cmd == 0.0 and old.proc is not None and not old.proc.st.finished:
+            # spindle off and no finished cycle to clear: nothing turns, nothing is read (the
+            # torque output holds its last reading instead of the idle transducer noise)
+            return EventStatus.DidNothing()
+        case = self.get_input_port(2).Eval(context)
+        lat = float(self.get_input_port(1).Eval(context)[0])
         slot = _Slot(old.proc, old.hole_id)
         if slot.proc is None or case.hole_id != slot.hole_id:
             slot.proc = TighteningProcess(case, lat, self._rng(case.hole_id), self._params)

@@ -80,9 +80,15 @@ class BitTruth(LeafSystem):
         p = self.bit_axis_W(context).translation()
         if not len(self._ids):
             return None, np.inf, np.zeros(2)
+        key = (p[0], p[1])
+        memo = getattr(self, "_memo", None)      # lateral error, screw case and bit hole ask for the same pose
+        if memo is not None and memo[0] == key:
+            return memo[1]
         d = self._xy - p[:2]
         k = int(np.argmin(np.einsum("ij,ij->i", d, d)))
-        return self._ids[k], float(np.hypot(*d[k])), -d[k]
+        out = (self._ids[k], float(np.hypot(*d[k])), -d[k])
+        self._memo = (key, out)
+        return out
 
     def _calc_lateral(self, context, out):
         hid, dist, _ = self._nearest(context)
