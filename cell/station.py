@@ -6,10 +6,13 @@ Ports starting with ``sim.`` are simulation-only "cheat" ports (the truth, for s
 the physics of the screwdriver); a controller must never read them.
 
 Inputs:  arm.position_commanded (6), slide.extend (1), camera.trigger (1), laser.trigger (1),
-         driver.spindle_command (1: +1 tighten, -1 reverse, 0 off)
+         driver.spindle_command (1: +1 tighten, -1 reverse, 0 off); optional camera.roi_commanded
+         (4: row0, col0, rows, cols of the window to read out with the next trigger; unconnected
+         or rows 0 = the full frame)
 Outputs: arm.position_measured (6), arm.velocity_estimated (6), slide.position (1),
-         camera.rgb_image (ImageRgba8U), camera.frame_number (1: the frame on rgb_image; at
-         most camera.fps frames a second), laser.distance (1 m, or the no-return value),
+         camera.rgb_image (ImageRgba8U: the window read out), camera.frame_number (1: the frame
+         on rgb_image; at most camera.fps full frames a second, a window faster by the rows it
+         reads), camera.roi (4: where rgb_image sits in the full frame), laser.distance (1 m, or the no-return value),
          driver.torque_Nm, driver.angle_deg, driver.controller_step, driver.done (1 when the
          nutrunner has shut off); camera.depth_image_32F and camera.label_image when the
          scenario's CameraConfig asks for depth / label
@@ -317,11 +320,15 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     dropped = [f.index for f in scenario.faults if f.kind == "dropped_frame"]
     cam = builder.AddNamedSystem("camera.model", CameraModel(scenario.camera.width, scenario.camera.height,
                                                              scenario.camera_noise, scenario.random_seed, dropped,
-                                                             intrinsics=intrinsics, fps=scenario.camera.fps))
+                                                             intrinsics=intrinsics, fps=scenario.camera.fps,
+                                                             render=(color_cam, tool_fid, X_TB)))
     builder.Connect(rgbd.color_image_output_port(), cam.get_input_port(0))
+    builder.Connect(scene_graph.get_query_output_port(), cam.GetInputPort("query_object"))
     builder.ExportInput(cam.get_input_port(1), "camera.trigger")
+    builder.ExportInput(cam.GetInputPort("roi"), "camera.roi_commanded")     # optional: full frame
     builder.ExportOutput(cam.GetOutputPort("rgb_image"), "camera.rgb_image")
     builder.ExportOutput(cam.GetOutputPort("frame_number"), "camera.frame_number")
+    builder.ExportOutput(cam.GetOutputPort("roi"), "camera.roi")
     builder.ExportOutput(rgbd.color_image_output_port(), "sim.camera_rgb_clean")
     if scenario.camera.depth:
         builder.ExportOutput(rgbd.depth_image_32F_output_port(), "camera.depth_image_32F")
