@@ -44,6 +44,7 @@ class Move:
 @dataclass
 class Photo:
     label: str = ""
+    roi: tuple | None = None          # (row0, col0, rows, cols) to read out; None = the full frame
 
 
 @dataclass
@@ -92,6 +93,7 @@ class Frame:
     number, the key under which the simulation's scorer records the truth of that instant."""
     image: np.ndarray
     number: int
+    origin: tuple = (0, 0)            # full-frame pixel of image[0, 0] (a ROI read-out)
 
 
 @dataclass
@@ -109,6 +111,7 @@ class ControllerState:
     slide_extend: float = 0.0
     spindle: float = 0.0
     frame: int = 0
+    roi: tuple = (0.0, 0.0, 0.0, 0.0)   # the read-out window asked with the frame (rows 0 = full)
     reading: int = 0
     screw_size: str = ""
     verdict_seq: dict = field(default_factory=dict)
@@ -136,6 +139,7 @@ class CellController(LeafSystem):
         self._img = self.DeclareAbstractInputPort("camera.rgb_image", AbstractValue.Make(ImageRgba8U(w, h)))
         self._laser = self.DeclareVectorInputPort("laser.distance", 1)
         self._frame_no = self.DeclareVectorInputPort("camera.frame_number", 1)   # optional: wait for the frame
+        self._roi = self.DeclareVectorInputPort("camera.roi", 4)                  # optional: where the frame sits
         self._slide = self.DeclareVectorInputPort("slide.position", 1)
         self._done = self.DeclareVectorInputPort("driver.done", 1)
         from .torque_observer import ObserverVerdict
@@ -146,6 +150,7 @@ class CellController(LeafSystem):
         self.DeclareVectorOutputPort("arm.position_commanded", 6, self._calc_q, {self.all_state_ticket(), self.time_ticket()})
         self.DeclareVectorOutputPort("slide.extend", 1, lambda c, o: o.SetAtIndex(0, self._st(c).slide_extend), {self.all_state_ticket()})
         self.DeclareVectorOutputPort("camera.trigger", 1, lambda c, o: o.SetAtIndex(0, self._st(c).frame), {self.all_state_ticket()})
+        self.DeclareVectorOutputPort("camera.roi_commanded", 4, lambda c, o: o.SetFromVector(self._st(c).roi), {self.all_state_ticket()})
         self.DeclareVectorOutputPort("laser.trigger", 1, lambda c, o: o.SetAtIndex(0, self._st(c).reading), {self.all_state_ticket()})
         self.DeclareVectorOutputPort("driver.spindle_command", 1, lambda c, o: o.SetAtIndex(0, self._st(c).spindle), {self.all_state_ticket()})
         self.DeclareAbstractOutputPort("driver.screw_size", lambda: AbstractValue.Make(""), lambda c, o: o.set_value(self._st(c).screw_size),
@@ -205,6 +210,7 @@ class CellController(LeafSystem):
             s.q_hold = np.asarray(a.q, float).copy()
         elif isinstance(a, Photo):
             s.frame += 1
+            s.roi = tuple(float(v) for v in a.roi) if a.roi else (0.0, 0.0, 0.0, 0.0)
         elif isinstance(a, LaserReading):
             s.reading += 1
         elif isinstance(a, Slide):
@@ -240,7 +246,11 @@ class CellController(LeafSystem):
             if self._frame_no.HasValue(context) and self._frame_no.Eval(context)[0] < s.frame and t < s.action_t0 + 2.0:
                 return False, None   # the camera has not exposed this frame yet (camera.fps)
             img = self._img.Eval(context).data
-            return True, Frame(np.array(img[:, :, 0], dtype=np.uint8, copy=True), s.frame)   # copy out of Drake's cache
+            origin = (0, 0)
+            if self._roi.HasValue(context):
+                r = self._roi.Eval(context)
+                origin = (int(r[0]), int(r[1]))
+            return True, Frame(np.array(img[:, :, 0], dtype=np.uint8, copy=True), s.frame, origin)   # copy out of Drake's cache
         if isinstance(a, Slide):
             target = SLIDE_STROKE if a.extend else 0.0
             return abs(self._slide.Eval(context)[0] - target) < SLIDE_WINDOW_M, None

@@ -62,7 +62,7 @@ def controller_config(scenario) -> ControllerConfig:
         image_rows=int(scenario.camera.height), image_cols=int(scenario.camera.width), focal_x_px=float(intr.focal_x()),
         laser_noise_sigma_mm=float(scenario.laser.noise_sigma_mm),
         servo_tolerance_mm=sv.tolerance_mm, servo_accept_mm=sv.accept_mm, servo_target_iterations=sv.target_iterations,
-        servo_max_iterations=sv.max_iterations, servo_settle_s=sv.settle_s,
+        servo_max_iterations=sv.max_iterations, servo_settle_s=sv.settle_s, precise_roi_mm=float(sv.roi_half_mm),
         feed=sd.feed, feeders=tuple(FeederConfig(f.size, tuple(f.position_mm)) for f in sd.feeders),
         nine_point=scenario.calibration.nine_point, offset=scenario.calibration.offset,
         fov_margin_mm=scenario.fov_margin_mm, holes=tuple(scenario.holes), max_holes=int(scenario.max_holes),
@@ -94,6 +94,8 @@ def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=Non
         builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
     for name in ("arm.position_commanded", "slide.extend", "camera.trigger", "laser.trigger", "driver.spindle_command"):
         builder.Connect(controller.GetOutputPort(name), station.GetInputPort(name))
+    builder.Connect(controller.GetOutputPort("camera.roi_commanded"), station.GetInputPort("camera.roi_commanded"))
+    builder.Connect(station.GetOutputPort("camera.roi"), controller.GetInputPort("camera.roi"))
     # one observer system for every size (the spindle command counts for the size being
     # tightened, as SpindleGate routes it to separate observers)
     obs = builder.AddNamedSystem("observer.torque", SizedTorqueObservers({s: templates[s] for s in sizes}))

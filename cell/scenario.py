@@ -108,6 +108,7 @@ class Servo:
     max_iterations: int = 4           # beyond accept_mm, keep correcting up to this many
     max_retries: int = 1              # re-centred photos before a hole is given up
     settle_s: float = 0.15            # wait after a move before a photo
+    roi_half_mm: float = 12.0         # precise photos read out a window this far about the image centre (0: full frame)
 
 
 @dataclass

@@ -70,6 +70,7 @@ def check_scenario(s, source: str) -> None:
     non_negative("servo.target_iterations", v.target_iterations)
     non_negative("servo.max_retries", v.max_retries)
     non_negative("servo.settle_s", v.settle_s)
+    non_negative("servo.roi_half_mm", v.roi_half_mm)
     if s.calibration.nine_point != "procedure":
         raise InputError(source, "calibration.nine_point", f"only 'procedure' is implemented, got {s.calibration.nine_point!r}")
     if s.calibration.offset not in ("procedure", "nominal"):

@@ -51,6 +51,7 @@ class ControllerConfig:
     nine_point: str = "procedure"
     offset: str = "procedure"
     fov_margin_mm: float = 1.0
+    precise_roi_mm: float = 12.0        # half size of the window read out for a precise photo (0: full frame)
     holes: tuple = ()                   # screw only these ids (plan order); empty = all
     max_holes: int = 0
     latency: Latency = field(default_factory=Latency)
@@ -166,6 +167,7 @@ class ProgramBase:
         self.laser_dropouts = 0          # single readings without a return, recovered by a re-read
         self.dropped_frames = 0          # black frames, recognised and retaken
         self.last_frame = 0              # trigger number of the last frame (joins truth to records)
+        self.last_origin = (0, 0)        # full-frame pixel of the last frame's top-left (ROI read-out)
         self.notes = []                  # what happened to the current hole besides the plan
         # +1: camera in its calibrated orientation; -1: half a turn of J6 away. After each screw
         # the tool stays where the offset move left it, so holes alternate (one half turn per
@@ -215,17 +217,31 @@ class ProgramBase:
         """Eq. 10: the camera move (mm in {F}) that centres pixel rc."""
         return eq10_displacement(self.A() if A is None else A, rc[0], rc[1], (self.rows, self.cols))
 
-    def photo(self, label=""):
-        """A frame; a dropped (black) one is recognised and retaken once, with a note."""
-        frame = yield Photo(label)
-        img, self.last_frame = frame.image, frame.number
+    def photo(self, label="", roi=None):
+        """A frame (``roi``: only that window of it); a dropped (black) one is recognised and
+        retaken once, with a note."""
+        frame = yield Photo(label, roi)
+        img, self.last_frame, self.last_origin = frame.image, frame.number, tuple(getattr(frame, "origin", (0, 0)))
         if img.max() == 0:
             self.notes.append(f"camera frame dropped{' (' + label + ')' if label else ''}: retaken")
             self.dropped_frames += 1
             self.log("camera frame dropped: retaking")
-            frame = yield Photo(label)
-            img, self.last_frame = frame.image, frame.number
+            frame = yield Photo(label, roi)
+            img, self.last_frame, self.last_origin = frame.image, frame.number, tuple(getattr(frame, "origin", (0, 0)))
         return img
+
+    def centred_roi(self, half_mm):
+        """A read-out window about the image centre, at least ``half_mm`` each way, its origin on
+        a 32 px grid (the detector's pyramid levels fall on the full frame's) and symmetric, so
+        its centre is the full frame's. None: the full frame."""
+        if not half_mm or half_mm <= 0:
+            return None
+        half = half_mm / self.mm_per_px_nominal
+        r0 = int(max(0.0, np.floor(((self.rows - 1) / 2.0 - half) / 32.0)) * 32)
+        c0 = int(max(0.0, np.floor(((self.cols - 1) / 2.0 - half) / 32.0)) * 32)
+        if r0 == 0 and c0 == 0:
+            return None
+        return (r0, c0, self.rows - 2 * r0, self.cols - 2 * c0)
 
     def find_dot(self, img, disc_mm, what, search=None):
         """Sub-pixel centre of a dark disc: the 6 mm printed marker (edge fit) or a 0.8 mm
@@ -251,17 +267,23 @@ class ProgramBase:
         half = 0.5 * max(self.cfg.fov_mm) + bound_mm
         return [h for h in self.panel.holes if abs(h.x_mm - camera_F_mm[0]) < half and abs(h.y_mm - camera_F_mm[1]) < half]
 
-    def look(self, camera_F_mm, bound_mm, correction=None):
+    def look(self, camera_F_mm, bound_mm, correction=None, roi=None):
         """Photograph and register. ``correction`` (mm in {F}) is what an earlier photo found
         the drawing to be off by here, so ``bound_mm`` bounds only what is still unknown.
-        Returns (detections, registration, holes in view)."""
-        img = yield from self.photo()
+        ``roi``: read out only that window (``centred_roi``, symmetric about the image centre);
+        the registration works in the window's pixels and the detections come back in
+        full-frame pixels. Returns (detections, registration, holes in view)."""
+        img = yield from self.photo(roi=roi)
         holes = self.in_view(camera_F_mm, bound_mm)
         dets = detect_holes(img, self.mm_per_px_nominal)
         shift = np.zeros(2) if correction is None else np.asarray(correction, float)
         pred = self.predicted_px(np.asarray(camera_F_mm) - shift, holes)
-        reg = register_constellation(dets, holes, pred, self.mm_per_px_nominal, (self.rows, self.cols), max_offset_mm=bound_mm)
-        yield from self.compute("detect", self.lat.detect(self.rows * self.cols, len(dets)) + self.lat.register_s)
+        o = np.asarray(self.last_origin, float)
+        pred = pred - o[None, :]          # window pixels (the registration knows which fall in it)
+        reg = register_constellation(dets, holes, pred, self.mm_per_px_nominal, img.shape[:2], max_offset_mm=bound_mm)
+        if o.any():
+            dets = [_shifted(d, o) for d in dets]
+        yield from self.compute("detect", self.lat.detect(img.shape[0] * img.shape[1], len(dets)) + self.lat.register_s)
         return dets, reg, holes
 
     def position_of(self, det, camera_F_mm, orient=None):
@@ -286,3 +308,14 @@ class ProgramBase:
 
     def offset_for(self, orient):
         return self.k.offset_mm if orient > 0 else self.k.offset_flipped_mm
+
+
+def _shifted(det, origin):
+    """A detection moved from window to full-frame pixels."""
+    from dataclasses import fields, replace
+
+    dr, dc = float(origin[0]), float(origin[1])
+    names = {f.name for f in fields(det)}
+    kw = {k: getattr(det, k) + (dr if "row" in k else dc) for k in
+          ("row_px", "col_px", "bore_row_px", "bore_col_px", "countersink_row_px", "countersink_col_px") if k in names}
+    return replace(det, **kw)

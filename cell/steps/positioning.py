@@ -85,7 +85,8 @@ def precise(b: ProgramBase, hole, target, rec):
     for it in range(cfg.servo_max_iterations + 1):
         q = yield from b.camera_q(target, q)
         yield Move(q, settle_s=cfg.servo_settle_s, label="precise")
-        dets, reg, _ = yield from b.look(target, bound_mm=PRECISE_BOUND_MM, correction=drawing_offset)
+        dets, reg, _ = yield from b.look(target, bound_mm=PRECISE_BOUND_MM, correction=drawing_offset,
+                                         roi=b.centred_roi(cfg.precise_roi_mm))
         chk = target_identity_check(reg, hole.id, dets, b.centre)
         if not chk.ok:
             rec["reason"] = f"precise positioning: {chk.reason}"
