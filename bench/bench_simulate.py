@@ -1,11 +1,17 @@
-"""Whole-cell simulation speed: simulated cycle time against wall-clock time (the real-time
-factor RTF = sim / wall; > 1 is faster than real time) for the paper plate (``default``, the
-full 10 MP camera) and the dense panel, plus a cProfile of one short run so the hot spots
-are visible.
+"""Whole-cell simulation speed: the real-time factor (RTF = simulated / wall-clock time; > 1 is
+faster than real time) of ``default`` (the paper plate, full 10 MP camera) and ``fast`` (the
+quarter-resolution camera the sweeps use), each beside the same run with full-frame rendering
+(``servo.roi_half_mm: 0``), both measured in this one bench run; optionally beside the same
+run on another checkout (``--old DIR``, e.g. the code before the speed-ups), in a child process.
 
-``--quick`` runs 3 holes of each; the full run does every hole (the whole default run, the
-issue's "faster than real time" goal). Wall time is split into the diagram build, the run up
-to the first screw (framing, calibration, plan, first photo) and the per-hole steady state.
+The machine is shared, so each run is reported by CPU time too (``time.process_time``; a
+child's from ``resource.getrusage``): ``RTF cpu`` = simulated / CPU seconds, and the ratios
+between runs are what carries over to another machine. A per-phase profile (cProfile, CPU
+timer) of the first scenario says where the CPU goes: rendering, the image model, the
+controller's perception and planning, the 500 Hz tool systems, and the rest (the plant's
+discrete step and the systems framework, in C++).
+
+``--quick``: 2 holes per scenario; the full run does every hole.
 """
 from __future__ import annotations
 
@@ -14,7 +20,10 @@ import contextlib
 import cProfile
 import io
 import json
+import os
 import pstats
+import resource
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -24,85 +33,139 @@ from _common import bench_out, checkout_line, load_line  # noqa: E402  (puts thi
 
 from cell.simulate import LOG, read_log, run_simulation  # noqa: E402
 
-CASES = (("paper plate", "default"), ("dense panel", "dense40"))
+SCENARIOS = ("default", "fast")
+FULL_FRAME = "servo: {roi_half_mm: 0.0}\n"      # the same scenario, every photo read out whole
+
+# functions whose cumulative CPU time is one phase (file suffix, function name)
+PHASES = (
+    ("render (RenderEngineVtk)", (("camera.py", "_clean"),)),
+    ("image model (gain, noise, decals)", (("camera.py", "_calc"),)),
+    ("perception (detect, register, markers)", (("holes.py", "detect_holes"), ("registration.py", "register_constellation"),
+                                                ("marker.py", "find_marker_center"), ("marker.py", "find_dot_center"))),
+    ("planning (plan, IK, moves)", (("job.py", "plan_job"), ("ik.py", "solve"), ("moves.py", "plan_move"))),
+    ("tool systems (process, observers, truth)", (("screwdriver_process.py", "_update"), ("torque_observer.py", "_update"),
+                                                  ("truth.py", "_update"))),
+    ("arm hardware (gravity, repeatability, slide)", (("arm_systems.py", "_calc"), ("arm_systems.py", "_update"))),
+)
 
 
-def timed_run(scenario: str, max_holes: int | None, out: Path) -> dict:
-    """One run without playback or plots (what the bench measures is the cell simulation)."""
-    sink = io.StringIO()
-    t0 = time.perf_counter()
-    with contextlib.redirect_stdout(sink):
-        report = run_simulation(scenario, out, playback=False, plots=False, progress=False,
-                                max_holes=max_holes, stream=sink)
-    total_wall = time.perf_counter() - t0
+def scenario_file(out: Path, name: str, full_frame: bool) -> str:
+    if not full_frame:
+        return name
+    p = out / f"{name}_full_frame.yaml"
+    p.write_text(f"base: {name}\n{FULL_FRAME}")
+    return str(p)
+
+
+def summarise(report: dict, out: Path, wall: float, cpu: float) -> dict:
     s = report["summary"]
     holes = [r for r in read_log(out / LOG, warn=lambda m: None) if r.get("type") == "hole"]
-    steady_wall = [r["timings"]["wall_s"] for r in holes[1:]]
-    steady_sim = [r["timings"]["cycle_s"] for r in holes[1:] if r["timings"].get("cycle_s")]
-    first_wall = holes[0]["timings"]["wall_s"] if holes else float("nan")
-    return {"scenario": scenario, "holes": len(holes), "ok": s["ok"], "sim_s": s["sim_time_s"], "wall_s": total_wall,
-            "build_s": s["build_time_s"], "to_first_hole_wall_s": first_wall,
-            "hole_wall_s": sum(steady_wall) / len(steady_wall) if steady_wall else float("nan"),
-            "hole_sim_s": sum(steady_sim) / len(steady_sim) if steady_sim else float("nan"),
-            "rtf": s["sim_time_s"] / total_wall, "rtf_loop": s["real_time_factor"], "error": s.get("error")}
+    errs = [r.get("final_error_mm") for r in holes if r.get("final_error_mm") is not None]
+    return {"holes": len(holes), "ok": s["ok"], "sim_s": s["sim_time_s"], "wall_s": wall, "cpu_s": cpu,
+            "rtf": s["sim_time_s"] / wall, "rtf_cpu": s["sim_time_s"] / cpu, "max_error_mm": max(errs) if errs else None,
+            "wrong": s.get("wrong_hole"), "error": s.get("error")}
 
 
-def profile_run(scenario: str, max_holes: int, out: Path, top: int = 15) -> str:
-    prof = cProfile.Profile()
+def timed_run(spec: str, max_holes: int | None, out: Path) -> dict:
+    """One run without playback or plots (what the bench measures is the cell simulation)."""
+    sink = io.StringIO()
+    w0, c0 = time.perf_counter(), time.process_time()
+    with contextlib.redirect_stdout(sink):
+        report = run_simulation(spec, out, playback=False, plots=False, progress=False, max_holes=max_holes, stream=sink)
+    return summarise(report, out, time.perf_counter() - w0, time.process_time() - c0)
+
+
+def old_run(checkout: Path, spec: str, max_holes: int | None, out: Path) -> dict:
+    """The same run on another checkout, in a child process (its CPU from getrusage)."""
+    code = ("import sys, io, contextlib, json; from cell.simulate import run_simulation; sink = io.StringIO()\n"
+            "with contextlib.redirect_stdout(sink):\n"
+            f"    r = run_simulation({spec!r}, {str(out)!r}, playback=False, plots=False, progress=False, max_holes={max_holes!r}, stream=sink)\n"
+            "print(json.dumps(r['summary'], default=str))")
+    env = dict(os.environ, PYTHONPATH=str(checkout), DRAKE_ALLOW_NETWORK="meshcat")
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    w0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-c", code], cwd=str(checkout), env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - w0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if res.returncode != 0:
+        raise RuntimeError(f"old checkout run failed: {res.stderr.strip().splitlines()[-1:]}")
+    report = {"summary": json.loads(res.stdout.strip().splitlines()[-1])}
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return summarise(report, out, wall, cpu)
+
+
+def phase_profile(spec: str, max_holes: int, out: Path) -> tuple[list, float]:
+    """CPU seconds per phase (cumulative time of the phase's functions) and the total."""
+    prof = cProfile.Profile(time.process_time)
     sink = io.StringIO()
     with contextlib.redirect_stdout(sink):
         prof.enable()
-        run_simulation(scenario, out, playback=False, plots=False, progress=False, max_holes=max_holes, stream=sink)
+        run_simulation(spec, out, playback=False, plots=False, progress=False, max_holes=max_holes, stream=sink)
         prof.disable()
-    text = io.StringIO()
-    st = pstats.Stats(prof, stream=text).strip_dirs()
-    st.sort_stats("cumulative").print_stats(top)
-    text.write("\n--- by own time (tottime) ---\n")
-    st.sort_stats("tottime").print_stats(10)
-    text.write("\n--- who calls the top 3 by own time ---\n")
-    st.print_callers(3)
-    lines = [ln for ln in text.getvalue().splitlines() if ln.strip() and not ln.startswith("   Ordered by")]
-    return "\n".join(lines)
+    st = pstats.Stats(prof)
+    total = max(v[3] for v in st.stats.values())
+    sums = {}
+    for (fname, _line, func), (_cc, _nc, _tt, ct, _callers) in st.stats.items():
+        for label, keys in PHASES:
+            if any(fname.endswith(f) and func == fn for f, fn in keys):
+                sums[label] = sums.get(label, 0.0) + ct
+    # the image model's cumulative time contains the render it asks for
+    render = sums.get(PHASES[0][0], 0.0)
+    sums[PHASES[1][0]] = max(0.0, sums.get(PHASES[1][0], 0.0) - render)
+    rows = [(label, sums.get(label, 0.0)) for label, _ in PHASES]
+    rows.append(("the rest (plant step, framework, run loop)", max(0.0, total - sum(v for _, v in rows))))
+    return rows, total
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="3 holes per panel")
-    ap.add_argument("--max-holes", type=int, default=None, help="holes per panel (default: 3 quick, all full)")
+    ap.add_argument("--quick", action="store_true", help="2 holes per scenario")
+    ap.add_argument("--max-holes", type=int, default=None, help="holes per scenario (default: 2 quick, all full)")
+    ap.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated (default: default,fast)")
+    ap.add_argument("--old", metavar="DIR", help="also run each scenario on this checkout (e.g. the code before)")
+    ap.add_argument("--no-full-frame", action="store_true", help="skip the full-frame comparison runs")
     ap.add_argument("--no-profile", action="store_true")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON (always written to the run folder)")
     args = ap.parse_args(argv)
-    max_holes = args.max_holes if args.max_holes is not None else (3 if args.quick else None)
-    rows = []
+    max_holes = args.max_holes if args.max_holes is not None else (2 if args.quick else None)
     tmp = bench_out("simulate", fresh=True)   # the runs' records are kept: out/bench/simulate/<stamp>/
     print(checkout_line("cell"))
     print(load_line())
     print(f"runs in {tmp}")
-    for label, scen in CASES:
-        r = timed_run(scen, max_holes, Path(tmp) / scen)
-        r["label"] = label
-        rows.append(r)
-        print(f"  ran {label} ({scen}): {r['holes']} holes, {r['wall_s']:.0f} s wall", flush=True)
-    print(f"\nWhole-cell simulation speed ({'quick: ' if args.quick else ''}{max_holes or 'all'} holes per panel; "
-          "RTF = simulated / wall-clock time, > 1 = faster than real time)")
-    head = (f"{'panel':<12} {'scenario':<9} {'holes':>5} {'ok':>3} {'sim s':>7} {'wall s':>7} {'RTF':>5} "
-            f"{'build s':>7} {'1st hole wall s':>15} {'s/hole sim':>10} {'s/hole wall':>11} {'hole RTF':>8}")
+    rows = []
+    for scen in args.scenarios.split(","):
+        variants = [("ROI read-out", False)] + ([] if args.no_full_frame else [("full frame", True)])
+        for label, full in variants:
+            r = timed_run(scenario_file(tmp, scen, full), max_holes, tmp / f"{scen}-{'full' if full else 'roi'}")
+            rows.append({"scenario": scen, "variant": label, **r})
+            print(f"  ran {scen} ({label}): {r['holes']} holes, {r['cpu_s']:.0f} s CPU", flush=True)
+        if args.old:
+            r = old_run(Path(args.old).resolve(), scen, max_holes, tmp / f"{scen}-old")
+            rows.append({"scenario": scen, "variant": "old checkout", **r})
+            print(f"  ran {scen} (old checkout {args.old}): {r['holes']} holes, {r['cpu_s']:.0f} s CPU", flush=True)
+    print(f"\nWhole-cell simulation speed ({max_holes or 'all'} holes per scenario; RTF = simulated / wall time, "
+          "RTF cpu = simulated / CPU time; x = CPU time of the row against the ROI read-out's)")
+    head = (f"{'scenario':<9} {'variant':<13} {'holes':>5} {'ok':>3} {'max mm':>7} {'sim s':>7} {'wall s':>7} {'CPU s':>7} "
+            f"{'RTF':>6} {'RTF cpu':>7} {'x CPU':>6}")
     print(head)
     print("-" * len(head))
+    base = {}
     for r in rows:
-        hole_rtf = r["hole_sim_s"] / r["hole_wall_s"] if r["hole_wall_s"] == r["hole_wall_s"] and r["hole_wall_s"] > 0 else float("nan")
-        print(f"{r['label']:<12} {r['scenario']:<9} {r['holes']:>5} {r['ok']:>3} {r['sim_s']:>7.1f} {r['wall_s']:>7.1f} "
-              f"{r['rtf']:>5.2f} {r['build_s']:>7.1f} {r['to_first_hole_wall_s']:>15.1f} {r['hole_sim_s']:>10.2f} "
-              f"{r['hole_wall_s']:>11.2f} {hole_rtf:>8.2f}" + (f"  stopped: {r['error']}" if r["error"] else ""))
-    print("(1st hole wall s: framing, nine-point and offset calibration, plan and the first screw; "
-          "s/hole: the steady state after it)")
+        base.setdefault(r["scenario"], r["cpu_s"])
+        me = r["max_error_mm"]
+        print(f"{r['scenario']:<9} {r['variant']:<13} {r['holes']:>5} {r['ok']:>3} {me if me is None else round(me, 4)!s:>7} "
+              f"{r['sim_s']:>7.1f} {r['wall_s']:>7.1f} {r['cpu_s']:>7.1f} {r['rtf']:>6.2f} {r['rtf_cpu']:>7.2f} "
+              f"{r['cpu_s'] / base[r['scenario']]:>6.2f}" + (f"  stopped: {r['error']}" if r["error"] else ""))
     (tmp / "rows.json").write_text(json.dumps(rows, indent=2))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
     if not args.no_profile:
-        scen, n = CASES[0][1], 1
-        print(f"\nProfile: {scen}, {n} hole (cProfile, top 15 by cumulative time)")
-        print(profile_run(scen, n, Path(tmp) / "profile"))
+        scen = args.scenarios.split(",")[0]
+        n = max_holes or 2
+        phases, total = phase_profile(scen, n, tmp / "profile")
+        print(f"\nWhere the CPU goes: {scen}, {n} holes, ROI read-out (cProfile with a CPU timer, {total:.1f} s)")
+        for label, v in phases:
+            print(f"  {label:<46} {v:>7.1f} s  {100 * v / total:>5.1f} %")
     return 0 if all(r["holes"] for r in rows) else 1
 
 

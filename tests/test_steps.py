@@ -132,7 +132,7 @@ def test_no_sim_output_reaches_the_controller_side():
         if dst.get_name().startswith(CONTROLLER_SIDE):
             assert not src.get_name().startswith("sim."), (src.get_name(), dst.get_name())
     inputs = {cell.controller.get_input_port(i).get_name() for i in range(cell.controller.num_input_ports())}
-    assert inputs == {"arm.position_measured", "arm.velocity_estimated", "camera.rgb_image", "camera.frame_number", "laser.distance", "slide.position",
+    assert inputs == {"arm.position_measured", "arm.velocity_estimated", "camera.rgb_image", "camera.frame_number", "camera.roi", "laser.distance", "slide.position",
                       "driver.done"} | {f"verdict.{s}" for s in {h.size for h in cell.truth.panel.holes}}
     # the program knows only its ControllerConfig: no Scenario (arm errors, faults, seed) in it
     from cell.scenario import ArmErrors, Fault, Scenario
