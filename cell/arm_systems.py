@@ -23,6 +23,10 @@ class RepeatabilityNoise(LeafSystem):
         self._state = self.DeclareDiscreteState(2 * nq + 1)
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
         self.DeclareVectorOutputPort("position_noisy", nq, self._calc)
+        # the offset alone depends only on the state (cached between 100 Hz updates): the cell
+        # adds it to the command in a C++ Adder instead of calling Python every plant step
+        self.DeclareVectorOutputPort("offset", nq, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).get_value()[:self._nq]),
+                                     {self.xd_ticket()})
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state(self._state).get_value()

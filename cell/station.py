@@ -39,7 +39,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
+from pydrake.systems.primitives import Adder, StateInterpolatorWithDiscreteDerivative
 from pydrake.geometry import Mesh
 from pydrake.systems.sensors import RgbdSensor, CameraInfo
 from pydrake.geometry import ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera, RenderCameraCore
@@ -271,9 +271,12 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     rep_sigma = scenario.arm_errors.repeatability_mm * 1e-3 / (3.0 * REPEATABILITY_LEVER_M)
     noise = builder.AddNamedSystem("arm.repeatability", RepeatabilityNoise(6, rep_sigma, scenario.random_seed))
     interp = builder.AddNamedSystem("arm.desired_state", StateInterpolatorWithDiscreteDerivative(6, scenario.plant_config.time_step, suppress_initial_transient=True))
-    builder.Connect(noise.get_output_port(), interp.get_input_port())
+    add = builder.AddNamedSystem("arm.noisy_setpoint", Adder(2, 6))     # command + offset (noise.position_noisy)
+    builder.Connect(noise.GetOutputPort("offset"), add.get_input_port(1))
+    builder.Connect(add.get_output_port(), interp.get_input_port())
     builder.Connect(interp.get_output_port(), plant.get_desired_state_input_port(robot.arm))
     builder.ExportInput(noise.get_input_port(), "arm.position_commanded")
+    builder.ConnectInput("arm.position_commanded", add.get_input_port(0))
 
     # --- the true arm's servo integral action (gravity feed-forward from the true model)
     true_copy = MultibodyPlant(0.0)
