@@ -117,6 +117,38 @@ def phase_profile(spec: str, max_holes: int, out: Path) -> tuple[list, float]:
     return rows, total
 
 
+def frame_cost(scenario: str = "default", repeats: int = 3) -> dict:
+    """CPU seconds of one camera frame (render + image model), full frame against the precise
+    photos' window, each at a new arm pose (no cached render), best of ``repeats``."""
+    import numpy as np
+    from pydrake.systems.analysis import Simulator
+
+    from cell.diagram import MakeCellDiagram
+    from cell.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    cell = MakeCellDiagram(sc)
+    sim = Simulator(cell.diagram)
+    ctx = sim.get_mutable_context()
+    plant = cell.station.GetSubsystemByName("plant")
+    pc = plant.GetMyContextFromRoot(ctx)
+    arm = plant.GetModelInstanceByName("arm")
+    cam = cell.station.GetSubsystemByName("camera.model")
+    cc = cam.GetMyMutableContextFromRoot(ctx)
+    H, W = sc.camera.height, sc.camera.width
+    roi = cell.program.centred_roi(cell.program.cfg.precise_roi_mm) or (0, 0, H, W)
+    out, k = {"full": [], "window": []}, 0
+    for _ in range(repeats + 1):           # the first of each warms the renderer up
+        for name, r in (("full", (0, 0, H, W)), ("window", roi)):
+            k += 1
+            plant.SetPositions(pc, arm, cell.q_start + 1e-7 * k)
+            cc.SetDiscreteState(np.array([float(k), 0.0, *map(float, r)]))
+            c0 = time.process_time()
+            cam.GetOutputPort("rgb_image").Eval(cc)
+            out[name].append(time.process_time() - c0)
+    return {"window": roi, "full_s": min(out["full"][1:]), "window_s": min(out["window"][1:]), "size": (H, W)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="2 holes per scenario")
@@ -159,6 +191,10 @@ def main(argv=None) -> int:
     (tmp / "rows.json").write_text(json.dumps(rows, indent=2))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
+    fc = frame_cost(args.scenarios.split(",")[0])
+    print(f"\nOne frame, render + image model (CPU, best of 3): full {fc['size'][1]} x {fc['size'][0]} "
+          f"{fc['full_s']:.3f} s, precise window {fc['window'][3]} x {fc['window'][2]} {fc['window_s']:.3f} s "
+          f"({fc['full_s'] / fc['window_s']:.1f}x)")
     if not args.no_profile:
         scen = args.scenarios.split(",")[0]
         n = max_holes or 2
