@@ -6,10 +6,13 @@ Ports starting with ``sim.`` are simulation-only "cheat" ports (the truth, for s
 the physics of the screwdriver); a controller must never read them.
 
 Inputs:  arm.position_commanded (6), slide.extend (1), camera.trigger (1), laser.trigger (1),
-         driver.spindle_command (1: +1 tighten, -1 reverse, 0 off)
+         driver.spindle_command (1: +1 tighten, -1 reverse, 0 off); optional camera.roi_commanded
+         (4: row0, col0, rows, cols of the window to read out with the next trigger; unconnected
+         or rows 0 = the full frame)
 Outputs: arm.position_measured (6), arm.velocity_estimated (6), slide.position (1),
-         camera.rgb_image (ImageRgba8U), camera.frame_number (1: the frame on rgb_image; at
-         most camera.fps frames a second), laser.distance (1 m, or the no-return value),
+         camera.rgb_image (ImageRgba8U: the window read out), camera.frame_number (1: the frame
+         on rgb_image; at most camera.fps full frames a second, a window faster by the rows it
+         reads), camera.roi (4: where rgb_image sits in the full frame), laser.distance (1 m, or the no-return value),
          driver.torque_Nm, driver.angle_deg, driver.controller_step, driver.done (1 when the
          nutrunner has shut off); camera.depth_image_32F and camera.label_image when the
          scenario's CameraConfig asks for depth / label
@@ -36,7 +39,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains, SpatialInertia, UnitInertia
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
+from pydrake.systems.primitives import Adder, StateInterpolatorWithDiscreteDerivative
 from pydrake.geometry import Mesh
 from pydrake.systems.sensors import RgbdSensor, CameraInfo
 from pydrake.geometry import ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera, RenderCameraCore
@@ -268,9 +271,12 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     rep_sigma = scenario.arm_errors.repeatability_mm * 1e-3 / (3.0 * REPEATABILITY_LEVER_M)
     noise = builder.AddNamedSystem("arm.repeatability", RepeatabilityNoise(6, rep_sigma, scenario.random_seed))
     interp = builder.AddNamedSystem("arm.desired_state", StateInterpolatorWithDiscreteDerivative(6, scenario.plant_config.time_step, suppress_initial_transient=True))
-    builder.Connect(noise.get_output_port(), interp.get_input_port())
+    add = builder.AddNamedSystem("arm.noisy_setpoint", Adder(2, 6))     # command + offset (noise.position_noisy)
+    builder.Connect(noise.GetOutputPort("offset"), add.get_input_port(1))
+    builder.Connect(add.get_output_port(), interp.get_input_port())
     builder.Connect(interp.get_output_port(), plant.get_desired_state_input_port(robot.arm))
     builder.ExportInput(noise.get_input_port(), "arm.position_commanded")
+    builder.ConnectInput("arm.position_commanded", add.get_input_port(0))
 
     # --- the true arm's servo integral action (gravity feed-forward from the true model)
     true_copy = MultibodyPlant(0.0)
@@ -317,11 +323,15 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     dropped = [f.index for f in scenario.faults if f.kind == "dropped_frame"]
     cam = builder.AddNamedSystem("camera.model", CameraModel(scenario.camera.width, scenario.camera.height,
                                                              scenario.camera_noise, scenario.random_seed, dropped,
-                                                             intrinsics=intrinsics, fps=scenario.camera.fps))
+                                                             intrinsics=intrinsics, fps=scenario.camera.fps,
+                                                             render=(color_cam, tool_fid, X_TB)))
     builder.Connect(rgbd.color_image_output_port(), cam.get_input_port(0))
+    builder.Connect(scene_graph.get_query_output_port(), cam.GetInputPort("query_object"))
     builder.ExportInput(cam.get_input_port(1), "camera.trigger")
+    builder.ExportInput(cam.GetInputPort("roi"), "camera.roi_commanded")     # optional: full frame
     builder.ExportOutput(cam.GetOutputPort("rgb_image"), "camera.rgb_image")
     builder.ExportOutput(cam.GetOutputPort("frame_number"), "camera.frame_number")
+    builder.ExportOutput(cam.GetOutputPort("roi"), "camera.roi")
     builder.ExportOutput(rgbd.color_image_output_port(), "sim.camera_rgb_clean")
     if scenario.camera.depth:
         builder.ExportOutput(rgbd.depth_image_32F_output_port(), "camera.depth_image_32F")
@@ -350,9 +360,11 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     X_TD = tool_frame_offsets(truth.tool_errors_m)["driver_axis"]
     hole_ids = [h.id for h in truth.panel.holes if h.id in truth.drilled]
     bit = builder.AddNamedSystem("sim.bit_truth", BitTruth(
-        plant, "tool_flange", X_TD, {k: truth.hole_xyz_W[k] for k in hole_ids},
-        {h.id: h.size for h in truth.panel.holes}, truth.faults, coupon, SLIDE_STROKE))
-    builder.Connect(plant.get_body_poses_output_port(), bit.GetInputPort("body_poses"))
+        {k: truth.hole_xyz_W[k] for k in hole_ids}, {h.id: h.size for h in truth.panel.holes}, truth.faults, coupon,
+        SLIDE_STROKE))
+    bit_pose = builder.AddNamedSystem("sim.bit_pose", BodyFramePose(int(tool_body.index()), RigidTransform(X_TD)))
+    builder.Connect(plant.get_body_poses_output_port(), bit_pose.get_input_port())
+    builder.Connect(bit_pose.get_output_port(), bit.GetInputPort("driver_pose"))
     builder.Connect(sdemux.get_output_port(0), bit.GetInputPort("slide_position"))
     process = builder.AddNamedSystem("driver.process", ScrewdriverProcess(seed=scenario.random_seed))
     builder.Connect(bit.GetOutputPort("lateral_error_mm"), process.GetInputPort("lateral_error_mm"))

@@ -26,7 +26,7 @@ import numpy as np
 from perception.registration import register_constellation, target_identity_check
 
 from ..controller import Move
-from .base import ProgramBase
+from .base import ProgramBase, _shifted
 
 SUBAREA_BOUND_MM = 7.5       # least bound of a sub-area photo (what the drawing may be off by)
 PRECISE_BOUND_MM = 2.0       # least bound of a precise photo, after the drawing offset found here
@@ -78,18 +78,22 @@ def _retry(reg, bound_mm) -> bool:
     return bound_mm < SUBAREA_BOUND_MM or "prior bound" in reg.reason
 
 
-def widen(b: ProgramBase, dets, reg, camera_F_mm, bound_mm, limit_mm, correction=None, what=""):
+def widen(b: ProgramBase, dets, reg, camera_F_mm, bound_mm, limit_mm, correction=None, what="", window=None):
     """A refused registration retried on the same detections within wider bounds (up to
-    ``limit_mm``); see ``_retry`` for which refusals. Returns (registration, bound it was
-    decided within)."""
+    ``limit_mm``); see ``_retry`` for which refusals. ``window`` (r0, c0, rows, cols): the photo
+    was a read-out window, so the registration works in its pixels as ``look`` did (``dets``
+    come in full-frame pixels). Returns (registration, bound it was decided within)."""
     n = 0
+    origin = np.zeros(2) if window is None else np.asarray(window[:2], float)
+    shape = (b.rows, b.cols) if window is None else tuple(window[2:])
+    dets_w = dets if window is None else [_shifted(d, -origin) for d in dets]
     while _retry(reg, bound_mm) and n < MAX_WIDENINGS and bound_mm < limit_mm:
         first = reg.reason
         bound_mm = min(limit_mm, bound_mm * WIDEN_FACTOR)
         holes = b.in_view(camera_F_mm, bound_mm)
         shift = np.zeros(2) if correction is None else np.asarray(correction, float)
-        pred = b.predicted_px(np.asarray(camera_F_mm) - shift, holes)
-        reg = register_constellation(dets, holes, pred, b.mm_per_px_nominal, (b.rows, b.cols), max_offset_mm=bound_mm)
+        pred = b.predicted_px(np.asarray(camera_F_mm) - shift, holes) - origin[None, :]
+        reg = register_constellation(dets_w, holes, pred, b.mm_per_px_nominal, shape, max_offset_mm=bound_mm)
         yield from b.compute("register", b.lat.register_s)
         n += 1
         b.notes.append(f"{what}registration refused ({first}); retried within {bound_mm:.2f} mm: "
@@ -177,9 +181,10 @@ def precise(b: ProgramBase, hole, target, rec):
     for it in range(cfg.servo_max_iterations + 1):
         q = yield from b.camera_q(target, q)
         yield Move(q, settle_s=cfg.servo_settle_s, label="precise")
-        dets, reg, _ = yield from b.look(target, bound_mm=bound0, correction=drawing_offset)
+        roi = b.centred_roi(cfg.precise_roi_mm)
+        dets, reg, _ = yield from b.look(target, bound_mm=bound0, correction=drawing_offset, roi=roi)
         reg, bound = yield from widen(b, dets, reg, target, bound0, max(bound0, st.subarea_bound()), drawing_offset,
-                                      f"precise photo {it}: ")
+                                      f"precise photo {it}: ", window=roi)
         if not reg.refused and bound > bound0:
             rec["precise_bound_mm"] = bound
         chk = target_identity_check(reg, hole.id, dets, b.centre)
