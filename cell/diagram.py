@@ -65,7 +65,8 @@ def controller_config(scenario) -> ControllerConfig:
         feed=sd.feed, feeders=tuple(FeederConfig(f.size, tuple(f.position_mm)) for f in sd.feeders),
         nine_point=scenario.calibration.nine_point, offset=scenario.calibration.offset,
         fov_margin_mm=scenario.fov_margin_mm, holes=tuple(scenario.holes), max_holes=int(scenario.max_holes),
-        latency=copy.deepcopy(getattr(scenario, "latency", None) or Latency()))
+        latency=copy.deepcopy(getattr(scenario, "latency", None) or Latency()),
+        board=copy.deepcopy(getattr(scenario, "board", None)), sequence=str(getattr(scenario, "sequence", "optimised")))
 
 
 def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=None, templates=None, log=None,
@@ -103,7 +104,14 @@ def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=Non
         builder.Connect(station.GetOutputPort("driver.controller_step"), obs.GetInputPort("controller_step"))
         builder.Connect(gate.GetOutputPort(f"command.{s}"), obs.GetInputPort("spindle_command"))
         builder.Connect(obs.GetOutputPort("verdict"), controller.GetInputPort(f"verdict.{s}"))
-    scorer = builder.AddNamedSystem("sim.scorer", Scorer(truth.X_WF_true, truth.hole_xyz_W, PERIOD_S, intr, config.centre_px))
+    from .board_plant import BoardScorer, is_loose
+
+    loose = is_loose(scenario)
+    scorer = builder.AddNamedSystem("sim.scorer", (BoardScorer if loose else Scorer)(
+        truth.X_WF_true, truth.hole_xyz_W, PERIOD_S, intr, config.centre_px))
+    if loose:                    # the scorer measures against the board where it is now
+        builder.Connect(station.GetOutputPort("sim.board_X_WF"), scorer.GetInputPort("plate_X_WF"))
+        builder.Connect(station.GetOutputPort("sim.board_pose"), scorer.GetInputPort("board_pose"))
     builder.Connect(station.GetOutputPort("sim.camera_pose"), scorer.GetInputPort("camera_pose"))
     builder.Connect(station.GetOutputPort("sim.bit_hole"), scorer.GetInputPort("bit_hole"))
     builder.Connect(controller.GetOutputPort("camera.trigger"), scorer.GetInputPort("camera_trigger"))

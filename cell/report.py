@@ -40,6 +40,7 @@ def hole_record(e, out, t_prev, wall_prev=None) -> dict:
                     "p_value": e.get("verdict_p_value"), "direction": e.get("verdict_direction"),
                     "reason": e.get("verdict_reason"), "nearest": e.get("verdict_nearest")},
         "approx_error_mm": e.get("approx_error_mm"), "notes": list(e.get("notes", [])),
+        "plate_drift": truth.get("plate_drift"), "measured_drift": e.get("measured_drift"),
         "timings": {"t_end_s": t_end, "cycle_s": (t_end - t_prev) if (t_end is not None and t_prev is not None) else None,
                     "compute_s": e.get("compute_s"),
                     "wall_s": (time.perf_counter() - wall_prev) if wall_prev is not None else None},
@@ -119,6 +120,12 @@ def true_affine(truth, scenario, q):
     return -np.column_stack([R[:2, 1] * s_r, R[:2, 0] * s_c])
 
 
+def _plate_drift(scenario, records):
+    from .board import drift_summary
+
+    return drift_summary(scenario, records)
+
+
 def build_report(scenario, spec, truth, events, records, sim_t, wall, build_s, error) -> dict:
     panel = truth.panel
     per_size = {}
@@ -152,6 +159,7 @@ def build_report(scenario, spec, truth, events, records, sim_t, wall, build_s, e
             "camera_error_mm": _stats([r.get("camera_error_mm") for r in records]),
             "precise_iterations": _stats([r.get("precise_iterations") for r in records if r["result"] == "ok"]),
             "error": error,
+            "plate_drift_mm": _plate_drift(scenario, records),
         },
         "calibration": calibration_figures(truth, scenario, events),
         "framing": _last(events, "framing"),

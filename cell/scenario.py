@@ -26,6 +26,7 @@ from pydrake.systems.sensors import CameraConfig
 from models import PANELS_DIR, SCENARIOS_DIR
 from models.errors import InputError
 
+from .board import Board
 from .latency import Latency
 
 SCENARIOS_FILE = SCENARIOS_DIR / "scenarios.yaml"
@@ -152,6 +153,7 @@ class Scenario:
     max_holes: int = 0                             # 0 = every hole; else the first N in plan order
     random_seed: int = 0
     latency: Latency = field(default_factory=Latency)   # simulated compute time (cell/latency.py)
+    board: Board = field(default_factory=Board)         # fixtured (default) or loose on its carrier (cell/board.py)
 
 
 FAULT_KINDS = ("missing_screw", "cross_thread", "occluded_hole", "missing_hole", "already_filled",

@@ -43,6 +43,9 @@ def check_scenario(s, source: str) -> None:
         non_negative(f"camera_noise.{f.name}", getattr(s.camera_noise, f.name))
     positive("camera_noise.exposure", s.camera_noise.exposure)
     check_camera(s.camera, source)
+    from .board import check_board
+
+    check_board(s.board, source)
     positive("laser.min_range_m", s.laser.min_range_m)
     positive("laser.max_range_m", s.laser.max_range_m)
     if s.laser.min_range_m >= s.laser.max_range_m:

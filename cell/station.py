@@ -248,7 +248,14 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     plant.set_name("plant")
-    if from_directives:
+    from .board_plant import is_loose
+
+    board = None
+    if is_loose(scenario):       # the plate loose on its carrier (cell.board); fixtured as ever otherwise
+        from .board_plant import add_loose_board_cell
+
+        robot, folder, board = add_loose_board_cell(plant, truth, scenario.board)
+    elif from_directives:
         robot, folder = _add_cell_from_directives(plant, scenario, truth, mesh_dir)
     else:
         robot = _add_cell_by_api(plant, truth, mesh_dir)
@@ -258,6 +265,10 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
         act.set_controller_gains(PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
     plant.GetJointActuatorByName("slide_cylinder", robot.tool).set_controller_gains(PdControllerGains(p=SLIDE_KP, d=SLIDE_KD))
     plant.Finalize()
+    if board is not None:
+        from .board_plant import exclude_carrier_contact
+
+        exclude_carrier_contact(plant, scene_graph, board)
     from .scenario_checks import check_camera
 
     check_camera(scenario.camera, "scenario")     # a scenario built in code gets the same refusals
@@ -274,7 +285,7 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
 
     # --- the true arm's servo integral action (gravity feed-forward from the true model)
     true_copy = MultibodyPlant(0.0)
-    if from_directives:
+    if from_directives or board is not None:
         from .model_export import load_cell
 
         load_cell(folder, true_copy, only=("arm", "tool"))
@@ -283,7 +294,14 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     true_copy.Finalize()
     grav = builder.AddNamedSystem("arm.gravity_compensation", GravityCompensation(true_copy))
     # plant state is [arm q(6), slide q(1), arm v(6), slide v(1)] in model order
-    builder.Connect(plant.get_state_output_port(), grav.get_input_port())
+    if board is None:
+        builder.Connect(plant.get_state_output_port(), grav.get_input_port())
+    else:                        # the plant state holds the board's coordinates too
+        from .board_plant import arm_state_selector
+
+        sel = builder.AddNamedSystem("arm.state_selector", arm_state_selector(plant))
+        builder.Connect(plant.get_state_output_port(), sel.get_input_port())
+        builder.Connect(sel.get_output_port(), grav.get_input_port())
     builder.Connect(grav.get_output_port(), plant.get_actuation_input_port())
 
     # --- slide (pneumatic cylinder)
@@ -349,9 +367,14 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
 
     X_TD = tool_frame_offsets(truth.tool_errors_m)["driver_axis"]
     hole_ids = [h.id for h in truth.panel.holes if h.id in truth.drilled]
-    bit = builder.AddNamedSystem("sim.bit_truth", BitTruth(
-        plant, "tool_flange", X_TD, {k: truth.hole_xyz_W[k] for k in hole_ids},
-        {h.id: h.size for h in truth.panel.holes}, truth.faults, coupon, SLIDE_STROKE))
+    bit_args = ("tool_flange", X_TD, {k: truth.hole_xyz_W[k] for k in hole_ids},
+                {h.id: h.size for h in truth.panel.holes}, truth.faults, coupon, SLIDE_STROKE)
+    if board is None:
+        bit = builder.AddNamedSystem("sim.bit_truth", BitTruth(plant, *bit_args))
+    else:
+        from .board_plant import make_board_bit_truth
+
+        bit = builder.AddNamedSystem("sim.bit_truth", make_board_bit_truth(plant, board, truth, bit_args))
     builder.Connect(plant.get_body_poses_output_port(), bit.GetInputPort("body_poses"))
     builder.Connect(sdemux.get_output_port(0), bit.GetInputPort("slide_position"))
     process = builder.AddNamedSystem("driver.process", ScrewdriverProcess(seed=scenario.random_seed))
@@ -368,6 +391,10 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     builder.ExportOutput(bit.GetOutputPort("bit_hole"), "sim.bit_hole")
     builder.ExportOutput(bit.GetOutputPort("lateral_error_mm"), "sim.lateral_error_mm")
     builder.ExportOutput(bit.GetOutputPort("marks"), "sim.marks")
+    if board is not None:        # the board's friction and the screwdriver's wrench on it; sim.board_pose
+        from .board_plant import connect_loose_board
+
+        connect_loose_board(builder, plant, board, truth, bit, process, sdemux.get_output_port(0), scenario.plant_config.time_step)
     # marks pressed on the coupon appear in later camera frames
     pose = builder.AddNamedSystem("camera.true_pose", BodyFramePose(int(tool_body.index()), X_TC))
     builder.Connect(plant.get_body_poses_output_port(), pose.get_input_port())

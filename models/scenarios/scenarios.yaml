@@ -56,3 +56,23 @@ faults:
     - {kind: dropped_frame, index: 22}
     - {kind: laser_dropout, index: 4}
   random_seed: 1
+
+# The paper's plate lying loose on a steel carrier, no fixture: the screwdriver's torque,
+# press force and off-centre landings move it until screws hold it (cell/board.py documents
+# every number). Otherwise the default cell. The controller measures the drift with its own
+# photos and laser and copes (cell/steps/drift.py); the screw order anchors the board first
+# (planning/anchoring.py). Derive variants with base: unfixtured.
+unfixtured:
+  base: default
+  board:
+    fixtured: false
+    friction: {static: 0.20, kinetic: 0.15}
+    press_force_N: 30.0
+
+# The same loose plate with the quarter-resolution camera: tests and quick studies.
+unfixtured_fast:
+  base: fast
+  board:
+    fixtured: false
+    friction: {static: 0.20, kinetic: 0.15}
+    press_force_N: 30.0

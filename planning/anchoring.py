@@ -1,0 +1,166 @@
+"""Screw order for a board with no fixture: pin it first, then keep the tour.
+
+A loose board turns under a tightening torque M when M exceeds what holds it: carrier friction
+under its weight and the bit's press force, plus the grip of the screws already tight. For a
+pure couple the holding couple is min over centres c of sum_i c_i |p_i - c| (+ the tightened
+screws' torsional grip): every friction point slides at |p_i - c| omega about c, so this is a
+Fermat-Weber problem (``breakaway_couple_Nm``). One tight screw is a pivot (its lateral grip
+puts c on it, only its torsional grip and the carrier's friction about it remain); two far-apart
+tight screws lock the board (their lateral grip times their distance).
+
+``anchored_order`` is a pure function of the holes, a base order (the cycle-time tour) and the
+board model (``BoardModel``, numbers from ``cell.board``): the first screw is the one the board
+holds best (smallest M / hold, ties to the tour's start), the second the farthest from it that
+holds, and then the tour, deferring any hole predicted to turn the board until more screws
+hold it. It reports what the order buys (predicted slips, worst torque-to-hold ratio) and costs
+(extra travel and time against the base order), both for the base order and for its own.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TRAVEL_MM_PER_S = 250.0      # tool travel between stops (the arm's point-to-point average on the plate)
+PHOTO_VISIT_S = 1.0          # an extra sub-area photo: settle, frame, detection and registration
+
+
+@dataclass
+class BoardModel:
+    """What the planner knows about the loose board (SI units, board frame {F} in m)."""
+    width_m: float
+    height_m: float
+    weight_N: float
+    mu_static: float
+    press_force_N: float
+    torque_Nm: dict              # screw size -> couple its tightening puts into the board
+    grip: dict                   # screw size -> (lateral N, torsional N m) of a tight screw
+    cell_m: float = 0.025
+
+
+@dataclass
+class AnchorPlan:
+    order: list
+    report: dict = field(default_factory=dict)
+
+
+def breakaway_couple_Nm(points, caps, iterations: int = 200):
+    """min over c of sum_i caps_i |p_i - c| and the minimiser c (Weiszfeld, fixed budget; a
+    point heavier than the others' pull is the minimiser itself, checked explicitly)."""
+    P = np.asarray(points, float).reshape(-1, 2)
+    w = np.asarray(caps, float).reshape(-1)
+
+    def cost(c):
+        return float(np.sum(w * np.hypot(P[:, 0] - c[0], P[:, 1] - c[1])))
+
+    c = (w[:, None] * P).sum(0) / w.sum()
+    for _ in range(iterations):
+        d = np.maximum(np.hypot(P[:, 0] - c[0], P[:, 1] - c[1]), 1e-12)
+        c_new = (w[:, None] * P / d[:, None]).sum(0) / (w / d).sum()
+        done = np.hypot(*(c_new - c)) < 1e-10
+        c = c_new
+        if done:
+            break
+    best, centre = cost(c), c
+    heavy = np.argsort(-w)[:64]      # candidates for a non-smooth minimum at a point
+    for k in heavy:
+        v = cost(P[k])
+        if v < best:
+            best, centre = v, P[k]
+    return best, np.asarray(centre)
+
+
+def support_grid(model: BoardModel):
+    nx, ny = max(1, round(model.width_m / model.cell_m)), max(1, round(model.height_m / model.cell_m))
+    xs = (np.arange(nx) + 0.5) * model.width_m / nx
+    ys = (np.arange(ny) + 0.5) * model.height_m / ny
+    P = np.array([(x, y) for y in ys for x in xs])
+    return P, np.full(len(P), model.weight_N / len(P))
+
+
+def holding_couple_Nm(model: BoardModel, xy_m, sizes, k: int, pinned=()):
+    """The couple that holds the board while hole k is tightened with holes ``pinned`` tight."""
+    P, n = support_grid(model)
+    pts, caps, torsion = [P], [model.mu_static * n], 0.0
+    xy_m = np.asarray(xy_m, float).reshape(-1, 2)
+    if model.press_force_N > 0:
+        pts.append(xy_m[k][None, :])
+        caps.append([model.mu_static * model.press_force_N])
+    for j in pinned:
+        lat, tor = model.grip[sizes[j]]
+        pts.append(xy_m[j][None, :])
+        caps.append([lat])
+        torsion += tor
+    tau, c = breakaway_couple_Nm(np.vstack(pts), np.concatenate(caps))
+    return tau + torsion, c
+
+
+def slip_ratios(model: BoardModel, xy_m, sizes, order) -> list:
+    """M / hold at each screw of ``order`` (indices), every earlier screw tight."""
+    out, pinned = [], []
+    for k in order:
+        tau, _ = holding_couple_Nm(model, xy_m, sizes, k, pinned)
+        out.append(model.torque_Nm[sizes[k]] / tau)
+        pinned.append(k)
+    return out
+
+
+def path_mm(xy_mm, order) -> float:
+    P = np.asarray(xy_mm, float)[list(order)]
+    return float(np.hypot(*np.diff(P, axis=0).T).sum()) if len(P) > 1 else 0.0
+
+
+def _visits(order, photo_of):
+    return sum(1 for i, k in enumerate(order) if i == 0 or photo_of[k] != photo_of[order[i - 1]])
+
+
+def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=None, lookahead: int = 0) -> AnchorPlan:
+    """The pinning-aware order of ``base_order`` (ids). ``photo_of`` (id -> photo index), if
+    given, counts the extra photo visits in the time cost. ``lookahead`` bounds how far a
+    hole predicted to slip may be deferred (0: any distance)."""
+    index = {h: i for i, h in enumerate(ids)}
+    base = [index[h] for h in base_order]
+    xy_mm = np.asarray(xy_mm, float).reshape(-1, 2)
+    xy = xy_mm * 1e-3
+    if not base:
+        return AnchorPlan([], {})
+    pos = {k: n for n, k in enumerate(base)}
+    first_ratio = {k: model.torque_Nm[sizes[k]] / holding_couple_Nm(model, xy, sizes, k)[0] for k in base}
+    first = min(base, key=lambda k: (max(first_ratio[k], 1.0), pos[k] if first_ratio[k] < 1 else first_ratio[k]))
+    order = [first]
+    rest = [k for k in base if k != first]
+    if rest:
+        def second_key(k):
+            r = model.torque_Nm[sizes[k]] / holding_couple_Nm(model, xy, sizes, k, [first])[0]
+            return (r >= 1.0, -np.hypot(*(xy[k] - xy[first])))
+        second = min(rest, key=second_key)
+        order.append(second)
+        rest.remove(second)
+    while rest:
+        pick = None
+        limit = len(rest) if lookahead <= 0 else min(len(rest), lookahead)
+        for k in rest[:limit]:
+            tau, _ = holding_couple_Nm(model, xy, sizes, k, order)
+            if model.torque_Nm[sizes[k]] < tau:
+                pick = k
+                break
+        pick = rest[0] if pick is None else pick
+        order.append(pick)
+        rest.remove(pick)
+    report = {"base": _cost(model, xy, xy_mm, sizes, base, photo_of, ids),
+              "anchored": _cost(model, xy, xy_mm, sizes, order, photo_of, ids),
+              "anchors": [ids[order[0]], ids[order[1]]] if len(order) > 1 else [ids[order[0]]]}
+    b, a = report["base"], report["anchored"]
+    report["extra_travel_mm"] = a["travel_mm"] - b["travel_mm"]
+    report["extra_time_s"] = a["time_s"] - b["time_s"]
+    return AnchorPlan([ids[k] for k in order], report)
+
+
+def _cost(model, xy, xy_mm, sizes, order, photo_of, ids):
+    r = slip_ratios(model, xy, sizes, order)
+    visits = _visits([ids[k] for k in order], photo_of) if photo_of else 0
+    travel = path_mm(xy_mm, order)
+    return {"predicted_slips": int(sum(x >= 1.0 for x in r)), "worst_torque_to_hold": float(max(r)),
+            "first_slip": next((ids[k] for k, x in zip(order, r) if x >= 1.0), None),
+            "travel_mm": travel, "photo_visits": visits,
+            "time_s": travel / TRAVEL_MM_PER_S + visits * PHOTO_VISIT_S}

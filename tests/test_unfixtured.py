@@ -1,0 +1,157 @@
+"""The unfixtured board (issue 13): drift physics against hand calculations, the pinning
+logic, bad scenario values, and a short loose-board run."""
+import math
+
+import numpy as np
+import pytest
+
+from cell.board import (Board, CarrierFriction, G, board_inertia, board_mass_kg, clamp_force_N, friction_step,
+                        holding_couple_Nm, pin_grip)
+from models.errors import InputError
+from models.panel import load_panel
+from models.screw_sizes import SCREW_SIZES
+from models import PANELS_DIR
+
+PAPER = load_panel(PANELS_DIR / "paper_plate.yaml")
+
+
+def _F(p, q):
+    """Integral of |r| over the rectangle [0, p] x [0, q] (closed form)."""
+    d = math.hypot(p, q)
+    return (2 * p * q * d + p ** 3 * math.log((q + d) / p) + q ** 3 * math.log((p + d) / q)) / 6.0
+
+
+def _mean_distance(W, H, x, y):
+    """Mean distance from the point (x, y) over a W x H rectangle (four corner rectangles)."""
+    return sum(_F(a, b) for a in (x, W - x) for b in (y, H - y)) / (W * H)
+
+
+def test_support_friction_couple_matches_the_hand_calculation():
+    # no press force: the board turns about its centre; couple = mu W mean distance from the centre
+    b = Board(fixtured=False, press_force_N=0.0, support_cell_mm=5.0)
+    W, H = 0.5, 0.2
+    m = board_mass_kg(PAPER, b)
+    assert m == pytest.approx(2700 * 0.5 * 0.2 * 0.008)
+    tau, c = holding_couple_Nm(PAPER, b, "P205")
+    hand = b.friction.static * m * G * _mean_distance(W, H, W / 2, H / 2)
+    assert tau == pytest.approx(hand, rel=2e-3)
+    assert np.allclose(c, [W / 2, H / 2], atol=2e-3)
+    # with the bit pressing at the hole (press force above the weight) it turns about the hole
+    b2 = Board(fixtured=False, press_force_N=30.0, support_cell_mm=5.0)
+    h = PAPER.hole("P100")
+    tau2, c2 = holding_couple_Nm(PAPER, b2, "P100")
+    assert np.allclose(c2 * 1e3, [h.x_mm, h.y_mm], atol=0.5)
+    hand2 = b2.friction.static * m * G * _mean_distance(W, H, h.x_mm * 1e-3, h.y_mm * 1e-3)
+    assert tau2 == pytest.approx(hand2, rel=2e-3)
+
+
+def _turn(b, couple, seconds=0.2, h=0.002):
+    """Integrate the board under a constant couple at its centre with the friction step the
+    plant applies (no press force): final yaw, rad."""
+    from cell.board import support_cells
+
+    m, Izz, c = board_inertia(PAPER, b)
+    A = np.diag([m, m, Izz]) / h
+    P, n = support_cells(PAPER, b)
+    V, th = np.zeros(3), 0.0
+    for _ in range(int(seconds / h)):
+        moving = abs(V[2]) > 1e-4
+        mu = b.friction.kinetic if moving else b.friction.static
+        R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+        V_free = V + np.linalg.solve(A, [0.0, 0.0, couple])
+        V = friction_step(V, V_free, A, (P - c) @ R.T, mu * n)
+        th += h * V[2]
+    return th
+
+
+def test_one_screw_torque_against_support_friction():
+    """An M2 (0.35 N m) does not turn the paper plate on its carrier, an M5 (4.5 N m) does:
+    the breakaway couple by hand is mu m g x mean distance = 0.2 x 21.2 N x 0.141 m = 0.60 N m."""
+    b = Board(fixtured=False, press_force_N=0.0, support_cell_mm=10.0)
+    m = board_mass_kg(PAPER, b)
+    breakaway = b.friction.static * m * G * _mean_distance(0.5, 0.2, 0.25, 0.1)
+    assert breakaway == pytest.approx(0.599, abs=0.002)
+    assert abs(_turn(b, -SCREW_SIZES["M2"].target_torque_Nm)) < 1e-6          # held (creep < 1 urad)
+    assert abs(_turn(b, -0.95 * breakaway)) < 1e-6
+    th = _turn(b, -SCREW_SIZES["M5"].target_torque_Nm, seconds=0.05)
+    # slipping: I theta'' = M - mu_k m g r_mean (hand), theta = a t^2 / 2
+    Izz = board_inertia(PAPER, b)[1]
+    kin = b.friction.kinetic * m * G * _mean_distance(0.5, 0.2, 0.25, 0.1)
+    hand = -0.5 * (4.5 - kin) / Izz * 0.05 ** 2
+    assert th == pytest.approx(hand, rel=0.05)
+
+
+def test_clamp_force_and_pin_grip_follow_vdi2230():
+    from quality.process_model import vdi2230_torque_Nm
+
+    F = clamp_force_N("M3")
+    s = SCREW_SIZES["M3"]
+    hand = 1.0 / ((0.16 * s.pitch_mm + 0.58 * s.d2_mm * 0.12 + 0.12 * s.dkm_mm / 2) * 1e-3)
+    assert F == pytest.approx(hand)
+    assert vdi2230_torque_Nm(F, "M3") == pytest.approx(1.0)
+    lat, tor = pin_grip("M3", Board(fixtured=False))
+    assert lat == pytest.approx((0.12 + 0.20) * F)
+    assert tor == pytest.approx(lat * s.dkm_mm / 2 * 1e-3)
+
+
+def test_one_screw_is_a_pivot_two_far_apart_lock_the_board():
+    b = Board(fixtured=False)
+    free, _ = holding_couple_Nm(PAPER, b, "P205")
+    pivot, c1 = holding_couple_Nm(PAPER, b, "P205", pinned=["P100"])
+    h = PAPER.hole("P100")
+    assert np.allclose(c1 * 1e3, [h.x_mm, h.y_mm], atol=0.5)        # it turns about the tight screw
+    locked, _ = holding_couple_Nm(PAPER, b, "P205", pinned=["P100", "P109"])
+    assert locked > 20 * SCREW_SIZES["M5"].target_torque_Nm > pivot > free
+    near, _ = holding_couple_Nm(PAPER, b, "P205", pinned=["P100", "P101"])
+    assert near < locked                                          # two close screws lock less
+
+
+def test_anchored_order_pins_first_and_reports_both():
+    from cell.board import anchor_model
+    from planning.anchoring import anchored_order, slip_ratios
+    from planning.sequence import row_by_row
+
+    ids = [h.id for h in PAPER.holes]
+    sizes = [h.size for h in PAPER.holes]
+    xy = PAPER.xy()
+    model = anchor_model(PAPER, Board(fixtured=False))
+    row = [ids[i] for i in row_by_row(xy)]
+    # the row order from the M5 of the first row on: its first screw turns the loose plate
+    row = row[5:] + row[:5]
+    plan = anchored_order(ids, xy, sizes, row, model)
+    assert sorted(plan.order) == sorted(row)
+    a, b = plan.order[:2]
+    ia, ib = ids.index(a), ids.index(b)
+    r = slip_ratios(model, xy * 1e-3, sizes, [ids.index(h) for h in plan.order])
+    assert r[0] < 1 and r[1] < 1                                  # the anchors themselves hold
+    assert np.hypot(*(xy[ia] - xy[ib])) > 0.6 * PAPER.width_mm    # far apart
+    rep = plan.report
+    assert rep["anchored"]["predicted_slips"] == 0 < rep["base"]["predicted_slips"]
+    assert rep["extra_travel_mm"] == pytest.approx(rep["anchored"]["travel_mm"] - rep["base"]["travel_mm"])
+    assert rep["extra_time_s"] > 0
+
+
+@pytest.mark.parametrize("text, field", [
+    ("board: {fixtured: false, mass_kg: -1.0}", "board.mass_kg"),
+    ("board: {fixtured: false, friction: {static: 1.8}}", "board.friction.static"),
+    ("board: {fixtured: false, friction: {static: 0.2, kinetic: 0.3}}", "board.friction.kinetic"),
+    ("board: {fixtured: false, friction: {static: -0.1}}", "board.friction.static"),
+    ("board: {fixtured: false, press_force_N: -5}", "board.press_force_N"),
+    ("board: {torque_reaction: sideways}", "board.torque_reaction"),
+])
+def test_bad_board_values_are_one_line_errors(text, field):
+    from cell.scenario import load_scenario
+
+    with pytest.raises(InputError) as e:
+        load_scenario("unfixtured_fast", text=text)
+    msg = str(e.value)
+    assert field in msg and "\n" not in msg and "--scenario-text" in msg
+
+
+def test_unfixtured_scenarios_load_and_default_stays_fixtured():
+    from cell.scenario import load_scenario
+
+    assert load_scenario("default").board.fixtured
+    s = load_scenario("unfixtured")
+    assert not s.board.fixtured and s.board.friction == CarrierFriction(0.20, 0.15)
+    assert load_scenario("unfixtured_fast").camera.width == 916
