@@ -58,6 +58,15 @@ class CellProgram(ProgramBase):
                     "fov_mm": list(self.cfg.fov_mm), "holes_todo": len(self.todo(plan))})
         order = {h: i for i, h in enumerate(plan.sequence)}
         todo = self.todo(plan)
+        board = getattr(self.cfg, "board", None)
+        if board is not None and not board.fixtured:    # a loose board: its order, drift checks (cell.steps.drift)
+            from .steps.drift import loose_board_holes
+            from .steps.positioning import SubareaView
+
+            yield from loose_board_holes(self, plan, todo, {"work_hole": self.work_hole, "framing": three_point_framing,
+                                                            "view": SubareaView})
+            yield Emit({"type": "done", "compute_s": self.compute_s})
+            return
         for pi in plan.photo_order:
             photo = plan.photos[pi]
             members = sorted((h for h in photo.hole_ids if h in todo), key=order.get)
@@ -105,5 +114,6 @@ class CellProgram(ProgramBase):
         q = yield from precise(self, hole, target, rec)
         if q is None:
             return
+        self.last_camera_q = q       # the converged camera stop: where the hole was found (cell.steps.drift)
         if (yield from feed(self, hole, q, rec)):
             yield from screw(self, hole, q, rec)

@@ -54,6 +54,8 @@ class ControllerConfig:
     holes: tuple = ()                   # screw only these ids (plan order); empty = all
     max_holes: int = 0
     latency: Latency = field(default_factory=Latency)
+    board: object = None                # cell.board.Board: fixtured, or loose with its nominal friction and mass
+    sequence: str = "optimised"         # optimised | row (the paper's order)
 
     @property
     def mm_per_px(self) -> float:

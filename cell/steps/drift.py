@@ -1,0 +1,249 @@
+"""The loose board: the controller measures its drift with its own sensors and copes.
+
+A board with no fixture turns when a tightening torque beats its friction (``cell.board``),
+so every hole photographed before a tightening may have moved by the time it is screwed. The
+controller keeps an estimate of the board's rigid motion in its plate frame {F} (rotation and
+translation, ``BoardEstimate``), fitted to what it measured: each hole's position at the end of
+its precise positioning (the servo's converged camera stop), the screws already tight (a tight
+screw does not move: the board turns about it) and the holes of every sub-area photo.
+
+Per hole (``loose_board_holes``, called by the program in place of its per-photo loop):
+
+1. The order: the pinning-aware order (``planning.anchoring``) for ``sequence: optimised``, the
+   paper's row order for ``row`` (or ``board.order`` forcing either, or ``plan`` for the tour).
+2. A sub-area photo is registered around where the estimate puts the holes now (its bound
+   covers only what is still unknown).
+3. After a tightening that may have moved the board -- the controller's own board model
+   predicts a torque above ``SUSPECT_RATIO`` of the holding couple, or the screw was reversed
+   -- the next hole is re-photographed before it is positioned, and the estimate refitted.
+4. A re-photo that cannot be registered (the board moved beyond its bound) re-frames the plate
+   with the laser (three-point framing) and photographs again; a hole still not found is
+   given up, never guessed. The precise positioning right before each screw keeps its 2 mm
+   bound and identity check, so a hole that moved out from under the bit is never screwed.
+
+Each hole record gets ``measured_drift``: where the hole was found against where the estimate
+before it put it and against the drawing in the framed {F} (mm), and whether it was re-photographed.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..controller import Emit, Move
+from .base import ProgramBase, ProgramError
+
+SUSPECT_RATIO = 0.5          # model torque / holding couple above which a tightening may have moved the board
+SUBAREA_BOUND_MM = 7.5       # as cell.steps.positioning: what a sub-area photo may be off by
+REFRAME_ROTATION_DEG = 2.0   # an estimated turn beyond this re-frames the plate before the next photo
+
+
+def _kabsch(P, Q, w=None):
+    """(theta, t) of the rigid 2-D map P -> Q (rows), least squares."""
+    P, Q = np.asarray(P, float), np.asarray(Q, float)
+    w = np.ones(len(P)) if w is None else np.asarray(w, float)
+    if len(P) == 1:
+        return 0.0, Q[0] - P[0]
+    cp, cq = (w[:, None] * P).sum(0) / w.sum(), (w[:, None] * Q).sum(0) / w.sum()
+    a, b = P - cp, Q - cq
+    s = (w * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])).sum()
+    c = (w * (a * b).sum(1)).sum()
+    th = math.atan2(s, c)
+    R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    return th, cq - R @ cp
+
+
+class BoardEstimate:
+    """p_now = R(theta) p + t for a drawing point p (mm, in the framed {F})."""
+
+    def __init__(self):
+        self.theta, self.t = 0.0, np.zeros(2)
+        self.pins = {}             # hole id -> (drawing xy, measured xy) when it was tightened
+        self.latest = {}           # hole id -> (drawing xy, measured xy): measured since the last tightening
+
+    def __call__(self, p):
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        p = np.asarray(p, float)
+        return np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]]) + self.t
+
+    def refit(self):
+        pairs = list(self.pins.values()) + list(self.latest.values())
+        if pairs:
+            self.theta, self.t = _kabsch([p for p, _ in pairs], [q for _, q in pairs])
+
+    def moved(self):
+        """A tightening happened: what was measured before it is stale (tight screws are not)."""
+        self.latest = {}
+
+    def reframed(self, X_old, X_new):
+        """The plate was framed again: carry the tight screws' positions into the new {F}."""
+        M = X_new.inverse() @ X_old
+        for k, (p, q) in list(self.pins.items()):
+            self.pins[k] = (p, (M @ np.r_[q * 1e-3, 0.0])[:2] * 1e3)
+        self.latest = {}
+        self.theta, self.t = 0.0, np.zeros(2)
+        self.refit()
+
+
+def screw_order(b: ProgramBase, plan, todo) -> tuple[list, dict]:
+    """The loose board's screw order and the anchoring report."""
+    from planning.anchoring import anchored_order
+    from planning.sequence import row_by_row
+
+    from ..board import anchor_model
+
+    board, panel = b.cfg.board, b.panel
+    mode = board.order if board.order != "auto" else ("row" if b.cfg.sequence == "row" else "anchored")
+    ids = [h.id for h in panel.holes]
+    xy = panel.xy()
+    if mode == "row":
+        keep = set(todo)
+        return [ids[i] for i in row_by_row(xy) if ids[i] in keep], {"mode": "row"}
+    if mode == "plan":
+        return list(todo), {"mode": "plan"}
+    photo_of = _photo_of(plan)
+    ap = anchored_order(ids, xy, [h.size for h in panel.holes], list(todo), anchor_model(panel, board), photo_of)
+    return ap.order, {"mode": "anchored", **ap.report}
+
+
+def _photo_of(plan) -> dict:
+    out = {}
+    for pi in plan.photo_order:
+        for h in plan.photos[pi].hole_ids:
+            out.setdefault(h, int(pi))
+    return out
+
+
+def visits(order, photo_of):
+    """Consecutive holes of one photo share its sub-area photo."""
+    out = []
+    for h in order:
+        if out and out[-1][0] == photo_of[h]:
+            out[-1][1].append(h)
+        else:
+            out.append((photo_of[h], [h]))
+    return out
+
+
+def _photo(b: ProgramBase, est: BoardEstimate, pi, centre_mm, steps, label="photo"):
+    """A sub-area photo where the estimate puts this part of the board now."""
+    SubareaView = steps["view"]
+    c0 = np.asarray(centre_mm, float)
+    c = est(c0)
+    b.q = yield from b.camera_q(c, b.q)
+    yield Move(b.q, label=label)
+    b.notes = []
+    shift = c - c0
+    dets, reg, _ = yield from b.look(c, bound_mm=SUBAREA_BOUND_MM, correction=shift)
+    return SubareaView(int(pi), c, dets, reg, b.orient, [f"sub-area photo {pi}: {n}" for n in b.notes])
+
+
+def _reframe(b: ProgramBase, est: BoardEstimate, why: str, steps):
+    X_old = b.k.X_WF
+    q = yield from b.camera_q((b.panel.width_mm / 2, b.panel.height_mm / 2), b.q, orient=1)
+    b.orient = 1
+    yield Move(q, label="home")
+    b.q = yield from steps["framing"](b, q)
+    est.reframed(X_old, b.k.X_WF)
+    b.log(f"board drift: re-framed with the laser ({why})")
+    return b.q
+
+
+def _fresh_view(b, est, pi, centre, hid, stats, why, steps):
+    """A re-photo around hole ``hid``; re-frames with the laser if it cannot be registered."""
+    from perception.registration import target_identity_check
+
+    hole = b.panel.hole(hid)
+    at = np.array([hole.x_mm, hole.y_mm])
+    view = yield from _photo(b, est, pi, at, steps, label="rephoto")
+    stats["rephotos"] += 1
+    chk = target_identity_check(view.reg, hid, view.dets, b.centre)
+    if not chk.ok:
+        yield from _reframe(b, est, f"{why}; re-photo: {chk.reason}", steps)
+        stats["reframes"] += 1
+        view = yield from _photo(b, est, pi, at, steps, label="rephoto")
+        view.notes.append(f"board drift: plate re-framed with the laser before {hid}")
+        chk = target_identity_check(view.reg, hid, view.dets, b.centre)
+    if chk.ok:
+        est.latest[hid] = (at, b.position_of(view.dets[chk.detection_index], view.centre_mm, view.orient))
+        est.refit()
+    view.notes.append(f"board drift: re-photographed before {hid} ({why})")
+    return view
+
+
+def loose_board_holes(b: ProgramBase, plan, todo, steps: dict):
+    """The holes of a loose board: order, photos, drift checks; emits one record per hole.
+    ``steps`` are the program's own: ``work_hole(view, hid, carry)`` (its per-hole steps),
+    ``framing(b, q)`` (three-point framing) and ``view`` (the sub-area view type), so that this
+    step imports no other step."""
+    work_hole = steps["work_hole"]
+    order, report = screw_order(b, plan, todo)
+    yield Emit({"type": "anchoring", "order": list(order), **report})
+    photo_of = _photo_of(plan)
+    est = BoardEstimate()
+    model, sizes = _model(b)
+    stats = {"rephotos": 0, "reframes": 0}
+    suspect, why = False, ""
+    for pi, members in visits(order, photo_of):
+        centre = plan.photos[pi].center_mm
+        if abs(math.degrees(est.theta)) > REFRAME_ROTATION_DEG:
+            yield from _reframe(b, est, f"estimated turn {math.degrees(est.theta):.2f} deg", steps)
+            stats["reframes"] += 1
+        view = yield from _photo(b, est, pi, centre, steps)
+        carry = view.notes
+        for hid in members:
+            hole = b.panel.hole(hid)
+            p = np.array([hole.x_mm, hole.y_mm])
+            before = est(p)
+            rephoto = False
+            if suspect:
+                view = yield from _fresh_view(b, est, pi, centre, hid, stats, why, steps)
+                carry = list(carry) + view.notes
+                rephoto = True
+            predicted = est(p)
+            b.last_camera_q = None
+            rec = yield from work_hole(view, hid, carry)
+            carry = []
+            found = None
+            if b.last_camera_q is not None:
+                X = b.k.X_WF.inverse().GetAsMatrix4() @ b.kin.tool_pose_W("camera_optical", b.last_camera_q)
+                found = X[:2, 3] * 1e3
+            rec["measured_drift"] = {
+                "estimate_mm": float(np.hypot(*(before - p))), "found_vs_drawing_mm": None if found is None else float(np.hypot(*(found - p))),
+                "found_vs_estimate_mm": None if found is None else float(np.hypot(*(found - predicted))),
+                "rephoto": rephoto, "board_turn_deg": math.degrees(est.theta)}
+            if found is not None:
+                est.latest[hid] = (p, found)
+            tightened = rec.get("verdict") is not None
+            if tightened:
+                ratio = model.torque_Nm[hole.size] / _hold(model, b, sizes, hid, list(est.pins))
+                if rec["result"] == "ok" and found is not None:
+                    est.pins[hid] = (p, found)
+                est.refit()
+                est.moved()
+                suspect = ratio >= SUSPECT_RATIO or rec["result"] != "ok"
+                why = (f"{hid} tightened at {ratio:.2f} of the holding couple" if rec["result"] == "ok"
+                       else f"{hid} reversed")
+                rec["measured_drift"]["torque_to_hold"] = float(ratio)
+            else:
+                est.refit()
+            yield Emit(rec)
+    yield Emit({"type": "drift_checks", **stats})
+
+
+def _model(b):
+    from ..board import anchor_model
+
+    return anchor_model(b.panel, b.cfg.board), {h.id: h.size for h in b.panel.holes}
+
+
+def _hold(model, b, sizes, hid, pins):
+    from planning.anchoring import holding_couple_Nm
+
+    ids = [h.id for h in b.panel.holes]
+    xy = b.panel.xy() * 1e-3
+    s = [sizes[i] for i in ids]
+    return holding_couple_Nm(model, xy, s, ids.index(hid), [ids.index(p) for p in pins])[0]
+
+
+__all__ = ["BoardEstimate", "loose_board_holes", "screw_order", "visits", "ProgramError"]
