@@ -22,7 +22,8 @@ The physics (every number with its source; the scenario block ``board:``, ``Boar
   200 N, ``models.end_effector.SLIDE_EFFORT``). (3) A lateral force while the bit rests on the
   countersink flank before the thread starts: F = N_p tan(45 deg - atan(muK)) = 0.79 N_p on a
   90 deg countersink (a wedge with friction), pushing the hole under the bit, ramped over the
-  first ``CENTRING_RAMP_MM`` of offset (the screw tip's rounding).
+  first ``CENTRING_RAMP_MM`` = 0.1 mm of offset (the screw tip's rounding; a stiffer ramp is
+  unstable at the plant's explicit 2 ms step: k = 0.79 N_p / 0.1 mm gives omega h ~ 1).
 * **What holds it.** Carrier friction under weight and press force, and each tightened screw:
   its clamp force F_V = M_A / (0.16 P + 0.58 d2 muG + muK Dkm/2) (VDI 2230, the process
   model's own relation at the target torque, e.g. 1.9 kN for an M3 at 1.0 Nm) presses the board
@@ -56,7 +57,7 @@ from models.errors import InputError
 from planning.anchoring import BoardModel, breakaway_couple_Nm  # noqa: F401 (the Fermat-Weber holding couple)
 
 G = 9.81
-CENTRING_RAMP_MM = 0.02        # the lateral force reaches its full value over this offset
+CENTRING_RAMP_MM = 0.10        # the lateral force reaches its full value over this offset (stable at the 2 ms step)
 COUNTERSINK_HALF_ANGLE_DEG = 45.0
 EPS_V = 1e-7                   # m/s: friction regularisation (creep bound of a stuck board)
 REST_V = 1e-5                  # m/s: below this the board is at rest (static friction applies)
@@ -244,3 +245,15 @@ def drift_summary(scenario, records) -> dict:
     return {"mean": float(np.mean(per)) if per else None, "max": float(np.max(per)) if per else None,
             "final_max": last[-1] if last else None, "fixtured": False, "n": len(per),
             "final_pose": poses[-1] if poses else None}
+
+
+def plate_pose_W(X_WF0, panel, pose):
+    """{F} in the world for a board pose (dx, dy mm of the centre in the placed {F}, yaw deg):
+    the board turned about its centre, then moved."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    th = math.radians(pose[2])
+    c = np.array([panel.width_mm / 2, panel.height_mm / 2, 0.0]) * 1e-3
+    R = np.array([[math.cos(th), -math.sin(th), 0], [math.sin(th), math.cos(th), 0], [0, 0, 1.0]])
+    p = c + np.array([pose[0] * 1e-3, pose[1] * 1e-3, 0.0]) - R @ c
+    return X_WF0 @ RigidTransform(RotationMatrix(R), p)

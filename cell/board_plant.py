@@ -102,12 +102,20 @@ def add_loose_board_cell(plant, truth, board: Board):
 
 
 def exclude_carrier_contact(plant, scene_graph, h: BoardHandles):
-    """The joint carries the board's weight: no contact between the plate and the carrier."""
+    """The joint carries the board's weight and ``LooseBoard`` applies every load on it (the
+    carrier's friction, the bit's press, torque and centring): no contact forces on the plate,
+    neither from the carrier nor from the tool (whose block would otherwise shove a free plate
+    the welded one merely ignored)."""
     from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+    from pydrake.multibody.tree import BodyIndex
 
     a = GeometrySet(plant.GetCollisionGeometriesForBody(h.plate))
-    b = GeometrySet(plant.GetCollisionGeometriesForBody(h.table))
-    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(a, b))
+    others = []
+    for i in range(plant.num_bodies()):
+        body = plant.get_body(BodyIndex(i))
+        if body.index() != h.plate.index():
+            others += plant.GetCollisionGeometriesForBody(body)
+    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeBetween(a, GeometrySet(others)))
 
 
 def arm_state_selector(plant):

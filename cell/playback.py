@@ -49,15 +49,33 @@ def add_screw_objects(meshcat, truth):
         meshcat.SetProperty(f"{base}/failed", "visible", False)
 
 
-def show_screw(meshcat, visualizer, rec, t, live=False):
-    """The hole's screw (or red mark) from time t on: in the recording, and live if asked."""
+def show_screw(meshcat, visualizer, rec, t, live=False, truth=None):
+    """The hole's screw (or red mark) from time t on: in the recording, and live if asked. On
+    a loose board (the record has the board's pose) the screw sits where its hole has moved to;
+    the plate itself moves in the recording as the plant's body does."""
     hid = rec["screwed_hole_id"] if rec["result"] == "ok" and rec.get("screwed_hole_id") else rec["hole_id"]
     path = f"/results/{hid}/" + ("screw" if rec["result"] == "ok" else "failed")
+    pose = (rec.get("plate_drift") or {}).get("pose_after")
+    X = None
+    if truth is not None and pose is not None:
+        from pydrake.math import RigidTransform
+
+        from .board import plate_pose_W
+
+        X_WF = plate_pose_W(truth.X_WF_true, truth.panel, pose)
+        h = truth.panel.hole(hid)
+        up = X_WF.rotation().col(2)
+        lift = 0.002 if path.endswith("screw") else 0.0015
+        X = RigidTransform(X_WF.rotation(), X_WF @ (np.array([h.x_mm, h.y_mm, 0.0]) * 1e-3) + up * lift)
     if live:
         meshcat.SetProperty(path, "visible", True)
+        if X is not None:
+            meshcat.SetTransform(path, X)
     anim = visualizer.get_mutable_recording()
     anim.SetProperty(0, path, "visible", False)
     anim.SetProperty(anim.frame(t), path, "visible", True)
+    if X is not None:
+        anim.SetTransform(anim.frame(t), path, X)
 
 
 def publish(meshcat, visualizer, truth, path):

@@ -28,7 +28,103 @@ def write_plots(out, panel, report, records, events=None):
     _frechet(plt, d, records)
     _positioning(plt, d, records)
     _plan_map(plt, d, panel, report, records)
+    _drift(plt, d, panel, records)
     plt.close("all")
+
+
+def board_track(records):
+    """The loose board's pose over the run, (t s, dx mm, dy mm, yaw deg) rows, from the tracks
+    the log's hole records carry (``plate_drift.track``); None for a fixtured plate."""
+    rows = [p for r in records for p in ((r.get("plate_drift") or {}).get("track") or [])]
+    if not any(r.get("plate_drift") for r in records):
+        return None
+    return np.array(sorted(rows) or [[0.0, 0.0, 0.0, 0.0]], float).reshape(-1, 4)
+
+
+def max_hole_displacement_mm(panel, track):
+    """For each pose of ``track``: the largest displacement of any hole from its placed position."""
+    P = panel.xy()
+    c = np.array([panel.width_mm / 2, panel.height_mm / 2])
+    out = []
+    for _, dx, dy, th in track:
+        a = np.radians(th)
+        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+        Q = (P - c) @ R.T + c + [dx, dy]
+        out.append(float(np.hypot(*(Q - P).T).max()) if len(P) else 0.0)
+    return np.array(out)
+
+
+def _drift(plt, d, panel, records):
+    """The loose board over the run: its centre's displacement (mm) and turn (deg), the largest
+    hole displacement, and each hole's drift when its screw started."""
+    tr = board_track(records)
+    if tr is None:
+        return
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6.4))
+    a1.step(tr[:, 0], tr[:, 1], where="post", label="centre dx (mm)")
+    a1.step(tr[:, 0], tr[:, 2], where="post", label="centre dy (mm)")
+    a1.step(tr[:, 0], max_hole_displacement_mm(panel, tr), where="post", label="largest hole displacement (mm)", color="k")
+    ax = a1.twinx()
+    ax.step(tr[:, 0], tr[:, 3], where="post", color="tab:red", ls="--", label="turn (deg)")
+    ax.set_ylabel("turn (deg)", color="tab:red")
+    a1.set_xlabel("simulated time (s)")
+    a1.set_ylabel("mm")
+    a1.legend(loc="upper left", fontsize=8)
+    a1.set_title("board pose on its carrier over the run")
+    ids = [r["hole_id"] for r in records]
+    vals = [((r.get("plate_drift") or {}).get("hole_mm") or 0.0) for r in records]
+    a2.bar(range(len(ids)), vals, color=["tab:green" if r["result"] == "ok" else "tab:red" for r in records])
+    a2.set_xticks(range(len(ids)), ids, rotation=90, fontsize=7)
+    a2.set_ylabel("hole drift at its screw (mm)")
+    a2.set_xlabel("holes in screw order (green ok, red failed)")
+    fig.tight_layout()
+    _save(fig, d / "drift.png")
+
+
+def drift_comparison(runs: dict, out_png):
+    """Board pose over the run for several run folders (e.g. both screw orders), one figure:
+    largest hole displacement (mm) and turn (deg) against simulated time."""
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from models.panel import load_panel
+
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for label, folder in runs.items():
+        folder = Path(folder)
+        records = [json.loads(x) for x in (folder / "log.jsonl").read_text().splitlines() if x.strip()]
+        records = [r for r in records if r.get("type") == "hole"]
+        tr = board_track(records)
+        if tr is None:
+            tr = np.zeros((1, 4))
+        panel = load_panel(folder / "panel.yaml")
+        a1.step(tr[:, 0], max_hole_displacement_mm(panel, tr), where="post", label=label)
+        a2.step(tr[:, 0], tr[:, 3], where="post", label=label)
+    a1.set_ylabel("largest hole displacement (mm)")
+    a2.set_ylabel("board turn (deg)")
+    a2.set_xlabel("simulated time (s)")
+    a1.legend(fontsize=8)
+    a1.set_title("loose board: drift over the run by screw order")
+    fig.tight_layout()
+    _save(fig, Path(out_png))
+    plt.close(fig)
+
+
+def main(argv=None):
+    """``python -m cell.plots drift -o OUT.png LABEL=RUN_DIR ...``: the drift comparison."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m cell.plots")
+    ap.add_argument("what", choices=["drift"])
+    ap.add_argument("runs", nargs="+", help="LABEL=RUN_DIR")
+    ap.add_argument("-o", "--out", required=True)
+    a = ap.parse_args(argv)
+    drift_comparison(dict(x.split("=", 1) for x in a.runs), a.out)
+
 
 
 def _curves(plt, d, out, records):
@@ -134,3 +230,7 @@ def _plan_map(plt, d, panel, report, records):
     ax.set_xlabel("X_F (mm)")
     ax.set_ylabel("Y_F (mm)")
     _save(fig, d / "plan_map.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -180,7 +180,7 @@ class _Monitor:
                 if self.cell.visualizer is not None:
                     from .playback import show_screw
 
-                    show_screw(self.cell.meshcat, self.cell.visualizer, rec, e.get("t_emit", t), live=self.live)
+                    show_screw(self.cell.meshcat, self.cell.visualizer, rec, e.get("t_emit", t), live=self.live, truth=self.cell.truth)
                 if self.prog:
                     self.prog.update(done=self.n_done, sim_t=t)
             elif kind == "done":
