@@ -257,3 +257,55 @@ def plate_pose_W(X_WF0, panel, pose):
     R = np.array([[math.cos(th), -math.sin(th), 0], [math.sin(th), math.cos(th), 0], [0, 0, 1.0]])
     p = c + np.array([pose[0] * 1e-3, pose[1] * 1e-3, 0.0]) - R @ c
     return X_WF0 @ RigidTransform(RotationMatrix(R), p)
+
+
+def no_fixture_map(panel, b: Board, frictions, masses, order=None):
+    """For each (static friction, board mass): the screws predicted to turn the board, in the
+    anchored order (``planning.anchoring``) and in ``order`` (default: the paper's row order).
+    0 for the anchored order means no fixture is needed: every screw's torque stays below what
+    holds the board when it is tightened."""
+    import copy
+
+    from planning.anchoring import anchored_order, slip_ratios
+    from planning.sequence import row_by_row
+
+    ids, sizes, xy = [h.id for h in panel.holes], [h.size for h in panel.holes], panel.xy()
+    base = order or [ids[i] for i in row_by_row(xy)]
+    rows = []
+    for mu in frictions:
+        for m in masses:
+            bb = copy.deepcopy(b)
+            bb.friction = CarrierFriction(float(mu), float(mu) * b.friction.kinetic / b.friction.static)
+            bb.mass_kg = float(m)
+            model = anchor_model(panel, bb)
+            ap = anchored_order(ids, xy, sizes, base, model)
+            r_base = slip_ratios(model, xy * 1e-3, sizes, [ids.index(h) for h in base])
+            rows.append({"mu_static": float(mu), "mass_kg": float(m), "anchored_slips": ap.report["anchored"]["predicted_slips"],
+                         "base_slips": int(sum(x >= 1 for x in r_base)), "anchors": ap.report["anchors"]})
+    return rows
+
+
+def main(argv=None):
+    """``python -m cell.board range [--panel NAME]``: the friction and mass range over which the
+    loose board needs no fixture (the planner's holding model)."""
+    import argparse
+
+    from models import PANELS_DIR
+    from models.panel import load_panel
+
+    ap = argparse.ArgumentParser(prog="python -m cell.board")
+    ap.add_argument("what", choices=["range"])
+    ap.add_argument("--panel", default="paper_plate")
+    a = ap.parse_args(argv)
+    panel = load_panel(PANELS_DIR / f"{a.panel}.yaml")
+    mus, masses = (0.05, 0.10, 0.15, 0.20, 0.30, 0.45, 0.60), (0.5, 1.0, 2.16, 4.0, 8.0)
+    rows = no_fixture_map(panel, Board(fixtured=False), mus, masses)
+    print("screws predicted to turn the loose board: anchored order / row order")
+    print("mu_s \\ mass kg  " + "  ".join(f"{m:>9g}" for m in masses))
+    for mu in mus:
+        cells = [r for r in rows if r["mu_static"] == mu]
+        print(f"{mu:>14.2f}  " + "  ".join(f"{r['anchored_slips']:>4d} /{r['base_slips']:>3d}" for r in cells))
+
+
+if __name__ == "__main__":
+    main()

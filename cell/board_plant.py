@@ -167,6 +167,8 @@ class LooseBoard(LeafSystem):
         self._status = self.DeclareAbstractInputPort("process_status", AbstractValue.Make(object()))
         self._bit = self.DeclareAbstractInputPort("bit_hole", AbstractValue.Make({}))
         self._slide = self.DeclareVectorInputPort("slide_position", 1)
+        # the transducer's torque (ProcessStatus.torque_Nm / angle_deg are filled the other way round)
+        self._torque = self.DeclareVectorInputPort("torque_Nm", 1)
         self._st = self.DeclareAbstractState(AbstractValue.Make(BoardState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(0.01, 0.0, self._update)
         self.DeclareAbstractOutputPort("spatial_forces", lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
@@ -215,7 +217,7 @@ class LooseBoard(LeafSystem):
         w = np.zeros(3)
         phase = getattr(s, "phase", "idle")
         if phase in TURNING and getattr(s, "hole_id", "") == hid and on_hole:
-            w[2] = -float(s.torque_Nm) * reaction_share(self._sizes[hid], self._b)
+            w[2] = -float(self._torque.Eval(context)[0]) * reaction_share(self._sizes[hid], self._b)
         if on_hole and phase == "idle":
             e = np.asarray(bit.get("error_xy_mm", (0.0, 0.0)), float)          # bit rel. hole, world axes, mm
             e_F = (self._R_WF0.T @ np.r_[e * 1e-3, 0.0])[:2]
@@ -359,6 +361,7 @@ def connect_loose_board(builder, plant, h: BoardHandles, truth, bit, process, sl
     builder.Connect(process.GetOutputPort("status"), lb.GetInputPort("process_status"))
     builder.Connect(bit.GetOutputPort("bit_hole"), lb.GetInputPort("bit_hole"))
     builder.Connect(slide_position_port, lb.GetInputPort("slide_position"))
+    builder.Connect(process.GetOutputPort("torque_Nm"), lb.GetInputPort("torque_Nm"))
     builder.Connect(lb.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port())
     builder.ExportOutput(lb.GetOutputPort("pose"), "sim.board_pose")
     builder.ExportOutput(lb.GetOutputPort("X_WF"), "sim.board_X_WF")

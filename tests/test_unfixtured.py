@@ -155,3 +155,63 @@ def test_unfixtured_scenarios_load_and_default_stays_fixtured():
     s = load_scenario("unfixtured")
     assert not s.board.fixtured and s.board.friction == CarrierFriction(0.20, 0.15)
     assert load_scenario("unfixtured_fast").camera.width == 916
+
+
+def test_the_bit_centres_a_hole_it_lands_beside_and_the_plant_mass_matches():
+    """LooseBoard in the station: the plant's mass matrix for the board is diag(m, m, I_zz),
+    and the countersink flank pushes a hole the bit landed 0.085 mm beside under the bit
+    (stable, never past it), as F = 0.79 N_p beats the carrier friction mu (m g + N_p)."""
+    from cell.scenario import load_scenario
+    from cell.screwdriver_process import ProcessStatus
+    from cell.station import MakeCellStation
+
+    s = load_scenario("unfixtured_fast")
+    d = MakeCellStation(s)
+    plant, lb = d.GetSubsystemByName("plant"), d.GetSubsystemByName("sim.board")
+    h = s.plant_config.time_step
+    m, Izz, _ = board_inertia(PAPER, s.board)
+    assert np.allclose(lb.A * h, np.diag([m, m, Izz]), atol=1e-9)
+    c = lb.CreateDefaultContext()
+    x = np.zeros(plant.num_multibody_states())
+    r0 = lb._holes["P205"]
+    bit = r0 + np.array([0.08e-3, 0.03e-3])
+    lb.GetInputPort("slide_position").FixValue(c, [lb._stroke])
+    lb.GetInputPort("torque_Nm").FixValue(c, [0.0])
+    lb.GetInputPort("process_status").FixValue(c, ProcessStatus("idle", False, None, "P205", 0.0, 0.0))
+    errs = []
+    for _ in range(150):
+        q, v = x[lb._qi:lb._qi + 3], x[lb._vi:lb._vi + 3]
+        R2 = np.array([[math.cos(q[2]), -math.sin(q[2])], [math.sin(q[2]), math.cos(q[2])]])
+        e_F = bit - (q[:2] + R2 @ r0)
+        e_W = (lb._R_WF0 @ np.r_[e_F, 0.0])[:2] * 1e3
+        errs.append(np.hypot(*e_F) * 1e3)
+        lb.GetInputPort("plant_state").FixValue(c, x)
+        lb.GetInputPort("bit_hole").FixValue(c, {"hole_id": "P205", "error_mm": float(np.hypot(*e_W)), "error_xy_mm": list(e_W)})
+        g = np.zeros(3)
+        for f in lb.GetOutputPort("spatial_forces").Eval(c):   # the generalised force the plant gets
+            fF = lb._R_WF0.T @ f.F_Bq_W.translational()
+            tF = lb._R_WF0.T @ f.F_Bq_W.rotational()
+            pr = R2 @ (f.p_BoBq_B[:2] - lb._c_F)
+            g += [fF[0], fF[1], tF[2] + pr[0] * fF[1] - pr[1] * fF[0]]
+        v = v + np.linalg.solve(lb.A, g)
+        x[lb._vi:lb._vi + 3], x[lb._qi:lb._qi + 3] = v, q + h * v
+    assert errs[-1] < 0.03 and max(errs) <= errs[0] + 1e-9
+    assert np.all(np.abs(x[lb._vi:lb._vi + 3]) < 1e-9)             # it comes to rest
+
+
+def test_short_unfixtured_run_screws_its_holes_and_records_the_drift(tmp_path):
+    from cell.simulate import run_simulation
+
+    rep = run_simulation("unfixtured_fast", tmp_path / "run", progress=False, playback=False, plots=False, max_holes=2)
+    s = rep["summary"]
+    assert s["holes_done"] == 2 and s["wrong_hole"] == 0 and s["error"] is None
+    assert s["ok"] == 2
+    assert s["final_error_mm"]["max"] <= 0.05
+    drift = s["plate_drift_mm"]
+    assert drift["fixtured"] is False and drift["n"] == 2 and drift["max"] is not None
+    import json
+
+    recs = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
+    for r in recs:
+        assert r["plate_drift"]["hole_mm"] is not None and r["plate_drift"]["pose_after"] is not None
+        assert r["measured_drift"]["found_vs_drawing_mm"] is not None
