@@ -215,3 +215,28 @@ def test_short_unfixtured_run_screws_its_holes_and_records_the_drift(tmp_path):
     for r in recs:
         assert r["plate_drift"]["hole_mm"] is not None and r["plate_drift"]["pose_after"] is not None
         assert r["measured_drift"]["found_vs_drawing_mm"] is not None
+
+
+def test_board_estimate_follows_a_turn_about_the_tight_screw():
+    """The controller's estimate: holes measured before and after the board turned 1.5 deg
+    about its one tight screw; the plate frame's own error (a constant bias) cancels."""
+    from cell.steps.drift import BoardEstimate
+
+    rng = np.random.default_rng(0)
+    drawing = {f"H{i}": np.array(p, float) for i, p in enumerate([(25, 40), (75, 40), (125, 100), (300, 160), (475, 40)])}
+    bias = np.array([0.8, -0.5])                        # framing error: the same for every hole
+    est = BoardEstimate()
+    for k, p in drawing.items():
+        est.observe(k, p + bias + rng.normal(0, 0.005, 2))
+    est.pins["H0"] = est.now["H0"]
+    est.moved()
+    th = math.radians(1.5)
+    R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    pivot = drawing["H0"] + bias
+    moved = {k: R @ (p + bias - pivot) + pivot for k, p in drawing.items()}
+    est.observe("H2", moved["H2"])                      # one re-photographed hole
+    for k in ("H3", "H4"):
+        assert np.hypot(*(est.predict(k, drawing[k]) - moved[k])) < 0.05
+    assert math.degrees(est.theta) == pytest.approx(1.5, abs=0.02)
+    naive = max(np.hypot(*(drawing[k] + bias - moved[k])) for k in ("H3", "H4"))
+    assert naive > 5.0                                  # what the stale photo would have used

@@ -54,34 +54,63 @@ def _kabsch(P, Q, w=None):
 
 
 class BoardEstimate:
-    """p_now = R(theta) p + t for a drawing point p (mm, in the framed {F})."""
+    """The board's motion since the start, T: p_now = R(theta) p0 + t (mm, in the framed {F}),
+    fitted to holes measured before and after it moved. Every hole keeps its position at the
+    start (``x0``: its first measurement mapped back by the estimate of then), so the plate
+    frame's own error (framing, arm) cancels: only motion is estimated. A tight screw holds its
+    place (the board turns about it), so it pairs its start position with where it was tightened."""
 
     def __init__(self):
         self.theta, self.t = 0.0, np.zeros(2)
-        self.pins = {}             # hole id -> (drawing xy, measured xy) when it was tightened
-        self.latest = {}           # hole id -> (drawing xy, measured xy): measured since the last tightening
+        self.x0 = {}               # hole id -> position at the start (epoch 0 coordinates)
+        self.now = {}              # hole id -> measured since the last tightening
+        self.pins = {}             # hole id -> measured position when tightened (it stays there)
 
     def __call__(self, p):
         c, s = math.cos(self.theta), math.sin(self.theta)
         p = np.asarray(p, float)
         return np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]]) + self.t
 
+    def inverse(self, q):
+        c, s = math.cos(self.theta), math.sin(self.theta)
+        d = np.asarray(q, float) - self.t
+        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+    def predict(self, hid, drawing):
+        """Where hole ``hid`` is now: its start position moved by the estimate (the drawing
+        for a hole not seen yet)."""
+        return self(self.x0.get(hid, np.asarray(drawing, float)))
+
+    def observe(self, hid, m):
+        self.now[hid] = np.asarray(m, float)
+        if hid in self.x0:
+            self.refit()
+        else:
+            self.x0[hid] = self.inverse(m)
+
     def refit(self):
-        pairs = list(self.pins.values()) + list(self.latest.values())
-        if pairs:
+        pairs = [(self.x0[k], q) for k, q in self.pins.items()]
+        pairs += [(self.x0[k], q) for k, q in self.now.items() if k in self.x0 and k not in self.pins]
+        if len(pairs) >= 2:
             self.theta, self.t = _kabsch([p for p, _ in pairs], [q for _, q in pairs])
+        elif pairs:       # one point: the turn stays as estimated, the translation follows it
+            p, q = pairs[0]
+            self.t = self.t + q - self(p)
 
     def moved(self):
         """A tightening happened: what was measured before it is stale (tight screws are not)."""
-        self.latest = {}
+        self.now = {}
 
     def reframed(self, X_old, X_new):
-        """The plate was framed again: carry the tight screws' positions into the new {F}."""
-        M = X_new.inverse() @ X_old
-        for k, (p, q) in list(self.pins.items()):
-            self.pins[k] = (p, (M @ np.r_[q * 1e-3, 0.0])[:2] * 1e3)
-        self.latest = {}
-        self.theta, self.t = 0.0, np.zeros(2)
+        """The plate was framed again: every stored position into the new {F}, the motion
+        conjugated (T' = M T M^-1, the same turn)."""
+        M = (X_new.inverse() @ X_old).GetAsMatrix4()
+        R_M, t_M = M[:2, :2], M[:2, 3] * 1e3
+        conv = lambda q: R_M @ np.asarray(q, float) + t_M          # noqa: E731
+        self.x0 = {k: conv(v) for k, v in self.x0.items()}
+        self.pins = {k: conv(v) for k, v in self.pins.items()}
+        self.now = {}
+        self.t = conv(self(R_M.T @ (np.zeros(2) - t_M)))
         self.refit()
 
 
@@ -125,16 +154,21 @@ def visits(order, photo_of):
     return out
 
 
-def _photo(b: ProgramBase, est: BoardEstimate, pi, centre_mm, steps, label="photo"):
-    """A sub-area photo where the estimate puts this part of the board now."""
+def _photo(b: ProgramBase, est: BoardEstimate, pi, c0, steps, label="photo", at=None):
+    """A sub-area photo of drawing point c0 where the estimate puts it now (or at ``at``);
+    every hole its registration gives is a measurement of the board."""
     SubareaView = steps["view"]
-    c0 = np.asarray(centre_mm, float)
-    c = est(c0)
+    c0 = np.asarray(c0, float)
+    c = est(c0) if at is None else np.asarray(at, float)
     b.q = yield from b.camera_q(c, b.q)
     yield Move(b.q, label=label)
     b.notes = []
-    shift = c - c0
-    dets, reg, _ = yield from b.look(c, bound_mm=SUBAREA_BOUND_MM, correction=shift)
+    dets, reg, holes = yield from b.look(c, bound_mm=SUBAREA_BOUND_MM, correction=c - c0)
+    if not reg.refused:
+        for h in holes:
+            k = reg.detection_for(h.id)
+            if k is not None:
+                est.observe(h.id, b.position_of(dets[k], c))
     return SubareaView(int(pi), c, dets, reg, b.orient, [f"sub-area photo {pi}: {n}" for n in b.notes])
 
 
@@ -149,24 +183,20 @@ def _reframe(b: ProgramBase, est: BoardEstimate, why: str, steps):
     return b.q
 
 
-def _fresh_view(b, est, pi, centre, hid, stats, why, steps):
+def _fresh_view(b, est, pi, hid, stats, why, steps):
     """A re-photo around hole ``hid``; re-frames with the laser if it cannot be registered."""
     from perception.registration import target_identity_check
 
     hole = b.panel.hole(hid)
-    at = np.array([hole.x_mm, hole.y_mm])
-    view = yield from _photo(b, est, pi, at, steps, label="rephoto")
+    p = np.array([hole.x_mm, hole.y_mm])
+    view = yield from _photo(b, est, pi, p, steps, label="rephoto", at=est.predict(hid, p))
     stats["rephotos"] += 1
     chk = target_identity_check(view.reg, hid, view.dets, b.centre)
     if not chk.ok:
         yield from _reframe(b, est, f"{why}; re-photo: {chk.reason}", steps)
         stats["reframes"] += 1
-        view = yield from _photo(b, est, pi, at, steps, label="rephoto")
+        view = yield from _photo(b, est, pi, p, steps, label="rephoto", at=est.predict(hid, p))
         view.notes.append(f"board drift: plate re-framed with the laser before {hid}")
-        chk = target_identity_check(view.reg, hid, view.dets, b.centre)
-    if chk.ok:
-        est.latest[hid] = (at, b.position_of(view.dets[chk.detection_index], view.centre_mm, view.orient))
-        est.refit()
     view.notes.append(f"board drift: re-photographed before {hid} ({why})")
     return view
 
@@ -185,22 +215,19 @@ def loose_board_holes(b: ProgramBase, plan, todo, steps: dict):
     stats = {"rephotos": 0, "reframes": 0}
     suspect, why = False, ""
     for pi, members in visits(order, photo_of):
-        centre = plan.photos[pi].center_mm
         if abs(math.degrees(est.theta)) > REFRAME_ROTATION_DEG:
             yield from _reframe(b, est, f"estimated turn {math.degrees(est.theta):.2f} deg", steps)
             stats["reframes"] += 1
-        view = yield from _photo(b, est, pi, centre, steps)
+        view = yield from _photo(b, est, pi, plan.photos[pi].center_mm, steps)
         carry = view.notes
         for hid in members:
             hole = b.panel.hole(hid)
             p = np.array([hole.x_mm, hole.y_mm])
-            before = est(p)
-            rephoto = False
+            rephoto = bool(suspect)
             if suspect:
-                view = yield from _fresh_view(b, est, pi, centre, hid, stats, why, steps)
+                view = yield from _fresh_view(b, est, pi, hid, stats, why, steps)
                 carry = list(carry) + view.notes
-                rephoto = True
-            predicted = est(p)
+            predicted = est.predict(hid, p)
             b.last_camera_q = None
             rec = yield from work_hole(view, hid, carry)
             carry = []
@@ -208,25 +235,22 @@ def loose_board_holes(b: ProgramBase, plan, todo, steps: dict):
             if b.last_camera_q is not None:
                 X = b.k.X_WF.inverse().GetAsMatrix4() @ b.kin.tool_pose_W("camera_optical", b.last_camera_q)
                 found = X[:2, 3] * 1e3
+                est.observe(hid, found)
+            x0 = est.x0.get(hid)
             rec["measured_drift"] = {
-                "estimate_mm": float(np.hypot(*(before - p))), "found_vs_drawing_mm": None if found is None else float(np.hypot(*(found - p))),
-                "found_vs_estimate_mm": None if found is None else float(np.hypot(*(found - predicted))),
-                "rephoto": rephoto, "board_turn_deg": math.degrees(est.theta)}
-            if found is not None:
-                est.latest[hid] = (p, found)
-            tightened = rec.get("verdict") is not None
-            if tightened:
+                "hole_mm": None if x0 is None else float(np.hypot(*(est(x0) - x0))),
+                "found_vs_prediction_mm": None if found is None else float(np.hypot(*(found - predicted))),
+                "rephoto": rephoto, "board_turn_deg": math.degrees(est.theta), "board_shift_mm": est.t.tolist()}
+            suspect = False
+            if rec.get("verdict") is not None:      # it was tightened (and maybe reversed)
                 ratio = model.torque_Nm[hole.size] / _hold(model, b, sizes, hid, list(est.pins))
                 if rec["result"] == "ok" and found is not None:
-                    est.pins[hid] = (p, found)
-                est.refit()
+                    est.pins[hid] = found
                 est.moved()
                 suspect = ratio >= SUSPECT_RATIO or rec["result"] != "ok"
                 why = (f"{hid} tightened at {ratio:.2f} of the holding couple" if rec["result"] == "ok"
                        else f"{hid} reversed")
                 rec["measured_drift"]["torque_to_hold"] = float(ratio)
-            else:
-                est.refit()
             yield Emit(rec)
     yield Emit({"type": "drift_checks", **stats})
 
