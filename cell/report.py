@@ -164,5 +164,6 @@ def build_report(scenario, spec, truth, events, records, sim_t, wall, build_s, e
         "calibration": calibration_figures(truth, scenario, events),
         "framing": _last(events, "framing"),
         "plan": plan,
+        "anchoring": _last(events, "anchoring"), "drift_checks": _last(events, "drift_checks"),   # loose board only
         "holes": holes,
     }
