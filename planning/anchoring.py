@@ -10,9 +10,9 @@ tight screws lock the board (their lateral grip times their distance).
 
 ``anchored_order`` is a pure function of the holes, a base order (the cycle-time tour) and the
 board model (``BoardModel``, numbers from ``cell.board``): the first screw is the one the board
-holds best (smallest M / hold, ties to the tour's start), the second the farthest from it that
-holds, and then the tour, deferring any hole predicted to turn the board until more screws
-hold it. It reports what the order buys (predicted slips, worst torque-to-hold ratio) and costs
+the board holds (M / hold below ``RISK_RATIO``) earliest in the tour, the second the farthest
+from it that holds, and then the tour, deferring any hole that may turn the board until more
+screws hold it; a base order already safe is kept as it is. It reports what the order buys (predicted slips, worst torque-to-hold ratio) and costs
 (extra travel and time against the base order), both for the base order and for its own.
 """
 from __future__ import annotations
@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+RISK_RATIO = 0.8             # torque / holding couple above which a screw may turn the board: friction
+                             # coefficients scatter by +-20 % (VDI 2230 gives mu ranges, not values)
 TRAVEL_MM_PER_S = 250.0      # tool travel between stops (the arm's point-to-point average on the plate)
 PHOTO_VISIT_S = 1.0          # an extra sub-area photo: settle, frame, detection and registration
 
@@ -125,28 +127,27 @@ def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=No
     if not base:
         return AnchorPlan([], {})
     pos = {k: n for n, k in enumerate(base)}
-    first_ratio = {k: model.torque_Nm[sizes[k]] / holding_couple_Nm(model, xy, sizes, k)[0] for k in base}
-    first = min(base, key=lambda k: (max(first_ratio[k], 1.0), pos[k] if first_ratio[k] < 1 else first_ratio[k]))
-    order = [first]
-    rest = [k for k in base if k != first]
-    if rest:
-        def second_key(k):
-            r = model.torque_Nm[sizes[k]] / holding_couple_Nm(model, xy, sizes, k, [first])[0]
-            return (r >= 1.0, -np.hypot(*(xy[k] - xy[first])))
-        second = min(rest, key=second_key)
-        order.append(second)
-        rest.remove(second)
-    while rest:
-        pick = None
-        limit = len(rest) if lookahead <= 0 else min(len(rest), lookahead)
-        for k in rest[:limit]:
-            tau, _ = holding_couple_Nm(model, xy, sizes, k, order)
-            if model.torque_Nm[sizes[k]] < tau:
-                pick = k
-                break
-        pick = rest[0] if pick is None else pick
-        order.append(pick)
-        rest.remove(pick)
+    base_ratios = slip_ratios(model, xy, sizes, base)
+    if max(base_ratios) < RISK_RATIO:        # the base order pins the board in time: keep it
+        order = list(base)
+    else:
+        def ratio(k, pinned):
+            return model.torque_Nm[sizes[k]] / holding_couple_Nm(model, xy, sizes, k, pinned)[0]
+
+        first_ratio = {k: ratio(k, []) for k in base}
+        # the first screw: the earliest in the tour that the board holds, else the best held
+        first = min(base, key=lambda k: (first_ratio[k] >= RISK_RATIO, pos[k] if first_ratio[k] < RISK_RATIO else first_ratio[k]))
+        order = [first]
+        rest = [k for k in base if k != first]
+        if rest:       # the second: the farthest from the first that holds with it
+            second = min(rest, key=lambda k: (ratio(k, [first]) >= RISK_RATIO, -np.hypot(*(xy[k] - xy[first]))))
+            order.append(second)
+            rest.remove(second)
+        while rest:    # then the tour, deferring a screw that may turn the board until more hold it
+            limit = len(rest) if lookahead <= 0 else min(len(rest), lookahead)
+            pick = next((k for k in rest[:limit] if ratio(k, order) < RISK_RATIO), rest[0])
+            order.append(pick)
+            rest.remove(pick)
     report = {"base": _cost(model, xy, xy_mm, sizes, base, photo_of, ids),
               "anchored": _cost(model, xy, xy_mm, sizes, order, photo_of, ids),
               "anchors": [ids[order[0]], ids[order[1]]] if len(order) > 1 else [ids[order[0]]]}
@@ -160,7 +161,8 @@ def _cost(model, xy, xy_mm, sizes, order, photo_of, ids):
     r = slip_ratios(model, xy, sizes, order)
     visits = _visits([ids[k] for k in order], photo_of) if photo_of else 0
     travel = path_mm(xy_mm, order)
-    return {"predicted_slips": int(sum(x >= 1.0 for x in r)), "worst_torque_to_hold": float(max(r)),
+    return {"predicted_slips": int(sum(x >= 1.0 for x in r)), "at_risk": int(sum(x >= RISK_RATIO for x in r)),
+            "worst_torque_to_hold": float(max(r)),
             "first_slip": next((ids[k] for k, x in zip(order, r) if x >= 1.0), None),
             "travel_mm": travel, "photo_visits": visits,
             "time_s": travel / TRAVEL_MM_PER_S + visits * PHOTO_VISIT_S}

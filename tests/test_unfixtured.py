@@ -240,3 +240,16 @@ def test_board_estimate_follows_a_turn_about_the_tight_screw():
     assert math.degrees(est.theta) == pytest.approx(1.5, abs=0.02)
     naive = max(np.hypot(*(drawing[k] + bias - moved[k])) for k in ("H3", "H4"))
     assert naive > 5.0                                  # what the stale photo would have used
+
+
+def test_a_safe_base_order_is_kept():
+    """The paper's row order starts at the M2 in the corner and pins the plate before its first
+    M5: on the default carrier nothing needs reordering (and costs no time)."""
+    from cell.board import anchor_model
+    from planning.anchoring import anchored_order
+    from planning.sequence import row_by_row
+
+    ids = [h.id for h in PAPER.holes]
+    row = [ids[i] for i in row_by_row(PAPER.xy())]
+    plan = anchored_order(ids, PAPER.xy(), [h.size for h in PAPER.holes], row, anchor_model(PAPER, Board(fixtured=False)))
+    assert plan.order == row and plan.report["extra_time_s"] == 0.0
