@@ -102,16 +102,15 @@ class BoardEstimate:
         self.now = {}
 
     def reframed(self, X_old, X_new):
-        """The plate was framed again: every stored position into the new {F}, the motion
-        conjugated (T' = M T M^-1, the same turn)."""
+        """The plate was framed again, as it lies now: the new {F} holds the motion so far, so
+        the start positions become today's positions in it and the estimate starts afresh."""
         M = (X_new.inverse() @ X_old).GetAsMatrix4()
         R_M, t_M = M[:2, :2], M[:2, 3] * 1e3
         conv = lambda q: R_M @ np.asarray(q, float) + t_M          # noqa: E731
-        self.x0 = {k: conv(v) for k, v in self.x0.items()}
+        self.x0 = {k: conv(self(v)) for k, v in self.x0.items()}
         self.pins = {k: conv(v) for k, v in self.pins.items()}
         self.now = {}
-        self.t = conv(self(R_M.T @ (np.zeros(2) - t_M)))
-        self.refit()
+        self.theta, self.t = 0.0, np.zeros(2)
 
 
 def screw_order(b: ProgramBase, plan, todo) -> tuple[list, dict]:
