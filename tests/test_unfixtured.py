@@ -253,3 +253,22 @@ def test_a_safe_base_order_is_kept():
     row = [ids[i] for i in row_by_row(PAPER.xy())]
     plan = anchored_order(ids, PAPER.xy(), [h.size for h in PAPER.holes], row, anchor_model(PAPER, Board(fixtured=False)))
     assert plan.order == row and plan.report["extra_time_s"] == 0.0
+
+
+def test_reframing_keeps_every_prediction_and_resets_the_turn():
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from cell.steps.drift import BoardEstimate
+
+    est = BoardEstimate()
+    for k, p in {"A": (25, 40), "B": (475, 160)}.items():
+        est.observe(k, np.array(p, float))
+    est.theta, est.t = math.radians(3.0), np.array([1.0, -2.0])
+    before = {k: est.predict(k, None) for k in est.x0}
+    X_old = RigidTransform()
+    X_new = RigidTransform(RollPitchYaw(0, 0, math.radians(3.0)), [0.001, -0.002, 0.0])   # the new framing
+    est.reframed(X_old, X_new)
+    M = X_new.inverse() @ X_old
+    for k, p in before.items():
+        assert np.allclose(est.predict(k, None), (M @ np.r_[p * 1e-3, 0.0])[:2] * 1e3)
+    assert est.theta == 0.0
