@@ -242,9 +242,27 @@ def drift_summary(scenario, records) -> dict:
     last = [float(v) for v in last if v is not None]
     poses = [(r.get("plate_drift") or {}).get("pose_after") for r in records]
     poses = [p for p in poses if p]
+    final = last[-1] if last else None
+    if poses:                # the largest displacement of any hole with the board as it ends
+        from models.panel import load_panel
+
+        from .scenario import panel_path
+
+        panel = load_panel(panel_path(scenario))
+        X0 = plate_pose_W(_identity(), panel, (0.0, 0.0, 0.0))
+        X1 = plate_pose_W(_identity(), panel, poses[-1])
+        P = np.array([[h.x_mm, h.y_mm, 0.0] for h in panel.holes]) * 1e-3
+        d = [np.linalg.norm(((X1 @ p) - (X0 @ p))[:2]) * 1e3 for p in P]
+        final = float(max(d)) if d else 0.0
     return {"mean": float(np.mean(per)) if per else None, "max": float(np.max(per)) if per else None,
-            "final_max": last[-1] if last else None, "fixtured": False, "n": len(per),
+            "final_max": final, "fixtured": False, "n": len(per),
             "final_pose": poses[-1] if poses else None}
+
+
+def _identity():
+    from pydrake.math import RigidTransform
+
+    return RigidTransform()
 
 
 def plate_pose_W(X_WF0, panel, pose):
