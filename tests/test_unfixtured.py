@@ -240,6 +240,16 @@ def test_board_estimate_follows_a_turn_about_the_tight_screw():
     assert math.degrees(est.theta) == pytest.approx(1.5, abs=0.02)
     naive = max(np.hypot(*(drawing[k] + bias - moved[k])) for k in ("H3", "H4"))
     assert naive > 5.0                                  # what the stale photo would have used
+    # a hole seen for the first time after the turn is a measurement of it too (the frame's
+    # own error, measured before the first tightening, gives where it started)
+    est2 = BoardEstimate()
+    for k in ("H0", "H1", "H4"):
+        est2.observe(k, drawing[k] + bias, drawing[k])
+    est2.pins["H0"] = est2.now["H0"]
+    est2.moved()
+    est2.observe("H3", moved["H3"], drawing["H3"])
+    assert math.degrees(est2.theta) == pytest.approx(1.5, abs=0.01)
+    assert np.hypot(*(est2.predict("H4", drawing["H4"]) - moved["H4"])) < 0.01
 
 
 def test_a_safe_base_order_is_kept():

@@ -65,6 +65,9 @@ class BoardEstimate:
         self.x0 = {}               # hole id -> position at the start (epoch 0 coordinates)
         self.now = {}              # hole id -> measured since the last tightening
         self.pins = {}             # hole id -> measured position when tightened (it stays there)
+        self.epoch = 0             # tightenings so far
+        self.first = {}            # hole id -> (drawing, measured) before the first tightening
+        self.bias = (0.0, np.zeros(2))   # drawing -> start position: the plate frame's own error (rigid)
 
     def __call__(self, p):
         c, s = math.cos(self.theta), math.sin(self.theta)
@@ -81,12 +84,25 @@ class BoardEstimate:
         for a hole not seen yet)."""
         return self(self.x0.get(hid, np.asarray(drawing, float)))
 
-    def observe(self, hid, m):
-        self.now[hid] = np.asarray(m, float)
-        if hid in self.x0:
-            self.refit()
-        else:
-            self.x0[hid] = self.inverse(m)
+    def observe(self, hid, m, drawing=None):
+        """A measurement of hole ``hid`` now (mm, framed {F}). Before the first tightening it
+        also measures the plate frame's own error; a hole first seen after the board may have
+        moved starts where that error puts its drawing position, so it measures the motion."""
+        m = np.asarray(m, float)
+        self.now[hid] = m
+        if self.epoch == 0 and drawing is not None:
+            self.first[hid] = (np.asarray(drawing, float), m)
+            pairs = list(self.first.values())
+            self.bias = _kabsch([p for p, _ in pairs], [q for _, q in pairs]) if len(pairs) > 1 else (0.0, m - pairs[0][0])
+        if hid not in self.x0:
+            if self.epoch == 0 or drawing is None:
+                self.x0[hid] = self.inverse(m)
+                return
+            th, t = self.bias
+            c, s = math.cos(th), math.sin(th)
+            d = np.asarray(drawing, float)
+            self.x0[hid] = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]]) + t
+        self.refit()
 
     def refit(self):
         pairs = [(self.x0[k], q) for k, q in self.pins.items()]
@@ -100,6 +116,7 @@ class BoardEstimate:
     def moved(self):
         """A tightening happened: what was measured before it is stale (tight screws are not)."""
         self.now = {}
+        self.epoch += 1
 
     def reframed(self, X_old, X_new):
         """The plate was framed again, as it lies now: the new {F} holds the motion so far, so
@@ -111,6 +128,9 @@ class BoardEstimate:
         self.pins = {k: conv(v) for k, v in self.pins.items()}
         self.now = {}
         self.theta, self.t = 0.0, np.zeros(2)
+        pairs = [(d, self.x0[k]) for k, (d, _) in self.first.items() if k in self.x0]
+        if len(pairs) > 1:
+            self.bias = _kabsch([p for p, _ in pairs], [q for _, q in pairs])
 
 
 def screw_order(b: ProgramBase, plan, todo) -> tuple[list, dict]:
@@ -167,7 +187,7 @@ def _photo(b: ProgramBase, est: BoardEstimate, pi, c0, steps, label="photo", at=
         for h in holes:
             k = reg.detection_for(h.id)
             if k is not None:
-                est.observe(h.id, b.position_of(dets[k], c))
+                est.observe(h.id, b.position_of(dets[k], c), (h.x_mm, h.y_mm))
     return SubareaView(int(pi), c, dets, reg, b.orient, [f"sub-area photo {pi}: {n}" for n in b.notes])
 
 
@@ -234,7 +254,7 @@ def loose_board_holes(b: ProgramBase, plan, todo, steps: dict):
             if b.last_camera_q is not None:
                 X = b.k.X_WF.inverse().GetAsMatrix4() @ b.kin.tool_pose_W("camera_optical", b.last_camera_q)
                 found = X[:2, 3] * 1e3
-                est.observe(hid, found)
+                est.observe(hid, found, p)
             x0 = est.x0.get(hid)
             rec["measured_drift"] = {
                 "hole_mm": None if x0 is None else float(np.hypot(*(est(x0) - x0))),
