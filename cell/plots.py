@@ -36,6 +36,10 @@ def board_track(records):
     """The loose board's pose over the run, (t s, dx mm, dy mm, yaw deg) rows, from the tracks
     the log's hole records carry (``plate_drift.track``); None for a fixtured plate."""
     rows = [p for r in records for p in ((r.get("plate_drift") or {}).get("track") or [])]
+    for r in records:         # and the pose at the end of each hole (the track only logs motion)
+        pd, t = r.get("plate_drift") or {}, (r.get("timings") or {}).get("t_end_s")
+        if pd.get("pose_after") is not None and t is not None:
+            rows.append([float(t), *map(float, pd["pose_after"])])
     if not any(r.get("plate_drift") for r in records):
         return None
     return np.array(sorted(rows) or [[0.0, 0.0, 0.0, 0.0]], float).reshape(-1, 4)
