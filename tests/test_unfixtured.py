@@ -214,7 +214,7 @@ def test_short_unfixtured_run_screws_its_holes_and_records_the_drift(tmp_path):
     recs = [json.loads(x) for x in (tmp_path / "run" / "log.jsonl").read_text().splitlines()]
     for r in recs:
         assert r["plate_drift"]["hole_mm"] is not None and r["plate_drift"]["pose_after"] is not None
-        assert r["measured_drift"]["found_vs_drawing_mm"] is not None
+        assert r["measured_drift"]["found_vs_prediction_mm"] is not None and r["measured_drift"]["hole_mm"] is not None
 
 
 def test_board_estimate_follows_a_turn_about_the_tight_screw():
