@@ -66,7 +66,8 @@ def controller_config(scenario) -> ControllerConfig:
         feed=sd.feed, feeders=tuple(FeederConfig(f.size, tuple(f.position_mm)) for f in sd.feeders),
         nine_point=scenario.calibration.nine_point, offset=scenario.calibration.offset,
         fov_margin_mm=scenario.fov_margin_mm, holes=tuple(scenario.holes), max_holes=int(scenario.max_holes),
-        latency=copy.deepcopy(getattr(scenario, "latency", None) or Latency()))
+        latency=copy.deepcopy(getattr(scenario, "latency", None) or Latency()),
+        board=copy.deepcopy(getattr(scenario, "board", None)), sequence=str(getattr(scenario, "sequence", "optimised")))
 
 
 def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=None, templates=None, log=None,
@@ -105,7 +106,14 @@ def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=Non
     builder.Connect(controller.GetOutputPort("driver.screw_size"), obs.GetInputPort("screw_size"))
     for s in sizes:
         builder.Connect(obs.GetOutputPort(f"verdict.{s}"), controller.GetInputPort(f"verdict.{s}"))
-    scorer = builder.AddNamedSystem("sim.scorer", Scorer(truth.X_WF_true, truth.hole_xyz_W, PERIOD_S, intr, config.centre_px))
+    from .board_plant import BoardScorer, is_loose
+
+    loose = is_loose(scenario)
+    scorer = builder.AddNamedSystem("sim.scorer", (BoardScorer if loose else Scorer)(
+        truth.X_WF_true, truth.hole_xyz_W, PERIOD_S, intr, config.centre_px))
+    if loose:                    # the scorer measures against the board where it is now
+        builder.Connect(station.GetOutputPort("sim.board_X_WF"), scorer.GetInputPort("plate_X_WF"))
+        builder.Connect(station.GetOutputPort("sim.board_pose"), scorer.GetInputPort("board_pose"))
     builder.Connect(station.GetOutputPort("sim.camera_pose"), scorer.GetInputPort("camera_pose"))
     builder.Connect(station.GetOutputPort("sim.bit_hole"), scorer.GetInputPort("bit_hole"))
     builder.Connect(controller.GetOutputPort("camera.trigger"), scorer.GetInputPort("camera_trigger"))

@@ -95,7 +95,7 @@ class ScrewdriverProcess(LeafSystem):
         slot = context.get_abstract_state(0).get_value()
         xd = context.get_discrete_state(self._out).get_value()
         if slot.proc is None:
-            out.set_value(ProcessStatus("idle", False, None, "", float(xd[0]), float(xd[1])))
+            out.set_value(ProcessStatus("idle", False, None, "", float(xd[1]), float(xd[0])))
             return
         st = slot.proc.st
-        out.set_value(ProcessStatus(st.phase, bool(st.finished), st.outcome, str(slot.hole_id), float(xd[0]), float(xd[1])))
+        out.set_value(ProcessStatus(st.phase, bool(st.finished), st.outcome, str(slot.hole_id), float(xd[1]), float(xd[0])))

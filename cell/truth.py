@@ -51,7 +51,7 @@ class BitTruth(LeafSystem):
     The 100 Hz tick does work only while the bit presses or a screw has just been tightened."""
 
     def __init__(self, hole_xyz_W: dict, hole_sizes: dict, faults: dict, coupon: Coupon, slide_stroke: float,
-                 period_s: float = 0.01):
+                 period_s: float = 0.01, moving_plate: bool = False):
         super().__init__()
         self._ids = list(hole_xyz_W)
         self._xy = np.array([hole_xyz_W[k] for k in self._ids]).reshape(-1, 3)[:, :2].copy()
@@ -63,14 +63,16 @@ class BitTruth(LeafSystem):
         self._slide = self.DeclareVectorInputPort("slide_position", 1)
         self._status = self.DeclareAbstractInputPort("process_status", AbstractValue.Make(object()))
         self._state = self.DeclareAbstractState(AbstractValue.Make(BitState()))
+        geometry = {self.input_port_ticket(self._pose.get_index())}
+        if moving_plate:         # an unfixtured board: the holes move with the plate body's pose
+            self._plate_pose = self.DeclareAbstractInputPort("plate_pose", AbstractValue.Make(RigidTransform()))
+            geometry.add(self.input_port_ticket(self._plate_pose.get_index()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
-        self.DeclareVectorOutputPort("lateral_error_mm", 1, self._calc_lateral,
-                                     {self.input_port_ticket(self._pose.get_index())})
+        self.DeclareVectorOutputPort("lateral_error_mm", 1, self._calc_lateral, set(geometry))
         self.DeclareAbstractOutputPort("screw_case", lambda: AbstractValue.Make(ScrewCase()), self._calc_case,
-                                       {self.input_port_ticket(self._pose.get_index()), self.all_state_ticket()})
+                                       geometry | {self.all_state_ticket()})
         self.DeclareAbstractOutputPort("marks", lambda: AbstractValue.Make([]), self._calc_marks, {self.all_state_ticket()})
-        self.DeclareAbstractOutputPort("bit_hole", lambda: AbstractValue.Make({}), self._calc_bit_hole,
-                                       {self.input_port_ticket(self._pose.get_index())})
+        self.DeclareAbstractOutputPort("bit_hole", lambda: AbstractValue.Make({}), self._calc_bit_hole, set(geometry))
 
     # -- geometry
     def bit_axis_W(self, context) -> RigidTransform:
@@ -80,7 +82,7 @@ class BitTruth(LeafSystem):
         p = self.bit_axis_W(context).translation()
         if not len(self._ids):
             return None, np.inf, np.zeros(2)
-        key = (p[0], p[1])
+        key = (p[0], p[1]) + self._holes_key(context)
         memo = getattr(self, "_memo", None)      # lateral error, screw case and bit hole ask for the same pose
         if memo is not None and memo[0] == key:
             return memo[1]
@@ -89,6 +91,10 @@ class BitTruth(LeafSystem):
         out = (self._ids[k], float(np.hypot(*d[k])), -d[k])
         self._memo = (key, out)
         return out
+
+    def _holes_key(self, context) -> tuple:
+        """What, besides the bit's pose, the nearest hole depends on (a moving board's pose)."""
+        return ()
 
     def _calc_lateral(self, context, out):
         hid, dist, _ = self._nearest(context)
