@@ -36,9 +36,15 @@ SLIDE_WINDOW_M = 2e-4
 # ---------------------------------------------------------------------------- actions
 @dataclass
 class Move:
+    """``settle_s``: a fixed wait after the trajectory ends (the paper's procedure); then, or
+    with ``settle_s = 0`` at once, the move is done when the encoders say the arm is in
+    position (``in_position_rad``) and still. ``slide_at_s``: extend the slide this long after
+    the move starts (the slide's approach overlapping the move's end), None: not at all."""
     q: np.ndarray
     settle_s: float = 0.1
     label: str = ""
+    in_position_rad: float = 0.0          # 0: IN_POSITION_RAD
+    slide_at_s: float | None = None
 
 
 @dataclass
@@ -53,7 +59,10 @@ class LaserReading:
 
 @dataclass
 class Slide:
+    """Done when the slide is at its end (``until_m`` None) or once it has passed ``until_m``
+    on its way (e.g. the bit clear of the screw head: the next move may start)."""
     extend: bool
+    until_m: float | None = None
 
 
 @dataclass
@@ -70,6 +79,14 @@ class Reverse:
 @dataclass
 class Wait:
     duration_s: float
+
+
+@dataclass
+class Phase:
+    """Name the program's phase from here on: the controller adds up the simulated time of
+    every action per phase and kind (``timeline``), the breakdown the cycle-time model
+    (``planning.cycle_time``) is checked against. Instantaneous."""
+    name: str
 
 
 @dataclass
@@ -113,6 +130,8 @@ class ControllerState:
     screw_size: str = ""
     verdict_seq: dict = field(default_factory=dict)
     events: list = field(default_factory=list)      # shared, append-only
+    phase: str = "start"
+    timeline: dict = field(default_factory=dict)    # shared: phase -> kind -> simulated s
     finished: bool = False
     error: str | None = None
 
@@ -181,6 +200,8 @@ class CellController(LeafSystem):
                 try:
                     s.action = next(s.program) if s.result is None else s.program.send(s.result)
                 except StopIteration:
+                    s.events.append({"type": "timeline", "t_emit": t,
+                                     "phases": {p: dict(k) for p, k in s.timeline.items()}})
                     s.finished = True
                     s.mode = "done"
                     s.spindle = 0.0
@@ -193,12 +214,33 @@ class CellController(LeafSystem):
             if not done:
                 s.mode = type(s.action).__name__.lower()
                 return
+            self._account(s, t)
             s.action = None
             s.result = result if result is not None else _NONE
 
+    @staticmethod
+    def _account(s, t):
+        """Add the finished action's simulated time to the timeline (phase -> kind -> s)."""
+        a = s.action
+        dt = t - s.action_t0
+        if dt <= 0:
+            return
+        book = s.timeline.setdefault(s.phase, {})
+        if isinstance(a, Move):
+            run = min(dt, max(0.0, s.traj_t1 - s.action_t0))
+            book["move"] = book.get("move", 0.0) + run
+            if dt > run:
+                book["settle"] = book.get("settle", 0.0) + (dt - run)
+            return
+        kind = {Photo: "photo", LaserReading: "laser", Slide: "slide", Tighten: "tighten", Reverse: "reverse",
+                Wait: "wait", Compute: "compute"}.get(type(a), "other")
+        book[kind] = book.get(kind, 0.0) + dt
+
     def _start(self, s, context, t):
         a = s.action
-        if isinstance(a, Move):
+        if isinstance(a, Phase):
+            s.phase = a.name
+        elif isinstance(a, Move):
             q0 = s.q_hold
             traj, duration = self._plan_move(q0, a.q, t0=t)
             s.traj, s.traj_t0, s.traj_t1 = traj, t, t + duration
@@ -223,11 +265,14 @@ class CellController(LeafSystem):
         """(done, result) of the running action."""
         a = s.action
         if isinstance(a, Move):
+            if a.slide_at_s is not None and t >= s.action_t0 + a.slide_at_s - 1e-9:
+                s.slide_extend = 1.0
             if t < s.traj_t1 + a.settle_s:
                 return False, None
             err = np.max(np.abs(self._q.Eval(context) - s.q_hold))
             still = np.max(np.abs(self._v.Eval(context))) < STILL_RAD_S
-            if (err > IN_POSITION_RAD or not still) and t < s.traj_t1 + a.settle_s + 2.0:
+            window = a.in_position_rad or IN_POSITION_RAD
+            if (err > window or not still) and t < s.traj_t1 + a.settle_s + 2.0:
                 return False, None
             s.traj = None
             return True, {"duration_s": s.traj_t1 - s.action_t0, "tracking_rad": float(err)}
@@ -242,8 +287,11 @@ class CellController(LeafSystem):
             img = self._img.Eval(context).data
             return True, Frame(np.array(img[:, :, 0], dtype=np.uint8, copy=True), s.frame)   # copy out of Drake's cache
         if isinstance(a, Slide):
+            x = self._slide.Eval(context)[0]
+            if a.until_m is not None:
+                return (x >= a.until_m) if a.extend else (x <= a.until_m), None
             target = SLIDE_STROKE if a.extend else 0.0
-            return abs(self._slide.Eval(context)[0] - target) < SLIDE_WINDOW_M, None
+            return abs(x - target) < SLIDE_WINDOW_M, None
         if isinstance(a, Tighten):
             if s.stage == 0:
                 if self._done.Eval(context)[0] > 0.5 or t > s.action_t0 + a.timeout_s:

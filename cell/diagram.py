@@ -65,7 +65,8 @@ def controller_config(scenario) -> ControllerConfig:
         feed=sd.feed, feeders=tuple(FeederConfig(f.size, tuple(f.position_mm)) for f in sd.feeders),
         nine_point=scenario.calibration.nine_point, offset=scenario.calibration.offset,
         fov_margin_mm=scenario.fov_margin_mm, holes=tuple(scenario.holes), max_holes=int(scenario.max_holes),
-        latency=copy.deepcopy(getattr(scenario, "latency", None) or Latency()))
+        latency=copy.deepcopy(getattr(scenario, "latency", None) or Latency()),
+        process=scenario.process, sequence=scenario.sequence, slide_speed_m_s=float(sd.slide_speed_m_s))
 
 
 def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=None, templates=None, log=None,

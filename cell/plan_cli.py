@@ -21,6 +21,10 @@ def register(subparsers):
                                           "predicted cycle time for a panel, for the cell of a simulate scenario "
                                           "or a plan-only feeding choice.")
     add_plan_arguments(p)
+    p.add_argument("--scenario-text", default=None, metavar="YAML",
+                   help="YAML applied over a cell scenario, typed (e.g. 'process: paper').")
+    p.add_argument("--max-holes", type=int, default=None,
+                   help="Predict the run of only the first N holes in plan order (as simulate --max-holes).")
     p.set_defaults(func=run)
 
 
@@ -46,7 +50,7 @@ def is_cell_scenario(spec: str) -> bool:
     return True       # a name or FILE:NAME: load_scenario says whether it exists
 
 
-def context_from_scenario(spec: str, panel):
+def context_from_scenario(spec: str, panel, text: str | None = None, max_holes: int | None = None):
     """The PlanContext of a simulate scenario: nominal plate pose, camera footprint at the
     working distance, FOV margin and feeding (what ``CellProgram.make_plan`` uses)."""
     from models.end_effector import WORKING_DISTANCE
@@ -56,7 +60,9 @@ def context_from_scenario(spec: str, panel):
     from .scenario import load_scenario
     from .station import nominal_plate_pose
 
-    sc = load_scenario(spec)
+    sc = load_scenario(spec, text=text)
+    if max_holes:
+        sc.max_holes = int(max_holes)
     try:
         color, _ = sc.camera.MakeCameras()
         intr = color.core().intrinsics()
@@ -68,8 +74,13 @@ def context_from_scenario(spec: str, panel):
         feeder = Feeder("presenter", {f.size.upper(): tuple(float(v) for v in f.position_mm) for f in sd.feeders})
     else:
         feeder = Feeder("blow")
-    return sc, PlanContext(label=f"scenario {spec}", X_WF=nominal_plate_pose(sc), fov_mm=fov,
-                           margin_mm=sc.fov_margin_mm, feeder=feeder)
+    from .cycle_inputs import predict
+    from .diagram import controller_config
+
+    X = nominal_plate_pose(sc)
+    cfg = controller_config(sc)
+    return sc, PlanContext(label=f"scenario {spec}", X_WF=X, fov_mm=fov, margin_mm=sc.fov_margin_mm, feeder=feeder,
+                           sequence=sc.sequence, predict=lambda plan: predict(sc, cfg, panel, plan, X))
 
 
 def run(args) -> int:
@@ -81,10 +92,11 @@ def run(args) -> int:
 
     from .scenario import load_scenario, panel_path
 
+    text = getattr(args, "scenario_text", None)
     if args.panel is None:
-        args.panel = str(panel_path(load_scenario(args.scenario)))
+        args.panel = str(panel_path(load_scenario(args.scenario, text=text)))
     panel = load_panel(args.panel)
-    _, ctx = context_from_scenario(args.scenario, panel)
+    _, ctx = context_from_scenario(args.scenario, panel, text, getattr(args, "max_holes", None))
     if ctx.feeder.kind == "presenter":
         missing = sorted({h.size for h in panel.holes} - set(ctx.feeder.positions_mm), key=lambda s: float(s[1:]))
         if missing:

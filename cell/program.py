@@ -18,7 +18,9 @@ import numpy as np
 
 from models.panel import Panel
 
-from .controller import Emit, Move
+from dataclasses import replace
+
+from .controller import Emit, Move, Phase
 from .steps.base import ControllerConfig, ProgramBase, ProgramError, flip_j6  # noqa: F401 (re-exported)
 from .steps.framing import three_point_framing
 from .steps.nine_point import nine_point_calibration
@@ -38,12 +40,35 @@ class CellProgram(ProgramBase):
         return self.kin.solver(self.X_WF_prior).camera((self.panel.width_mm / 2, self.panel.height_mm / 2)).q
 
     def run(self, controller=None):
+        yield from self.timed(self._run())
+
+    def timed(self, steps):
+        """The steps as the process runs them: ``paper`` as they are; ``fast`` ends every move
+        when the encoders say the arm is in position and still (no fixed settling wait)."""
+        proc = self.cfg.proc
+        result = None
+        try:
+            action = next(steps)
+            while True:
+                if isinstance(action, Move) and proc.name != "paper" and action.settle_s > 0:
+                    action = replace(action, settle_s=0.0, in_position_rad=proc.in_position_rad)
+                result = yield action
+                action = steps.send(result)
+        except StopIteration as e:
+            return e.value
+
+    def _run(self):
         q_home = self.home_q()
+        yield Phase("home")
         yield Move(q_home, label="home")
+        yield Phase("framing")
         yield from three_point_framing(self, q_home)
         yield Emit({"type": "framing", **self.k.framing})
+        yield Phase("nine_point")
         yield from nine_point_calibration(self, self.saved)
+        yield Phase("offset_calibration")
         yield from offset_calibration(self)
+        yield Phase("plan")
         k = self.k
         yield Emit({"type": "calibration", "affine": k.affine.to_json(), "offset_mm": k.offset_mm.tolist(),
                     "offset_flipped_mm": k.offset_flipped_mm.tolist(), "offset_check_mm": k.offset_check_mm,
@@ -63,6 +88,7 @@ class CellProgram(ProgramBase):
             members = sorted((h for h in photo.hole_ids if h in todo), key=order.get)
             if not members:
                 continue
+            yield Phase("photo")
             view = yield from subarea_photo(self, pi, photo.center_mm)
             carry = view.notes
             for hid in members:
@@ -83,7 +109,8 @@ class CellProgram(ProgramBase):
         feeder = None
         if self.cfg.feed == "presenter":
             feeder = Feeder("presenter", {f.size: tuple(f.position_mm) for f in self.cfg.feeders})
-        self.k.plan = plan_job(self.panel, X_WF=self.k.X_WF, fov_mm=self.cfg.fov_mm, margin_mm=self.cfg.fov_margin_mm, feeder=feeder)
+        self.k.plan = plan_job(self.panel, X_WF=self.k.X_WF, fov_mm=self.cfg.fov_mm, margin_mm=self.cfg.fov_margin_mm, feeder=feeder,
+                             sequence=self.cfg.sequence)
         yield from self.compute("plan", self.lat.plan(len(self.panel.holes)))
         return self.k.plan
 
@@ -99,11 +126,15 @@ class CellProgram(ProgramBase):
         return rec
 
     def _hole_steps(self, view, hole, rec):
+        yield Phase("approximate")
         target = yield from approximate(self, view, hole, rec)
         if target is None:
             return
+        yield Phase("precise")
         q = yield from precise(self, hole, target, rec)
         if q is None:
             return
+        yield Phase("feed")
         if (yield from feed(self, hole, q, rec)):
+            yield Phase("screw")
             yield from screw(self, hole, q, rec)

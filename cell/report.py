@@ -119,6 +119,44 @@ def true_affine(truth, scenario, q):
     return -np.column_stack([R[:2, 1] * s_r, R[:2, 0] * s_c])
 
 
+def cycle_time_figures(scenario, truth, events, sim_t) -> dict:
+    """The cycle-time model's prediction of this run (``planning.cycle_time``, with the plan
+    the controller made) beside the simulated timeline, per phase and kind."""
+    from types import SimpleNamespace
+
+    from .cycle_inputs import predict
+    from .diagram import controller_config
+    from .station import nominal_plate_pose
+
+    tl = _last(events, "timeline")
+    plan = _last(events, "plan")
+    out = {}
+    if tl is not None:
+        sim = tl["phases"]
+        out["simulated"] = {"total_s": sim_t, "phases": sim,
+                            "phase_totals_s": {p: round(sum(k.values()), 4) for p, k in sim.items()}}
+    if plan is None:
+        return out
+    try:
+        from .program import CellProgram
+
+        cfg = controller_config(scenario)
+        X = nominal_plate_pose(scenario)
+        prog = CellProgram(cfg, truth.panel, X)
+        photos = [SimpleNamespace(center_mm=tuple(p["center_mm"]), hole_ids=list(p["holes"])) for p in plan["photos"]]
+        p = SimpleNamespace(photos=photos, photo_order=plan["photo_order"], sequence=plan["sequence"], home_q=prog.home_q())
+        pred = predict(scenario, cfg, truth.panel, p, X, n_holes=plan.get("holes_todo"))
+    except Exception as e:       # a report is written whatever the model says; the reason is kept
+        out["predicted"] = {"error": f"{type(e).__name__}: {e}"}
+        return out
+    out["predicted"] = pred.to_json()
+    out["error_pct"] = 100.0 * (pred.total_s / sim_t - 1.0) if sim_t else None
+    if tl is not None:
+        pt = pred.phase_totals()
+        out["phase_error_s"] = {k: round(pt.get(k, 0.0) - v, 4) for k, v in out["simulated"]["phase_totals_s"].items()}
+    return out
+
+
 def build_report(scenario, spec, truth, events, records, sim_t, wall, build_s, error) -> dict:
     panel = truth.panel
     per_size = {}
@@ -156,5 +194,6 @@ def build_report(scenario, spec, truth, events, records, sim_t, wall, build_s, e
         "calibration": calibration_figures(truth, scenario, events),
         "framing": _last(events, "framing"),
         "plan": plan,
+        "cycle_time": cycle_time_figures(scenario, truth, events, sim_t),
         "holes": holes,
     }

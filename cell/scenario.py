@@ -152,6 +152,8 @@ class Scenario:
     max_holes: int = 0                             # 0 = every hole; else the first N in plan order
     random_seed: int = 0
     latency: Latency = field(default_factory=Latency)   # simulated compute time (cell/latency.py)
+    process: str = "paper"                         # "fast" (overlaps, encoder settling) or "paper" (the paper's waits)
+    sequence: str = "optimised"                    # "optimised" (predicted-cycle order) or "row" (the paper's row order)
 
 
 FAULT_KINDS = ("missing_screw", "cross_thread", "occluded_hole", "missing_hole", "already_filled",

@@ -140,6 +140,8 @@ class PlanContext:
     margin_mm: float | None = None
     feeder: object = None
     times: object = None
+    sequence: str = "optimised"   # or "row": the paper's photos and order
+    predict: object = None        # plan -> planning.cycle_time.Prediction of the whole run (a cell scenario)
 
 
 def run_plan(args, context: PlanContext | None = None) -> int:
@@ -191,7 +193,7 @@ def run_plan(args, context: PlanContext | None = None) -> int:
             raise InputError(ctx.label or args.scenario, f"feeder.{missing[0]}", "no presenter feeder for this screw size")
     try:
         plan = plan_job(panel, X_WF=ctx.X_WF, fov_mm=fov, margin_mm=margin, feeder=feeder, times=times,
-                        time_limit_s=args.time_limit, node_limit=args.node_limit)
+                        time_limit_s=args.time_limit, node_limit=args.node_limit, sequence=ctx.sequence)
         feeder_q = {}
         if feeder.kind == "presenter":
             from .ik import _solver_for
@@ -231,6 +233,9 @@ def run_plan(args, context: PlanContext | None = None) -> int:
                     for s, q in feeder_q.items()},
         "fig1_risk_photos": [s["photo"] for s in stops if s["fig1_risk"]],
     }
+    prediction = ctx.predict(plan) if ctx.predict is not None else None
+    if prediction is not None:
+        payload["predicted_run"] = prediction.to_json()
     if plot_path:
         from .plot import plot_plan
 
@@ -260,9 +265,24 @@ def run_plan(args, context: PlanContext | None = None) -> int:
               "must land within the tolerance shown, or the servo may centre on a neighbour")
     print(f"predicted cycle time {plan.cycle_time_s:.1f} s vs baseline (grid, row by row) "
           f"{plan.baseline_cycle_time_s:.1f} s: {100 * plan.reduction:.1f} % less ({feeder.kind} feeding)")
+    if prediction is not None:
+        print_prediction(prediction)
     if plot_path:
         print(f"plot: {plot_path}")
     return 0
+
+
+def print_prediction(pred, stream=None):
+    """The whole run as the cycle-time model predicts it, per phase (s) and kind."""
+    import sys
+
+    w = (stream or sys.stdout).write
+    kinds = ("move", "settle", "photo", "laser", "compute", "slide", "wait", "tighten")
+    w(f"predicted run (cycle-time model): {pred.total_s:.1f} s, {pred.holes} holes, "
+      f"{pred.per_hole_s:.2f} s per hole (photos included)\n")
+    w(f"  {'phase':<20}{'total':>8}" + "".join(f"{k:>9}" for k in kinds) + "\n")
+    for p, ks in pred.phases.items():
+        w(f"  {p:<20}{sum(ks.values()):>8.2f}" + "".join(f"{ks.get(k, 0.0):>9.2f}" for k in kinds) + "\n")
 
 
 def _order_only(args, panel, plot_path) -> int:

@@ -67,7 +67,7 @@ def _stops(solver: StopIk, panel, centres, q_seed, feeder: Feeder):
 
 def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_MM, feeder: Feeder | None = None,
              q_seed=None, times: CycleTimes = CycleTimes(), time_limit_s=None, seed=0, plant=None, diagram=None,
-             node_limit=None, tour_iterations=None) -> Plan:
+             node_limit=None, tour_iterations=None, sequence: str = "optimised") -> Plan:
     """Plan a panel: optimal photos (ILP), cycle-time sequence, IK of every stop.
 
     Reproducible: the photo ILP runs on ``node_limit`` branch-and-bound nodes per independent
@@ -75,7 +75,10 @@ def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_M
     ``tour_iterations`` kicks (default ``tsp.default_kicks``); nothing depends on the wall
     clock, so the same panel and seed give the same plan under any load. ``time_limit_s`` is
     deprecated: still accepted, it is mapped to a node budget at a fixed rate. ``timing_s`` is
-    informational only."""
+    informational only. ``sequence="row"`` returns the paper's plan instead (the overlapping
+    grid's photos row by row, holes row by row in each), the baseline of the optimised one."""
+    if sequence not in ("optimised", "row"):
+        raise ValueError(f"sequence must be 'optimised' or 'row', not {sequence!r}")
     import time
 
     feeder = feeder or BLOW_FEED
@@ -103,6 +106,14 @@ def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_M
     base = baseline_sequence(gstops, grid_centres, [list(p.hole_index) for p in grid.photos], panel.xy(), feeder, times)
     t["sequence"] = time.perf_counter() - t0
     ids = [h.id for h in panel.holes]
+    if sequence == "row":
+        return Plan(
+            photos=grid.photos, photo_order=list(base.photo_order), sequence=[ids[i] for i in base.holes],
+            photo_q=grid_q, hole_camera_q={ids[i]: stops.camera[i] for i in range(len(ids))},
+            hole_driver_q={ids[i]: stops.driver[i] for i in range(len(ids))}, home_q=stops.home,
+            cycle_time_s=base.cycle_time_s, baseline_cycle_time_s=base.cycle_time_s,
+            photos_lower_bound=layout.lower_bound, optimal=False, layout=grid, baseline_layout=grid,
+            baseline_sequence=[ids[i] for i in base.holes], timing_s=t)
     return Plan(
         photos=layout.photos, photo_order=seq.photo_order, sequence=[ids[i] for i in seq.holes],
         photo_q=stops.photo, hole_camera_q={ids[i]: stops.camera[i] for i in range(len(ids))},

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from models.arm import UR5E_DH, UR5E_LIMITS, fk_flange
+from models.arm import UR5E_DH, fk_flange
 from models.end_effector import WORKING_DISTANCE, tool_frame_offsets
 from models.panel import Panel
 from perception.calibration import eq10_displacement
@@ -54,6 +54,16 @@ class ControllerConfig:
     holes: tuple = ()                   # screw only these ids (plan order); empty = all
     max_holes: int = 0
     latency: Latency = field(default_factory=Latency)
+    process: str = "paper"              # planning.cycle_time.PROCESSES: the waits and overlaps
+    sequence: str = "optimised"         # or "row": the paper's photos and row order
+    slide_speed_m_s: float = 0.10       # the slide's datasheet speed (when to start it during a move)
+    slide_accel_m_s2: float = 1.5       # ... and its end cushions' deceleration
+
+    @property
+    def proc(self):
+        from planning.cycle_time import process
+
+        return process(self.process)
 
     @property
     def mm_per_px(self) -> float:
@@ -90,12 +100,7 @@ class ProgramError(RuntimeError):
     """The program cannot go on (a calibration step failed): the run stops with this reason."""
 
 
-def flip_j6(q) -> np.ndarray:
-    """The offset move: joint 6 half a turn, in the direction that keeps it nearer zero."""
-    q = np.array(q, float)
-    up, down = q[5] + math.pi, q[5] - math.pi
-    q[5] = up if (abs(up) < abs(down) and up <= UR5E_LIMITS.upper[5]) or down < UR5E_LIMITS.lower[5] else down
-    return q
+from planning.cycle_time import flip_j6  # noqa: E402,F401 (the offset move; one definition for cell and model)
 
 
 class Kinematics:

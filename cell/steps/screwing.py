@@ -5,16 +5,37 @@ half turn of J6 (camera and driver opposite about it) plus the offset calibratio
 correction; the slide extends, the nutrunner runs, and the torque observer judges the curve
 (angle-torque templates and the discrete Frechet distance). A screw judged not ok is reversed
 out and the hole marked.
+
+The waits and overlaps are the process's (``planning.cycle_time.PAPER`` / ``FAST``, the same
+definitions the cycle-time model predicts with): ``paper`` settles a fixed time after the
+offset move, then extends the slide; ``fast`` starts the slide during the J6 turn (so that only
+``slide_lead_m`` of its stroke is left when the turn ends), detects settling from the encoders
+and lets the next move start once the bit has cleared the screw head.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from models.end_effector import SLIDE_STROKE
+from planning.cycle_time import PAPER, CellTiming
+from planning.moves import move_duration
+
 from ..controller import Move, Reverse, Slide, Tighten, Wait
 from .base import ProgramBase, flip_j6
 
-OFFSET_SETTLE_S = 0.1
-SEAT_WAIT_S = 0.1            # the screw sits in the countersink; the arm settles from the slide's stop
+OFFSET_SETTLE_S = PAPER.offset_settle_s      # (kept names: the paper's procedure)
+SEAT_WAIT_S = PAPER.seat_wait_s              # the screw sits in the countersink; the arm settles from the slide's stop
+
+
+def slide_lead_s(b: ProgramBase, q0, q1) -> float | None:
+    """When to start the slide during the move q0 -> q1 (fast process), None: after it."""
+    p = b.cfg.proc
+    if not p.slide_overlap:
+        return None
+    t = CellTiming(tick_s=0.0, camera_fps=1.0, image_pixels=0, detect_s=None, register_s=0.0, ik_s=0.0,
+                   slide_stroke_m=SLIDE_STROKE, slide_speed_m_s=b.cfg.slide_speed_m_s,
+                   slide_accel_m_s2=b.cfg.slide_accel_m_s2, slide_window_m=0.0, tighten_s={}, process=p)
+    return t.slide_lead_s(float(move_duration(q0, q1)))
 
 
 def feed(b: ProgramBase, hole, q, rec):
@@ -25,11 +46,13 @@ def feed(b: ProgramBase, hole, q, rec):
     if f is None:
         rec["reason"] = f"no presenter feeder for {hole.size}"
         return False
+    p = b.cfg.proc
     qf = yield from b.camera_q(f.position_mm, q)
-    yield Move(flip_j6(qf), label="feeder")
+    qf = flip_j6(qf)
+    yield Move(qf, label="feeder", slide_at_s=slide_lead_s(b, q, qf))
     yield Slide(True)
-    yield Slide(False)
-    yield Move(q, settle_s=b.cfg.servo_settle_s, label="precise")
+    yield Slide(False, until_m=None if p.retract_clear_m is None else SLIDE_STROKE - p.retract_clear_m)
+    yield Move(q, settle_s=b.cfg.servo_settle_s if p.servo_settle_s is None else p.servo_settle_s, label="precise")
     return True
 
 
@@ -37,21 +60,26 @@ def screw(b: ProgramBase, hole, q, rec):
     """From the camera centred over the hole (joint angles q): offset move, tighten, judge.
     Fills ``rec`` (verdict, distances, curve, result, reason). The tool stays where the offset
     move left it, with the camera the other way round (``b.orient`` flips)."""
+    p = b.cfg.proc
     q_d = flip_j6(q)
     off = b.offset_for(b.orient)
     if np.any(off):
         q_d = yield from b.shift_q(q_d, "driver_axis", -off)
-    yield Move(q_d, settle_s=OFFSET_SETTLE_S, label="offset")
+    yield Move(q_d, settle_s=p.offset_settle_s, label="offset move", in_position_rad=p.in_position_rad,
+               slide_at_s=slide_lead_s(b, q, q_d))
     b.q = q_d
     b.orient = -b.orient
     yield Slide(True)
-    yield Wait(SEAT_WAIT_S)
+    if p.seat_wait_s > 0:
+        yield Wait(p.seat_wait_s)
     rec["tighten_after_frame"] = b.last_frame
     verdict = yield Tighten(hole.size)
     ok = verdict is not None and getattr(verdict, "label", None) == "ok"
     if not ok:
         yield Reverse()
-    yield Slide(False)
+        yield Slide(False)
+    else:   # fast: the next move starts once the bit has cleared the screw head
+        yield Slide(False, until_m=None if p.retract_clear_m is None else SLIDE_STROKE - p.retract_clear_m)
     rec["verdict"] = None if verdict is None else verdict.label
     rec["distances"] = {} if verdict is None else {k: float(v) for k, v in verdict.distances.items()}
     rec["curve"] = None if verdict is None else verdict.curve

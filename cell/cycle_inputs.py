@@ -1,0 +1,212 @@
+"""What the cycle-time model (``planning.cycle_time``) needs from the cell, and the prediction
+of a whole run for a scenario.
+
+``planning`` cannot read a Scenario or the program, so the wiring lives here: the controller's
+period, the camera's frame rate and size, the latency model, the slide (stroke, speed, cushion),
+the spindle's expected tightening time (from ``quality.process_model.ProcessParams``: the
+engaged turns and the joint's rise over the rundown and final speeds), the servo's tolerances,
+the arm's repeatability, and the process (``process:``).
+
+Framing, the nine-point and the offset calibration are predicted by running the program's own
+steps on the *nominal* cell (``NominalCell``): laser readings from the drawn plate, frames
+with the marker and the pressed marks drawn where the nominal camera sees them. The actions
+are timed by the model's ``Clock`` with the controller's rules, so a change to a step's
+procedure changes its prediction too.
+"""
+from __future__ import annotations
+
+import inspect
+import math
+
+import numpy as np
+
+from planning.cycle_time import CellTiming, Clock, Prediction, hole_stops, predict_run, process
+
+from .controller import (PERIOD_S, SLIDE_WINDOW_M, Compute, Emit, Frame, LaserReading, Move, Phase, Photo, Reverse,
+                         Slide, Tighten, Wait)
+
+
+def expected_tighten_s(params=None) -> float:
+    """Spindle time from start to the done flag for a good screw: the engaged turns at the
+    rundown speed, the switch at ``switch_frac`` of the target, the rest of the joint's rise
+    at the final speed (torque linear in the rise from the prevailing torque)."""
+    from quality.process_model import ProcessParams
+
+    p = params or ProcessParams()
+    rise_switch = p.joint_rise_deg * max(0.0, p.switch_frac - p.prevailing_frac)
+    rise_final = p.joint_rise_deg * (1.0 - p.prevailing_frac)
+    return (360.0 * p.engaged_turns + rise_switch) / (6.0 * p.rundown_rpm) + (rise_final - rise_switch) / (6.0 * p.final_rpm)
+
+
+def cell_timing(scenario, config, panel, fixed_phases=None) -> CellTiming:
+    from models.end_effector import SLIDE_STROKE
+
+    from .arm_systems import SlideCylinder
+
+    lat = config.latency
+    accel = inspect.signature(SlideCylinder.__init__).parameters["accel_m_s2"].default
+    t_tight = expected_tighten_s()
+    return CellTiming(
+        tick_s=PERIOD_S, camera_fps=float(scenario.camera.fps), image_pixels=config.image_rows * config.image_cols,
+        detect_s=lat.detect, register_s=lat.register_s, ik_s=lat.ik_s, slide_stroke_m=SLIDE_STROKE,
+        slide_speed_m_s=float(scenario.screwdriver.slide_speed_m_s), slide_accel_m_s2=float(accel),
+        slide_window_m=SLIDE_WINDOW_M, tighten_s={h.size: t_tight for h in panel.holes},
+        servo_settle_s=config.servo_settle_s, servo_tolerance_mm=config.servo_tolerance_mm,
+        servo_accept_mm=config.servo_accept_mm, servo_target_iterations=config.servo_target_iterations,
+        repeatability_mm=float(scenario.arm_errors.repeatability_mm), mm_per_px=config.mm_per_px,
+        fixed_phases=fixed_phases or {}, process=process(config.process))
+
+
+# ---------------------------------------------------------------------------- the nominal cell
+class NominalCell:
+    """Answers the program's actions from the drawn cell, with no simulation: the laser sees
+    the nominal plate, the camera the nominal coupon marker and the marks the bit pressed."""
+
+    def __init__(self, program, timing: CellTiming, scenario):
+        from .station import coupon_layout_F
+
+        self.b = program
+        self.clock = Clock(timing)
+        self.q = None
+        self.X = program.X_WF_prior
+        self.frame = 0
+        self.marks_W = []
+        self.marker_W = self.X @ np.r_[coupon_layout_F(program.panel)["marker"] * 1e-3, 0.0]
+        self.range = (scenario.laser.min_range_m, scenario.laser.max_range_m)
+        self.f = program.cfg.focal_x_px
+
+    def run(self, steps, q_start):
+        self.q = np.asarray(q_start, float)
+        result = None
+        try:
+            action = next(steps)
+            while True:
+                result = self.do(action)
+                action = steps.send(result)
+        except StopIteration:
+            pass
+        return self.clock.phases
+
+    def do(self, a):
+        c = self.clock
+        if isinstance(a, Phase):
+            c.phase = a.name
+        elif isinstance(a, Move):
+            c.move(self.q, a.q, a.settle_s)
+            self.q = np.asarray(a.q, float)
+        elif isinstance(a, LaserReading):
+            c._book("laser", c.c.tick_s)
+            return self.laser()
+        elif isinstance(a, Photo):
+            c.photo()
+            self.frame += 1
+            return Frame(self.image(), self.frame)
+        elif isinstance(a, Slide):
+            if a.extend and c.phase == "offset_calibration":
+                self.marks_W.append(self.b.kin.tool_pose_W("driver_axis", self.q)[:3, 3].copy())
+            c.slide_rest(c.c.slide_s(c.c.slide_stroke_m - c.c.slide_window_m))
+        elif isinstance(a, Wait):
+            c.wait(a.duration_s)
+        elif isinstance(a, Compute):
+            c.compute(a.duration_s)
+        elif isinstance(a, (Tighten, Reverse, Emit)):
+            pass
+        return None
+
+    def laser(self):
+        T = self.b.kin.tool_pose_W("laser_beam", self.q)
+        o, d = T[:3, 3], T[:3, 2]
+        R, t = self.X.rotation().matrix(), self.X.translation()
+        o_F, d_F = R.T @ (o - t), R.T @ d
+        if abs(d_F[2]) < 1e-9:
+            return -1.0
+        r = -o_F[2] / d_F[2]
+        x, y = (o_F + r * d_F)[:2] * 1e3
+        p = self.b.panel
+        if not (0.0 <= x <= p.width_mm and 0.0 <= y <= p.height_mm) or not (self.range[0] <= r <= self.range[1]):
+            return -1.0
+        return float(r)
+
+    def image(self):
+        b = self.b
+        img = np.full((b.rows, b.cols), 225, np.uint8)
+        T = b.kin.tool_pose_W("camera_optical", self.q)
+        R, t = T[:3, :3], T[:3, 3]
+        for p_W, disc_mm in [(self.marker_W, 6.0)] + [(m, 0.8) for m in self.marks_W]:
+            pc = R.T @ (np.asarray(p_W) - t)
+            if pc[2] <= 0:
+                continue
+            col, row = b.centre[1] + self.f * pc[0] / pc[2], b.centre[0] + self.f * pc[1] / pc[2]
+            r_px = 0.5 * disc_mm * 1e-3 * self.f / pc[2]
+            r0, r1 = int(max(0, row - r_px - 2)), int(min(b.rows, row + r_px + 3))
+            c0, c1 = int(max(0, col - r_px - 2)), int(min(b.cols, col + r_px + 3))
+            if r0 >= r1 or c0 >= c1:
+                continue
+            yy, xx = np.mgrid[r0:r1, c0:c1]
+            img[r0:r1, c0:c1][np.hypot(yy - row, xx - col) <= r_px] = 10
+        return img
+
+
+def fixed_phases(scenario, config, panel, X_WF_nominal) -> dict:
+    """Predicted timeline of home, framing, nine-point and offset calibration, and the plan."""
+    from .program import CellProgram
+
+    prog = CellProgram(config, panel, X_WF_nominal)
+    timing = cell_timing(scenario, config, panel)
+    cell = NominalCell(prog, timing, scenario)
+    q0 = prog.home_q()
+
+    def steps():            # the program up to its plan
+        gen = prog._run()
+        r = None
+        while True:
+            try:
+                a = gen.send(r)
+            except StopIteration:
+                return
+            if isinstance(a, Phase) and a.name == "plan":
+                return
+            r = yield a
+
+    phases = cell.run(prog.timed(steps()), q0)
+    phases.setdefault("plan", {})["compute"] = cell.clock._ticks(config.latency.plan(len(panel.holes)))
+    return phases, cell
+
+
+def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None) -> Prediction:
+    """The whole run of ``scenario`` with ``plan``: fixed phases, then the holes in plan order
+    (the first ``n_holes`` of them, as ``--max-holes`` runs)."""
+    from planning.ik import _solver_for
+
+    phases, cell = fixed_phases(scenario, config, panel, X_WF_nominal)
+    timing = cell_timing(scenario, config, panel, phases)
+    P = panel.xy()
+    fw, fh = config.fov_mm
+
+    def in_view(c):
+        return int(np.sum((np.abs(P[:, 0] - c[0]) < fw / 2) & (np.abs(P[:, 1] - c[1]) < fh / 2)))
+
+    timing.holes_per_photo_view = float(np.mean([in_view(p) for p in P])) if len(P) else 0.0
+    timing.holes_per_subarea_view = float(np.mean([in_view(p.center_mm) for p in plan.photos])) if plan.photos else 0.0
+    ids = [h.id for h in panel.holes]
+    index = {h: i for i, h in enumerate(ids)}
+    chosen = [h for h in plan.sequence if not config.holes or h in set(config.holes)]
+    limit = n_holes or config.max_holes or len(chosen)
+    todo = set(chosen[:limit])
+    order = {h: i for i, h in enumerate(plan.sequence)}
+    members = [[index[h] for h in sorted((h for h in plan.photos[k].hole_ids if h in todo), key=order.get)]
+               for k in plan.photo_order]
+    solver = _solver_for(X_WF_nominal, (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
+    xy = panel.xy()
+    cam = hole_stops(solver, xy, plan.home_q)
+    centres = [plan.photos[k].center_mm for k in plan.photo_order]
+    from planning.cycle_time import camera_stop
+
+    photo_stops = {o: [] for o in (1, -1)}
+    for o in (1, -1):
+        q = plan.home_q
+        for c in centres:
+            q = camera_stop(solver, c, o, q)
+            photo_stops[o].append(q)
+    q_start = cell.q
+    return predict_run(timing, q_start, photo_stops, members, cam, [h.size for h in panel.holes])

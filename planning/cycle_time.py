@@ -1,0 +1,355 @@
+"""One cycle-time model for the planner and the simulated cell.
+
+The cell controller runs at a fixed period: every action (move, photo, laser reading, slide,
+tightening, computation) starts on a controller tick and ends on the first tick at which it is
+done. The model therefore runs the program's per-hole action sequence on a clock with the same
+rules (``Clock``): ruckig rest-to-rest move times on the arm's joint limits
+(``planning.moves.move_duration``), the fixed waits of the process, the camera's frame rate,
+the slide's cushioned stroke, the expected tightening angle over the spindle speed, and the
+latency model's compute times, each rounded up to ticks. The expected number of precise
+corrections comes from the servo's tolerance against the arm's repeatability and the
+detection noise.
+
+The process constants are defined here (``PAPER``, ``FAST``) and the program's steps import
+them from here, so the cell and its prediction cannot drift apart. What only the cell knows
+(the controller period, the slide, the spindle, the calibration steps' own action sequences)
+it hands in as a ``CellTiming`` (``cell.cycle_inputs``).
+
+Phases and kinds are the simulated timeline's (``cell.controller.Phase``): per phase a dict
+kind -> seconds, kinds move, settle, photo, laser, slide, wait, tighten, compute.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from models.arm import UR5E_LIMITS
+from models.end_effector import WORKING_DISTANCE, tool_frame_offsets
+
+from .moves import move_duration
+
+
+# ---------------------------------------------------------------------------- the processes
+@dataclass(frozen=True)
+class Process:
+    """The fixed waits and overlaps of one screw procedure (what ``process:`` selects).
+
+    ``servo_settle_s`` None: the scenario's ``servo.settle_s``. ``in_position_rad`` 0: the
+    controller's default window; a move ends when the encoders are inside it and still.
+    ``slide_lead_m``: with ``slide_overlap`` the slide starts extending during the offset move
+    so that this much stroke is left when the move ends (the bit never reaches the plate while
+    the tool turns). ``retract_clear_m``: the next move starts once the bit has risen this far
+    (None: the slide retracts fully first)."""
+    name: str
+    servo_settle_s: float | None
+    photo_settle_s: float
+    offset_settle_s: float
+    seat_wait_s: float
+    press_settle_s: float
+    in_position_rad: float = 0.0
+    slide_overlap: bool = False
+    slide_lead_m: float = 0.0
+    retract_clear_m: float | None = None
+
+
+PAPER = Process("paper", servo_settle_s=None, photo_settle_s=0.1, offset_settle_s=0.1, seat_wait_s=0.1,
+                press_settle_s=0.1)
+# settling from the encoders: 2e-5 rad is 10 um at the tool (0.5 m reach), below the 0.02 mm
+# repeatability the servo works to; the bit clears a seated screw head after 4 mm
+FAST = Process("fast", servo_settle_s=0.0, photo_settle_s=0.0, offset_settle_s=0.0, seat_wait_s=0.0,
+               press_settle_s=0.1, in_position_rad=2e-5, slide_overlap=True, slide_lead_m=0.003,
+               retract_clear_m=0.004)
+PROCESSES = {"paper": PAPER, "fast": FAST}
+
+
+def process(name: str) -> Process:
+    return PROCESSES[name]
+
+
+# ---------------------------------------------------------------------------- geometry
+def flip_j6(q) -> np.ndarray:
+    """The offset move: joint 6 half a turn, in the direction that keeps it nearer zero."""
+    q = np.array(q, float)
+    up, down = q[5] + math.pi, q[5] - math.pi
+    q[5] = up if (abs(up) < abs(down) and up <= UR5E_LIMITS.upper[5]) or down < UR5E_LIMITS.lower[5] else down
+    return q
+
+
+def camera_target_for(frame, p_F_mm, height_m):
+    """The camera stop (point in {F} mm, height m) that puts another tool frame with the
+    camera's orientation over p at height (camera and that frame are rigid on the tool)."""
+    off = tool_frame_offsets()
+    d = off["camera_optical"][:3, 3] - off[frame][:3, 3]
+    return tuple(np.asarray(p_F_mm, float) + np.array([d[0], -d[1]]) * 1e3), height_m - d[2]
+
+
+def camera_stop(solver, p_F_mm, orient, q_seed=None):
+    """Camera over p in orientation ``orient`` (+1 calibrated, -1 half a turn of J6 away), as
+    the program solves it (``ProgramBase.camera_q``)."""
+    if orient > 0:
+        return np.asarray(solver.solve("camera_optical", tuple(p_F_mm), WORKING_DISTANCE, q_seed).q, float)
+    seed = None if q_seed is None else flip_j6(q_seed)
+    q = solver.solve("camera_optical", *camera_target_for("driver_axis", p_F_mm, 0.0), seed).q
+    return flip_j6(q)
+
+
+# ---------------------------------------------------------------------------- the cell's inputs
+@dataclass
+class CellTiming:
+    """What the cell hands the model: controller period, camera, latency, slide, spindle,
+    servo and the calibration phases' predicted timelines (from their own action sequences)."""
+    tick_s: float
+    camera_fps: float
+    image_pixels: int
+    detect_s: object                 # callable (pixels, n detections) -> s
+    register_s: float
+    ik_s: float
+    slide_stroke_m: float
+    slide_speed_m_s: float
+    slide_accel_m_s2: float
+    slide_window_m: float
+    tighten_s: dict                  # size -> expected spindle time to the done flag
+    verdict_ticks: int = 1           # the observer's verdict after the done flag
+    servo_settle_s: float = 0.15
+    servo_tolerance_mm: float = 0.02
+    servo_accept_mm: float = 0.03
+    servo_target_iterations: int = 2
+    repeatability_mm: float = 0.02   # 3-sigma scatter radius of repeated approaches
+    mm_per_px: float = 0.0175
+    subpixel_px: float = 0.1         # 1-sigma of a rim-centre detection
+    holes_per_photo_view: float = 1.0   # detections in a precise frame (neighbours included)
+    holes_per_subarea_view: float = 3.0  # ... in a sub-area photo
+    encoder_settle_s: float = 0.0    # expected time to the encoder window after a move ends
+    fixed_phases: dict = field(default_factory=dict)   # phase -> kind -> s (framing, calibration, plan)
+    process: Process = PAPER
+
+    def settle(self, kind):
+        p = self.process
+        return {"servo": self.servo_settle_s if p.servo_settle_s is None else p.servo_settle_s,
+                "photo": p.photo_settle_s, "offset": p.offset_settle_s}[kind]
+
+    def slide_s(self, d_m):
+        """The cushioned stroke from rest to rest (constant speed, finite acceleration) over d."""
+        v, a = self.slide_speed_m_s, self.slide_accel_m_s2
+        d = max(0.0, d_m)
+        return d / v + v / a if d >= v * v / a else 2.0 * math.sqrt(d / a)
+
+    def slide_from_rest_s(self, d_m):
+        """Time for the slide to pass d from rest towards a far end (accelerating, then at speed)."""
+        v, a = self.slide_speed_m_s, self.slide_accel_m_s2
+        d = max(0.0, d_m)
+        return math.sqrt(2 * d / a) if d <= v * v / (2 * a) else v / a + (d - v * v / (2 * a)) / v
+
+    def slide_to_rest_s(self, d_m):
+        """Time the slide needs for its last d before it stops on its end (the cushion)."""
+        v, a = self.slide_speed_m_s, self.slide_accel_m_s2
+        d = max(0.0, d_m)
+        return math.sqrt(2 * d / a) if d <= v * v / (2 * a) else v / (2 * a) + (d - v * v / (2 * a)) / v
+
+    def slide_lead_s(self, move_s):
+        """When to start extending the slide during a move of ``move_s`` so that
+        ``process.slide_lead_m`` of the stroke is left as the move ends (0: at once)."""
+        S = self.slide_s(self.slide_stroke_m)
+        return max(0.0, move_s - S + self.slide_to_rest_s(self.process.slide_lead_m))
+
+    def corrections(self):
+        """P(k precise corrections), k = 1, 2: the first precise photo finds the approximate
+        error (tenths of a mm, always above the tolerance); after a correction the error is
+        the repeatability scatter plus detection noise (Rayleigh), accepted below the
+        tolerance, and after ``servo_target_iterations`` below ``accept``."""
+        sigma = math.hypot(self.repeatability_mm / 3.0, self.subpixel_px * self.mm_per_px)
+        p_over = math.exp(-self.servo_tolerance_mm ** 2 / (2 * sigma ** 2))
+        return {1: 1.0 - p_over, 2: p_over}
+
+
+# ---------------------------------------------------------------------------- the clock
+class Clock:
+    """Runs actions with the controller's rules: each action starts on a tick and ends on the
+    first tick at which it is done; books its time per phase and kind."""
+
+    def __init__(self, cell: CellTiming, phases=None):
+        self.c = cell
+        self.t = 0.0
+        self.last_exposure = -1e9
+        self.phases = phases if phases is not None else {}
+        self.phase = "start"
+
+    def _ticks(self, d):
+        tick = self.c.tick_s
+        return 0.0 if d <= 1e-12 else math.ceil(d / tick - 1e-9) * tick
+
+    def _book(self, kind, d):
+        if d > 0:
+            b = self.phases.setdefault(self.phase, {})
+            b[kind] = b.get(kind, 0.0) + d
+        self.t += d
+
+    def move(self, q0, q1, settle_s=0.0):
+        """Returns the move's whole duration (trajectory and settling, in ticks)."""
+        T = float(move_duration(q0, q1))
+        extra = settle_s + (self.c.encoder_settle_s if settle_s <= 0 else 0.0)
+        total = self._ticks(T + extra)
+        self._book("move", T)
+        self._book("settle", total - T)
+        return total
+
+    def photo(self):
+        ready = self.last_exposure + 1.0 / self.c.camera_fps
+        self.last_exposure = max(self.t, ready)
+        self._book("photo", max(self.c.tick_s, self._ticks(ready - self.t)))
+
+    def compute(self, s):
+        self._book("compute", self._ticks(s))
+
+    def slide_rest(self, s):
+        """The slide action: until the slide is where the program waits for (``s`` from now)."""
+        self._book("slide", self._ticks(s))
+
+    def wait(self, s):
+        self._book("wait", self._ticks(s))
+
+    def tighten(self, size):
+        self._book("tighten", self._ticks(self.c.tighten_s[size]) + self.c.verdict_ticks * self.c.tick_s)
+
+
+# ---------------------------------------------------------------------------- per hole
+def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_corr=None):
+    """From ``q_from`` to the camera over the hole, ``corrections`` precise corrections, the
+    offset move (J6 half turn), slide, tightening, slide up. Returns the driver pose."""
+    c = clock.c
+    p = c.process
+    look = c.detect_s(c.image_pixels, c.holes_per_photo_view) + c.register_s
+    clock.phase = "precise"
+    q = np.asarray(q_cam, float)
+    q_corr = q if q_corr is None else q_corr
+    for k in range(corrections + 1):
+        clock.compute(c.ik_s)
+        clock.move(q_from if k == 0 else q, q if k == 0 else q_corr, c.settle("servo"))
+        clock.photo()
+        clock.compute(look)
+        if k == 0:
+            q_from = q
+    q = q_corr if corrections else q
+    clock.phase = "screw"
+    q_d = flip_j6(q)
+    clock.compute(c.ik_s)              # the offset correction (shift_q)
+    stroke = c.slide_stroke_m - c.slide_window_m
+    if p.slide_overlap:
+        T = float(move_duration(q, q_d))
+        slide_end = clock._ticks(c.slide_lead_s(T)) + c.slide_s(stroke)
+        done = clock.move(q, q_d, c.settle("offset"))
+        clock.slide_rest(slide_end - done)
+    else:
+        clock.move(q, q_d, c.settle("offset"))
+        clock.slide_rest(c.slide_s(stroke))
+    clock.wait(p.seat_wait_s)
+    clock.tighten(size)
+    if p.retract_clear_m is None:
+        clock.slide_rest(c.slide_s(stroke))
+    else:
+        clock.slide_rest(c.slide_from_rest_s(p.retract_clear_m))
+    return q_d
+
+
+@dataclass
+class Prediction:
+    phases: dict                     # phase -> kind -> s
+    total_s: float
+    holes: int
+    per_hole_s: float                # mean, photos included (as summary.mean_hole_cycle_s)
+
+    def phase_totals(self):
+        return {p: float(sum(k.values())) for p, k in self.phases.items()}
+
+    def to_json(self):
+        return {"total_s": self.total_s, "holes": self.holes, "per_hole_s": self.per_hole_s,
+                "phases": {p: {k: round(v, 4) for k, v in ks.items()} for p, ks in self.phases.items()},
+                "phase_totals_s": {p: round(v, 4) for p, v in self.phase_totals().items()}}
+
+
+def hole_stops(solver, xy, q_seed):
+    """Camera over every hole in both orientations (+1, -1), seeded along ``xy``'s order."""
+    cam = {1: np.empty((len(xy), 6)), -1: np.empty((len(xy), 6))}
+    for o in (1, -1):
+        q = q_seed
+        for i, p in enumerate(xy):
+            q = camera_stop(solver, p, o, q)
+            cam[o][i] = q
+    return cam
+
+
+def predict_holes(cell: CellTiming, q_start, photo_stops, photo_members, cam, sizes, end_q=None, phases=None):
+    """Predicted timeline of the screwing part: photos in order (``photo_stops[o][k]``: the
+    camera over photo k in orientation o; ``photo_members[k]``: hole indices in screw order),
+    ``cam[o][i]`` camera over hole i. Orientation alternates after every screw, as the cell's
+    offset move leaves it. Expected corrections weight the per-hole timelines."""
+    probs = cell.corrections()
+    clock = Clock(cell, phases)
+    q, o, n = np.asarray(q_start, float), 1, 0
+    look = cell.detect_s(cell.image_pixels, cell.holes_per_subarea_view) + cell.register_s
+    t_first = None
+    for k, members in enumerate(photo_members):
+        if not len(members):
+            continue
+        clock.phase = "photo"
+        qp = photo_stops[o][k]
+        clock.compute(cell.ik_s)
+        clock.move(q, qp, cell.settle("photo"))
+        clock.photo()
+        clock.compute(look)
+        if t_first is None:
+            t_first = clock.t
+        q = qp
+        for i in members:
+            qc = cam[o][i]
+            # expectation over the number of corrections: run each and weight the books
+            t0, exp0 = clock.t, clock.last_exposure
+            base = {p: dict(v) for p, v in clock.phases.items()}
+            books, ts, exps = [], [], []
+            for m, pm in probs.items():
+                clock.t, clock.last_exposure = t0, exp0
+                clock.phases = {p: dict(v) for p, v in base.items()}
+                qd = precise_and_screw(clock, q, qc, sizes[i], m)
+                books.append((pm, clock.phases))
+                ts.append((pm, clock.t))
+                exps.append((pm, clock.last_exposure))
+            clock.phases = _weighted(books)
+            if phases is not None:
+                phases.clear()
+                phases.update(clock.phases)
+            clock.t = sum(pm * t for pm, t in ts)
+            clock.last_exposure = max(e for _, e in exps)
+            q, o, n = qd, -o, n + 1
+    if end_q is not None:
+        clock.phase = "end"
+        clock.move(q, end_q)
+    return clock.phases, n
+
+
+def _weighted(books):
+    out = {}
+    for pm, ph in books:
+        for p, ks in ph.items():
+            d = out.setdefault(p, {})
+            for k, v in ks.items():
+                d[k] = d.get(k, 0.0) + pm * v
+    return out
+
+
+def predict_run(cell: CellTiming, q_start, photo_stops, photo_members, cam, sizes) -> Prediction:
+    """The whole run: the cell's fixed phases (framing, calibration, plan) and the holes."""
+    phases = {p: dict(k) for p, k in cell.fixed_phases.items()}
+    hole_phases, n = predict_holes(cell, q_start, photo_stops, photo_members, cam, sizes)
+    for p, ks in hole_phases.items():
+        d = phases.setdefault(p, {})
+        for k, v in ks.items():
+            d[k] = d.get(k, 0.0) + v
+    total = float(sum(sum(k.values()) for k in phases.values()))
+    screwing = float(sum(sum(hole_phases[p].values()) for p in hole_phases))
+    return Prediction(phases, total, n, screwing / n if n else 0.0)
+
+
+def with_process(cell: CellTiming, proc: Process) -> CellTiming:
+    return replace(cell, process=proc)
