@@ -45,6 +45,7 @@ class Move:
     label: str = ""
     in_position_rad: float = 0.0          # 0: IN_POSITION_RAD
     slide_at_s: float | None = None
+    still: bool = True                    # False: in position is enough (no stillness wait)
 
 
 @dataclass
@@ -270,7 +271,7 @@ class CellController(LeafSystem):
             if t < s.traj_t1 + a.settle_s:
                 return False, None
             err = np.max(np.abs(self._q.Eval(context) - s.q_hold))
-            still = np.max(np.abs(self._v.Eval(context))) < STILL_RAD_S
+            still = not a.still or np.max(np.abs(self._v.Eval(context))) < STILL_RAD_S
             window = a.in_position_rad or IN_POSITION_RAD
             if (err > window or not still) and t < s.traj_t1 + a.settle_s + 2.0:
                 return False, None

@@ -38,6 +38,14 @@ def expected_tighten_s(params=None) -> float:
     return (360.0 * p.engaged_turns + rise_switch) / (6.0 * p.rundown_rpm) + (rise_final - rise_switch) / (6.0 * p.final_rpm)
 
 
+# Time from the end of a move's trajectory until the simulated arm is in position and still
+# (IN_POSITION_RAD, STILL_RAD_S), against the trajectory's duration: measured on the station
+# (PD joints, repeatability set-point scatter) with ``bench/bench_cycle.py --part settle``,
+# moves of 0.0002-0.15 rad on J1, J2, J4 and J6's half turn, at the controller's tick (20 ms) resolution.
+ARM_STILL_S = ((0.047, 0.053), (0.056, 0.044), (0.102, 0.118), (0.299, 0.161), (0.376, 0.184), (0.431, 0.169),
+               (1.395, 0.145))
+
+
 def cell_timing(scenario, config, panel, fixed_phases=None) -> CellTiming:
     from models.end_effector import SLIDE_STROKE
 
@@ -53,7 +61,7 @@ def cell_timing(scenario, config, panel, fixed_phases=None) -> CellTiming:
         slide_window_m=SLIDE_WINDOW_M, tighten_s={h.size: t_tight for h in panel.holes},
         servo_settle_s=config.servo_settle_s, servo_tolerance_mm=config.servo_tolerance_mm,
         servo_accept_mm=config.servo_accept_mm, servo_target_iterations=config.servo_target_iterations,
-        repeatability_mm=float(scenario.arm_errors.repeatability_mm), mm_per_px=config.mm_per_px,
+        repeatability_mm=float(scenario.arm_errors.repeatability_mm), mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         fixed_phases=fixed_phases or {}, process=process(config.process))
 
 
@@ -104,7 +112,7 @@ class NominalCell:
         elif isinstance(a, Slide):
             if a.extend and c.phase == "offset_calibration":
                 self.marks_W.append(self.b.kin.tool_pose_W("driver_axis", self.q)[:3, 3].copy())
-            c.slide_rest(c.c.slide_s(c.c.slide_stroke_m - c.c.slide_window_m))
+            c.slide_rest(c.c.slide_full_s())
         elif isinstance(a, Wait):
             c.wait(a.duration_s)
         elif isinstance(a, Compute):
@@ -123,9 +131,9 @@ class NominalCell:
         r = -o_F[2] / d_F[2]
         x, y = (o_F + r * d_F)[:2] * 1e3
         p = self.b.panel
-        if not (0.0 <= x <= p.width_mm and 0.0 <= y <= p.height_mm) or not (self.range[0] <= r <= self.range[1]):
-            return -1.0
-        return float(r)
+        if not (0.0 <= x <= p.width_mm and 0.0 <= y <= p.height_mm):      # past the edge: the fixture below
+            r = (-p.thickness_mm * 1e-3 - o_F[2]) / d_F[2]
+        return float(r) if self.range[0] <= r <= self.range[1] else -1.0
 
     def image(self):
         b = self.b
@@ -198,7 +206,7 @@ def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None) -> Predic
                for k in plan.photo_order]
     solver = _solver_for(X_WF_nominal, (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
     xy = panel.xy()
-    cam = hole_stops(solver, xy, plan.home_q)
+    cam, corr = hole_stops(solver, xy, plan.home_q, timing.approx_error_mm)
     centres = [plan.photos[k].center_mm for k in plan.photo_order]
     from planning.cycle_time import camera_stop
 
@@ -209,4 +217,4 @@ def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None) -> Predic
             q = camera_stop(solver, c, o, q)
             photo_stops[o].append(q)
     q_start = cell.q
-    return predict_run(timing, q_start, photo_stops, members, cam, [h.size for h in panel.holes])
+    return predict_run(timing, q_start, photo_stops, members, cam, [h.size for h in panel.holes], corr)

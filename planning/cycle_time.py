@@ -52,15 +52,17 @@ class Process:
     slide_overlap: bool = False
     slide_lead_m: float = 0.0
     retract_clear_m: float | None = None
+    offset_still: bool = True          # the offset move waits for the arm to be still (else in position)
 
 
 PAPER = Process("paper", servo_settle_s=None, photo_settle_s=0.1, offset_settle_s=0.1, seat_wait_s=0.1,
                 press_settle_s=0.1)
-# settling from the encoders: 2e-5 rad is 10 um at the tool (0.5 m reach), below the 0.02 mm
-# repeatability the servo works to; the bit clears a seated screw head after 4 mm
+# settling from the encoders (in position and still) instead of fixed waits; the offset move
+# only needs the arm in position (the slide's last 2 mm and the thread start take longer than
+# the arm's last micrometres of settling); the bit clears a seated screw head after 4 mm
 FAST = Process("fast", servo_settle_s=0.0, photo_settle_s=0.0, offset_settle_s=0.0, seat_wait_s=0.0,
-               press_settle_s=0.1, in_position_rad=2e-5, slide_overlap=True, slide_lead_m=0.003,
-               retract_clear_m=0.004)
+               press_settle_s=0.1, in_position_rad=0.0, slide_overlap=True, slide_lead_m=0.002,
+               retract_clear_m=0.004, offset_still=False)
 PROCESSES = {"paper": PAPER, "fast": FAST}
 
 
@@ -121,7 +123,8 @@ class CellTiming:
     subpixel_px: float = 0.1         # 1-sigma of a rim-centre detection
     holes_per_photo_view: float = 1.0   # detections in a precise frame (neighbours included)
     holes_per_subarea_view: float = 3.0  # ... in a sub-area photo
-    encoder_settle_s: float = 0.0    # expected time to the encoder window after a move ends
+    still_s: tuple = ()              # ((move s, s to in position and still after it), ...), interpolated
+    approx_error_mm: float = 0.35    # mean approximate-stage error: the first precise correction's length
     fixed_phases: dict = field(default_factory=dict)   # phase -> kind -> s (framing, calibration, plan)
     process: Process = PAPER
 
@@ -147,6 +150,17 @@ class CellTiming:
         v, a = self.slide_speed_m_s, self.slide_accel_m_s2
         d = max(0.0, d_m)
         return math.sqrt(2 * d / a) if d <= v * v / (2 * a) else v / (2 * a) + (d - v * v / (2 * a)) / v
+
+    def slide_full_s(self):
+        """A whole stroke, done when the slide is within the controller's window of its end."""
+        return self.slide_s(self.slide_stroke_m) - self.slide_to_rest_s(self.slide_window_m)
+
+    def still_after(self, move_s):
+        """Time after a move's trajectory ends until the encoders say in position and still."""
+        if not self.still_s:
+            return 0.0
+        T, S = np.array(self.still_s, float).T
+        return float(np.interp(move_s, T, S))
 
     def slide_lead_s(self, move_s):
         """When to start extending the slide during a move of ``move_s`` so that
@@ -186,10 +200,15 @@ class Clock:
             b[kind] = b.get(kind, 0.0) + d
         self.t += d
 
-    def move(self, q0, q1, settle_s=0.0):
-        """Returns the move's whole duration (trajectory and settling, in ticks)."""
+    def move(self, q0, q1, settle_s=0.0, still=True):
+        """Returns the move's whole duration (trajectory and settling, in ticks): the fixed wait,
+        and at least until the arm is in position and still (``still`` False: in position)."""
         T = float(move_duration(q0, q1))
-        extra = settle_s + (self.c.encoder_settle_s if settle_s <= 0 else 0.0)
+        if T <= 0.0:            # nothing to move: the fixed wait only
+            d = self._ticks(settle_s)
+            self._book("settle", d)
+            return d
+        extra = max(settle_s, self.c.still_after(T) if still else 0.0)
         total = self._ticks(T + extra)
         self._book("move", T)
         self._book("settle", total - T)
@@ -223,7 +242,7 @@ def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_cor
     look = c.detect_s(c.image_pixels, c.holes_per_photo_view) + c.register_s
     clock.phase = "precise"
     q = np.asarray(q_cam, float)
-    q_corr = q if q_corr is None else q_corr
+    q_corr = q if q_corr is None else np.asarray(q_corr, float)
     for k in range(corrections + 1):
         clock.compute(c.ik_s)
         clock.move(q_from if k == 0 else q, q if k == 0 else q_corr, c.settle("servo"))
@@ -235,19 +254,18 @@ def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_cor
     clock.phase = "screw"
     q_d = flip_j6(q)
     clock.compute(c.ik_s)              # the offset correction (shift_q)
-    stroke = c.slide_stroke_m - c.slide_window_m
     if p.slide_overlap:
         T = float(move_duration(q, q_d))
-        slide_end = clock._ticks(c.slide_lead_s(T)) + c.slide_s(stroke)
-        done = clock.move(q, q_d, c.settle("offset"))
+        slide_end = clock._ticks(c.slide_lead_s(T)) + c.slide_full_s()
+        done = clock.move(q, q_d, c.settle("offset"), still=p.offset_still)
         clock.slide_rest(slide_end - done)
     else:
         clock.move(q, q_d, c.settle("offset"))
-        clock.slide_rest(c.slide_s(stroke))
+        clock.slide_rest(c.slide_full_s())
     clock.wait(p.seat_wait_s)
     clock.tighten(size)
     if p.retract_clear_m is None:
-        clock.slide_rest(c.slide_s(stroke))
+        clock.slide_rest(c.slide_full_s())
     else:
         clock.slide_rest(c.slide_from_rest_s(p.retract_clear_m))
     return q_d
@@ -269,18 +287,22 @@ class Prediction:
                 "phase_totals_s": {p: round(v, 4) for p, v in self.phase_totals().items()}}
 
 
-def hole_stops(solver, xy, q_seed):
-    """Camera over every hole in both orientations (+1, -1), seeded along ``xy``'s order."""
-    cam = {1: np.empty((len(xy), 6)), -1: np.empty((len(xy), 6))}
+def hole_stops(solver, xy, q_seed, correction_mm=0.0):
+    """Camera over every hole in both orientations (+1, -1), seeded along ``xy``'s order, and
+    the same stops moved by a typical first precise correction (``correction_mm``)."""
+    cam = {o: np.empty((len(xy), 6)) for o in (1, -1)}
+    corr = {o: np.empty((len(xy), 6)) for o in (1, -1)}
+    d = np.array([1.0, 1.0]) * correction_mm / math.sqrt(2.0)
     for o in (1, -1):
         q = q_seed
         for i, p in enumerate(xy):
             q = camera_stop(solver, p, o, q)
             cam[o][i] = q
-    return cam
+            corr[o][i] = camera_stop(solver, np.asarray(p, float) + d, o, q) if correction_mm else q
+    return cam, corr
 
 
-def predict_holes(cell: CellTiming, q_start, photo_stops, photo_members, cam, sizes, end_q=None, phases=None):
+def predict_holes(cell: CellTiming, q_start, photo_stops, photo_members, cam, sizes, end_q=None, phases=None, corr=None):
     """Predicted timeline of the screwing part: photos in order (``photo_stops[o][k]``: the
     camera over photo k in orientation o; ``photo_members[k]``: hole indices in screw order),
     ``cam[o][i]`` camera over hole i. Orientation alternates after every screw, as the cell's
@@ -311,7 +333,7 @@ def predict_holes(cell: CellTiming, q_start, photo_stops, photo_members, cam, si
             for m, pm in probs.items():
                 clock.t, clock.last_exposure = t0, exp0
                 clock.phases = {p: dict(v) for p, v in base.items()}
-                qd = precise_and_screw(clock, q, qc, sizes[i], m)
+                qd = precise_and_screw(clock, q, qc, sizes[i], m, None if corr is None else corr[o][i])
                 books.append((pm, clock.phases))
                 ts.append((pm, clock.t))
                 exps.append((pm, clock.last_exposure))
@@ -338,10 +360,10 @@ def _weighted(books):
     return out
 
 
-def predict_run(cell: CellTiming, q_start, photo_stops, photo_members, cam, sizes) -> Prediction:
+def predict_run(cell: CellTiming, q_start, photo_stops, photo_members, cam, sizes, corr=None) -> Prediction:
     """The whole run: the cell's fixed phases (framing, calibration, plan) and the holes."""
     phases = {p: dict(k) for p, k in cell.fixed_phases.items()}
-    hole_phases, n = predict_holes(cell, q_start, photo_stops, photo_members, cam, sizes)
+    hole_phases, n = predict_holes(cell, q_start, photo_stops, photo_members, cam, sizes, corr=corr)
     for p, ks in hole_phases.items():
         d = phases.setdefault(p, {})
         for k, v in ks.items():

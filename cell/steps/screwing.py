@@ -66,7 +66,7 @@ def screw(b: ProgramBase, hole, q, rec):
     if np.any(off):
         q_d = yield from b.shift_q(q_d, "driver_axis", -off)
     yield Move(q_d, settle_s=p.offset_settle_s, label="offset move", in_position_rad=p.in_position_rad,
-               slide_at_s=slide_lead_s(b, q, q_d))
+               slide_at_s=slide_lead_s(b, q, q_d), still=p.offset_still)
     b.q = q_d
     b.orient = -b.orient
     yield Slide(True)
