@@ -36,13 +36,14 @@ def test_expected_tightening_by_hand():
 
 
 @pytest.mark.parametrize("proc, screw_s", [
-    # ik 0.02 + turn with 0.1 s settle 1.50 + slide 0.2980/0.1 + 0.1/1.5 = 0.3647 -> 0.38
-    # + seat 0.10 + tighten 0.74 + verdict 0.02 + full retract 0.38
-    (PAPER, 0.02 + 1.50 + 0.38 + 0.10 + 0.76 + 0.38),
-    # slide started at T - 0.3647 + sqrt(2 * 0.003 / 1.5) = 1.0938 -> tick 1.10, ends 1.4647;
-    # turn ends 1.40 (encoders, no wait) -> slide 0.08; retract until 4 mm clear:
+    # ik 0.02 + turn with 0.1 s settle 1.50 + slide: stroke 0.03/0.1 + 0.1/1.5 = 0.3647, less the
+    # cushion's last 0.2 mm window sqrt(2 * 2e-4 / 1.5) = 0.0163 -> 0.3484 -> 0.36
+    # + seat 0.10 + tighten 0.74 + verdict 0.02 + full retract 0.36
+    (PAPER, 0.02 + 1.50 + 0.36 + 0.10 + 0.76 + 0.36),
+    # slide started at T - 0.3647 + sqrt(2 * 0.002 / 1.5) = 1.0821 -> tick 1.10, ends 1.4484;
+    # turn ends 1.40 (in position, no wait) -> slide 0.06; retract until 4 mm clear:
     # 0.1/1.5 + (0.004 - 0.00333)/0.1 = 0.0733 -> 0.08
-    (FAST, 0.02 + 1.40 + 0.08 + 0.00 + 0.76 + 0.08),
+    (FAST, 0.02 + 1.40 + 0.06 + 0.00 + 0.76 + 0.08),
 ])
 def test_screw_phase_by_hand(proc, screw_s):
     c = Clock(_cell(proc))
