@@ -46,22 +46,24 @@ ARM_STILL_S = ((0.047, 0.053), (0.056, 0.044), (0.102, 0.118), (0.299, 0.161), (
                (1.395, 0.145))
 
 
-def cell_timing(scenario, config, panel, fixed_phases=None) -> CellTiming:
+def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
     from models.end_effector import SLIDE_STROKE
 
     from .arm_systems import SlideCylinder
+    from .steps.base import VERIFY_AUDIT_EVERY, VERIFY_QUANTILE, VERIFY_WARMUP
 
     lat = config.latency
     accel = inspect.signature(SlideCylinder.__init__).parameters["accel_m_s2"].default
     t_tight = expected_tighten_s()
     return CellTiming(
-        tick_s=PERIOD_S, camera_fps=float(scenario.camera.fps), image_pixels=config.image_rows * config.image_cols,
+        tick_s=PERIOD_S, camera_fps=config.camera_fps, image_pixels=config.image_rows * config.image_cols,
         detect_s=lat.detect, register_s=lat.register_s, ik_s=lat.ik_s, slide_stroke_m=SLIDE_STROKE,
-        slide_speed_m_s=float(scenario.screwdriver.slide_speed_m_s), slide_accel_m_s2=float(accel),
+        slide_speed_m_s=config.slide_speed_m_s, slide_accel_m_s2=float(accel),
         slide_window_m=SLIDE_WINDOW_M, tighten_s={h.size: t_tight for h in panel.holes},
         servo_settle_s=config.servo_settle_s, servo_tolerance_mm=config.servo_tolerance_mm,
         servo_accept_mm=config.servo_accept_mm, servo_target_iterations=config.servo_target_iterations,
-        repeatability_mm=float(scenario.arm_errors.repeatability_mm), mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
+        repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
+        verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
         fixed_phases=fixed_phases or {}, process=process(config.process))
 
 
@@ -160,7 +162,7 @@ def fixed_phases(scenario, config, panel, X_WF_nominal) -> dict:
     from .program import CellProgram
 
     prog = CellProgram(config, panel, X_WF_nominal)
-    timing = cell_timing(scenario, config, panel)
+    timing = cell_timing(config, panel)
     cell = NominalCell(prog, timing, scenario)
     q0 = prog.home_q()
 
@@ -184,10 +186,15 @@ def fixed_phases(scenario, config, panel, X_WF_nominal) -> dict:
 def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None) -> Prediction:
     """The whole run of ``scenario`` with ``plan``: fixed phases, then the holes in plan order
     (the first ``n_holes`` of them, as ``--max-holes`` runs)."""
-    from planning.ik import _solver_for
-
     phases, cell = fixed_phases(scenario, config, panel, X_WF_nominal)
-    timing = cell_timing(scenario, config, panel, phases)
+    timing = cell_timing(config, panel, phases)
+    view_counts(timing, config, panel, plan.photos)
+    order, photo_of, stops = _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes)
+    return predict_run(timing, cell.q, stops, order, photo_of)
+
+
+def view_counts(timing, config, panel, photos):
+    """Detections per precise and per sub-area frame (the latency model's per-hole part)."""
     P = panel.xy()
     fw, fh = config.fov_mm
 
@@ -195,26 +202,23 @@ def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None) -> Predic
         return int(np.sum((np.abs(P[:, 0] - c[0]) < fw / 2) & (np.abs(P[:, 1] - c[1]) < fh / 2)))
 
     timing.holes_per_photo_view = float(np.mean([in_view(p) for p in P])) if len(P) else 0.0
-    timing.holes_per_subarea_view = float(np.mean([in_view(p.center_mm) for p in plan.photos])) if plan.photos else 0.0
-    ids = [h.id for h in panel.holes]
-    index = {h: i for i, h in enumerate(ids)}
+    timing.holes_per_subarea_view = float(np.mean([in_view(p.center_mm) for p in photos])) if photos else 0.0
+
+
+def _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes=None):
+    """The holes the program will screw (plan order, ``holes``/``max_holes``), each hole's
+    photo, and every stop of the screwing part (``planning.cycle_time.hole_stops``)."""
+    from planning.cycle_time import hole_stops
+    from planning.ik import _solver_for
+
+    index = {h.id: i for i, h in enumerate(panel.holes)}
     chosen = [h for h in plan.sequence if not config.holes or h in set(config.holes)]
     limit = n_holes or config.max_holes or len(chosen)
-    todo = set(chosen[:limit])
-    order = {h: i for i, h in enumerate(plan.sequence)}
-    members = [[index[h] for h in sorted((h for h in plan.photos[k].hole_ids if h in todo), key=order.get)]
-               for k in plan.photo_order]
+    order = [index[h] for h in chosen[:limit]]
+    photo_of = {index[h]: k for k, p in enumerate(plan.photos) for h in p.hole_ids}
     solver = _solver_for(X_WF_nominal, (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
-    xy = panel.xy()
-    cam, corr = hole_stops(solver, xy, plan.home_q, timing.approx_error_mm)
-    centres = [plan.photos[k].center_mm for k in plan.photo_order]
-    from planning.cycle_time import camera_stop
+    feeders = {f.size: tuple(f.position_mm) for f in config.feeders} if config.feed == "presenter" else None
+    stops = hole_stops(solver, panel.xy(), [h.size for h in panel.holes], [p.center_mm for p in plan.photos],
+                       plan.home_q, timing.approx_error_mm, feeders)
+    return order, photo_of, stops
 
-    photo_stops = {o: [] for o in (1, -1)}
-    for o in (1, -1):
-        q = plan.home_q
-        for c in centres:
-            q = camera_stop(solver, c, o, q)
-            photo_stops[o].append(q)
-    q_start = cell.q
-    return predict_run(timing, q_start, photo_stops, members, cam, [h.size for h in panel.holes], corr)

@@ -66,7 +66,8 @@ def controller_config(scenario) -> ControllerConfig:
         nine_point=scenario.calibration.nine_point, offset=scenario.calibration.offset,
         fov_margin_mm=scenario.fov_margin_mm, holes=tuple(scenario.holes), max_holes=int(scenario.max_holes),
         latency=copy.deepcopy(getattr(scenario, "latency", None) or Latency()),
-        process=scenario.process, sequence=scenario.sequence, slide_speed_m_s=float(sd.slide_speed_m_s))
+        process=scenario.process, sequence=scenario.sequence, slide_speed_m_s=float(sd.slide_speed_m_s),
+        camera_fps=float(scenario.camera.fps), repeatability_mm=float(scenario.arm_errors.repeatability_mm))
 
 
 def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=None, templates=None, log=None,

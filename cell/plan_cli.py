@@ -74,13 +74,15 @@ def context_from_scenario(spec: str, panel, text: str | None = None, max_holes: 
         feeder = Feeder("presenter", {f.size.upper(): tuple(float(v) for v in f.position_mm) for f in sd.feeders})
     else:
         feeder = Feeder("blow")
-    from .cycle_inputs import predict
+    from .cycle_inputs import cell_timing, predict, view_counts
     from .diagram import controller_config
 
     X = nominal_plate_pose(sc)
     cfg = controller_config(sc)
+    cycle = cell_timing(cfg, panel)
+    view_counts(cycle, cfg, panel, [])
     return sc, PlanContext(label=f"scenario {spec}", X_WF=X, fov_mm=fov, margin_mm=sc.fov_margin_mm, feeder=feeder,
-                           sequence=sc.sequence, predict=lambda plan: predict(sc, cfg, panel, plan, X))
+                           sequence=sc.sequence, photos_on_holes=cfg.proc.photos_on_holes, cycle=cycle, predict=lambda plan: predict(sc, cfg, panel, plan, X))
 
 
 def run(args) -> int:

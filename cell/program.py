@@ -50,8 +50,11 @@ class CellProgram(ProgramBase):
         try:
             action = next(steps)
             while True:
-                if isinstance(action, Move) and proc.name != "paper" and action.settle_s > 0:
-                    action = replace(action, settle_s=0.0, in_position_rad=proc.in_position_rad)
+                if isinstance(action, Move) and proc.name != "paper":
+                    if action.settle_s > 0:
+                        action = replace(action, settle_s=0.0, in_position_rad=proc.in_position_rad)
+                    if action.label == "photo" and not proc.photo_still:
+                        action = replace(action, still=False)
                 result = yield action
                 action = steps.send(result)
         except StopIteration as e:
@@ -81,20 +84,19 @@ class CellProgram(ProgramBase):
                     "cycle_time_s": plan.cycle_time_s, "baseline_cycle_time_s": plan.baseline_cycle_time_s,
                     "photos_lower_bound": plan.photos_lower_bound, "optimal": plan.optimal,
                     "fov_mm": list(self.cfg.fov_mm), "holes_todo": len(self.todo(plan))})
-        order = {h: i for i, h in enumerate(plan.sequence)}
-        todo = self.todo(plan)
-        for pi in plan.photo_order:
-            photo = plan.photos[pi]
-            members = sorted((h for h in photo.hole_ids if h in todo), key=order.get)
-            if not members:
-                continue
-            yield Phase("photo")
-            view = yield from subarea_photo(self, pi, photo.center_mm)
-            carry = view.notes
-            for hid in members:
-                rec = yield from self.work_hole(view, hid, carry)
-                carry = []
-                yield Emit(rec)
+        # holes in plan order, each photo taken before its first hole (for a plan grouped by
+        # photos, as the paper's and the layout's, that is photo by photo)
+        photo_of = {h: k for k, p in enumerate(plan.photos) for h in p.hole_ids}
+        views = {}
+        for hid in self.todo(plan):
+            pi = photo_of[hid]
+            carry = []
+            if pi not in views:
+                yield Phase("photo")
+                views[pi] = yield from subarea_photo(self, pi, plan.photos[pi].center_mm)
+                carry = views[pi].notes
+            rec = yield from self.work_hole(views[pi], hid, carry)
+            yield Emit(rec)
         yield Emit({"type": "done", "compute_s": self.compute_s})
 
     def todo(self, plan):
@@ -106,16 +108,21 @@ class CellProgram(ProgramBase):
         from planning.job import plan_job
         from planning.sequence import Feeder
 
+        from .cycle_inputs import cell_timing, view_counts
+
         feeder = None
         if self.cfg.feed == "presenter":
             feeder = Feeder("presenter", {f.size: tuple(f.position_mm) for f in self.cfg.feeders})
+        cycle = cell_timing(self.cfg, self.panel)
+        view_counts(cycle, self.cfg, self.panel, [])
         self.k.plan = plan_job(self.panel, X_WF=self.k.X_WF, fov_mm=self.cfg.fov_mm, margin_mm=self.cfg.fov_margin_mm, feeder=feeder,
-                             sequence=self.cfg.sequence)
+                             sequence=self.cfg.sequence, photos_on_holes=self.cfg.proc.photos_on_holes, cycle=cycle)
         yield from self.compute("plan", self.lat.plan(len(self.panel.holes)))
         return self.k.plan
 
     def work_hole(self, view, hid, carry=()):
         hole = self.panel.hole(hid)
+        self.holes_started += 1
         self.notes = list(carry)
         c0 = self.compute_s
         rec = {"notes": self.notes, "type": "hole", "id": hid, "size": hole.size, "photo": view.index, "iterations": [],
@@ -130,11 +137,16 @@ class CellProgram(ProgramBase):
         target = yield from approximate(self, view, hole, rec)
         if target is None:
             return
+        on_the_way = self.cfg.feed == "presenter" and self.cfg.proc.slide_overlap
+        if on_the_way:          # fast: the screw picked on the way to the hole
+            yield Phase("feed")
+            if not (yield from feed(self, hole, None, rec)):
+                return
         yield Phase("precise")
         q = yield from precise(self, hole, target, rec)
         if q is None:
             return
         yield Phase("feed")
-        if (yield from feed(self, hole, q, rec)):
+        if on_the_way or (yield from feed(self, hole, q, rec)):
             yield Phase("screw")
             yield from screw(self, hole, q, rec)

@@ -141,6 +141,8 @@ class PlanContext:
     feeder: object = None
     times: object = None
     sequence: str = "optimised"   # or "row": the paper's photos and order
+    photos_on_holes: bool = False  # each photo centred on one of its holes (process fast)
+    cycle: object = None          # planning.cycle_time.CellTiming: order on the predicted cycle
     predict: object = None        # plan -> planning.cycle_time.Prediction of the whole run (a cell scenario)
 
 
@@ -193,7 +195,8 @@ def run_plan(args, context: PlanContext | None = None) -> int:
             raise InputError(ctx.label or args.scenario, f"feeder.{missing[0]}", "no presenter feeder for this screw size")
     try:
         plan = plan_job(panel, X_WF=ctx.X_WF, fov_mm=fov, margin_mm=margin, feeder=feeder, times=times,
-                        time_limit_s=args.time_limit, node_limit=args.node_limit, sequence=ctx.sequence)
+                        time_limit_s=args.time_limit, node_limit=args.node_limit, sequence=ctx.sequence,
+                        photos_on_holes=ctx.photos_on_holes, cycle=ctx.cycle)
         feeder_q = {}
         if feeder.kind == "presenter":
             from .ik import _solver_for

@@ -53,16 +53,22 @@ class Process:
     slide_lead_m: float = 0.0
     retract_clear_m: float | None = None
     offset_still: bool = True          # the offset move waits for the arm to be still (else in position)
+    photo_still: bool = True           # the sub-area photo waits for the arm to be still
+    photos_on_holes: bool = False      # plan: each photo centred on one of its holes (no travel to the first)
+    skip_verify: bool = False          # skip the verifying photo when the measured residuals allow
 
 
 PAPER = Process("paper", servo_settle_s=None, photo_settle_s=0.1, offset_settle_s=0.1, seat_wait_s=0.1,
                 press_settle_s=0.1)
 # settling from the encoders (in position and still) instead of fixed waits; the offset move
 # only needs the arm in position (the slide's last 2 mm and the thread start take longer than
-# the arm's last micrometres of settling); the bit clears a seated screw head after 4 mm
+# the arm's last micrometres of settling), and so does the sub-area photo (its holes are
+# looked for within millimetres); the bit clears a seated screw head after 4 mm. The verifying
+# photo after a correction is skipped once the residuals the run has measured after its own
+# corrections say the error is within what the servo accepts (``ProgramBase.skip_verification``)
 FAST = Process("fast", servo_settle_s=0.0, photo_settle_s=0.0, offset_settle_s=0.0, seat_wait_s=0.0,
                press_settle_s=0.1, in_position_rad=0.0, slide_overlap=True, slide_lead_m=0.002,
-               retract_clear_m=0.004, offset_still=False)
+               retract_clear_m=0.004, offset_still=False, photo_still=False, photos_on_holes=True, skip_verify=True)
 PROCESSES = {"paper": PAPER, "fast": FAST}
 
 
@@ -123,6 +129,9 @@ class CellTiming:
     subpixel_px: float = 0.1         # 1-sigma of a rim-centre detection
     holes_per_photo_view: float = 1.0   # detections in a precise frame (neighbours included)
     holes_per_subarea_view: float = 3.0  # ... in a sub-area photo
+    verify_warmup: int = 0           # skip_verification: holes verified first (0: never skip) ...
+    verify_audit_every: int = 0      # ... and every n-th hole verified anyway
+    verify_quantile: float = 0.95    # ... when this quantile of the residual is within accept_mm
     still_s: tuple = ()              # ((move s, s to in position and still after it), ...), interpolated
     approx_error_mm: float = 0.35    # mean approximate-stage error: the first precise correction's length
     fixed_phases: dict = field(default_factory=dict)   # phase -> kind -> s (framing, calibration, plan)
@@ -168,12 +177,25 @@ class CellTiming:
         S = self.slide_s(self.slide_stroke_m)
         return max(0.0, move_s - S + self.slide_to_rest_s(self.process.slide_lead_m))
 
+    def residual_sigma_mm(self):
+        """1-sigma per axis of the error one correction leaves: repeatability and detection."""
+        return math.hypot(self.repeatability_mm / 3.0, self.subpixel_px * self.mm_per_px)
+
+    def skips(self, n):
+        """Whether the n-th hole (1-based) screws without a verifying photo (process fast):
+        after the warm-up, except the audited ones, if the residual's 95 % bound is accepted."""
+        if not (self.process.skip_verify and self.verify_warmup) or n <= self.verify_warmup:
+            return False
+        if n % self.verify_audit_every == 0:
+            return False
+        return self.residual_sigma_mm() * math.sqrt(-2.0 * math.log(1.0 - self.verify_quantile)) <= self.servo_accept_mm
+
     def corrections(self):
         """P(k precise corrections), k = 1, 2: the first precise photo finds the approximate
         error (tenths of a mm, always above the tolerance); after a correction the error is
         the repeatability scatter plus detection noise (Rayleigh), accepted below the
         tolerance, and after ``servo_target_iterations`` below ``accept``."""
-        sigma = math.hypot(self.repeatability_mm / 3.0, self.subpixel_px * self.mm_per_px)
+        sigma = self.residual_sigma_mm()
         p_over = math.exp(-self.servo_tolerance_mm ** 2 / (2 * sigma ** 2))
         return {1: 1.0 - p_over, 2: p_over}
 
@@ -234,33 +256,65 @@ class Clock:
 
 
 # ---------------------------------------------------------------------------- per hole
-def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_corr=None):
-    """From ``q_from`` to the camera over the hole, ``corrections`` precise corrections, the
-    offset move (J6 half turn), slide, tightening, slide up. Returns the driver pose."""
+def feed_trip(clock: Clock, q_from, q_feeder, q_back=None):
+    """Presenter feeding: to the feeder (the driver over it), pick (slide down, up), and back
+    to ``q_back`` (the paper's order: after the precise positioning) or on to the next hole
+    (``q_back`` None: fast, the pick on the way). Returns the pose it ends in."""
+    c = clock.c
+    p = c.process
+    clock.phase = "feed"
+    clock.compute(c.ik_s)
+    if p.slide_overlap:
+        T = float(move_duration(q_from, q_feeder))
+        slide_end = clock._ticks(c.slide_lead_s(T)) + c.slide_full_s()
+        done = clock.move(q_from, q_feeder)
+        clock.slide_rest(slide_end - done)
+    else:
+        clock.move(q_from, q_feeder)
+        clock.slide_rest(c.slide_full_s())
+    clock.slide_rest(c.slide_full_s() if p.retract_clear_m is None else c.slide_from_rest_s(p.retract_clear_m))
+    if q_back is None:
+        return q_feeder
+    clock.move(q_feeder, q_back, c.settle("servo"))
+    return q_back
+
+
+def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_corr=None, skip=False, q_feeder=None):
+    """From ``q_from`` to the camera over the hole, ``corrections`` precise corrections (with
+    ``skip`` the one correction goes straight into the offset move, no verifying photo), the
+    offset move (J6 half turn), slide, tightening, slide up. Returns the driver pose.
+
+    The first stop is where the approximate stage measured the hole (``q_corr``, a typical
+    approximate error away from the drawn stop ``q_cam``); the correction brings the camera
+    onto the hole."""
     c = clock.c
     p = c.process
     look = c.detect_s(c.image_pixels, c.holes_per_photo_view) + c.register_s
     clock.phase = "precise"
-    q = np.asarray(q_cam, float)
-    q_corr = q if q_corr is None else np.asarray(q_corr, float)
-    for k in range(corrections + 1):
+    q_first = np.asarray(q_cam if q_corr is None else q_corr, float)
+    q_on = np.asarray(q_cam, float)
+    q_now = q_first
+    for k in range(1 if skip else corrections + 1):
         clock.compute(c.ik_s)
-        clock.move(q_from if k == 0 else q, q if k == 0 else q_corr, c.settle("servo"))
+        clock.move(q_from if k == 0 else q_now, q_first if k == 0 else q_on, c.settle("servo"))
+        q_now = q_first if k == 0 else q_on
         clock.photo()
         clock.compute(look)
-        if k == 0:
-            q_from = q
-    q = q_corr if corrections else q
+    if skip:
+        clock.compute(c.ik_s)        # the corrected stop, not visited
+    q = q_on if corrections else q_first
+    if q_feeder is not None:         # the paper's order: the feeder trip from the hole and back
+        q_now = feed_trip(clock, q_now, q_feeder, q_now)
     clock.phase = "screw"
     q_d = flip_j6(q)
     clock.compute(c.ik_s)              # the offset correction (shift_q)
     if p.slide_overlap:
-        T = float(move_duration(q, q_d))
+        T = float(move_duration(q_now, q_d))
         slide_end = clock._ticks(c.slide_lead_s(T)) + c.slide_full_s()
-        done = clock.move(q, q_d, c.settle("offset"), still=p.offset_still)
+        done = clock.move(q_now, q_d, c.settle("offset"), still=p.offset_still)
         clock.slide_rest(slide_end - done)
     else:
-        clock.move(q, q_d, c.settle("offset"))
+        clock.move(q_now, q_d, c.settle("offset"))
         clock.slide_rest(c.slide_full_s())
     clock.wait(p.seat_wait_s)
     clock.tighten(size)
@@ -287,66 +341,169 @@ class Prediction:
                 "phase_totals_s": {p: round(v, 4) for p, v in self.phase_totals().items()}}
 
 
-def hole_stops(solver, xy, q_seed, correction_mm=0.0):
-    """Camera over every hole in both orientations (+1, -1), seeded along ``xy``'s order, and
-    the same stops moved by a typical first precise correction (``correction_mm``)."""
+@dataclass
+class HoleStops:
+    """Every stop of the screwing part, per camera orientation o (+1, -1): ``photo[o][k]``
+    camera over photo k; ``first[o][i]`` where the approximate stage sends the camera for hole
+    i (a typical approximate error off the drawing); ``cam[o][i]`` camera over hole i;
+    ``feeder[o][size]`` the driver over that size's presenter feeder (empty: blow feed)."""
+    photo: dict
+    first: dict
+    cam: dict
+    sizes: list
+    feeder: dict = field(default_factory=dict)
+
+
+def hole_stops(solver, xy, sizes, photo_centres, q_seed, correction_mm=0.0, feeders_mm=None) -> HoleStops:
+    """Every stop of the screwing part in both orientations, seeded along ``xy``'s order;
+    ``first`` is the camera stop moved by a typical first precise correction."""
     cam = {o: np.empty((len(xy), 6)) for o in (1, -1)}
-    corr = {o: np.empty((len(xy), 6)) for o in (1, -1)}
+    first = {o: np.empty((len(xy), 6)) for o in (1, -1)}
+    photo = {o: np.empty((len(photo_centres), 6)) for o in (1, -1)}
+    feeder = {}
     d = np.array([1.0, 1.0]) * correction_mm / math.sqrt(2.0)
     for o in (1, -1):
         q = q_seed
         for i, p in enumerate(xy):
             q = camera_stop(solver, p, o, q)
             cam[o][i] = q
-            corr[o][i] = camera_stop(solver, np.asarray(p, float) + d, o, q) if correction_mm else q
-    return cam, corr
+            first[o][i] = camera_stop(solver, np.asarray(p, float) + d, o, q) if correction_mm else q
+        q = q_seed
+        for k, c in enumerate(photo_centres):
+            q = camera_stop(solver, c, o, q)
+            photo[o][k] = q
+        if feeders_mm:
+            feeder[o] = {s: flip_j6(camera_stop(solver, p, o, q_seed)) for s, p in feeders_mm.items()}
+    return HoleStops(photo, first, cam, list(sizes), feeder)
 
 
-def predict_holes(cell: CellTiming, q_start, photo_stops, photo_members, cam, sizes, end_q=None, phases=None, corr=None):
-    """Predicted timeline of the screwing part: photos in order (``photo_stops[o][k]``: the
-    camera over photo k in orientation o; ``photo_members[k]``: hole indices in screw order),
-    ``cam[o][i]`` camera over hole i. Orientation alternates after every screw, as the cell's
-    offset move leaves it. Expected corrections weight the per-hole timelines."""
+# ---------------------------------------------------------------------------- the order
+def travel_costs(cell: CellTiming, stops: HoleStops, photo_of, q_start):
+    """The order-dependent part of the predicted cycle as lookup tables, per orientation o of
+    the hole arrived at: ``hop[o][i, j]`` from the driver over i (camera orientation -o) to
+    the first stop of j; ``via[o][i, j]`` the same through j's sub-area photo (taken on the
+    way); feeding on the way (fast, presenter) goes through j's feeder. ``start_hop``,
+    ``start_via``: from ``q_start`` (orientation +1). Each move in ticks with the arm's
+    settling, as the clock runs it."""
+    n = len(stops.sizes)
+    tick = cell.tick_s
+    look = cell.detect_s(cell.image_pixels, cell.holes_per_subarea_view) + cell.register_s
+    shot = math.ceil(cell.ik_s / tick - 1e-9) * tick + tick + math.ceil(look / tick - 1e-9) * tick   # ik, photo, detection
+    table = np.array(cell.still_s, float).T if cell.still_s else None
+
+    def moves(Q0, Q1, settle, still=True):
+        T = move_duration(np.asarray(Q0)[:, None, :], np.asarray(Q1)[None, :, :])
+        extra = np.maximum(settle, np.interp(T, *table)) if (still and table is not None) else np.full_like(T, settle)
+        return np.where(T > 0, np.ceil((T + extra) / tick - 1e-9) * tick, np.ceil(settle / tick - 1e-9) * tick)
+
+    photo_k = np.asarray([photo_of[i] for i in range(n)])
+    feed = bool(stops.feeder) and cell.process.slide_overlap
+
+    def costs(src, o):
+        dest = stops.first[o]
+        if feed:
+            F = np.array([stops.feeder[o][s] for s in stops.sizes])
+            h = moves(src, F, 0.0) + np.diag(moves(F, dest, cell.settle("servo")))[None, :]
+        else:
+            h = moves(src, dest, cell.settle("servo"))
+        P = stops.photo[o][photo_k]
+        v = moves(src, P, cell.settle("photo"), cell.process.photo_still) + shot + \
+            np.diag(moves(P, dest, cell.settle("servo")))[None, :]
+        return h, v
+
+    hop, via = {}, {}
+    for o in (1, -1):
+        drv = np.array([flip_j6(q) for q in stops.cam[-o]])     # the driver after the screw before
+        hop[o], via[o] = costs(drv, o)
+    sh, sv = costs(np.asarray(q_start, float)[None, :], 1)
+    return hop, via, sh[0], sv[0]
+
+
+def order_cost(hop, via, photo_of, order, start_hop, start_via):
+    """Order-dependent seconds of ``order`` (photos on first need, orientation alternating)."""
+    seen, t, o, prev = set(), 0.0, 1, None
+    for j in order:
+        new = photo_of[j] not in seen
+        seen.add(photo_of[j])
+        if prev is None:
+            t += (start_via if new else start_hop)[j]
+        else:
+            t += (via if new else hop)[o][prev, j]
+        prev, o = j, -o
+    return float(t)
+
+
+def optimise_order(hop, via, photo_of, order, start_hop, start_via, iterations=3000, seed=0):
+    """Local search on the predicted cycle's order-dependent part (segment reversals, moves
+    of one hole, swaps) on a fixed iteration budget: deterministic for a seed."""
+    rng = np.random.default_rng(seed)
+    best = list(order)
+    cost = order_cost(hop, via, photo_of, best, start_hop, start_via)
+    n = len(best)
+    if n < 3:
+        return best, cost
+    for _ in range(iterations):
+        i, j = sorted(rng.choice(n, 2, replace=False))
+        cand = list(best)
+        r = rng.random()
+        if r < 0.4:
+            cand[i:j + 1] = cand[i:j + 1][::-1]
+        elif r < 0.8:
+            cand.insert(j, cand.pop(i))
+        else:
+            cand[i], cand[j] = cand[j], cand[i]
+        c = order_cost(hop, via, photo_of, cand, start_hop, start_via)
+        if c < cost - 1e-9:
+            best, cost = cand, c
+    return best, cost
+
+
+def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, phases=None):
+    """Predicted timeline of the screwing part for holes in ``order`` (indices); each hole's
+    sub-area photo (``photo_of[i]``) is taken before its first hole. Orientation alternates
+    after every screw, as the cell's offset move leaves it; feeding (presenter) is the trip
+    after the precise positioning (paper) or on the way to the hole (fast). The expected
+    number of corrections weights the per-hole timelines. Returns (phases, holes)."""
     probs = cell.corrections()
     clock = Clock(cell, phases)
     q, o, n = np.asarray(q_start, float), 1, 0
     look = cell.detect_s(cell.image_pixels, cell.holes_per_subarea_view) + cell.register_s
-    t_first = None
-    for k, members in enumerate(photo_members):
-        if not len(members):
-            continue
-        clock.phase = "photo"
-        qp = photo_stops[o][k]
-        clock.compute(cell.ik_s)
-        clock.move(q, qp, cell.settle("photo"))
-        clock.photo()
-        clock.compute(look)
-        if t_first is None:
-            t_first = clock.t
-        q = qp
-        for i in members:
-            qc = cam[o][i]
-            # expectation over the number of corrections: run each and weight the books
-            t0, exp0 = clock.t, clock.last_exposure
-            base = {p: dict(v) for p, v in clock.phases.items()}
-            books, ts, exps = [], [], []
-            for m, pm in probs.items():
-                clock.t, clock.last_exposure = t0, exp0
-                clock.phases = {p: dict(v) for p, v in base.items()}
-                qd = precise_and_screw(clock, q, qc, sizes[i], m, None if corr is None else corr[o][i])
-                books.append((pm, clock.phases))
-                ts.append((pm, clock.t))
-                exps.append((pm, clock.last_exposure))
-            clock.phases = _weighted(books)
-            if phases is not None:
-                phases.clear()
-                phases.update(clock.phases)
-            clock.t = sum(pm * t for pm, t in ts)
-            clock.last_exposure = max(e for _, e in exps)
-            q, o, n = qd, -o, n + 1
-    if end_q is not None:
-        clock.phase = "end"
-        clock.move(q, end_q)
+    taken = set()
+    on_the_way = cell.process.slide_overlap
+    for i in order:
+        k = photo_of[i]
+        if k not in taken:
+            taken.add(k)
+            clock.phase = "photo"
+            qp = stops.photo[o][k]
+            clock.compute(cell.ik_s)
+            clock.move(q, qp, cell.settle("photo"), still=cell.process.photo_still)
+            clock.photo()
+            clock.compute(look)
+            q = qp
+        qf = stops.feeder[o][stops.sizes[i]] if stops.feeder else None
+        if qf is not None and on_the_way:
+            q = feed_trip(clock, q, qf)
+            qf = None
+        # expectation over the number of corrections: run each and weight the books
+        t0, exp0 = clock.t, clock.last_exposure
+        base = {p: dict(v) for p, v in clock.phases.items()}
+        books, ts, exps = [], [], []
+        skip = cell.skips(n + 1)
+        for m, pm in ({1: 1.0} if skip else probs).items():
+            clock.t, clock.last_exposure = t0, exp0
+            clock.phases = {p: dict(v) for p, v in base.items()}
+            qd = precise_and_screw(clock, q, stops.cam[o][i], stops.sizes[i], m, stops.first[o][i], skip, qf)
+            books.append((pm, clock.phases))
+            ts.append((pm, clock.t))
+            exps.append((pm, clock.last_exposure))
+        clock.phases = _weighted(books)
+        clock.t = sum(pm * t for pm, t in ts)
+        clock.last_exposure = max(e for _, e in exps)
+        q, o, n = qd, -o, n + 1
+    if phases is not None:
+        phases.clear()
+        phases.update(clock.phases)
     return clock.phases, n
 
 
@@ -360,10 +517,10 @@ def _weighted(books):
     return out
 
 
-def predict_run(cell: CellTiming, q_start, photo_stops, photo_members, cam, sizes, corr=None) -> Prediction:
+def predict_run(cell: CellTiming, q_start, stops: HoleStops, order, photo_of) -> Prediction:
     """The whole run: the cell's fixed phases (framing, calibration, plan) and the holes."""
     phases = {p: dict(k) for p, k in cell.fixed_phases.items()}
-    hole_phases, n = predict_holes(cell, q_start, photo_stops, photo_members, cam, sizes, corr=corr)
+    hole_phases, n = predict_holes(cell, q_start, stops, order, photo_of)
     for p, ks in hole_phases.items():
         d = phases.setdefault(p, {})
         for k, v in ks.items():

@@ -32,6 +32,7 @@ class Plan:
     baseline_layout: Layout
     baseline_sequence: list = field(default_factory=list)
     timing_s: dict = field(default_factory=dict)
+    predicted: dict = field(default_factory=dict)   # "plan", "paper": planning.cycle_time.Prediction (with ``cycle``)
 
     @property
     def reduction(self) -> float:
@@ -65,9 +66,38 @@ def _stops(solver: StopIk, panel, centres, q_seed, feeder: Feeder):
     return JobStops(home, photo, cam, drv, [h.size for h in panel.holes], fq)
 
 
+def centre_photos_on_holes(layout: Layout, panel, fov_mm, margin_mm, match_tol_mm=1.0) -> Layout:
+    """Each photo re-centred on one of its own holes where all its holes stay in view (the one
+    nearest the layout's centre): the sub-area photo is then taken from the camera stop over
+    that hole, and the travel to its first hole is a correction of millimetres."""
+    from dataclasses import replace as _replace
+
+    from scipy.spatial import cKDTree
+
+    from .subarea_layout import constellation_ambiguity, half_widths
+
+    xy = panel.xy()
+    sizes = np.array([h.size for h in panel.holes])
+    a, b = half_widths([h.countersink_mm for h in panel.holes], fov_mm, margin_mm, panel.name)
+    tree = cKDTree(xy)
+    photos = []
+    for p in layout.photos:
+        m = np.asarray(p.hole_index, int)
+        ok = [i for i in m if np.all(np.abs(xy[m, 0] - xy[i, 0]) <= a[m]) and np.all(np.abs(xy[m, 1] - xy[i, 1]) <= b[m])]
+        if not ok:
+            photos.append(p)
+            continue
+        i = min(ok, key=lambda i: np.hypot(*(xy[i] - np.asarray(p.center_mm))))
+        c = (float(xy[i, 0]), float(xy[i, 1]))
+        land, amb, shift = constellation_ambiguity(xy, sizes, m, fov_mm, c, match_tol_mm, tree=tree)
+        photos.append(_replace(p, center_mm=c, landing_tolerance_mm=land, ambiguity=amb, ambiguity_shift_mm=shift))
+    return _replace(layout, photos=photos)
+
+
 def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_MM, feeder: Feeder | None = None,
              q_seed=None, times: CycleTimes = CycleTimes(), time_limit_s=None, seed=0, plant=None, diagram=None,
-             node_limit=None, tour_iterations=None, sequence: str = "optimised") -> Plan:
+             node_limit=None, tour_iterations=None, sequence: str = "optimised", photos_on_holes: bool = False,
+             cycle=None, order_iterations: int | None = None) -> Plan:
     """Plan a panel: optimal photos (ILP), cycle-time sequence, IK of every stop.
 
     Reproducible: the photo ILP runs on ``node_limit`` branch-and-bound nodes per independent
@@ -76,7 +106,13 @@ def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_M
     clock, so the same panel and seed give the same plan under any load. ``time_limit_s`` is
     deprecated: still accepted, it is mapped to a node budget at a fixed rate. ``timing_s`` is
     informational only. ``sequence="row"`` returns the paper's plan instead (the overlapping
-    grid's photos row by row, holes row by row in each), the baseline of the optimised one."""
+    grid's photos row by row, holes row by row in each), the baseline of the optimised one.
+
+    ``cycle`` (a ``planning.cycle_time.CellTiming``, the cell's): the hole order is then
+    optimised on the cycle-time model's predicted cycle -- orientation alternating with every
+    offset move, photos taken on first need, feeders on the way -- and ``cycle_time_s`` /
+    ``baseline_cycle_time_s`` are the model's predicted runs of this plan and of the paper's
+    (grid photos, row order, ``process: paper``); ``predicted`` holds both predictions."""
     if sequence not in ("optimised", "row"):
         raise ValueError(f"sequence must be 'optimised' or 'row', not {sequence!r}")
     import time
@@ -86,6 +122,9 @@ def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_M
     t0 = time.perf_counter()
     layout = subarea_layout(panel, fov_mm, margin_mm, "ilp", time_limit_s=time_limit_s, node_limit=node_limit)
     grid = subarea_layout(panel, fov_mm, margin_mm, "grid")
+    if photos_on_holes:
+        layout = centre_photos_on_holes(layout, panel, fov_mm, margin_mm)
+        grid = centre_photos_on_holes(grid, panel, fov_mm, margin_mm)
     t["layout"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     size_m = (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3)
@@ -106,6 +145,9 @@ def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_M
     base = baseline_sequence(gstops, grid_centres, [list(p.hole_index) for p in grid.photos], panel.xy(), feeder, times)
     t["sequence"] = time.perf_counter() - t0
     ids = [h.id for h in panel.holes]
+    if cycle is not None:
+        return _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, cycle, sequence, seed,
+                           order_iterations, feeder)
     if sequence == "row":
         return Plan(
             photos=grid.photos, photo_order=list(base.photo_order), sequence=[ids[i] for i in base.holes],
@@ -121,3 +163,47 @@ def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_M
         cycle_time_s=seq.cycle_time_s, baseline_cycle_time_s=base.cycle_time_s,
         photos_lower_bound=layout.lower_bound, optimal=layout.optimal, layout=layout, baseline_layout=grid,
         baseline_sequence=[ids[i] for i in base.holes], timing_s=t)
+
+
+def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, cycle, sequence, seed, iterations, feeder):
+    """The plan on the cycle-time model (see ``plan_job``'s ``cycle``)."""
+    import time
+    from dataclasses import replace
+
+    from .cycle_time import PAPER, hole_stops, optimise_order, predict_run, travel_costs
+
+    t0 = time.perf_counter()
+    feeders = dict(feeder.positions_mm) if feeder.kind == "presenter" else None
+    sizes = [h.size for h in panel.holes]
+
+    def model(photos):
+        hs = hole_stops(solver, panel.xy(), sizes, [p.center_mm for p in photos], stops.home, cycle.approx_error_mm, feeders)
+        return hs, {i: k for k, p in enumerate(photos) for i in p.hole_index}
+
+    g_stops, g_photo_of = model(grid.photos)
+    paper = predict_run(replace(cycle, process=PAPER), stops.home, g_stops, list(base.holes), g_photo_of)
+    if sequence == "row":
+        photos, order, photo_q, lay = grid.photos, list(base.holes), grid_q, grid
+        pred = predict_run(cycle, stops.home, g_stops, order, g_photo_of)
+    else:
+        hs, photo_of = model(layout.photos)
+        hop, via, sh, sv = travel_costs(cycle, hs, photo_of, stops.home)
+        n = len(seq.holes)
+        budget = iterations if iterations is not None else min(20000, 60 * n * n)
+        order, _ = optimise_order(hop, via, photo_of, list(seq.holes), sh, sv, iterations=budget, seed=seed)
+        photos, photo_q, lay = layout.photos, stops.photo, layout
+        pred = predict_run(cycle, stops.home, hs, order, photo_of)
+        g_photo_of = photo_of
+    first_need = []
+    for i in order:
+        k = g_photo_of[i] if sequence == "row" else photo_of[i]
+        if k not in first_need:
+            first_need.append(k)
+    t["cycle_model"] = time.perf_counter() - t0
+    return Plan(
+        photos=photos, photo_order=first_need, sequence=[ids[i] for i in order], photo_q=photo_q,
+        hole_camera_q={ids[i]: stops.camera[i] for i in range(len(ids))},
+        hole_driver_q={ids[i]: stops.driver[i] for i in range(len(ids))}, home_q=stops.home,
+        cycle_time_s=pred.total_s, baseline_cycle_time_s=paper.total_s, photos_lower_bound=layout.lower_bound,
+        optimal=layout.optimal if sequence != "row" else False, layout=lay, baseline_layout=grid,
+        baseline_sequence=[ids[i] for i in base.holes], timing_s=t, predicted={"plan": pred, "paper": paper})

@@ -58,6 +58,8 @@ class ControllerConfig:
     sequence: str = "optimised"         # or "row": the paper's photos and row order
     slide_speed_m_s: float = 0.10       # the slide's datasheet speed (when to start it during a move)
     slide_accel_m_s2: float = 1.5       # ... and its end cushions' deceleration
+    camera_fps: float = 8.0             # the camera's frame rate (datasheet)
+    repeatability_mm: float = 0.02      # the arm's repeatability (datasheet, 3 sigma)
 
     @property
     def proc(self):
@@ -154,6 +156,11 @@ class Kinematics:
         return q2
 
 
+VERIFY_WARMUP = 4          # corrections verified before any verifying photo is skipped
+VERIFY_AUDIT_EVERY = 4     # and every 4th hole verified anyway, so the residuals stay measured
+VERIFY_QUANTILE = 0.95     # the residual bound that must be within servo.accept_mm
+
+
 class ProgramBase:
     """The state every step shares: config, panel, knowledge, kinematics, camera orientation."""
 
@@ -178,6 +185,28 @@ class ProgramBase:
         self.orient = 1
         self.q = None                    # the last commanded photo / tool pose
         self.compute_s = 0.0             # simulated compute time so far (latency model)
+        self.residuals_mm = []           # measured error after one precise correction (verifying photos)
+        self.holes_started = 0
+
+    # ------------------------------------------------------------------ servo statistics
+    def note_residual(self, err_mm: float):
+        """A verifying photo measured this error after one correction."""
+        self.residuals_mm.append(float(err_mm))
+
+    def skip_verification(self):
+        """The predicted error after this correction, if it is small enough to screw without a
+        verifying photo (process ``fast``), else None. The prediction is measured: a Rayleigh
+        fit (the residual is a 2-D scatter) to the residuals this run's own verifying photos
+        found after one correction; its 95 % bound must be within ``servo.accept_mm``. The
+        first holes and every VERIFY_AUDIT_EVERY-th one are verified anyway."""
+        if not self.cfg.proc.skip_verify or len(self.residuals_mm) < VERIFY_WARMUP:
+            return None
+        if self.holes_started % VERIFY_AUDIT_EVERY == 0:
+            return None
+        r = np.asarray(self.residuals_mm, float)
+        sigma = math.sqrt(float(np.mean(r ** 2)) / 2.0)
+        bound = sigma * math.sqrt(-2.0 * math.log(1.0 - VERIFY_QUANTILE))
+        return bound if bound <= self.cfg.servo_accept_mm else None
 
     # ------------------------------------------------------------------ compute
     def compute(self, what: str, seconds: float):

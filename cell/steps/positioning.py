@@ -96,6 +96,8 @@ def precise(b: ProgramBase, hole, target, rec):
         move = b.position_of(dets[chk.detection_index], target) - target
         err = float(np.hypot(*move))
         rec["iterations"].append({"measured_mm": err, "frame": b.last_frame})
+        if it == 1:
+            b.note_residual(err)     # what one correction leaves (process fast: skip_verification)
         if err <= cfg.servo_tolerance_mm:
             break
         if it >= cfg.servo_target_iterations and err <= cfg.servo_accept_mm:
@@ -107,5 +109,8 @@ def precise(b: ProgramBase, hole, target, rec):
             return None
         target = target + move
         rec["precise_iterations"] += 1
+        if it == 0 and (bound := b.skip_verification()) is not None:   # process fast
+            rec["verify_skipped"], rec["predicted_error_mm"] = True, bound
+            return (yield from b.camera_q(target, q))
     rec["final_measured_mm"] = rec["iterations"][-1]["measured_mm"]
     return q

@@ -39,7 +39,8 @@ def slide_lead_s(b: ProgramBase, q0, q1) -> float | None:
 
 
 def feed(b: ProgramBase, hole, q, rec):
-    """Presenter feeding: a trip to the feeder for this size. False (with a reason) if none."""
+    """Presenter feeding: a trip to the feeder for this size. False (with a reason) if none.
+    ``q`` None (process fast): the pick on the way to the hole, no move back."""
     if b.cfg.feed != "presenter":
         return True
     f = {f.size: f for f in b.cfg.feeders}.get(hole.size)
@@ -47,11 +48,15 @@ def feed(b: ProgramBase, hole, q, rec):
         rec["reason"] = f"no presenter feeder for {hole.size}"
         return False
     p = b.cfg.proc
-    qf = yield from b.camera_q(f.position_mm, q)
+    q_from = b.q if q is None else q
+    qf = yield from b.camera_q(f.position_mm, q_from)
     qf = flip_j6(qf)
-    yield Move(qf, label="feeder", slide_at_s=slide_lead_s(b, q, qf))
+    yield Move(qf, label="feeder", slide_at_s=slide_lead_s(b, q_from, qf))
     yield Slide(True)
     yield Slide(False, until_m=None if p.retract_clear_m is None else SLIDE_STROKE - p.retract_clear_m)
+    if q is None:
+        b.q = qf
+        return True
     yield Move(q, settle_s=b.cfg.servo_settle_s if p.servo_settle_s is None else p.servo_settle_s, label="precise")
     return True
 
