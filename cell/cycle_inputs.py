@@ -183,10 +183,11 @@ def fixed_phases(scenario, config, panel, X_WF_nominal) -> dict:
     return phases, cell
 
 
-def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None) -> Prediction:
+def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None, fixed=None) -> Prediction:
     """The whole run of ``scenario`` with ``plan``: fixed phases, then the holes in plan order
-    (the first ``n_holes`` of them, as ``--max-holes`` runs)."""
-    phases, cell = fixed_phases(scenario, config, panel, X_WF_nominal)
+    (the first ``n_holes`` of them, as ``--max-holes`` runs). ``fixed``: the result of
+    ``fixed_phases`` if already computed."""
+    phases, cell = fixed or fixed_phases(scenario, config, panel, X_WF_nominal)
     timing = cell_timing(config, panel, phases)
     view_counts(timing, config, panel, plan.photos)
     order, photo_of, stops = _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes)

@@ -32,7 +32,11 @@ def hole_record(e, out, t_prev, wall_prev=None) -> dict:
         "type": "hole", "hole_id": hid, "id": hid, "size": e["size"], "photo": e["photo"],
         "result": e["result"], "reason": e.get("reason", ""),
         "iterations": iters, "precise_iterations": e.get("precise_iterations", 0),
-        "final_measured_mm": e.get("final_measured_mm"), "camera_error_mm": iters[-1]["true_mm"] if iters else None,
+        "final_measured_mm": e.get("final_measured_mm"),
+        # with the verifying photo skipped (process fast) the last frame is the one before the
+        # correction: no photo saw the final camera pose, the bit error below is the truth
+        "camera_error_mm": iters[-1]["true_mm"] if iters and not e.get("verify_skipped") else None,
+        "verify_skipped": bool(e.get("verify_skipped")), "predicted_error_mm": e.get("predicted_error_mm"),
         "final_error_mm": truth.get("bit_error_mm"), "final_error_xy_mm": truth.get("bit_error_xy_mm"),
         "screwed_hole_id": screwed, "wrong_hole": bool(screwed is not None and screwed != hid),
         "curve_file": curve_file,

@@ -266,8 +266,12 @@ def run_plan(args, context: PlanContext | None = None) -> int:
     if payload["fig1_risk_photos"]:
         print(f"{len(payload['fig1_risk_photos'])} photo(s) fully ambiguous (paper Fig. 1): the approximate stage "
               "must land within the tolerance shown, or the servo may centre on a neighbour")
-    print(f"predicted cycle time {plan.cycle_time_s:.1f} s vs baseline (grid, row by row) "
-          f"{plan.baseline_cycle_time_s:.1f} s: {100 * plan.reduction:.1f} % less ({feeder.kind} feeding)")
+    if plan.predicted:
+        print(f"predicted run {plan.cycle_time_s:.1f} s vs the paper's procedure (grid photos, row order, "
+              f"process paper) {plan.baseline_cycle_time_s:.1f} s: {100 * plan.reduction:.1f} % less ({feeder.kind} feeding)")
+    else:
+        print(f"predicted cycle time {plan.cycle_time_s:.1f} s vs baseline (grid, row by row) "
+              f"{plan.baseline_cycle_time_s:.1f} s: {100 * plan.reduction:.1f} % less ({feeder.kind} feeding)")
     if prediction is not None:
         print_prediction(prediction)
     if plot_path:
