@@ -60,15 +60,15 @@ class Process:
 
 PAPER = Process("paper", servo_settle_s=None, photo_settle_s=0.1, offset_settle_s=0.1, seat_wait_s=0.1,
                 press_settle_s=0.1)
-# settling from the encoders (in position and still) instead of fixed waits; the offset move
-# only needs the arm in position (the slide's last 2 mm and the thread start take longer than
-# the arm's last micrometres of settling), and so does the sub-area photo (its holes are
-# looked for within millimetres); the bit clears a seated screw head after 4 mm. The verifying
+# settling from the encoders (in position and still) instead of fixed waits; the sub-area
+# photo only needs the arm in position (its holes are looked for within millimetres). The
+# offset move waits for the arm to be still: ending it at "in position" (0.2 mrad) let the
+# thread start 0.04-0.06 mm off (fast, 3 holes). The bit clears a seated screw head after 4 mm. The verifying
 # photo after a correction is skipped once the residuals the run has measured after its own
 # corrections say the error is within what the servo accepts (``ProgramBase.skip_verification``)
 FAST = Process("fast", servo_settle_s=0.0, photo_settle_s=0.0, offset_settle_s=0.0, seat_wait_s=0.0,
                press_settle_s=0.1, in_position_rad=0.0, slide_overlap=True, slide_lead_m=0.002,
-               retract_clear_m=0.004, offset_still=False, photo_still=False, photos_on_holes=True, skip_verify=True)
+               retract_clear_m=0.004, offset_still=True, photo_still=False, photos_on_holes=True, skip_verify=True)
 PROCESSES = {"paper": PAPER, "fast": FAST}
 
 
