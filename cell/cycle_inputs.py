@@ -203,7 +203,9 @@ def view_counts(timing, config, panel, photos):
         return int(np.sum((np.abs(P[:, 0] - c[0]) < fw / 2) & (np.abs(P[:, 1] - c[1]) < fh / 2)))
 
     timing.holes_per_photo_view = float(np.mean([in_view(p) for p in P])) if len(P) else 0.0
-    timing.holes_per_subarea_view = float(np.mean([in_view(p.center_mm) for p in photos])) if photos else 0.0
+    # before the layout is known (the planner's own model): a frame centred on a hole
+    timing.holes_per_subarea_view = (float(np.mean([in_view(p.center_mm) for p in photos])) if photos
+                                     else timing.holes_per_photo_view)
 
 
 def _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes=None):

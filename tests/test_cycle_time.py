@@ -86,3 +86,20 @@ def test_row_sequence_is_the_papers_plan():
     assert row.sequence == opt.baseline_sequence
     assert len(row.photos) == len(opt.baseline_layout.photos) >= len(opt.photos)
     assert row.sequence != opt.sequence and sorted(row.sequence) == sorted(opt.sequence)
+
+
+def test_order_cost_alternates_orientation_and_takes_photos_on_first_need():
+    from planning.cycle_time import optimise_order, order_cost
+
+    # 3 holes, holes 0 and 1 in photo 0, hole 2 in photo 1; costs chosen so each entry is unique
+    hop = {1: np.array([[0, 1, 2], [3, 0, 4], [5, 6, 0]], float), -1: 10 * np.array([[0, 1, 2], [3, 0, 4], [5, 6, 0]], float)}
+    via = {o: hop[o] + 100 for o in (1, -1)}
+    photo_of = {0: 0, 1: 0, 2: 1}
+    sh, sv = np.array([0.5, 0.6, 0.7]), np.array([50.0, 60.0, 70.0])
+    # 0 (from start, new photo: sv[0]) -> 1 (orientation -1, same photo: hop[-1][0,1])
+    # -> 2 (orientation +1, new photo: via[1][1,2])
+    assert order_cost(hop, via, photo_of, [0, 1, 2], sh, sv) == pytest.approx(50.0 + 10.0 + 104.0)
+    best, c = optimise_order(hop, via, photo_of, [2, 1, 0], sh, sv, iterations=200)
+    assert c <= order_cost(hop, via, photo_of, [2, 1, 0], sh, sv) and sorted(best) == [0, 1, 2]
+    assert c == pytest.approx(min(order_cost(hop, via, photo_of, list(p), sh, sv)
+                                  for p in __import__("itertools").permutations(range(3))))
