@@ -73,13 +73,25 @@ def settle_probe(scenario="fast"):
 
 
 def figures(run: Path) -> dict:
+    """A run folder's figures, its prediction recomputed with this checkout's model from the
+    plan the run made (``report.json`` keeps the plan and the simulated timeline)."""
+    from cell.report import cycle_time_figures
+    from cell.simulate import _load_run_folder
+    from cell.station import sample_truth
+
     r = json.loads((run / "report.json").read_text())
-    s, ct = r["summary"], r.get("cycle_time", {})
+    s = r["summary"]
+    sc, _, mh = _load_run_folder(run)
+    if mh:
+        sc.max_holes = int(mh)
+    sim = r.get("cycle_time", {}).get("simulated", {})
+    events = [dict(r["plan"], type="plan")] + ([{"type": "timeline", "phases": sim["phases"]}] if sim else [])
+    ct = cycle_time_figures(sc, sample_truth(sc), events, s["sim_time_s"])
     pred = ct.get("predicted", {})
     return {"run": str(run), "holes": s["holes_done"], "ok": s["ok"], "wrong": s["wrong_hole"],
             "max_mm": s["final_error_mm"].get("max"), "sim_s": s["sim_time_s"], "pred_s": pred.get("total_s"),
             "err_pct": ct.get("error_pct"), "per_hole_s": s["mean_hole_cycle_s"], "pred_per_hole_s": pred.get("per_hole_s"),
-            "config": _config_of(run)}
+            "config": _config_of(run), "group": f"{r['panel']} {sc.camera.width} px, {s['holes_done']} holes"}
 
 
 def _config_of(run: Path) -> str:
@@ -95,19 +107,20 @@ def _config_of(run: Path) -> str:
 
 
 def table(rows, out):
-    out(f"{'scenario / run':<34}{'config':<11}{'holes':>6}{'ok':>4}{'max mm':>8}{'sim s':>9}{'pred s':>9}"
-        f"{'err %':>7}{'s/screw':>9}{'pred':>7}{'vs paper-row':>13}")
-    base = {}
-    for r in rows:
-        if r["config"] == "paper-row":
-            base[r["group"]] = r["per_hole_s"]
+    out(f"{'panel (holes)':<34}{'config':<11}{'holes':>6}{'ok':>4}{'max mm':>8}{'sim s':>9}{'pred s':>9}"
+        f"{'err %':>7}{'s/screw':>9}{'pred':>7}{'vs paper':>10}")
+    base = {}    # the paper's procedure in the same cell: paper-row, else paper (optimised order)
+    for want in ("paper", "paper-row"):
+        for r in rows:
+            if r["config"] == want:
+                base[r["group"]] = r["per_hole_s"]
     for r in rows:
         b = base.get(r["group"])
         ratio = f"{r['per_hole_s'] / b:.3f}" if b and r["per_hole_s"] else "--"
         fmt = lambda v, f: (f.format(v) if v is not None else "--")  # noqa: E731
         out(f"{r['group'][:33]:<34}{r['config']:<11}{r['holes']:>6}{r['ok']:>4}{fmt(r['max_mm'], '{:.4f}'):>8}"
             f"{r['sim_s']:>9.1f}{fmt(r['pred_s'], '{:.1f}'):>9}{fmt(r['err_pct'], '{:+.2f}'):>7}"
-            f"{fmt(r['per_hole_s'], '{:.3f}'):>9}{fmt(r['pred_per_hole_s'], '{:.2f}'):>7}{ratio:>13}")
+            f"{fmt(r['per_hole_s'], '{:.3f}'):>9}{fmt(r['pred_per_hole_s'], '{:.2f}'):>7}{ratio:>10}")
 
 
 def predict_only(scenarios, out):
@@ -157,9 +170,7 @@ def main(argv=None):
     rows = []
     if args.runs:
         for d in args.runs:
-            f = figures(Path(d))
-            f["group"] = Path(d).name
-            rows.append(f)
+            rows.append(figures(Path(d)))
     else:
         from cell.scenario import load_scenario
         from cell.simulate import run_simulation
@@ -169,9 +180,7 @@ def main(argv=None):
                 run = out_dir / f"{spec}-{name}"
                 run_simulation(load_scenario(spec, text=CONFIGS[name]), run, progress=False, playback=False, plots=False,
                                max_holes=args.max_holes or None, stream=sys.stderr)
-                f = figures(run)
-                f["group"] = f"{spec} ({args.max_holes or 'all'} holes)"
-                rows.append(f)
+                rows.append(figures(run))
     table(rows, out)
     out(f"records: {out_dir}")
     return 0
