@@ -16,7 +16,6 @@ procedure changes its prediction too.
 from __future__ import annotations
 
 import inspect
-import math
 
 import numpy as np
 

@@ -21,7 +21,7 @@ kind -> seconds, kinds move, settle, photo, laser, slide, wait, tighten, compute
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -528,7 +528,3 @@ def predict_run(cell: CellTiming, q_start, stops: HoleStops, order, photo_of) ->
     total = float(sum(sum(k.values()) for k in phases.values()))
     screwing = float(sum(sum(hole_phases[p].values()) for p in hole_phases))
     return Prediction(phases, total, n, screwing / n if n else 0.0)
-
-
-def with_process(cell: CellTiming, proc: Process) -> CellTiming:
-    return replace(cell, process=proc)
