@@ -32,7 +32,11 @@ def hole_record(e, out, t_prev, wall_prev=None) -> dict:
         "type": "hole", "hole_id": hid, "id": hid, "size": e["size"], "photo": e["photo"],
         "result": e["result"], "reason": e.get("reason", ""),
         "iterations": iters, "precise_iterations": e.get("precise_iterations", 0),
-        "final_measured_mm": e.get("final_measured_mm"), "camera_error_mm": iters[-1]["true_mm"] if iters else None,
+        "final_measured_mm": e.get("final_measured_mm"),
+        # with the verifying photo skipped (process fast) the last frame is the one before the
+        # correction: no photo saw the final camera pose, the bit error below is the truth
+        "camera_error_mm": iters[-1]["true_mm"] if iters and not e.get("verify_skipped") else None,
+        "verify_skipped": bool(e.get("verify_skipped")), "predicted_error_mm": e.get("predicted_error_mm"),
         "final_error_mm": truth.get("bit_error_mm"), "final_error_xy_mm": truth.get("bit_error_xy_mm"),
         "screwed_hole_id": screwed, "wrong_hole": bool(screwed is not None and screwed != hid),
         "curve_file": curve_file,
@@ -126,6 +130,44 @@ def _plate_drift(scenario, records):
     return drift_summary(scenario, records)
 
 
+def cycle_time_figures(scenario, truth, events, sim_t) -> dict:
+    """The cycle-time model's prediction of this run (``planning.cycle_time``, with the plan
+    the controller made) beside the simulated timeline, per phase and kind."""
+    from types import SimpleNamespace
+
+    from .cycle_inputs import predict
+    from .diagram import controller_config
+    from .station import nominal_plate_pose
+
+    tl = _last(events, "timeline")
+    plan = _last(events, "plan")
+    out = {}
+    if tl is not None:
+        sim = tl["phases"]
+        out["simulated"] = {"total_s": sim_t, "phases": sim,
+                            "phase_totals_s": {p: round(sum(k.values()), 4) for p, k in sim.items()}}
+    if plan is None:
+        return out
+    try:
+        from .program import CellProgram
+
+        cfg = controller_config(scenario)
+        X = nominal_plate_pose(scenario)
+        prog = CellProgram(cfg, truth.panel, X)
+        photos = [SimpleNamespace(center_mm=tuple(p["center_mm"]), hole_ids=list(p["holes"])) for p in plan["photos"]]
+        p = SimpleNamespace(photos=photos, photo_order=plan["photo_order"], sequence=plan["sequence"], home_q=prog.home_q())
+        pred = predict(scenario, cfg, truth.panel, p, X, n_holes=plan.get("holes_todo"))
+    except Exception as e:       # a report is written whatever the model says; the reason is kept
+        out["predicted"] = {"error": f"{type(e).__name__}: {e}"}
+        return out
+    out["predicted"] = pred.to_json()
+    out["error_pct"] = 100.0 * (pred.total_s / sim_t - 1.0) if sim_t else None
+    if tl is not None:
+        pt = pred.phase_totals()
+        out["phase_error_s"] = {k: round(pt.get(k, 0.0) - v, 4) for k, v in out["simulated"]["phase_totals_s"].items()}
+    return out
+
+
 def build_report(scenario, spec, truth, events, records, sim_t, wall, build_s, error) -> dict:
     panel = truth.panel
     per_size = {}
@@ -165,5 +207,6 @@ def build_report(scenario, spec, truth, events, records, sim_t, wall, build_s, e
         "framing": _last(events, "framing"),
         "plan": plan,
         "anchoring": _last(events, "anchoring"), "drift_checks": _last(events, "drift_checks"),   # loose board only
+        "cycle_time": cycle_time_figures(scenario, truth, events, sim_t),
         "holes": holes,
     }

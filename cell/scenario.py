@@ -155,6 +155,8 @@ class Scenario:
     random_seed: int = 0
     latency: Latency = field(default_factory=Latency)   # simulated compute time (cell/latency.py)
     board: Board = field(default_factory=Board)         # fixtured (default) or loose on its carrier (cell/board.py)
+    process: str = "paper"                         # "fast" (overlaps, encoder settling) or "paper" (the paper's waits)
+    sequence: str = "optimised"                    # "optimised" (predicted-cycle order) or "row" (the paper's row order)
 
 
 FAULT_KINDS = ("missing_screw", "cross_thread", "occluded_hole", "missing_hole", "already_filled",
