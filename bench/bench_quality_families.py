@@ -63,6 +63,8 @@ VARIANTS = [(f, c, m, True, n) for n in NEARESTS for f in FRACS for c in COMBINE
 # per-component tail weights (shape, shut-off torque, angle) at the default threshold and rule
 VARIANTS += [(FRACS[0], "bonferroni", w, True, "runs") for w in itertools.product((0.0, 1.0), repeat=3)
              if len(set(w)) > 1]
+# one conformal test of the joint score (-log of the smallest component p-value), tail weights 0..1
+VARIANTS += [(f, "joint", m, True, "runs") for f in FRACS for m in MARGINS]
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 

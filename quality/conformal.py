@@ -16,7 +16,8 @@ taught windows are part of the same test (no separate guard constant). Calibrati
 leave-one-out: each good run against the ok templates refitted without it (its cluster refitted
 at the same degrees; a singleton cluster is dropped), with D, W and the medians of the others.
 
-Accept region (``COMBINE = "bonferroni"``, the default): every component j is tested on its own
+Accept region (``COMBINE = "bonferroni"
+COMBINES = ("bonferroni", "max", "joint")``, the default): every component j is tested on its own
 at alpha / m, radius r_j = the k-th smallest of its calibration scores with
 k = ceil((1 - alpha / m)(n + 1)); p = min(1, m x min p_j). With fewer than m/alpha - 1 good runs
 k > n: the radius is then the largest score plus a step to a fitted exponential tail
@@ -33,6 +34,7 @@ calibrate on hundreds of fresh good process-model runs so that alpha is attainab
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -53,6 +55,7 @@ SMALL_N_TAIL = (1.0, 0.0, 0.0)
 # alpha / m) or "max" (one conformal test of the largest scaled component). Chosen
 # leave-one-family-out in bench/bench_quality_families.py: Bonferroni on every held-out family.
 COMBINE = "bonferroni"
+COMBINES = ("bonferroni", "max", "joint")
 # Labelled teaching: taught failure runs bound the accept region (``failure_bound``), so the
 # limits may reach further beyond the largest taught deviation. Same grid and cost (10 x false
 # accepts + false rejects): shape and shut-off torque tails, none on the angle, with CS351 JSON or
@@ -104,6 +107,8 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
     cols = [finite_or_inf(c) for c in acc["component_scores"]]
     mg = acc.get("margin", SMALL_N_TAIL) if margin is None else margin
     mgs = tail_weights(mg, len(comps))
+    if acc.get("combine", "bonferroni") == "joint":
+        return decide_joint(comps, cols, alpha, mgs)
     if acc.get("combine", "bonferroni") == "max":
         used = [j for j, col in enumerate(cols) if col]
         if not used:
@@ -133,6 +138,89 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
     return ok, p, radii, worst, exact
 
 
+def _tail_scale(s: np.ndarray) -> float:
+    """Scale of the exponential tail fitted to the top scores (as ``radius``): the mean excess of
+    the top quarter (at least ``TAIL_MIN_EXCESSES``) over the next score; 0 without three scores."""
+    n = s.size
+    if n < 3:
+        return 0.0
+    kt = min(max(TAIL_MIN_EXCESSES, math.ceil(n / 4)), n - 1)
+    return float(np.mean(s[n - kt:] - s[n - kt - 1]))
+
+
+def component_p(score: float, scores) -> float:
+    """A component's p-value against its calibration scores, continuous beyond the largest:
+    (1 + #{S >= s}) / (m + 1) inside the scores, then 1/(m + 1) x exp(-(s - max S) / g) with g the
+    fitted exponential tail's scale. Why the tail: with few good runs every curve beyond the
+    largest score would tie at 1/(m + 1); the tail ranks them, so the joint score below is
+    continuous and its own conformal test is not a tie of m components."""
+    s = np.sort(np.asarray([x for x in scores if np.isfinite(x)], dtype=float))
+    m = len(scores)
+    if not np.isfinite(score):
+        return 0.0
+    if s.size and score > s[-1]:
+        g = max(_tail_scale(s), 1e-9 * max(abs(float(s[-1])), 1.0))
+        return float(math.exp(-(score - s[-1]) / g) / (m + 1))
+    return float((1 + sum(1 for x in scores if x >= score)) / (m + 1))
+
+
+def joint_scores(cols: list[list[float]]) -> np.ndarray:
+    """Leave-one-out joint score of every calibration run: -log of its smallest component p-value
+    against the *other* runs' component scores (so it is computed as a fresh run's is)."""
+    return np.array(_joint_scores(tuple(tuple(c) for c in cols if c)))
+
+
+@functools.lru_cache(maxsize=64)
+def _joint_scores(cols: tuple) -> tuple:
+    used = [list(c) for c in cols]
+    n = len(used[0]) if used else 0
+    out = np.zeros(n)
+    for i in range(n):
+        ps = [component_p(c[i], c[:i] + c[i + 1:]) for c in used]
+        p = min(ps) if ps else 1.0
+        out[i] = math.inf if p <= 0 else -math.log(p)
+    return tuple(out)
+
+
+def _component_radius(scores, p_star: float) -> float:
+    """Largest component score whose ``component_p`` is still >= p_star (the inverse)."""
+    s = np.sort(np.asarray([x for x in scores if np.isfinite(x)], dtype=float))
+    m = len(scores)
+    if not s.size:
+        return math.inf if any(not np.isfinite(x) for x in scores) else -math.inf
+    if p_star <= 0:
+        return math.inf
+    if p_star < 1.0 / (m + 1):
+        g = max(_tail_scale(s), 1e-9 * max(abs(float(s[-1])), 1.0))
+        return float(s[-1] + g * math.log(1.0 / ((m + 1) * p_star)))
+    k = math.ceil(p_star * (m + 1) - 1 - 1e-9)     # need #{S >= s} >= k
+    desc = sorted(scores, key=lambda x: -x if np.isfinite(x) else -math.inf)
+    if k <= 0:
+        return float(s[-1])
+    return float(desc[k - 1]) if k <= len(desc) else -math.inf
+
+
+def decide_joint(comps, cols, alpha: float, mgs):
+    """One conformal test of the joint score T = -log(min_j p_j) (``combine = "joint"``): the
+    calibration runs' T are leave-one-out, so a fresh good run's T ranks uniformly among them and
+    p = (1 + #{T_i >= T}) / (n + 1), floor 1/(n + 1) once (Bonferroni: m / (n + 1)). The radius on T
+    (with the exponential tail of weight max(tail weights) when alpha < 1/(n + 1)) is turned back
+    into one radius per component, so windows and taught-failure bounds read as before."""
+    used = [j for j, col in enumerate(cols) if col]
+    if not used:
+        return True, 1.0, [math.inf] * len(comps), 0, False
+    T_cal = joint_scores([cols[j] for j in used])
+    ps = {j: component_p(comps[j], cols[j]) for j in used}
+    pmin = min(ps.values())
+    T = math.inf if pmin <= 0 else -math.log(pmin)
+    fin = T_cal[np.isfinite(T_cal)]
+    R, exact = radius(fin if fin.size else [-math.inf], alpha, max(mgs[j] for j in used))
+    p_star = math.exp(-R) if np.isfinite(R) else 0.0
+    radii = [_component_radius(col, p_star) if col else math.inf for col in cols]
+    worst = min(used, key=lambda j: ps[j])
+    return bool(T <= R), p_value(T, T_cal), radii, int(worst), exact
+
+
 def tail_weights(margin, m: int) -> list[float]:
     """The tail weight of every component: one number for all, or one per component (shape,
     shut-off torque, angle)."""
@@ -148,7 +236,7 @@ def _margin_json(m):
 
 def n_tests(acc: dict) -> int:
     """How many conformal tests the p-value combines (its floor is n_tests / (n + 1))."""
-    if acc.get("combine", "bonferroni") == "max":
+    if acc.get("combine", "bonferroni") in ("max", "joint"):
         return 1
     return sum(1 for col in acc["component_scores"] if col)
 
@@ -299,8 +387,8 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
     floors = np.maximum(PEAK_FLOOR_FRAC * np.abs(med), 1e-9)
     sh, lo, hi = _scales(d_loo, F, med, floors)
     none = [None] * F.shape[1]
-    if combine not in ("max", "bonferroni"):
-        raise ValueError(f"combine must be 'max' or 'bonferroni', got {combine!r}")
+    if combine not in COMBINES:
+        raise ValueError(f"combine must be one of {', '.join(COMBINES)}, got {combine!r}")
     acc = {"method": method, "combine": combine, "alpha": float(alpha), "n": int(n), "scale_shape": sh,
            "features": list(FEATURES) if threshold_Nm is None else ["peak_Nm", "angle_to_threshold_deg"],
            "angle_threshold_Nm": threshold_Nm, "feature_median": [float(x) for x in med],
