@@ -64,7 +64,8 @@ VARIANTS = [(f, c, m, True, n) for n in NEARESTS for f in FRACS for c in COMBINE
 VARIANTS += [(FRACS[0], "bonferroni", w, True, "runs") for w in itertools.product((0.0, 1.0), repeat=3)
              if len(set(w)) > 1]
 # one conformal test of the joint score (-log of the smallest component p-value), tail weights 0..1
-VARIANTS += [(f, "joint", m, True, "runs") for f in FRACS for m in MARGINS]
+# (per-component weights: how far each component reaches beyond its largest calibration score)
+VARIANTS += [(FRACS[0], "joint", (1.0, t, w), True, "runs") for t in (1.0, 0.0) for w in MARGINS]
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 

@@ -27,6 +27,14 @@ k > n: the radius is then the largest score plus a step to a fitted exponential 
 as far as the most spread component needs: measured leave-one-family-out it let 43 % of CS351
 NOK runs through as plain CSV from 40 good runs (Bonferroni: 11.5 %), so it is a variant only.
 
+``"joint"``: ONE conformal test of T = -log(min_j p_j), p_j each component's p-value against its
+calibration scores, continuous beyond the largest by the fitted exponential tail (``component_p``).
+The calibration runs' T are leave-one-out (each run's p_j against the other runs' scores), so the
+floor is 1/(n + 1) once, the tail applies to T alone, and the radius on T is turned back into one
+radius per component (``p_j >= exp(-R)``). The radius never lets a component's p_j fall below alpha
+(one outlying good run must not open every window). Measured leave-one-family-out: see
+docs/quality.md.
+
 The calibration runs may be the teaching runs themselves (leave-one-out, ``quality fit``) or a
 separate set of good runs (split conformal, ``templates.calibrate_acceptance``): the synthetic
 templates of the simulated cell keep 8 runs per class for their shapes, as the paper, and
@@ -215,10 +223,20 @@ def decide_joint(comps, cols, alpha: float, mgs):
     T = math.inf if pmin <= 0 else -math.log(pmin)
     fin = T_cal[np.isfinite(T_cal)]
     R, exact = radius(fin if fin.size else [-math.inf], alpha, max(mgs[j] for j in used))
+    # and no component beyond its own tail's alpha level: one outlying calibration run (CS351 as
+    # plain CSV: a good run at twice the next shape distance, T = 8) must not open every window
+    R = min(R, -math.log(alpha))
     p_star = math.exp(-R) if np.isfinite(R) else 0.0
     radii = [_component_radius(col, p_star) if col else math.inf for col in cols]
+    # component j reaches beyond its largest calibration score only tail weight w_j of the way
+    # to that edge (w = 0: the largest taught deviation, as Bonferroni's windows)
+    for j in used:
+        top = max((x for x in cols[j] if np.isfinite(x)), default=None)
+        if top is not None and radii[j] > top:
+            radii[j] = top + mgs[j] * (radii[j] - top)
+    inside = all(comps[j] <= radii[j] for j in used)
     worst = min(used, key=lambda j: ps[j])
-    return bool(T <= R), p_value(T, T_cal), radii, int(worst), exact
+    return bool(T <= R and inside), p_value(T, T_cal), radii, int(worst), exact
 
 
 def tail_weights(margin, m: int) -> list[float]:

@@ -221,33 +221,38 @@ def test_joint_score_hand_calculation():
     T = joint_scores([[1, 2, 3, 4, 5.0], [5, 4, 3, 2, 1.0]])
     assert T[0] == pytest.approx(0.5 + math.log(5)) and T[4] == pytest.approx(T[0])
     assert T[2] == pytest.approx(-math.log(3 / 5))                  # (1 + 2 others >= 3) / 5
-    acc = {"component_scores": [[1, 2, 3, 4, 5.0], [5, 4, 3, 2, 1.0]], "combine": "joint", "margin": 0.0}
+    acc = {"component_scores": [[1, 2, 3, 4, 5.0], [5, 4, 3, 2, 1.0]], "combine": "joint", "margin": 1.0}
     ok, p, radii, worst, exact = decide([3.5, 1.0], acc, 0.01)
     # p_1 = (1 + 2) / 6, p_2 = 1: T = log 2; T_i >= log 2 for runs 0, 1, 3, 4 (T_1 = -log(2/5))
     assert ok and not exact and p == pytest.approx(5 / 6)
     assert T[1] == pytest.approx(-math.log(2 / 5))
-    # one radius on T, turned back per component: the edge is where p_j = exp(-T_max)
+    # one radius on T, turned back per component; with five runs the tail step on T runs past
+    # -log(alpha), so the cap holds: the edge is where p_1 = alpha
     g = 2.5                                                         # tail of 1..5: mean(1, 2, 3, 4)
-    assert radii[0] == pytest.approx(5 + g * math.log(1 / (6 * math.exp(-T[0]))))
+    assert radii[0] == pytest.approx(5 + g * math.log(1 / (6 * 0.01)))
+    assert decide([3.5, 1.0], dict(acc, margin=0.0), 0.01)[2][0] == pytest.approx(5.0)  # weight 0: largest
     assert not decide([radii[0] * 1.01, 1.0], acc, 0.01)[0] and decide([radii[0] * 0.99, 1.0], acc, 0.01)[0]
+    # tail weight 0.5 on the first component: half the way beyond its largest score (5)
+    assert decide([3.5, 1.0], dict(acc, margin=[0.5, 1.0]), 0.01)[2][0] == pytest.approx(5 + 0.5 * (radii[0] - 5))
 
 
 def test_joint_p_values_uniform_on_fresh_good_scores():
     """Property: fresh draws from the calibration runs' distribution (three independent
-    components) get joint p-values that are uniform: P(p <= a) = a within 3 sd; with 40 runs and
-    no tail the joint test rejects about 1/(n + 1) of them, Bonferroni up to three times that."""
+    components) get joint p-values that are uniform: P(p <= a) = a within 3 sd; with 40 runs the
+    joint test rejects about 1/(n + 1) of them, Bonferroni at its largest deviations up to three
+    times that."""
     from quality.conformal import decide
     rng = np.random.default_rng(3)
     n, m = 200, 1500
     acc = {"component_scores": [list(rng.exponential(size=n)) for _ in range(3)], "combine": "joint",
-           "margin": 0.0}
+           "margin": 1.0}
     ps = np.array([decide(list(rng.exponential(size=3)), acc, 0.1)[1] for _ in range(m)])
     for a in (0.1, 0.3, 0.6):
         sd = math.sqrt(a * (1 - a) * (1 / m + 1 / (n + 2)))
         assert abs(np.mean(ps <= a) - a) <= 3 * sd, (a, np.mean(ps <= a))
     acc = {"component_scores": [list(rng.exponential(size=40)) for _ in range(3)], "combine": "joint",
-           "margin": 0.0}
+           "margin": 1.0}
     fresh = [list(rng.exponential(size=3)) for _ in range(m)]
     fr_joint = np.mean([not decide(f, acc, 0.01)[0] for f in fresh])
-    fr_bonf = np.mean([not decide(f, dict(acc, combine="bonferroni"), 0.01)[0] for f in fresh])
+    fr_bonf = np.mean([not decide(f, dict(acc, combine="bonferroni", margin=0.0), 0.01)[0] for f in fresh])
     assert fr_joint < 0.06 and fr_bonf > fr_joint
