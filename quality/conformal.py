@@ -60,8 +60,10 @@ DEFAULT_ALPHA = 0.01
 # a few degrees before the good runs'), and one on the shape costs no false accept anywhere.
 SMALL_N_TAIL = (1.0, 0.0, 0.0)
 # How the components are joined into one test: "bonferroni" (one test per component at
-# alpha / m) or "max" (one conformal test of the largest scaled component). Chosen
-# leave-one-family-out in bench/bench_quality_families.py: Bonferroni on every held-out family.
+# alpha / m), "max" (one conformal test of the largest scaled component) or "joint" (one
+# conformal test of -log min p_j, ``decide_joint``). Chosen leave-one-family-out in
+# bench/bench_quality_families.py: Bonferroni (joint 1/0/0 where it was chosen is within 0.1 point
+# of it; joint with a tail on the angle raises CS351 CSV false accepts, see docs/quality.md).
 COMBINE = "bonferroni"
 COMBINES = ("bonferroni", "max", "joint")
 # Labelled teaching: taught failure runs bound the accept region (``failure_bound``), so the

@@ -19,7 +19,7 @@ import numpy as np
 
 from models.errors import InputError
 
-from .conformal import COMBINE, DEFAULT_ALPHA, angle_threshold, calibrate, features, orient
+from .conformal import COMBINE, COMBINES, DEFAULT_ALPHA, angle_threshold, calibrate, features, orient
 from .curve import Curve
 from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
 
@@ -209,6 +209,9 @@ class TemplateSet:
         bad = _first_non_finite(d)
         if bad is not None:
             raise InputError(source, bad, "not a finite number (NaN or infinite): the templates file is damaged")
+        comb = (d.get("acceptance") or {}).get("combine", "bonferroni") if isinstance(d.get("acceptance"), dict) else None
+        if comb is not None and comb not in COMBINES:
+            raise InputError(source, "acceptance.combine", f"{comb!r} is not one of {', '.join(COMBINES)}")
         try:
             return TemplateSet(Normaliser.from_json(d["normaliser"]), [Template.from_json(t) for t in d["templates"]],
                                str(d.get("screw_type", "default")), str(d.get("ok_label", "ok")),

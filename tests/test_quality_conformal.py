@@ -256,3 +256,22 @@ def test_joint_p_values_uniform_on_fresh_good_scores():
     fr_joint = np.mean([not decide(f, acc, 0.01)[0] for f in fresh])
     fr_bonf = np.mean([not decide(f, dict(acc, combine="bonferroni", margin=0.0), 0.01)[0] for f in fresh])
     assert fr_joint < 0.06 and fr_bonf > fr_joint
+
+
+def test_combine_key_joint_round_trips_and_unknown_is_refused(good_vdi, tmp_path):
+    """A templates file says how its components are combined: "joint" loads and judges (one test,
+    fresh good runs ok, a free spin not); files without the key are Bonferroni; an unknown value
+    is one error naming the field."""
+    from models.errors import InputError
+    from quality.templates import TemplateSet
+    d = good_vdi.to_json()
+    d["acceptance"] = dict(d["acceptance"], combine="joint")
+    p = tmp_path / "joint.json"
+    p.write_text(json.dumps(d))
+    ts = TemplateSet.load(p)
+    assert sum(classify_curve(_plain(c), ts).label == "ok" for c in _vdi("ok", 10, 77)) >= 8
+    assert classify_curve(_plain(_vdi("free_spin", 1, 78)[0]), ts).label != "ok"
+    d["acceptance"]["combine"] = "fisher"
+    p.write_text(json.dumps(d))
+    with pytest.raises(InputError, match="acceptance.combine"):
+        TemplateSet.load(p)
