@@ -17,7 +17,7 @@ good-only: reject beyond the largest leave-one-out NN distance), ``windows`` (te
 angle windows), ``previous`` (radius verdict as the old CLI default, no guard), ``previous+guard``,
 ``new`` (``classify_curve`` defaults: conformal acceptance).
 Constants chosen leave-one-family-out: ``conformal.COMBINE`` (one test of the largest scaled
-component, or one test per component with Bonferroni) and ``conformal.SMALL_N_TAIL`` (how far
+component, one test per component with Bonferroni, or one joint test of -log min p_j) and ``conformal.SMALL_N_TAIL`` (how far
 beyond the largest taught deviation, towards the fitted exponential tail, the limits reach when
 there are too few good runs for alpha), from a grid, minimising 10 x false accepts + false
 rejects on the *other* three families. The distances to the templates are computed once per test
