@@ -17,7 +17,7 @@ good-only: reject beyond the largest leave-one-out NN distance), ``windows`` (te
 angle windows), ``previous`` (radius verdict as the old CLI default, no guard), ``previous+guard``,
 ``new`` (``classify_curve`` defaults: conformal acceptance).
 Constants chosen leave-one-family-out: ``conformal.COMBINE`` (one test of the largest scaled
-component, or one test per component with Bonferroni) and ``conformal.SMALL_N_TAIL`` (how far
+component, one test per component with Bonferroni, or one joint test of -log min p_j) and ``conformal.SMALL_N_TAIL`` (how far
 beyond the largest taught deviation, towards the fitted exponential tail, the limits reach when
 there are too few good runs for alpha), from a grid, minimising 10 x false accepts + false
 rejects on the *other* three families. The distances to the templates are computed once per test
@@ -63,6 +63,9 @@ VARIANTS = [(f, c, m, True, n) for n in NEARESTS for f in FRACS for c in COMBINE
 # per-component tail weights (shape, shut-off torque, angle) at the default threshold and rule
 VARIANTS += [(FRACS[0], "bonferroni", w, True, "runs") for w in itertools.product((0.0, 1.0), repeat=3)
              if len(set(w)) > 1]
+# one conformal test of the joint score (-log of the smallest component p-value), tail weights 0..1
+# (per-component weights: how far each component reaches beyond its largest calibration score)
+VARIANTS += [(FRACS[0], "joint", (1.0, t, w), True, "runs") for t in (1.0, 0.0) for w in MARGINS]
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 
