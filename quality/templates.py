@@ -530,6 +530,9 @@ def default_synthetic_templates(sizes=("M2", "M3", "M4", "M5"), seed: int = 0, p
         out[size] = fit_templates(train, screw_type=size)
         calibrate_acceptance(out[size], good_curves(size, SYNTHETIC_CALIBRATION_RUNS, np.random.default_rng([seed, k, 1])),
                              failures=train)
+        # judge with what the cache file gives back (its phases and exemplars are rounded), so a
+        # run that fitted the templates and one that read them decide on the same numbers
+        out[size] = TemplateSet.from_json(json.loads(json.dumps(out[size].to_json())), f"synthetic templates {size}")
         if path is not None:
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)

@@ -39,3 +39,20 @@ def test_default_templates_pass_fresh_good_runs_and_reject_every_fault():
             assert classify_curve(c, ts).label == "ok", (size, i)
     N = n * len(SIZES)
     assert fr_total <= 0.02 * N + 3 * math.sqrt(N * 0.02 * 0.98), fr_total
+
+
+def test_fitted_and_cached_templates_judge_alike(tmp_path, monkeypatch):
+    """A run that fits the cell's templates and a run that reads them from the cache give the
+    same distances and p-values to the last bit (the cache file rounds the phases): the
+    reproducibility test of the whole run once failed on exactly this."""
+    monkeypatch.setenv("SCREWCELL_CACHE_DIR", str(tmp_path))
+    from quality.process_model import synthetic_curves
+    from quality.templates import default_synthetic_templates
+    from quality.verdict import classify_curve
+
+    fitted = default_synthetic_templates(("M3",), seed=1)["M3"]
+    assert list(tmp_path.glob("synthetic-M3-*.json")), "the cache file was written"
+    cached = default_synthetic_templates(("M3",), seed=1)["M3"]
+    for c in synthetic_curves("M3", 2, np.random.default_rng(5)):
+        a, b = classify_curve(c, fitted), classify_curve(c, cached)
+        assert a.distances == b.distances and a.p_value == b.p_value and a.label == b.label
