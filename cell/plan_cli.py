@@ -61,6 +61,12 @@ def context_from_scenario(spec: str, panel, text: str | None = None, max_holes: 
     from .station import nominal_plate_pose
 
     sc = load_scenario(spec, text=text)
+    if panel is None:           # the scenario's own panel (what simulate would screw)
+        from models.panel import load_panel
+
+        from .scenario import panel_path
+
+        panel = load_panel(str(panel_path(sc)))
     if max_holes:
         sc.max_holes = int(max_holes)
     try:
