@@ -101,16 +101,20 @@ def cell_model_texts(truth, true: bool, mesh_uri: dict) -> dict:
     X_W_coupon = np.eye(4)
     X_W_coupon[:3, :3] = X_WFn.rotation().matrix()
     X_W_coupon[:3, 3] = c_W
+    # the plain far coupon beyond the plate's far edge (offset map), same size and face height
+    coupon_far = [("coupon_far", _box((2 * half, 2 * half, c_W[2])), _T([0, 0, -c_W[2] / 2]), (0.93, 0.93, 0.91, 1.0), False)]
+    X_W_far = X_W_coupon.copy()
+    X_W_far[:3, 3] = X_WFn @ np.r_[lay["far_centre"] * 1e-3, 0.0]
     welds = [("world", "arm::base_link", None), ("arm::flange", "tool::tool_flange", None),
              ("world", "work::table", X_WT), ("world", "work::plate", X_WF.GetAsMatrix4()),
-             ("world", "work::coupon", X_W_coupon)]
+             ("world", "work::coupon", X_W_coupon), ("world", "work::coupon_far", X_W_far)]
     lines = ["directives:"]
     for name, file in (("arm", "arm.urdf"), ("tool", "tool.urdf"), ("work", "work.sdf")):
         lines.append(f"- add_model:\n    name: {name}\n    file: package://{PACKAGE}/{file}")
     for parent, child, X in welds:
         lines.append(f"- add_weld:\n    parent: {parent}\n    child: {child}" + ("" if X is None else "\n" + _x_pc(X)))
     return {"arm.urdf": arm_urdf(dh, name="arm"), "tool.urdf": end_effector_urdf("tool", tool_errors_m=tool_errors),
-            "work.sdf": _sdf("work", {"table": table, "plate": plate, "coupon": coupon}),
+            "work.sdf": _sdf("work", {"table": table, "plate": plate, "coupon": coupon, "coupon_far": coupon_far}),
             DIRECTIVES: "\n".join(lines) + "\n"}
 
 

@@ -134,6 +134,8 @@ COUPON_HALF_MM = 18.0
 MARKER_OFFSET_MM = (0.0, 9.0)    # printed 6 mm disc for the nine-point calibration
 MARKER_RADIUS_MM = 3.0
 PRESS_OFFSET_MM = (0.0, -9.0)    # where the offset calibration presses its marks
+FAR_COUPON_GAP_MM = 45.0         # a second, plain coupon this far beyond the plate's far edge (x = width + gap):
+                                 # marks pressed there map the offset residual over the plate (cell.steps.offset)
 
 
 def coupon_layout_F(panel: Panel) -> dict:
@@ -142,7 +144,9 @@ def coupon_layout_F(panel: Panel) -> dict:
     cy = panel.height_mm / 2 if COUPON_F_MM[1] is None else COUPON_F_MM[1]
     return {"centre": np.array([cx, cy]), "marker": np.array([cx + MARKER_OFFSET_MM[0], cy + MARKER_OFFSET_MM[1]]),
             "press": np.array([cx + PRESS_OFFSET_MM[0], cy + PRESS_OFFSET_MM[1]]), "half": COUPON_HALF_MM,
-            "marker_radius": MARKER_RADIUS_MM}
+            "marker_radius": MARKER_RADIUS_MM,
+            "far_centre": np.array([panel.width_mm + FAR_COUPON_GAP_MM, cy]),
+            "far_press": np.array([panel.width_mm + FAR_COUPON_GAP_MM + PRESS_OFFSET_MM[0], cy + PRESS_OFFSET_MM[1]])}
 
 
 def _coupon_truth(truth: CellTruth):
@@ -153,7 +157,8 @@ def _coupon_truth(truth: CellTruth):
     X_WF = truth.X_WF_nominal
     c_W = X_WF @ np.r_[lay["centre"] * 1e-3, 0.0]
     return Coupon(centre_W=c_W, half_size_m=lay["half"] * 1e-3, marker_W=X_WF @ np.r_[lay["marker"] * 1e-3, 0.0],
-                  marker_radius_m=lay["marker_radius"] * 1e-3, surface_z=c_W[2])
+                  marker_radius_m=lay["marker_radius"] * 1e-3, surface_z=c_W[2],
+                  far_centre_W=X_WF @ np.r_[lay["far_centre"] * 1e-3, 0.0])
 
 
 def _add_coupon(plant, truth: CellTruth):
@@ -174,10 +179,15 @@ def _add_coupon(plant, truth: CellTruth):
     m = (lay["marker"] - lay["centre"]) * 1e-3
     plant.RegisterVisualGeometry(body, RigidTransform([m[0], m[1], 0.00005]), Cylinder(lay["marker_radius"] * 1e-3, 0.0001),
                                  "marker_visual", np.array([0.02, 0.02, 0.02, 1.0]))
+    far = plant.AddRigidBody("coupon_far", inst, SpatialInertia(0.1, np.zeros(3), UnitInertia.SolidBox(0.04, 0.04, 0.04)))
+    f_W = X_WF @ np.r_[lay["far_centre"] * 1e-3, 0.0]
+    plant.WeldFrames(plant.world_frame(), far.body_frame(), RigidTransform(X_WF.rotation(), f_W))
+    plant.RegisterVisualGeometry(far, RigidTransform([0, 0, -height / 2]), Box(2 * half, 2 * half, height), "coupon_far_visual",
+                                 np.array([0.93, 0.93, 0.91, 1.0]))
     from .truth import Coupon
 
     return Coupon(centre_W=c_W, half_size_m=half, marker_W=X_WF @ np.r_[lay["marker"] * 1e-3, 0.0],
-                  marker_radius_m=lay["marker_radius"] * 1e-3, surface_z=height)
+                  marker_radius_m=lay["marker_radius"] * 1e-3, surface_z=height, far_centre_W=f_W)
 
 
 def _add_plate_visuals(plant, truth: CellTruth, mesh_dir: str):

@@ -33,6 +33,14 @@ class Coupon:
     marker_W: np.ndarray
     marker_radius_m: float
     surface_z: float
+    far_centre_W: np.ndarray | None = None     # the plain far coupon (offset map), same size and height
+
+    def on_face(self, tip) -> bool:
+        """The bit tip rests on either coupon's face (a press there leaves a mark)."""
+        if abs(tip[2] - self.surface_z) >= 3e-3:
+            return False
+        centres = [self.centre_W] + ([] if self.far_centre_W is None else [self.far_centre_W])
+        return any(np.all(np.abs(tip[:2] - c[:2]) <= self.half_size_m) for c in centres)
 
 
 @dataclass
@@ -120,7 +128,7 @@ class BitTruth(LeafSystem):
             # the mark is where the bit rests at the end of the press: follow it while pressed
             tip = self.bit_axis_W(context).translation()
             c = self._coupon
-            if np.all(np.abs(tip[:2] - c.centre_W[:2]) <= c.half_size_m) and abs(tip[2] - c.surface_z) < 3e-3:
+            if c.on_face(tip):
                 mark = np.array([tip[0], tip[1], c.surface_z])
                 if st.pressing and st.marks:
                     st.marks[-1] = mark

@@ -62,6 +62,9 @@ def test_parsed_cell_matches_the_dh_kinematics_and_placement(exported, kind):
     assert np.abs(X_plate.GetAsMatrix4() - X_WF.GetAsMatrix4()).max() < 1e-9
     c = plant.CalcRelativeTransform(ctx, plant.world_frame(), plant.GetFrameByName("coupon")).translation()
     assert np.allclose(c, truth.X_WF_nominal @ np.r_[coupon_layout_F(truth.panel)["centre"] * 1e-3, 0.0], atol=1e-9)
+    f = plant.CalcRelativeTransform(ctx, plant.world_frame(), plant.GetFrameByName("coupon_far")).translation()
+    far_F = np.array([truth.panel.width_mm + 45.0, truth.panel.height_mm / 2])      # x = width + 45 mm, mid height
+    assert np.allclose(f, truth.X_WF_nominal @ np.r_[far_F * 1e-3, 0.0], atol=1e-9)
     if not true:   # the nominal cell has no error: its arm is the drawing's
         assert dh == truth.dh_nominal and dh != truth.dh_true
 

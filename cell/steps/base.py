@@ -79,6 +79,8 @@ class Knowledge:
     offset_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # driver lands here, rel. camera axis
     offset_flipped_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # the same, camera half-turned
     offset_check_mm: float = float("nan")
+    offset_map: dict | None = None    # corrections at the near and far coupons (cell.steps.offset.offset_at)
+    offset_far_change_mm: dict | None = None
     plan: object = None
     coupon_shift_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))   # coupon seen vs drawn
     cal_q_centre: object = None                        # camera over the marker (nine-point centre)
@@ -284,5 +286,10 @@ class ProgramBase:
         # once the marker has been seen, the whole coupon is where the marker was found
         return p[:2] * 1e3 + self.k.coupon_shift_mm
 
-    def offset_for(self, orient):
+    def offset_for(self, orient, p_F_mm=None):
+        """The offset correction; at a point of the plate (mm, {F}), from the offset map."""
+        if p_F_mm is not None and self.k.offset_map is not None:
+            from .offset import offset_at
+
+            return offset_at(self.k.offset_map, 1 if orient > 0 else -1, p_F_mm[0])
         return self.k.offset_mm if orient > 0 else self.k.offset_flipped_mm

@@ -4,18 +4,28 @@ The camera and driver axes are opposite about joint 6, so the offset move is a h
 that leaves joints 1-5, and with them the arm's absolute error, untouched. The bit presses a
 mark on the coupon after a half turn; the camera, turned back, measures where the mark is: that
 residual (tool geometry) is the offset correction, in both camera orientations.
+
+That residual is not the same over the plate (issue 15): the arm's errors tilt joint 6 a little
+differently at every pose, and with ~8 mm of arm error the correction learnt at the coupon is
+off by ~0.05 mm at the plate's far end, nearly linearly in x. So the marks are pressed at a
+second, plain coupon beyond the far edge too, and the correction is interpolated linearly in x
+between the two (the offset map, ``offset_at``); with no far coupon the map is one point.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..controller import Move, Slide, Wait
-from .base import ProgramBase, flip_j6
+from planning.ik import IkError
+
+from ..controller import Emit, Move, Slide, Wait
+from .base import ProgramBase, ProgramError, flip_j6
 
 MARK_DISC_MM = 0.8
 OFFSET_PRESSES = 4           # marks per camera orientation
 MARK_SPACING_MM = 8.0        # between marks on the coupon
 PRESS_DWELL_S = 0.15         # the bit rests on the coupon
+FAR_PRESSES = 2              # marks per orientation at the far coupon (each starts from the near estimate)
+FAR_SEARCH_MM = 1.5          # a far mark is looked for this close to the servo pixel
 
 
 def press_mark(b: ProgramBase, p_F, correction_mm):
@@ -65,3 +75,55 @@ def offset_calibration(b: ProgramBase):
             b.k.offset_flipped_mm = np.mean(estimates, axis=0)
     b.orient = 1
     b.k.offset_check_mm = max(misses) if misses else float("nan")
+    try:
+        yield from far_offset_calibration(b)
+    except (ProgramError, IkError) as e:     # far coupon out of reach or no mark seen: the map stays one point
+        b.orient = 1
+        b.k.offset_map = None
+        yield Emit({"type": "offset_map", "refused": str(e)})
+
+
+def far_offset_calibration(b: ProgramBase):
+    """The same mark-and-look at the far coupon, FAR_PRESSES marks per orientation, each press
+    corrected by the estimate so far (the near coupon's to begin with): what the first one misses
+    by is the residual's change across the plate. Sets ``b.k.offset_map``: {"x_mm": (near, far),
+    1: (near, far), -1: (near, far)} corrections (mm), and ``b.k.offset_far_change_mm``."""
+    from ..station import coupon_layout_F
+
+    lay = coupon_layout_F(b.panel)
+    if "far_press" not in lay:
+        return
+    p = b.coupon_F("far_press")
+    x_near = float(b.coupon_F("press")[0])
+    far, change = {}, {}
+    for orient, row in ((1, 0.0), (-1, MARK_SPACING_MM)):
+        b.orient = orient
+        near = np.array(b.offset_for(orient), float)
+        estimates = []
+        for k in range(FAR_PRESSES):
+            spot = p + np.array([MARK_SPACING_MM * (k - (FAR_PRESSES - 1) / 2), row])
+            correction = np.mean(estimates, axis=0) if estimates else near
+            yield from press_mark(b, spot, correction)
+            img = yield from b.photo("offset far")
+            half = FAR_SEARCH_MM / b.mm_per_px_nominal
+            rc = yield from b.find_dot(img, MARK_DISC_MM, "offset calibration (far coupon)",
+                                       search=(b.centre[0], b.centre[1], half))
+            estimates.append(correction + b.eq10(rc))
+        far[orient] = np.mean(estimates, axis=0)
+        change[orient] = far[orient] - near
+    b.orient = 1
+    b.k.offset_map = {"x_mm": (x_near, float(p[0])), 1: (b.k.offset_mm.copy(), far[1]),
+                      -1: (b.k.offset_flipped_mm.copy(), far[-1])}
+    b.k.offset_far_change_mm = {o: c.tolist() for o, c in change.items()}
+    yield Emit({"type": "offset_map", "x_mm": [x_near, float(p[0])],
+                "offset_mm": [b.k.offset_mm.tolist(), far[1].tolist()],
+                "offset_flipped_mm": [b.k.offset_flipped_mm.tolist(), far[-1].tolist()],
+                "change_mm": [change[1].tolist(), change[-1].tolist()]})
+
+
+def offset_at(offset_map, orient, x_mm):
+    """The offset correction at x (mm, {F}) in a camera orientation: linear in x through the
+    two coupons' corrections (a straight line beyond them too: the plate lies between)."""
+    (x0, x1), (c0, c1) = offset_map["x_mm"], offset_map[orient]
+    t = (float(x_mm) - x0) / (x1 - x0)
+    return (1.0 - t) * np.asarray(c0, float) + t * np.asarray(c1, float)

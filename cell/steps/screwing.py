@@ -38,7 +38,7 @@ def screw(b: ProgramBase, hole, q, rec):
     Fills ``rec`` (verdict, distances, curve, result, reason). The tool stays where the offset
     move left it, with the camera the other way round (``b.orient`` flips)."""
     q_d = flip_j6(q)
-    off = b.offset_for(b.orient)
+    off = b.offset_for(b.orient, (hole.x_mm, hole.y_mm))
     if np.any(off):
         q_d = yield from b.shift_q(q_d, "driver_axis", -off)
     yield Move(q_d, settle_s=OFFSET_SETTLE_S, label="offset")
