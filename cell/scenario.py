@@ -113,7 +113,7 @@ class Servo:
 @dataclass
 class Calibration:
     nine_point: str = "procedure"     # "procedure" or a path to a saved calibration JSON
-    offset: str = "procedure"         # camera->driver offset: "procedure" or "nominal"
+    offset: str = "procedure"         # camera->driver offset: "procedure", "map" (+ far coupon, issue 15) or "nominal"
 
 
 def _default_camera() -> CameraConfig:

@@ -9,7 +9,8 @@ That residual is not the same over the plate (issue 15): the arm's errors tilt j
 differently at every pose, and with ~8 mm of arm error the correction learnt at the coupon is
 off by ~0.05 mm at the plate's far end, nearly linearly in x. So the marks are pressed at a
 second, plain coupon beyond the far edge too, and the correction is interpolated linearly in x
-between the two (the offset map, ``offset_at``); with no far coupon the map is one point.
+between the two (the offset map, ``offset_at``; scenario ``calibration.offset: map``, opt-in
+until it is measured on a population: docs/sweep.md); if the far step fails the map is one point.
 """
 from __future__ import annotations
 
@@ -75,6 +76,8 @@ def offset_calibration(b: ProgramBase):
             b.k.offset_flipped_mm = np.mean(estimates, axis=0)
     b.orient = 1
     b.k.offset_check_mm = max(misses) if misses else float("nan")
+    if b.cfg.offset != "map":
+        return
     try:
         yield from far_offset_calibration(b)
     except (ProgramError, IkError) as e:     # far coupon out of reach or no mark seen: the map stays one point
