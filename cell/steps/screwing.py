@@ -67,7 +67,7 @@ def screw(b: ProgramBase, hole, q, rec):
     move left it, with the camera the other way round (``b.orient`` flips)."""
     p = b.cfg.proc
     q_d = flip_j6(q)
-    off = b.offset_for(b.orient)
+    off = b.offset_for(b.orient, (hole.x_mm, hole.y_mm))
     if np.any(off):
         q_d = yield from b.shift_q(q_d, "driver_axis", -off)
     yield Move(q_d, settle_s=p.offset_settle_s, label="offset move", in_position_rad=p.in_position_rad,
