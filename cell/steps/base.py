@@ -346,10 +346,16 @@ class ProgramBase:
     def offset_for(self, orient, p_F_mm=None):
         """The offset correction; at a point of the plate (mm, {F}), from the offset map."""
         if p_F_mm is not None and self.k.offset_map is not None:
-            from .offset import offset_at
-
             return offset_at(self.k.offset_map, 1 if orient > 0 else -1, p_F_mm[0])
         return self.k.offset_mm if orient > 0 else self.k.offset_flipped_mm
+
+
+def offset_at(offset_map, orient, x_mm):
+    """The offset correction at x (mm, {F}) in a camera orientation: linear in x through the
+    two coupons' corrections (a straight line beyond them too: the plate lies between)."""
+    (x0, x1), (c0, c1) = offset_map["x_mm"], offset_map[orient]
+    t = (float(x_mm) - x0) / (x1 - x0)
+    return (1.0 - t) * np.asarray(c0, float) + t * np.asarray(c1, float)
 
 
 def _shifted(det, origin):

@@ -19,7 +19,7 @@ import numpy as np
 from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
-from .base import ProgramBase, ProgramError, flip_j6
+from .base import ProgramBase, ProgramError, flip_j6, offset_at  # noqa: F401 (offset_at re-exported)
 
 MARK_DISC_MM = 0.8
 OFFSET_PRESSES = 4           # marks per camera orientation
@@ -122,11 +122,3 @@ def far_offset_calibration(b: ProgramBase):
                 "offset_mm": [b.k.offset_mm.tolist(), far[1].tolist()],
                 "offset_flipped_mm": [b.k.offset_flipped_mm.tolist(), far[-1].tolist()],
                 "change_mm": [change[1].tolist(), change[-1].tolist()]})
-
-
-def offset_at(offset_map, orient, x_mm):
-    """The offset correction at x (mm, {F}) in a camera orientation: linear in x through the
-    two coupons' corrections (a straight line beyond them too: the plate lies between)."""
-    (x0, x1), (c0, c1) = offset_map["x_mm"], offset_map[orient]
-    t = (float(x_mm) - x0) / (x1 - x0)
-    return (1.0 - t) * np.asarray(c0, float) + t * np.asarray(c1, float)
