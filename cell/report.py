@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from .records import write_curve_csv
+from .scenario import scenario_label
 
 
 def hole_record(e, out, t_prev, wall_prev=None) -> dict:
@@ -189,7 +190,7 @@ def build_report(scenario, spec, truth, events, records, sim_t, wall, build_s, e
     hole_times = [r["timings"]["cycle_s"] for r in records if r.get("timings", {}).get("cycle_s")]
     screwed = [r for r in records if r.get("screwed_hole_id")]
     return {
-        "scenario": str(spec), "panel": panel.name, "n_holes": len(panel.holes),
+        "scenario": scenario_label(spec), "panel": panel.name, "n_holes": len(panel.holes),
         "summary": {
             "holes_done": len(records), "ok": sum(r["result"] == "ok" for r in records),
             "failed": sum(r["result"] != "ok" for r in records),

@@ -170,6 +170,14 @@ def scenario_names(path: Path = SCENARIOS_FILE) -> list[str]:
     return [key.value for key, _ in node.value]
 
 
+def scenario_label(spec) -> str:
+    """How a run names its scenario in its report, run.json and errors: the name or file given,
+    or for an already loaded Scenario the ``label`` the caller gave it (not its repr)."""
+    if isinstance(spec, Scenario):
+        return str(getattr(spec, "label", "") or "scenario")
+    return str(spec)
+
+
 def load_scenario(spec, text: str | None = None) -> Scenario:
     """``spec`` is a scenario name from models/scenarios/scenarios.yaml, a YAML file holding one
     scenario, ``FILE:NAME`` for a named scenario inside a file of several, or an already loaded

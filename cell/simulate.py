@@ -53,7 +53,7 @@ def panel_yaml(panel) -> str:
 def _write_run_folder(out: Path, scenario, spec, panel, max_holes):
     from pydrake.common.yaml import yaml_dump_typed
 
-    from .scenario import Scenario
+    from .scenario import Scenario, scenario_label
 
     atomic_write(out / PANEL_FILE, panel_yaml(panel))
     scenario.panel = PANEL_FILE           # next to the scenario file in the run folder
@@ -62,7 +62,7 @@ def _write_run_folder(out: Path, scenario, spec, panel, max_holes):
     finally:
         scenario.panel = str((out / PANEL_FILE).resolve())
     atomic_write(out / SCENARIO_FILE, "# the fully resolved scenario of this run (screwcell simulate)\n" + text)
-    atomic_write(out / "run.json", json.dumps({"scenario": str(spec), "scenario_file": SCENARIO_FILE, "panel_file": PANEL_FILE,
+    atomic_write(out / "run.json", json.dumps({"scenario": scenario_label(spec), "scenario_file": SCENARIO_FILE, "panel_file": PANEL_FILE,
                                               "max_holes": max_holes, "started": time.strftime("%Y-%m-%dT%H:%M:%S")}, indent=2))
 
 
@@ -95,7 +95,7 @@ def run_simulation(scenario_spec: str, out_dir, resume: bool = False, progress: 
     is printed on ``stream``); ``playback`` writes the recording at the end either way."""
     from models.panel import load_panel
 
-    from .scenario import load_scenario, panel_path
+    from .scenario import load_scenario, panel_path, scenario_label
     from .station import sample_truth
 
     out = Path(out_dir)
@@ -103,7 +103,7 @@ def run_simulation(scenario_spec: str, out_dir, resume: bool = False, progress: 
         scenario, scenario_spec, max_holes = _load_run_folder(out)
     else:
         scenario = load_scenario(scenario_spec)
-    scenario.latency.validate(str(scenario_spec))
+    scenario.latency.validate(scenario_label(scenario_spec))
     panel = load_panel(panel_path(scenario))
     sample_truth(scenario, panel)   # bad panels and faults fail here, before any work
     if max_holes:

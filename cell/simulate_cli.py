@@ -139,6 +139,7 @@ def _simulate(args) -> int:
         from .scenario import load_scenario
 
         spec = load_scenario(args.scenario, text=args.scenario_text)   # a loaded Scenario: run_simulation takes it as is
+        spec.label = f"{args.scenario} + --scenario-text"                # what the report and run.json call it
 
     kw = dict(resume=bool(args.resume), progress=not args.quiet, playback=not args.no_playback,
               plots=not args.no_plots, max_holes=args.max_holes,

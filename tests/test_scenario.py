@@ -156,3 +156,16 @@ def test_a_dumped_scenario_loads_back_to_itself(tmp_path):
     text = yaml_dump_typed(s)
     back = load_scenario(str(_write(tmp_path / "dump.yaml", text)))
     assert yaml_dump_typed(back) == text
+
+
+def test_a_loaded_scenario_is_named_by_its_label_not_its_repr():
+    """`simulate --scenario S --scenario-text T` hands run_simulation a loaded Scenario; the
+    report, run.json and error messages name it by what the user typed, never by its repr."""
+    from cell.scenario import load_scenario, scenario_label
+
+    assert scenario_label("fast") == "fast"
+    s = load_scenario("fast", text="max_holes: 2")
+    assert scenario_label(s) == "scenario"
+    s.label = "fast + --scenario-text"
+    assert scenario_label(s) == "fast + --scenario-text"
+    assert scenario_label(load_scenario(s)) == "fast + --scenario-text"     # a copy keeps it
