@@ -192,14 +192,10 @@ def format_table(agg: dict) -> str:
 
 
 def write_plot(agg: dict, path: Path, title: str) -> None:
-    import io
-
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from .simulate import atomic_write
 
     if agg.get("population"):
         return _write_population_plot(agg, path, title, plt)
@@ -230,21 +226,12 @@ def write_plot(agg: dict, path: Path, title: str) -> None:
     axes[1].set_ylabel("true screwdriver-axis error (mm)")
     axes[1].grid(alpha=0.3)
     axes[1].legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    _save_figure(fig, path, title, plt)
 
 
 def _write_population_plot(agg, path, title, plt):
     """Population: success per arm-error bin (Wilson 95 %), the bit error histogram with the
     0.05 mm target, and each cell's worst bit error against its arm error."""
-    import io
-
-    from .simulate import atomic_write
-
     pop = agg["population"]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     rows = sorted(agg["rows"], key=lambda r: r["arm_error_mm"])
@@ -278,6 +265,15 @@ def _write_population_plot(agg, path, title, plt):
     axes[2].set_xlabel("arm absolute error (mm, measured)")
     axes[2].set_ylabel("worst true bit error of the cell (mm; x: a hole failed)")
     axes[2].grid(alpha=0.3)
+    _save_figure(fig, path, title, plt)
+
+
+def _save_figure(fig, path, title, plt):
+    """Title, layout and an atomic PNG write (a sweep's plot is replaced whole or not at all)."""
+    import io
+
+    from .simulate import atomic_write
+
     fig.suptitle(title)
     fig.tight_layout()
     buf = io.BytesIO()
