@@ -34,10 +34,9 @@ CONFIGS = {"paper-row": "process: paper\nsequence: row", "paper": "process: pape
 def settle_probe(scenario="fast"):
     """Moves of several sizes with no fixed wait: the time to in position and still."""
     import numpy as np
-    from pydrake.systems.analysis import Simulator
 
     from cell.controller import Emit, Move, Phase
-    from cell.diagram import MakeCellDiagram
+    from cell.diagram import MakeCellDiagram, start_simulator
     from cell.scenario import load_scenario
 
     moves = [(5, np.pi), (5, -np.pi), (0, 0.002), (0, -0.002), (0, 0.05), (0, -0.05), (1, 0.1), (1, -0.1),
@@ -55,10 +54,8 @@ def settle_probe(scenario="fast"):
         yield Emit({"type": "done"})
 
     cell = MakeCellDiagram(load_scenario(scenario), steps=steps)
-    sim = Simulator(cell.diagram)
+    sim = start_simulator(cell)
     ctx = sim.get_mutable_context()
-    plant = cell.station.GetSubsystemByName("plant")
-    plant.SetPositions(plant.GetMyContextFromRoot(ctx), plant.GetModelInstanceByName("arm"), cell.q_start)
     sim.Initialize()
     port = cell.diagram.GetOutputPort("controller.events")
     t = 0.0

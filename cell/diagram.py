@@ -72,6 +72,21 @@ def controller_config(scenario) -> ControllerConfig:
         camera_fps=float(scenario.camera.fps), repeatability_mm=float(scenario.arm_errors.repeatability_mm))
 
 
+def start_simulator(cell, simulator_config=None):
+    """A Simulator of the cell diagram with the arm at the controller's start pose, the state
+    every run, test and bench starts from (``simulator_config`` applied if given); the caller
+    adds what it needs (recording, a monitor) and initialises it."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    sim = Simulator(cell.diagram)
+    if simulator_config is not None:
+        ApplySimulatorConfig(simulator_config, sim)
+    ctx = sim.get_mutable_context()
+    plant = cell.station.GetSubsystemByName("plant")
+    plant.SetPositions(plant.GetMyContextFromRoot(ctx), plant.GetModelInstanceByName("arm"), cell.q_start)
+    return sim
+
+
 def MakeCellDiagram(scenario, meshcat=None, skip_holes=(), saved_calibration=None, templates=None, log=None,
                     steps=None) -> Cell:
     """``steps(program)``, if given, is the generator the controller runs instead of the whole

@@ -195,9 +195,8 @@ class _Monitor:
 
 
 def _run(scenario, spec, out, prior, done_ids, saved_cal, show_progress, playback, plots, stream, live=False, port=None):
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-    from .diagram import MakeCellDiagram
+    from .diagram import MakeCellDiagram, start_simulator
 
     meshcat = None
     if playback or live:
@@ -213,11 +212,8 @@ def _run(scenario, spec, out, prior, done_ids, saved_cal, show_progress, playbac
     panel = truth.panel
     n_total = min(len(panel.holes), scenario.max_holes or len(panel.holes))
     build_s = time.perf_counter() - t_build
-    sim = Simulator(cell.diagram)
-    ApplySimulatorConfig(scenario.simulator_config, sim)
+    sim = start_simulator(cell, scenario.simulator_config)
     ctx = sim.get_mutable_context()
-    plant = cell.station.GetSubsystemByName("plant")
-    plant.SetPositions(plant.GetMyContextFromRoot(ctx), plant.GetModelInstanceByName("arm"), cell.q_start)
     cell.meshcat = meshcat
     if meshcat is not None:
         from .playback import add_screw_objects, find_visualizer

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from cell.diagram import MakeCellDiagram
+from cell.diagram import MakeCellDiagram, start_simulator
 from cell.scenario import load_scenario
 
 
@@ -18,10 +18,8 @@ from cell.scenario import load_scenario
 def cam():
     sc = load_scenario("fast")
     cell = MakeCellDiagram(sc)
-    sim = Simulator(cell.diagram)
+    sim = start_simulator(cell)
     ctx = sim.get_mutable_context()
-    plant = cell.station.GetSubsystemByName("plant")
-    plant.SetPositions(plant.GetMyContextFromRoot(ctx), plant.GetModelInstanceByName("arm"), cell.q_start)
     model = cell.station.GetSubsystemByName("camera.model")
     mctx = model.GetMyMutableContextFromRoot(ctx)
     # decals: a mark in view, so the compositing is checked in window coordinates too

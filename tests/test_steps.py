@@ -10,20 +10,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.systems.analysis import Simulator
 
 from cell.controller import Emit, Move
-from cell.diagram import CONTROLLER_SIDE, MakeCellDiagram
+from cell.diagram import CONTROLLER_SIDE, MakeCellDiagram, start_simulator
 from cell.scenario import load_scenario
 
 
 def run_steps(scenario, steps, limit_s=200.0):
     """Simulate the cell with the controller running ``steps(program)``; returns (cell, events)."""
     cell = MakeCellDiagram(scenario, steps=steps)
-    sim = Simulator(cell.diagram)
+    sim = start_simulator(cell)
     ctx = sim.get_mutable_context()
-    plant = cell.station.GetSubsystemByName("plant")
-    plant.SetPositions(plant.GetMyContextFromRoot(ctx), plant.GetModelInstanceByName("arm"), cell.q_start)
     sim.Initialize()
     events = cell.diagram.GetOutputPort("sim.scored_events")
     while not any(e.get("type") == "done" for e in events.Eval(ctx)):
