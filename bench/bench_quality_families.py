@@ -51,21 +51,32 @@ from quality.templates import fit_templates  # noqa: E402
 from quality.verdict import UNKNOWN, classify_curve, classify_radius, teaching_label  # noqa: E402
 
 
-MARGINS = (0.0, 0.25, 0.5, 1.0)      # must contain conformal.SMALL_N_TAIL
-COMBINES = ("max", "bonferroni")     # must contain conformal.COMBINE
-FRACS = (0.85, 0.7, 1.0)             # angle threshold / median shut-off; must contain conformal.ANGLE_THRESHOLD_FRAC
-# (angle threshold, combine, tail weight, taught-failure bounds); bounds only act in labelled
-# teaching (measured last pass: never worse, so always on); ties go to the first in this order
-FRACS = FRACS[:2]
-NEARESTS = ("runs", "templates")     # must contain verdict.NEAREST
-# (angle threshold, combine, tail weight, taught-failure bounds, nearest runs or templates)
-VARIANTS = [(f, c, m, True, n) for n in NEARESTS for f in FRACS for c in COMBINES for m in MARGINS]
-# per-component tail weights (shape, shut-off torque, angle) at the default threshold and rule
-VARIANTS += [(FRACS[0], "bonferroni", w, True, "runs") for w in itertools.product((0.0, 1.0), repeat=3)
-             if len(set(w)) > 1]
-# one conformal test of the joint score (-log of the smallest component p-value), tail weights 0..1
-# (per-component weights: how far each component reaches beyond its largest calibration score)
-VARIANTS += [(FRACS[0], "joint", (1.0, t, w), True, "runs") for t in (1.0, 0.0) for w in MARGINS]
+# A variant: (angle threshold / median shut-off, combine, tail weights (shape, shut-off torque,
+# angle), taught-failure bounds, nearest runs or templates, sides, failure-placed edges).
+# sides: "pooled" (one radius per component, before this pass) or "mondrian" (each side of a window
+# on its own good runs, quality/edges.py); failure edges (labelled teaching only): None, "cap", "any".
+# Earlier passes' grids (tail 0 / 0.25 / 0.5 / 1, max, joint weights, threshold 1.0 / 0.5) chose
+# the pooled rows kept here; the full grid is in docs/quality.md. Ties go to the first in order.
+# Must contain the default (conformal.ANGLE_THRESHOLD_FRAC, COMBINE, SMALL_N_TAIL, SIDES).
+T100, T110, T111, T000 = (1.0, 0.0, 0.0), (1.0, 1.0, 0.0), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
+VARIANTS = [(0.85, "bonferroni", T110, True, "runs", "mondrian", None),
+            (0.85, "bonferroni", T100, True, "runs", "mondrian", None),
+            (0.85, "bonferroni", T111, True, "runs", "mondrian", None),
+            (0.85, "bonferroni", T000, True, "runs", "mondrian", None),
+            (0.85, "bonferroni", T110, True, "runs", "mondrian", "cap"),
+            (0.85, "bonferroni", T111, True, "runs", "mondrian", "cap"),
+            (0.85, "bonferroni", T111, True, "runs", "mondrian", "any"),
+            (0.7, "bonferroni", T110, True, "runs", "mondrian", None),
+            (0.85, "bonferroni", T110, True, "templates", "mondrian", None),
+            (0.85, "bonferroni", T100, True, "runs", "pooled", None),
+            (0.85, "bonferroni", T110, True, "runs", "pooled", None),
+            (0.85, "bonferroni", T111, True, "runs", "pooled", None),
+            (0.85, "bonferroni", T110, True, "runs", "pooled", "cap"),
+            (0.7, "bonferroni", T110, True, "runs", "pooled", None),
+            (0.85, "max", 1.0, True, "runs", "pooled", None),
+            (0.85, "joint", T110, True, "runs", "pooled", None),
+            (0.85, "joint", T100, True, "runs", "pooled", None)]
+FRACS = sorted({v[0] for v in VARIANTS}, reverse=True)
 METHODS = ("1-NN", "windows", "previous", "previous+guard", "new")
 OUT = ROOT / "out" / "bench_quality"
 
@@ -158,11 +169,13 @@ def _w(m) -> str:
 
 
 def vkey(v) -> str:
-    return f"new@thr{v[0]:g}@{v[1]}@{_w(v[2])}" + ("@bounds" if v[3] else "") + f"@{v[4]}"
+    return (f"new@thr{v[0]:g}@{v[1]}@{_w(v[2])}" + ("@bounds" if v[3] else "") + f"@{v[4]}"
+            + ("" if v[5] == "pooled" else f"@{v[5]}") + (f"@edges-{v[6]}" if v[6] else ""))
 
 
 def vname(v) -> str:
-    return f"nearest {v[4]}, angle to {v[0]:g} x shut-off, {v[1]}, tail {_w(v[2])}" + (", bounds" if v[3] else "")
+    return (f"nearest {v[4]}, angle to {v[0]:g} x shut-off, {v[1]}, tail {_w(v[2])}" + (", bounds" if v[3] else "")
+            + f", {v[5]}" + (f", edges {v[6]}" if v[6] else ""))
 
 
 def recalibrations(ts, tr):
@@ -217,6 +230,9 @@ def run_case(train, test, steps, good_only, multiclass):
     for v in VARIANTS:
         ts.acceptance = dict(accs[v[0]])
         ts.acceptance["combine"], ts.acceptance["margin"], ts.acceptance["failure_bounds"] = v[1:4]
+        ts.acceptance["sides"] = v[5]
+        if v[6]:
+            ts.acceptance["failure_edges"] = v[6]
         verdict.NEAREST = v[4]
         res[vkey(v)] = score(truth, [classify_curve(c, ts).label for c in te], multiclass and not good_only)
     verdict.NEAREST = keep
@@ -229,8 +245,13 @@ def mean_rows(rows):
 
 
 from quality.verdict import NEAREST  # noqa: E402
-DEFAULT = {False: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL_LABELLED, True, NEAREST),
-           True: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL, True, NEAREST)}
+DEFAULT = {False: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL_LABELLED, True, NEAREST,
+                   conformal.SIDES, None),
+           True: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL, True, NEAREST,
+                  conformal.SIDES, None)}
+# the previous pass's default (pooled sides; tail 1/0/0 good-only, 1/1/0 labelled), beside the new one
+PREVIOUS_DEFAULT = {False: (0.85, "bonferroni", T110, True, "runs", "pooled", None),
+                    True: (0.85, "bonferroni", T100, True, "runs", "pooled", None)}
 
 
 def variant_table(results) -> str:
@@ -248,7 +269,7 @@ def variant_table(results) -> str:
 def render(results, chosen) -> str:
     """README table: the default configuration (``conformal.COMBINE``, ``conformal.SMALL_N_TAIL``)
     and, beside it, the variant chosen on the other three families."""
-    cols = list(METHODS[:-1]) + ["new (default)", "new (tail from other families)"]
+    cols = list(METHODS[:-1]) + ["last pass (pooled sides)", "new (default)", "new, variant chosen on the other families"]
     lines = ["| family | teaching | n test | " + " | ".join(cols) + " |", "|---|---|---|" + "---|" * len(cols)]
 
     def cell(x):
@@ -258,10 +279,9 @@ def render(results, chosen) -> str:
         return s + f" (FA {100 * x['false_accept']:.1f}, FR {100 * x['false_reject']:.1f})"
     for (fam, good_only), r in results.items():
         ch = tuple(chosen[f"{fam}|{'good-only' if good_only else 'labelled'}"])
-        row = [r[m] for m in METHODS[:-1]] + [r[vkey(DEFAULT[good_only])], r[vkey(ch)]]
+        row = [r[m] for m in METHODS[:-1]] + [r[vkey(PREVIOUS_DEFAULT[good_only])], r[vkey(DEFAULT[good_only])], r[vkey(ch)]]
         lines.append(f"| {fam} | {'good-only 40' if good_only else 'labelled'} | {int(r['1-NN']['n'])} | "
-                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} nearest {ch[4]}, angle to "
-                     f"{ch[0]:g}, {ch[1]}, tail {_w(ch[2])}" + (", bounds" if ch[3] and not good_only else "") + " |")
+                     + " | ".join(cell(x) for x in row[:-1]) + f" | {cell(row[-1])} ({vname(ch)}) |")
     return "\n".join(lines)
 
 

@@ -58,7 +58,16 @@ DEFAULT_ALPHA = 0.01
 # CS351 JSON, vdi2230 or forming held out, and on all four together (1 for all with CS351 CSV held
 # out). A tail on the angle window lets CS351 thread-forming aborts in (their 1.2 Nm crossing lies
 # a few degrees before the good runs'), and one on the shape costs no false accept anywhere.
-SMALL_N_TAIL = (1.0, 0.0, 0.0)
+# Since the per-side calibration (``SIDES``): (1, 1, 0), chosen with CS351 JSON, vdi2230 and forming
+# held out (CS351 CSV held out: 1 on everything, which lets its aborts in); see docs/quality.md.
+SMALL_N_TAIL = (1.0, 1.0, 0.0)
+# How each window's two edges are calibrated: "mondrian" = each side of the taught median on the
+# good runs that lay on that side (Mondrian conformal, the category being the side; a fresh good
+# run on that side exceeds the edge with probability <= alpha / m given its side), "pooled" = one
+# radius for both sides (before: the more spread side set both edges, so the tight side of a
+# window -- CS351's earliest angle to the threshold torque, where its aborts lie -- was as wide as
+# the loose one). Files without the key are pooled, as they were written. quality/edges.py.
+SIDES = "mondrian"
 # How the components are joined into one test: "bonferroni" (one test per component at
 # alpha / m), "max" (one conformal test of the largest scaled component) or "joint" (one
 # conformal test of -log min p_j, ``decide_joint``). Chosen leave-one-family-out in
@@ -413,7 +422,8 @@ def calibrate(d_loo: np.ndarray, feats: np.ndarray, alpha: float = DEFAULT_ALPHA
            "features": list(FEATURES) if threshold_Nm is None else ["peak_Nm", "angle_to_threshold_deg"],
            "angle_threshold_Nm": threshold_Nm, "feature_median": [float(x) for x in med],
            "scale_low": [float(x) for x in lo] if use_level else none,
-           "scale_high": [float(x) for x in hi] if use_level else none, "margin": _margin_json(SMALL_N_TAIL)}
+           "scale_high": [float(x) for x in hi] if use_level else none, "margin": _margin_json(SMALL_N_TAIL),
+           "sides": SIDES}
     cal = []
     for i in range(n):
         keep = np.arange(n) != i

@@ -26,8 +26,9 @@ from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
 FORMAT = "screwcell.quality.templates/1"
 MAX_DEGREE = 10
 # Good process-model runs the synthetic templates are calibrated on (split conformal): enough
-# that alpha = 0.01 is attainable with either combination (>= 3 / alpha - 1 for Bonferroni).
-SYNTHETIC_CALIBRATION_RUNS = 400
+# that alpha = 0.01 is attainable with either combination (>= 3 / alpha - 1 for Bonferroni) on
+# each side of every window (``conformal.SIDES``: half of them lie on each side of the median).
+SYNTHETIC_CALIBRATION_RUNS = 600
 
 
 def _vander(u: np.ndarray, deg: int) -> np.ndarray:

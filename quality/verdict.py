@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import conformal
+from . import conformal, edges
 from .curve import Curve
 from .teaching import guard_ok, teaching_ok
 from .templates import TemplateSet
@@ -87,7 +87,19 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
     _, cs, cf = conformal.score(d_ok, feats, acc)
     comps = ([cs] + cf)[:len(acc["component_scores"])]
     inside, p, radii, worst, exact = conformal.decide(comps, acc, a)
-    bound = conformal.failure_bound(comps, conformal.sides(feats, acc), acc, radii) if inside else None
+    sds = conformal.sides(feats, acc)[:len(comps)]
+    # one edge per side of each window (Mondrian), optionally placed between the taught good and
+    # failure runs (quality.edges); files without the keys: one pooled radius per component
+    placed = edges.edges_for(acc, a, radii, len(comps))
+    bound = None
+    if placed is not None:
+        inside, worst = edges.inside(comps, sds, placed)
+        if acc.get("sides") == "mondrian":
+            p, exact = edges.side_p_value(comps, sds, acc), exact and edges.side_exact(acc, a, len(comps))
+        if inside and not (acc.get("failure_edges") and acc.get("failure_scores")):
+            bound = conformal.failure_bound(comps, sds, acc, [max(e) for e in placed])
+    elif inside:
+        bound = conformal.failure_bound(comps, sds, acc, radii)
     if bound is not None:
         inside, worst = False, bound[0]
     # a failure template that stopped after another number of phases may still be nearer than
@@ -101,6 +113,9 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
     units = ["", "Nm", "deg"]
     wins = [conformal.feature_window(acc, j, radii[j + 1]) if j + 1 < len(radii) else (-np.inf, np.inf)
             for j in range(len(feats))]
+    if placed is not None:
+        wins = [conformal.feature_window(acc, j, placed[j + 1][0])[:1] + conformal.feature_window(acc, j, placed[j + 1][1])[1:]
+                if j + 1 < len(placed) else w for j, w in enumerate(wins)]
     failed = ""
     runs = NEAREST == "runs" and bool(ts.exemplars)
     if runs:
@@ -140,7 +155,7 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
                        f"(inside the conformal limits, beyond every good run there)")
             elif worst == 0:
                 why = (f"shape: Fréchet {d_ok:.3g} to the nearest ok template, taught limit "
-                       f"{radii[0] * acc['scale_shape']:.3g}")
+                       f"{(radii[0] if placed is None else placed[0][1]) * acc['scale_shape']:.3g}")
             else:
                 j = worst - 1
                 why = (f"{disp[worst]} {feats[j]:.4g} {units[worst]} outside the taught window "
@@ -168,13 +183,16 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
         reason += (f" [{acc['n']} good runs are too few for alpha {a:g}: limits from the largest taught deviations"
                    f" and their tail]")
     tok = teaching_ok(oc, ts.teaching) if ts.teaching else None
+    shape_lim = radii[0] if placed is None else placed[0][1]
     extra = {"component_scores": dict(zip(names, map(float, comps))), "radii": [float(x) for x in radii],
              "peak_Nm": float(feats[0]), "angle_to_peak_deg": float(conformal.features(oc)[1]),
              "angle_feature": angle_what, "angle_deg": float(feats[1]), "angle_threshold_Nm": thr,
              "taught_peak_window_Nm": [float(x) for x in wins[0]], "taught_angle_window_deg": [float(x) for x in wins[1]],
-             "taught_shape_limit": float(radii[0] * acc["scale_shape"]), "n_phases": int(nph), "alpha": a}
+             "taught_shape_limit": float(shape_lim * acc["scale_shape"]), "n_phases": int(nph), "alpha": a}
+    if placed is not None:
+        extra["edges"] = [[float(x) for x in e] for e in placed]
     return Verdict(label, distances, near.label, float(dt[k]), tok, reason, extra, float(p), direction,
-                   float(radii[0] * acc["scale_shape"]), failed)
+                   float(shape_lim * acc["scale_shape"]), failed)
 
 
 def classify_radius(curve: Curve, ts: TemplateSet, guard: bool = True) -> Verdict:
