@@ -21,6 +21,7 @@ from models.errors import InputError
 
 from .conformal import COMBINE, COMBINES, DEFAULT_ALPHA, angle_threshold, calibrate, features, orient
 from .curve import Curve
+from .edges import FAILURE_EDGES
 from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
 
 FORMAT = "screwcell.quality.templates/1"
@@ -213,6 +214,12 @@ class TemplateSet:
         comb = (d.get("acceptance") or {}).get("combine", "bonferroni") if isinstance(d.get("acceptance"), dict) else None
         if comb is not None and comb not in COMBINES:
             raise InputError(source, "acceptance.combine", f"{comb!r} is not one of {', '.join(COMBINES)}")
+        if isinstance(d.get("acceptance"), dict):
+            sides, fe = d["acceptance"].get("sides", "pooled"), d["acceptance"].get("failure_edges")
+            if sides not in ("pooled", "mondrian"):
+                raise InputError(source, "acceptance.sides", f"{sides!r} is not one of pooled, mondrian")
+            if fe not in (None, False) and fe not in FAILURE_EDGES:
+                raise InputError(source, "acceptance.failure_edges", f"{fe!r} is not one of {', '.join(FAILURE_EDGES)}")
         try:
             return TemplateSet(Normaliser.from_json(d["normaliser"]), [Template.from_json(t) for t in d["templates"]],
                                str(d.get("screw_type", "default")), str(d.get("ok_label", "ok")),
