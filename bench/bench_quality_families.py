@@ -19,7 +19,9 @@ angle windows), ``previous`` (radius verdict as the old CLI default, no guard), 
 Constants chosen leave-one-family-out: ``conformal.COMBINE`` (one test of the largest scaled
 component, one test per component with Bonferroni, or one joint test of -log min p_j) and ``conformal.SMALL_N_TAIL`` (how far
 beyond the largest taught deviation, towards the fitted exponential tail, the limits reach when
-there are too few good runs for alpha), from a grid, minimising 10 x false accepts + false
+there are too few good runs for alpha) and ``conformal.SIDES`` (one radius per window, or each edge
+calibrated on the good runs on its side, ``quality/edges.py``), with the labelled variant of
+failure-placed edges, from a grid, minimising 10 x false accepts + false
 rejects on the *other* three families. The distances to the templates are computed once per test
 curve and shared by every variant (same verdicts, a fraction of the time).
 Outputs go to ``out/bench_quality/`` (a JSON record and the markdown table).

@@ -53,13 +53,12 @@ DEFAULT_ALPHA = 0.01
 # Weight of the exponential-tail step beyond the largest calibration score when alpha is below
 # 1/(n + 1) (too few good runs for the distribution-free guarantee), per component (shape,
 # shut-off torque, angle): 0 = the largest taught deviation, 1 = the fitted tail's alpha quantile.
-# Good-only teaching: the shape distance's tail only. Chosen leave-one-family-out in
-# bench/bench_quality_families.py (grid 0, 0.25, 0.5, 1 for all, and 0/1 per component): with
-# CS351 JSON, vdi2230 or forming held out, and on all four together (1 for all with CS351 CSV held
-# out). A tail on the angle window lets CS351 thread-forming aborts in (their 1.2 Nm crossing lies
-# a few degrees before the good runs'), and one on the shape costs no false accept anywhere.
-# Since the per-side calibration (``SIDES``): (1, 1, 0), chosen with CS351 JSON, vdi2230 and forming
-# held out (CS351 CSV held out: 1 on everything, which lets its aborts in); see docs/quality.md.
+# Good-only teaching, with the per-side edges (``SIDES``): the shape's and each side of the shut-off
+# torque's tail, none on the angle window: chosen leave-one-family-out in
+# bench/bench_quality_families.py with CS351 JSON, vdi2230 or forming held out (CS351 CSV held out:
+# pooled with a tail on everything, which lets its aborts in). Before (pooled sides): (1, 0, 0).
+# A tail on the angle window lets CS351 thread-forming aborts in (their 1.2 Nm crossing lies a few
+# degrees before the good runs'); see docs/quality.md.
 SMALL_N_TAIL = (1.0, 1.0, 0.0)
 # How each window's two edges are calibrated: "mondrian" = each side of the taught median on the
 # good runs that lay on that side (Mondrian conformal, the category being the side; a fresh good
