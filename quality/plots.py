@@ -72,6 +72,11 @@ def plot_curves(ax, curves, verdicts=None, ts=None, labels=None, target_Nm: floa
         from .conformal import feature_window
         tw = feature_window(acc, 0, r[1]) if len(r) > 1 else None
         aw = feature_window(acc, 1, r[2]) if len(r) > 2 else None
+        from .edges import edges_for
+        E = edges_for(acc, acc["alpha"], r, len(cols))      # per-side edges, as the verdict judges
+        if E is not None and len(E) > 2:
+            tw = (feature_window(acc, 0, E[1][0])[0], feature_window(acc, 0, E[1][1])[1])
+            aw = (feature_window(acc, 1, E[2][0])[0], feature_window(acc, 1, E[2][1])[1])
         if tw and aw and all(np.isfinite(tw)) and all(np.isfinite(aw)):
             from matplotlib.patches import Rectangle
             thr = acc.get("angle_threshold_Nm")
