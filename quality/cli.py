@@ -85,9 +85,23 @@ def register(subparsers) -> None:
     p.set_defaults(func=_plot)
 
 
+# Labels that name a failed run (an export's own verdict such as CS351 'NOK', or a failure class
+# folder): `fit --good` never teaches those as good. Other folder names (a station, a date) are kept.
+FAILURE_LABELS = {"nok", "not_ok", "notok", "bad", "fail", "failed", "reject", "rejected", "cross_thread",
+                  "free_spin", "rehit", "stripped"}
+
+
 def _fit(args) -> int:
     curves = load_curves(args.inputs, need_label=not args.good)
     if args.good:
+        # a run its own export (or folder) calls a failure is never taught as good: skipped, said
+        bad = [c for c in curves if c.label and c.label.lower() in FAILURE_LABELS]
+        if bad:
+            print(f"note: --good skips {len(bad)} run(s) labelled as failures by their export or folder "
+                  f"(e.g. {bad[0].source}: {bad[0].label!r})", file=sys.stderr)
+            curves = [c for c in curves if not any(c is b for b in bad)]
+            if not curves:
+                raise InputError(str(args.inputs[0]), "label", "every run is labelled as a failure; --good needs good runs")
         for c in curves:
             c.label = "ok"
     ts = fit_templates(curves, degree=args.degree, shape=args.shape, max_per_class=args.max_per_class, alpha=args.alpha)

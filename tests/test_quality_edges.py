@@ -130,3 +130,29 @@ def test_fitted_templates_calibrate_per_side_and_bad_keys_are_refused(tmp_path):
         p.write_text(json.dumps(dd))
         with pytest.raises(InputError, match=f"acceptance.{key}"):
             TemplateSet.load(p)
+
+
+def test_fit_good_skips_runs_their_export_calls_failures(tmp_path, capsys):
+    """`quality fit --good` on a folder holding a run labelled as a failure (a CS351 export's
+    NOK, a failure-class sub-folder) does not teach it as good: it is skipped and the note names
+    it; other sub-folder names are kept; a folder of failures only is one error."""
+    from cell.cli import main
+    from quality.curve import Curve
+    from quality.process_model import good_curves, synthetic_curves
+    from quality.readers import write_csv_curve
+    from quality.templates import TemplateSet
+    for sub in ("station1", "free_spin"):
+        (tmp_path / sub).mkdir()
+    for i, c in enumerate(good_curves("M3", 6, np.random.default_rng(31))):
+        write_csv_curve(tmp_path / "station1" / f"g{i}.csv", Curve(c.angle_deg, c.torque_Nm))
+    fs = [c for c in synthetic_curves("M3", 1, np.random.default_rng(32)) if c.label == "free_spin"][0]
+    write_csv_curve(tmp_path / "free_spin" / "f0.csv", Curve(fs.angle_deg, fs.torque_Nm))
+    out = tmp_path / "t.json"
+    assert main(["quality", "fit", str(tmp_path), "--good", "-o", str(out)]) == 0
+    assert "skips 1 run" in capsys.readouterr().err
+    assert TemplateSet.load(out).acceptance["n"] == 6
+    only = tmp_path / "only"
+    (only / "free_spin").mkdir(parents=True)
+    write_csv_curve(only / "free_spin" / "f0.csv", Curve(fs.angle_deg, fs.torque_Nm))
+    assert main(["quality", "fit", str(only), "--good", "-o", str(out)]) == 2
+    assert "screwcell: error:" in capsys.readouterr().err
