@@ -134,6 +134,8 @@ def load(names, reps):
             with open(p, "rb") as fh:
                 c = pickle.load(fh)
             install(c["ts"], c["memo"])
+            # the accept region with the current decision code (the cache key covers only the fit)
+            c["ts"].acceptance = bf.recalibrations(c["ts"], c["train"])[bf.conformal.ANGLE_THRESHOLD_FRAC]
             out.append(c)
     return out
 
