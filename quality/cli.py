@@ -12,6 +12,7 @@ import sys
 from models.errors import InputError
 
 from .conformal import DEFAULT_ALPHA, n_tests
+from .edges import side_exact
 from .readers import load_curves
 from .templates import TemplateSet, calibrate_acceptance, fit_templates
 from .verdict import classify_curve, evaluate, teaching_label
@@ -112,9 +113,11 @@ def _fit(args) -> int:
     print(f"{len(ts.templates)} templates for labels {ts.labels} from {len(curves)} curves -> {args.output}"
           f" (accept region: {ts.acceptance['method']})")
     m = n_tests(ts.acceptance)
-    if n + 1 < m / args.alpha:
+    per_side = ts.acceptance.get("sides") == "mondrian"
+    if n + 1 < m / args.alpha or (per_side and not side_exact(ts.acceptance, args.alpha, len(ts.acceptance["component_scores"]))):
+        need = math.ceil(m / args.alpha) - 1
         print(f"note: {n} good runs are too few for alpha {args.alpha:g} with {m} test(s) "
-              f"(need {math.ceil(m / args.alpha) - 1}); "
+              f"(need {need}{' on each side of every window' if per_side else ''}); "
               f"the limits are the largest taught deviations and their fitted tail")
     return 0
 

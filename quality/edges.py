@@ -77,6 +77,18 @@ def side_p_value(comps: list[float], sds: list[int], acc: dict) -> float:
     return float(min(1.0, max(m, 1) * min(ps, default=1.0)))
 
 
+def beyond_every_run(comps: list[float], sds: list[int], acc: dict) -> bool:
+    """Whether some component lies beyond every taught good run on its side (its smallest p)."""
+    cols = _cols(acc)
+    csd = acc.get("component_sides") or [[1] * len(c) for c in cols]
+    for j, (c, s) in enumerate(zip(comps, sds)):
+        sc = [x for x, sd in zip(cols[j], csd[j]) if sd == s] if j > 0 else cols[j]
+        sc = sc if len(sc) >= MIN_SIDE_RUNS else cols[j]
+        if sc and c > max(sc):
+            return True
+    return False
+
+
 def placed_edges(acc: dict, base: list[list[float]], full: list[list[float]], mode: str = "cap") -> list[list[float]]:
     """Edges from ``base`` (the protocol's limits per side), moved by the taught failures that lie
     beyond every taught good run on a side (module docstring); ``full``: the limits at tail weight 1."""

@@ -177,7 +177,9 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
             label, reason = near.label, (f"nearest template {near.label!r} at {dt[k]:.3g} (nearest ok template "
                                          f"at {d_ok:.3g}); p = {p:.3g}")
     m = conformal.n_tests(acc)
-    if label != ts.ok_label and p <= m / (acc["n"] + 1) + 1e-12:
+    beyond = (edges.beyond_every_run(comps, sds, acc) if acc.get("sides") == "mondrian" and placed is not None
+              else p <= m / (acc["n"] + 1) + 1e-12)
+    if label != ts.ok_label and beyond:
         reason += f" (the smallest p {acc['n']} good runs can give: beyond every one of them)"
     if not exact:
         reason += (f" [{acc['n']} good runs are too few for alpha {a:g}: limits from the largest taught deviations"

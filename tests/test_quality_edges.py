@@ -57,6 +57,8 @@ def test_side_p_value_ranks_among_the_runs_on_the_same_side():
     acc = _acc()
     assert edges.side_p_value([0.0, 1.05], [1, -1], acc) == pytest.approx(2 / 3)
     assert edges.side_p_value([0.0, 1.05], [1, 1], acc) == pytest.approx(1.0)
+    # beyond every good run on its side: 1.2 below (LOW reaches 1.1), not 1.2 above (HIGH reaches 5)
+    assert edges.beyond_every_run([0.0, 1.2], [1, -1], acc) and not edges.beyond_every_run([0.0, 1.2], [1, 1], acc)
 
 
 def test_alpha_is_attainable_only_with_enough_runs_on_every_side():
