@@ -32,7 +32,7 @@ from quality.verdict import classify_curve, classify_radius, teaching_label  # n
 
 CASES = bf.OUT / "cases"
 FIT_MODULES = ("normalise.py", "frechet.py", "templates.py", "curve.py", "readers.py", "process_model.py",
-               "alt_process.py", "teaching.py")
+               "alt_process.py", "teaching.py", "polyfit.py")
 
 
 def code_key() -> str:

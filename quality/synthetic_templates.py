@@ -36,8 +36,8 @@ def synthetic_cache_key(size: str, seed: int, per_class: int, k: int) -> str:
     h.update(json.dumps([FORMAT, size, int(seed), int(per_class), int(k), asdict(ProcessParams()),
                          SYNTHETIC_CALIBRATION_RUNS], sort_keys=True).encode())
     from models import screw_sizes
-    from . import conformal, edges, joint, templates
-    for mod in (process_model, normalise, frechet, teaching, screw_sizes, conformal, edges, joint, templates):
+    from . import conformal, edges, joint, polyfit, templates
+    for mod in (process_model, normalise, frechet, teaching, screw_sizes, conformal, edges, joint, polyfit, templates):
         h.update(Path(mod.__file__).read_bytes())
     h.update(Path(__file__).read_bytes())
     return h.hexdigest()[:24]
