@@ -21,85 +21,16 @@ from models.errors import InputError
 
 from .conformal import COMBINE, COMBINES, DEFAULT_ALPHA, angle_threshold, calibrate, features, orient
 from .curve import Curve
+from .edges import FAILURE_EDGES
 from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
+from .polyfit import MAX_DEGREE, _fit, _fit_free, _fit_monotone, _vander, choose_degree  # noqa: F401
 
 FORMAT = "screwcell.quality.templates/1"
-MAX_DEGREE = 10
 # Good process-model runs the synthetic templates are calibrated on (split conformal): enough
-# that alpha = 0.01 is attainable with either combination (>= 3 / alpha - 1 for Bonferroni).
-SYNTHETIC_CALIBRATION_RUNS = 400
+# that alpha = 0.01 is attainable with either combination (>= 3 / alpha - 1 for Bonferroni) on
+# each side of every window (``conformal.SIDES``: half of them lie on each side of the median).
+SYNTHETIC_CALIBRATION_RUNS = 600
 
-
-def _vander(u: np.ndarray, deg: int) -> np.ndarray:
-    return np.polynomial.legendre.legvander(2.0 * u - 1.0, deg)
-
-
-def _fit_free(u, y, deg):
-    V = _vander(u, deg)
-    c, *_ = np.linalg.lstsq(V, y, rcond=None)
-    return c
-
-
-def _fit_monotone(u, y, deg, grid: int = 64):
-    """min ||V c - y||^2 s.t. d/du poly(u) >= 0 on a grid: a QP solved with OSQP."""
-    import osqp
-    from scipy import sparse
-
-    V = _vander(u, deg)
-    c_free = _fit_free(u, y, deg)
-    g = np.linspace(0.0, 1.0, grid)
-    # derivative of Legendre series in x = 2u - 1, times dx/du = 2
-    D = np.zeros((grid, deg + 1))
-    for k in range(deg + 1):
-        e = np.zeros(deg + 1)
-        e[k] = 1.0
-        D[:, k] = 2.0 * np.polynomial.legendre.legval(2.0 * g - 1.0, np.polynomial.legendre.legder(e))
-    if np.all(D @ c_free >= 0.0):
-        return c_free  # the unconstrained optimum is feasible, hence the QP's optimum: no solve
-    scale = max(1.0, float(np.sqrt(len(y))))
-    P = sparse.csc_matrix(V.T @ V / scale**2 + 1e-10 * np.eye(deg + 1))
-    q = -(V.T @ y) / scale**2
-    solver = osqp.OSQP()
-    solver.setup(P, q, sparse.csc_matrix(D), np.zeros(grid), np.full(grid, np.inf),
-                 verbose=False, eps_abs=1e-9, eps_rel=1e-9, max_iter=20000, polishing=False)
-    res = solver.solve(raise_error=False)
-
-    c = np.asarray(res.x, dtype=float)
-    if c.shape != (deg + 1,) or not np.all(np.isfinite(c)):
-        return _fit_free(u, y, deg)
-    return c
-
-
-def _fit(u, y, deg, monotone):
-    return _fit_monotone(u, y, deg) if monotone else _fit_free(u, y, deg)
-
-
-def choose_degree(groups: list[tuple[np.ndarray, np.ndarray]], monotone: bool, max_degree: int = MAX_DEGREE,
-                  folds: int = 5) -> int:
-    """Degree with the lowest held-out SSE (Eq. 12) when whole reference curves are left out.
-    With a single curve, alternate samples are held out instead."""
-    if len(groups) >= 2:
-        k = min(folds, len(groups))
-        splits = [([g for i, g in enumerate(groups) if i % k != f], [g for i, g in enumerate(groups) if i % k == f])
-                  for f in range(k)]
-    else:
-        u, y = groups[0]
-        splits = [([(u[0::2], y[0::2])], [(u[1::2], y[1::2])]), ([(u[1::2], y[1::2])], [(u[0::2], y[0::2])])]
-    npts = min(sum(g[0].size for g in tr) for tr, _ in splits)
-    best, best_deg = np.inf, 1
-    for deg in range(1, max_degree + 1):
-        if deg + 1 > npts:
-            break
-        sse = 0.0
-        for tr, te in splits:
-            u = np.concatenate([g[0] for g in tr])
-            y = np.concatenate([g[1] for g in tr])
-            c = _fit(u, y, deg, monotone)
-            for uu, yy in te:
-                sse += float(np.sum((_vander(uu, deg) @ c - yy) ** 2))
-        if sse < best * (1 - 1e-9):
-            best, best_deg = sse, deg
-    return best_deg
 
 
 @dataclass
@@ -212,6 +143,12 @@ class TemplateSet:
         comb = (d.get("acceptance") or {}).get("combine", "bonferroni") if isinstance(d.get("acceptance"), dict) else None
         if comb is not None and comb not in COMBINES:
             raise InputError(source, "acceptance.combine", f"{comb!r} is not one of {', '.join(COMBINES)}")
+        if isinstance(d.get("acceptance"), dict):
+            sides, fe = d["acceptance"].get("sides", "pooled"), d["acceptance"].get("failure_edges")
+            if sides not in ("pooled", "mondrian"):
+                raise InputError(source, "acceptance.sides", f"{sides!r} is not one of pooled, mondrian")
+            if fe not in (None, False) and fe not in FAILURE_EDGES:
+                raise InputError(source, "acceptance.failure_edges", f"{fe!r} is not one of {', '.join(FAILURE_EDGES)}")
         try:
             return TemplateSet(Normaliser.from_json(d["normaliser"]), [Template.from_json(t) for t in d["templates"]],
                                str(d.get("screw_type", "default")), str(d.get("ok_label", "ok")),
@@ -475,68 +412,5 @@ def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None
     return ts
 
 
-def _cache_dir() -> Path:
-    env = os.environ.get("SCREWCELL_CACHE_DIR")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "screwcell"
-
-
-def synthetic_cache_key(size: str, seed: int, per_class: int, k: int) -> str:
-    """Hash of everything the synthetic templates depend on: the process-model parameters, the
-    call's arguments and the source of the modules that simulate, normalise and fit."""
-    import hashlib
-    from dataclasses import asdict
-
-    from . import frechet, normalise, process_model, teaching
-    from .process_model import ProcessParams
-
-    h = hashlib.sha256()
-    h.update(json.dumps([FORMAT, size, int(seed), int(per_class), int(k), asdict(ProcessParams()),
-                         SYNTHETIC_CALIBRATION_RUNS], sort_keys=True).encode())
-    from models import screw_sizes
-    from . import conformal
-    for mod in (process_model, normalise, frechet, teaching, screw_sizes, conformal):
-        h.update(Path(mod.__file__).read_bytes())
-    h.update(Path(__file__).read_bytes())
-    return h.hexdigest()[:24]
-
-
-def default_synthetic_templates(sizes=("M2", "M3", "M4", "M5"), seed: int = 0, per_class: int = 8,
-                                cache: bool = True) -> dict[str, TemplateSet]:
-    """Templates per screw size fitted to process-model curves (8 per class, as in the paper),
-    so a simulated cell can judge screws without user data; the ok accept region is calibrated
-    on ``SYNTHETIC_CALIBRATION_RUNS`` further good runs (``calibrate_acceptance``), so that alpha
-    holds (8 good runs alone would reject about one good hole in nine). Deterministic in seed.
-
-    Fitting takes about a second per size, so results are cached in the user cache directory
-    ($SCREWCELL_CACHE_DIR, else $XDG_CACHE_HOME/screwcell or ~/.cache/screwcell), one file per
-    size keyed by a hash of the process-model parameters and the code; written atomically; an
-    unreadable or unwritable cache just means computing."""
-    from .process_model import good_curves, synthetic_curves
-
-    out = {}
-    for k, size in enumerate(sizes):
-        path = _cache_dir() / f"synthetic-{size}-{synthetic_cache_key(size, seed, per_class, k)}.json" if cache else None
-        if path is not None:
-            try:
-                out[size] = TemplateSet.from_json(json.loads(path.read_text(encoding="utf-8")), str(path))
-                continue
-            except (OSError, ValueError, InputError):
-                pass
-        rng = np.random.default_rng([seed, k])
-        train = synthetic_curves(size, per_class, rng)
-        out[size] = fit_templates(train, screw_type=size)
-        calibrate_acceptance(out[size], good_curves(size, SYNTHETIC_CALIBRATION_RUNS, np.random.default_rng([seed, k, 1])),
-                             failures=train)
-        # judge with what the cache file gives back (its phases and exemplars are rounded), so a
-        # run that fitted the templates and one that read them decide on the same numbers
-        out[size] = TemplateSet.from_json(json.loads(json.dumps(out[size].to_json())), f"synthetic templates {size}")
-        if path is not None:
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                out[size].save(path)
-            except OSError:
-                pass
-    return out
+# the simulated cell's synthetic templates live in quality/synthetic_templates.py; importable from here
+from .synthetic_templates import _cache_dir, default_synthetic_templates, synthetic_cache_key  # noqa: E402,F401
