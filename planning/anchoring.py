@@ -9,10 +9,12 @@ puts c on it, only its torsional grip and the carrier's friction about it remain
 tight screws lock the board (their lateral grip times their distance).
 
 ``anchored_order`` is a pure function of the holes, a base order (the cycle-time tour) and the
-board model (``BoardModel``, numbers from ``cell.board``): the first screw is the one the board
-the board holds (M / hold below ``RISK_RATIO``) earliest in the tour, the second the farthest
-from it that holds, and then the tour, deferring any hole that may turn the board until more
-screws hold it; a base order already safe is kept as it is. It reports what the order buys (predicted slips, worst torque-to-hold ratio) and costs
+board model (``BoardModel``, numbers from ``cell.board``). It first asks the board physics
+whether the board can move at all in the base order (some screw's torque at or above the couple
+holding the board when it is tightened); if not, the cycle-optimal base order is kept as it is.
+Otherwise the first screw is the one the board holds (M / hold below ``RISK_RATIO``) earliest in
+the tour, the second the farthest from it that holds, and then the tour, deferring any hole that
+may turn the board until more screws hold it. It reports what the order buys (predicted slips, worst torque-to-hold ratio) and costs
 (extra travel and time against the base order), both for the base order and for its own.
 """
 from __future__ import annotations
@@ -23,6 +25,9 @@ import numpy as np
 
 RISK_RATIO = 0.8             # torque / holding couple above which a screw may turn the board: friction
                              # coefficients scatter by +-20 % (VDI 2230 gives mu ranges, not values)
+KEEP_RATIO = 1.0             # the base order is kept unless a screw's torque reaches its holding couple: reordering
+                             # costs cycle time on every panel, while a board that does move is measured and
+                             # re-found by the controller (cell.steps.drift); pass keep_below=RISK_RATIO for margin
 TRAVEL_MM_PER_S = 250.0      # tool travel between stops (the arm's point-to-point average on the plate)
 PHOTO_VISIT_S = 1.0          # an extra sub-area photo: settle, frame, detection and registration
 
@@ -116,10 +121,20 @@ def _visits(order, photo_of):
     return sum(1 for i, k in enumerate(order) if i == 0 or photo_of[k] != photo_of[order[i - 1]])
 
 
-def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=None, lookahead: int = 0) -> AnchorPlan:
-    """The pinning-aware order of ``base_order`` (ids). ``photo_of`` (id -> photo index), if
-    given, counts the extra photo visits in the time cost. ``lookahead`` bounds how far a
-    hole predicted to slip may be deferred (0: any distance)."""
+def board_can_move(ratios, keep_below: float = KEEP_RATIO) -> bool:
+    """Whether the board physics lets the board move in an order: some screw's torque reaches
+    ``keep_below`` times the couple that holds the board when it is tightened (``slip_ratios``)."""
+    return bool(len(ratios)) and max(ratios) >= keep_below
+
+
+def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=None, lookahead: int = 0,
+                   keep_below: float = KEEP_RATIO) -> AnchorPlan:
+    """The pinning-aware order of ``base_order`` (ids). The base order (the cycle-optimal tour)
+    is kept as it is when the board cannot move in it (``board_can_move``: every torque below
+    ``keep_below`` of its holding couple); otherwise anchors are chosen with the margin
+    ``RISK_RATIO``. ``photo_of`` (id -> photo index), if given, counts the extra photo visits
+    in the time cost. ``lookahead`` bounds how far a hole predicted to slip may be deferred
+    (0: any distance)."""
     index = {h: i for i, h in enumerate(ids)}
     base = [index[h] for h in base_order]
     xy_mm = np.asarray(xy_mm, float).reshape(-1, 2)
@@ -128,7 +143,7 @@ def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=No
         return AnchorPlan([], {})
     pos = {k: n for n, k in enumerate(base)}
     base_ratios = slip_ratios(model, xy, sizes, base)
-    if max(base_ratios) < RISK_RATIO:        # the base order pins the board in time: keep it
+    if not board_can_move(base_ratios, keep_below):   # the board physics: nothing moves it in the base order
         order = list(base)
     else:
         def ratio(k, pinned):
@@ -148,7 +163,9 @@ def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=No
             pick = next((k for k in rest[:limit] if ratio(k, order) < RISK_RATIO), rest[0])
             order.append(pick)
             rest.remove(pick)
-    report = {"base": _cost(model, xy, xy_mm, sizes, base, photo_of, ids),
+    report = {"base_can_move": board_can_move(base_ratios, keep_below), "kept_base": order == list(base),
+              "keep_below": float(keep_below),
+              "base": _cost(model, xy, xy_mm, sizes, base, photo_of, ids),
               "anchored": _cost(model, xy, xy_mm, sizes, order, photo_of, ids),
               "anchors": [ids[order[0]], ids[order[1]]] if len(order) > 1 else [ids[order[0]]]}
     b, a = report["base"], report["anchored"]

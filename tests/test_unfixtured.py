@@ -282,3 +282,47 @@ def test_reframing_keeps_every_prediction_and_resets_the_turn():
     for k, p in before.items():
         assert np.allclose(est.predict(k, None), (M @ np.r_[p * 1e-3, 0.0])[:2] * 1e3)
     assert est.theta == 0.0
+
+
+def test_the_base_order_is_kept_when_the_board_physics_says_it_cannot_move():
+    """A 0.2 m square board, its weight on one support point at the centre (20 N), the bit
+    pressing 30 N at the hole: the holding couple is the Fermat-Weber minimum of two points,
+    mu min(20, 30) N x d (the board turns about the heavier point, the pressed hole). Hole A
+    is d = 0.1 m from the centre: 0.4 N m at mu 0.2, so an M2 (0.35 N m) is at 0.875 of it:
+    within the 0.8 risk margin but below breakaway -- the board cannot move, the tour is kept.
+    At mu 0.15 (0.3 N m, ratio 1.17) it would turn: C (d = 0.141 m) is pinned first."""
+    from planning.anchoring import RISK_RATIO, BoardModel, anchored_order, holding_couple_Nm
+
+    ids, sizes = ["A", "C", "B"], ["M2"] * 3
+    xy_mm = np.array([[0.0, 100.0], [0.0, 0.0], [200.0, 100.0]])
+
+    def model(mu):
+        return BoardModel(width_m=0.2, height_m=0.2, weight_N=20.0, mu_static=mu, press_force_N=30.0,
+                          torque_Nm={"M2": 0.35}, grip={"M2": (300.0, 0.3)}, cell_m=0.2)
+
+    tau, c = holding_couple_Nm(model(0.2), xy_mm * 1e-3, sizes, 0)
+    assert tau == pytest.approx(0.2 * 20.0 * 0.1, rel=1e-6) and np.allclose(c, [0.0, 0.1])
+    keep = anchored_order(ids, xy_mm, sizes, ids, model(0.2))
+    assert 0.35 / 0.4 > RISK_RATIO
+    assert keep.order == ids and keep.report["kept_base"] and not keep.report["base_can_move"]
+    assert keep.report["extra_time_s"] == 0.0
+    moved = anchored_order(ids, xy_mm, sizes, ids, model(0.15))
+    assert moved.report["base_can_move"] and moved.order[0] == "C" and moved.report["base"]["predicted_slips"] == 1
+    # with the old margin as the trigger the safe tour would have been reordered
+    assert anchored_order(ids, xy_mm, sizes, ids, model(0.2), keep_below=RISK_RATIO).order[0] == "C"
+
+
+def test_the_tour_on_the_default_carrier_is_kept_and_reordered_at_low_friction():
+    """The plan's tour of the paper plate (seed 1) starts at P205, at 0.99 of its holding
+    couple on the default carrier (mu 0.20): it cannot move, so the tour is kept; at mu 0.05
+    it would turn and the order is anchored."""
+    from cell.board import anchor_model
+    from planning.anchoring import anchored_order
+
+    tour = ["P205", "P305", "P105", "P206", "P309", "P207", "P209", "P106", "P109", "P107"]
+    ids, sizes = [h.id for h in PAPER.holes], [h.size for h in PAPER.holes]
+    at20 = anchored_order(ids, PAPER.xy(), sizes, tour, anchor_model(PAPER, Board(fixtured=False)))
+    assert at20.order == tour and 0.8 < at20.report["base"]["worst_torque_to_hold"] < 1.0
+    low = Board(fixtured=False, friction=CarrierFriction(0.05, 0.04))
+    at05 = anchored_order(ids, PAPER.xy(), sizes, tour, anchor_model(PAPER, low))
+    assert at05.order != tour and at05.report["anchored"]["predicted_slips"] < at05.report["base"]["predicted_slips"]
