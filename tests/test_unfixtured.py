@@ -326,3 +326,26 @@ def test_the_tour_on_the_default_carrier_is_kept_and_reordered_at_low_friction()
     low = Board(fixtured=False, friction=CarrierFriction(0.05, 0.04))
     at05 = anchored_order(ids, PAPER.xy(), sizes, tour, anchor_model(PAPER, low))
     assert at05.order != tour and at05.report["anchored"]["predicted_slips"] < at05.report["base"]["predicted_slips"]
+
+
+def test_the_pivot_arc_keeps_the_tight_screw_in_place():
+    """With one screw in, the board's pose has one unknown, the turn about it: every pose the
+    search tries keeps the screw where it was tightened, steps by one photo's registrable arc
+    (2 x 7.5 mm at 150 mm: 0.1 rad, capped at 5 deg), the reaction's side first."""
+    from cell.steps.drift import BoardEstimate, pivot_poses
+
+    est = BoardEstimate()
+    est.x0 = {"S": np.array([250.0, 40.0])}
+    est.pins = {"S": np.array([251.0, 39.5])}          # moved 1.1 mm before it was tightened
+    poses, step = pivot_poses(est, "S", 0.0, 150.0, max_deg=20.0)
+    assert step == pytest.approx(math.radians(5.0))
+    assert pivot_poses(est, "S", 0.0, 300.0)[1] == pytest.approx(15.0 / 300.0)
+    ths = [math.degrees(th) for th, _ in poses]
+    assert ths == pytest.approx([0, -5, -10, -15, -20, 5, 10, 15, 20])
+    for th, t in poses:
+        R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+        assert np.allclose(R @ est.x0["S"] + t, est.pins["S"])
+        # a hole 100 mm along +x from the screw swings on the circle about it
+        p = R @ (est.x0["S"] + [100.0, 0.0]) + t
+        assert np.hypot(*(p - est.pins["S"])) == pytest.approx(100.0)
+        assert math.degrees(math.atan2(*(p - est.pins["S"])[::-1])) == pytest.approx(math.degrees(th))

@@ -203,7 +203,10 @@ def _reframe(b: ProgramBase, est: BoardEstimate, why: str, steps):
 
 
 def _fresh_view(b, est, pi, hid, stats, why, steps):
-    """A re-photo around hole ``hid``; re-frames with the laser if it cannot be registered."""
+    """A re-photo around hole ``hid``. If it cannot be registered: with a screw in, the board
+    can only have turned about it, so it is searched for along that arc (``pivot_search``) and
+    the plate re-framed from the photos; with none, re-framed with the laser. A hole still not
+    found is never guessed: the run stops."""
     from perception.registration import target_identity_check
 
     hole = b.panel.hole(hid)
@@ -212,12 +215,143 @@ def _fresh_view(b, est, pi, hid, stats, why, steps):
     stats["rephotos"] += 1
     chk = target_identity_check(view.reg, hid, view.dets, b.centre)
     if not chk.ok:
-        yield from _reframe(b, est, f"{why}; re-photo: {chk.reason}", steps)
+        if est.pins:
+            found = yield from pivot_search(b, est, hid, stats, -1 if "reversed" not in why else 1)
+            if found is None:
+                raise ProgramError(f"board drift: {hid} lost after {why} (re-photo: {chk.reason}); the board was "
+                                   f"not found on the arc about {_last_pin(est)} within +-{PIVOT_SEARCH_MAX_DEG:g} deg: "
+                                   "stopped rather than guess")
+            how = f"found turned {found:.2f} deg about {_last_pin(est)}, re-framed from the photos"
+        else:
+            yield from _reframe(b, est, f"{why}; re-photo: {chk.reason}", steps)
+            how = "plate re-framed with the laser"
         stats["reframes"] += 1
         view = yield from _photo(b, est, pi, p, steps, label="rephoto", at=est.predict(hid, p))
-        view.notes.append(f"board drift: plate re-framed with the laser before {hid}")
+        chk = target_identity_check(view.reg, hid, view.dets, b.centre)
+        if not chk.ok:
+            raise ProgramError(f"board drift: {hid} not found after the re-frame ({how}): {chk.reason}; stopped rather than guess")
+        view.notes.append(f"board drift: {how} before {hid}")
     view.notes.append(f"board drift: re-photographed before {hid} ({why})")
     return view
+
+
+# ------------------------------------------------------------ a board turned about its one screw
+PIVOT_SEARCH_MAX_DEG = 60.0     # the arc searched each way from the estimate (the board turns until a second screw holds it)
+PIVOT_PROBE_RADIUS_MM = 150.0   # the probe hole: the farthest from the pin within this (angle resolution against arc steps)
+PIVOT_BOUND_MM = 7.5            # what one arc photo registers: its translation bound (as a sub-area photo)
+
+
+def _last_pin(est):
+    return next(reversed(est.pins)) if est.pins else None
+
+
+def _start_xy(est, hid, drawing):
+    """A hole's start position (epoch 0 coordinates): measured, else the drawing through the
+    plate frame's own error."""
+    if hid in est.x0:
+        return est.x0[hid]
+    th, t = est.bias
+    c, s = math.cos(th), math.sin(th)
+    d = np.asarray(drawing, float)
+    return np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]]) + t
+
+
+def pivot_poses(est, pin, theta0, probe_r_mm, max_deg=PIVOT_SEARCH_MAX_DEG, bound_mm=PIVOT_BOUND_MM, sense=-1):
+    """The board's poses (theta, t) along the arc about tight screw ``pin``: the screw holds its
+    place q (measured when it was tightened), so t = q - R(theta) x0_pin and theta is the one
+    unknown. Steps of one photo's registrable arc at the probe radius (2 bound / r), outward
+    from the estimate theta0 to +-max_deg: the tightening reaction's side first (``sense``: -1
+    after a right-hand screw was tightened, the board turns clockwise about Z_F; +1 after a
+    reversal), then the other."""
+    q, x0 = np.asarray(est.pins[pin], float), np.asarray(est.x0[pin], float)
+    step = min(2.0 * bound_mm / max(probe_r_mm, 1.0), math.radians(5.0))
+    n = int(math.ceil(math.radians(max_deg) / step))
+    ks = [0] + [sense * i for i in range(1, n + 1)] + [-sense * i for i in range(1, n + 1)]
+    out = []
+    for k in ks:
+        th = theta0 + k * step
+        R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+        out.append((th, q - R @ x0))
+    return out, step
+
+
+def _pivot_probe(b, est, pin):
+    """The probe hole: the farthest from the pin within ``PIVOT_PROBE_RADIUS_MM`` (angle
+    resolution), not farther (one arc photo would cover only a sliver of a degree)."""
+    q0 = est.x0[pin]
+    cand = [(float(np.hypot(*(_start_xy(est, h.id, (h.x_mm, h.y_mm)) - q0))), h) for h in b.panel.holes if h.id not in est.pins]
+    if not cand:
+        return None, 0.0
+    inside = [c for c in cand if c[0] <= PIVOT_PROBE_RADIUS_MM]
+    r, h = max(inside, key=lambda c: c[0]) if inside else min(cand, key=lambda c: c[0])
+    return h, r
+
+
+def pivot_search(b, est, hid, stats, sense=-1):
+    """Find the board turned about its one tight screw: photograph the probe hole where each
+    pose of the arc puts it, register the photo's constellation as that pose predicts it, and
+    accept the first pose whose photo identifies the probe hole. The estimate is refitted to
+    the pin and the probe, the plate re-framed from them (``photo_reframe``). Returns the turn
+    found (deg), or None."""
+    from perception.holes import detect_holes
+    from perception.registration import register_constellation, target_identity_check
+    from planning.ik import IkError
+
+    pin = _last_pin(est)
+    probe, r = _pivot_probe(b, est, pin)
+    if probe is None:
+        return None
+    est.now = {}          # what this epoch's failed photos registered is not trusted
+    poses, step = pivot_poses(est, pin, est.theta, r, sense=sense)
+    half = 0.5 * max(b.cfg.fov_mm) + PIVOT_BOUND_MM
+    rot = math.degrees(step) / 2 + 0.5
+    b.log(f"board drift: searching the arc about {pin} with {probe.id} ({r:.0f} mm away), steps {math.degrees(step):.2f} deg")
+    for th, t in poses:
+        R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+        now = {h.id: R @ _start_xy(est, h.id, (h.x_mm, h.y_mm)) + t for h in b.panel.holes}
+        c = now[probe.id]
+        try:
+            b.q = yield from b.camera_q(c, b.q)
+        except IkError:
+            continue                     # that pose of the board is out of reach: it is not there
+        yield Move(b.q, label="pivot search")
+        stats["pivot_photos"] = stats.get("pivot_photos", 0) + 1
+        img = yield from b.photo(label="pivot search")
+        dets = detect_holes(img, b.mm_per_px_nominal)
+        holes = [h for h in b.panel.holes if h.id not in est.pins and np.max(np.abs(now[h.id] - c)) < half]
+        A = b.A()[:, :2]
+        P = np.array([now[h.id] for h in holes]).reshape(-1, 2)
+        pred = np.asarray(b.centre)[None, :] - np.linalg.solve(A, (P - c[None, :]).T).T
+        reg = register_constellation(dets, holes, pred, b.mm_per_px_nominal, img.shape[:2],
+                                     max_offset_mm=PIVOT_BOUND_MM, max_rotation_deg=rot)
+        yield from b.compute("detect", b.lat.detect(img.shape[0] * img.shape[1], len(dets)) + b.lat.register_s)
+        if not target_identity_check(reg, probe.id, dets, b.centre).ok:
+            continue
+        est.theta, est.t = th, t
+        for h in holes:
+            k = reg.detection_for(h.id)
+            if k is not None:
+                est.observe(h.id, b.position_of(dets[k], c), (h.x_mm, h.y_mm))
+        turn = math.degrees(est.theta)
+        photo_reframe(b, est, f"{probe.id} found on the arc about {pin}: turned {turn:.2f} deg")
+        return turn
+    return None
+
+
+def photo_reframe(b, est, why):
+    """The plate frame moved by the estimated motion: X_WF' = X_WF T(theta, t). The camera and
+    tool stops follow the board's axes again, and the drawing predicts the photos (no rotation
+    left for the registration); the estimate starts afresh in the new frame (the coupons, on
+    the fixture, keep their own prior)."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    th = est.theta
+    R = np.array([[math.cos(th), -math.sin(th), 0.0], [math.sin(th), math.cos(th), 0.0], [0.0, 0.0, 1.0]])
+    X_old = b.k.X_WF
+    X_new = X_old @ RigidTransform(RotationMatrix(R), np.r_[est.t * 1e-3, 0.0])
+    b.k.X_WF = X_new
+    est.reframed(X_old, X_new)
+    b.log(f"board drift: re-framed from the photos ({why})")
 
 
 def loose_board_holes(b: ProgramBase, plan, todo, steps: dict):
@@ -235,7 +369,7 @@ def loose_board_holes(b: ProgramBase, plan, todo, steps: dict):
     suspect, why = False, ""
     for pi, members in visits(order, photo_of):
         if abs(math.degrees(est.theta)) > REFRAME_ROTATION_DEG:
-            yield from _reframe(b, est, f"estimated turn {math.degrees(est.theta):.2f} deg", steps)
+            photo_reframe(b, est, f"estimated turn {math.degrees(est.theta):.2f} deg")
             stats["reframes"] += 1
         view = yield from _photo(b, est, pi, plan.photos[pi].center_mm, steps)
         carry = view.notes
@@ -289,4 +423,5 @@ def _hold(model, b, sizes, hid, pins):
     return holding_couple_Nm(model, xy, s, ids.index(hid), [ids.index(p) for p in pins])[0]
 
 
-__all__ = ["BoardEstimate", "loose_board_holes", "screw_order", "visits", "ProgramError"]
+__all__ = ["BoardEstimate", "loose_board_holes", "pivot_poses", "pivot_search", "photo_reframe", "screw_order", "visits",
+           "ProgramError"]
