@@ -45,7 +45,11 @@ applies the screwdriver's wrench at the hole and the friction wrench at the cent
 ``ExternallyAppliedSpatialForce``s, so the plant moves exactly by v+. A stuck board creeps by
 at most ``EPS_V`` (0.1 um/s) while loaded. The reaction on the arm is not applied (its servo
 holds it). Limitations: the process model turns the screw at the spindle's rate relative to a
-still board (a turning board would lower the torque), so slip is an upper bound.
+still board. A board that turns with the screw slows the screw's advance relative to it, so
+the torque rises more slowly and stays above the breakaway couple for longer: the turn here is
+a lower bound (a massless board would turn with the screw and never let it tighten).
+``summary.plate_drift_mm.turn_rate_to_final_step`` (the board's fastest turn over the final
+step's spindle rate) says how far off it is: 0 exact, 0.5 the relative rate halved.
 """
 
 import math
@@ -254,9 +258,29 @@ def drift_summary(scenario, records) -> dict:
         P = np.array([[h.x_mm, h.y_mm, 0.0] for h in panel.holes]) * 1e-3
         d = [np.linalg.norm(((X1 @ p) - (X0 @ p))[:2]) * 1e3 for p in P]
         final = float(max(d)) if d else 0.0
+    rate = max_turn_rate_deg_s(records)
+    final_step = 6.0 * _process_params().final_rpm
     return {"mean": float(np.mean(per)) if per else None, "max": float(np.max(per)) if per else None,
             "final_max": final, "fixtured": False, "n": len(per),
-            "final_pose": poses[-1] if poses else None}
+            "final_pose": poses[-1] if poses else None,
+            "max_turn_rate_deg_s": rate, "turn_rate_to_final_step": rate / final_step}
+
+
+def max_turn_rate_deg_s(records) -> float:
+    """The board's fastest turn over the run (deg/s, from each hole's pose track). Set against
+    the spindle's final-step rate it says how wrong the still-board process model is: the screw
+    advances relative to the board at (1 - ratio) of the spindle's rate, so the torque rises
+    that much more slowly and holds the board's breakaway couple for longer -- a turning board
+    turns further than this model lets it (its slip is a lower bound, not an upper one)."""
+    best = 0.0
+    for r in records:
+        tr = np.asarray((r.get("plate_drift") or {}).get("track") or [], float).reshape(-1, 4)
+        if len(tr) > 1:
+            dt, dth = np.diff(tr[:, 0]), np.diff(tr[:, 3])
+            ok = dt > 0
+            if ok.any():
+                best = max(best, float(np.max(np.abs(dth[ok] / dt[ok]))))
+    return best
 
 
 def _identity():

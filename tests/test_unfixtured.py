@@ -349,3 +349,13 @@ def test_the_pivot_arc_keeps_the_tight_screw_in_place():
         p = R @ (est.x0["S"] + [100.0, 0.0]) + t
         assert np.hypot(*(p - est.pins["S"])) == pytest.approx(100.0)
         assert math.degrees(math.atan2(*(p - est.pins["S"])[::-1])) == pytest.approx(math.degrees(th))
+
+
+def test_the_turn_rate_is_read_from_the_pose_tracks():
+    """The board's fastest turn (deg/s) over the hole records' tracks [t, dx, dy, deg]:
+    1 deg in 0.1 s then 4 deg in 0.2 s is 20 deg/s; a still board (one sample) adds nothing."""
+    from cell.board import max_turn_rate_deg_s
+
+    recs = [{"plate_drift": {"track": [[0.0, 0, 0, 0.0], [0.1, 0, 0, -1.0], [0.3, 0, 0, -5.0]]}},
+            {"plate_drift": {"track": [[5.0, 0, 0, -5.0]]}}, {"plate_drift": None}]
+    assert max_turn_rate_deg_s(recs) == pytest.approx(20.0)
