@@ -16,10 +16,12 @@ Per hole (``loose_board_holes``, called by the program in place of its per-photo
 3. After a tightening that may have moved the board -- the controller's own board model
    predicts a torque above ``SUSPECT_RATIO`` of the holding couple, or the screw was reversed
    -- the next hole is re-photographed before it is positioned, and the estimate refitted.
-4. A re-photo that cannot be registered (the board moved beyond its bound) re-frames the plate
-   with the laser (three-point framing) and photographs again; a hole still not found is
-   given up, never guessed. The precise positioning right before each screw keeps its 2 mm
-   bound and identity check, so a hole that moved out from under the bit is never screwed.
+4. A re-photo that cannot be registered (the board moved beyond its bound): with a screw in,
+   the board can only have turned about it (one unknown), so it is searched for along that
+   arc (``pivot_search``) and the plate re-framed from the photos; with none, re-framed with
+   the laser (three-point framing). A hole still not found stops the run, never guessed. The
+   precise positioning right before each screw keeps its 2 mm bound and identity check, so a
+   hole that moved out from under the bit is never screwed.
 
 Each hole record gets ``measured_drift``: where the hole was found against where the estimate
 before it put it and against the drawing in the framed {F} (mm), and whether it was re-photographed.
