@@ -1,0 +1,163 @@
+"""What the cell hands the cycle-time model (``CellTiming``) and the controller's clock rules
+(``Clock``): every action starts on a tick and ends on the first tick at which it is done."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .cycle_process import PAPER, Process
+from .moves import move_duration
+
+
+# ---------------------------------------------------------------------------- the cell's inputs
+@dataclass
+class CellTiming:
+    """What the cell hands the model: controller period, camera, latency, slide, spindle,
+    servo and the calibration phases' predicted timelines (from their own action sequences)."""
+    tick_s: float
+    camera_fps: float
+    image_pixels: int
+    detect_s: object                 # callable (pixels, n detections) -> s
+    register_s: float
+    ik_s: float
+    slide_stroke_m: float
+    slide_speed_m_s: float
+    slide_accel_m_s2: float
+    slide_window_m: float
+    tighten_s: dict                  # size -> expected spindle time to the done flag
+    verdict_ticks: int = 1           # the observer's verdict after the done flag
+    servo_settle_s: float = 0.15
+    servo_tolerance_mm: float = 0.02
+    servo_accept_mm: float = 0.03
+    servo_target_iterations: int = 2
+    repeatability_mm: float = 0.02   # 3-sigma scatter radius of repeated approaches
+    mm_per_px: float = 0.0175
+    subpixel_px: float = 0.1         # 1-sigma of a rim-centre detection
+    holes_per_photo_view: float = 1.0   # detections in a precise frame (neighbours included)
+    holes_per_subarea_view: float = 3.0  # ... in a sub-area photo
+    verify_warmup: int = 0           # skip_verification: holes verified first (0: never skip) ...
+    verify_audit_every: int = 0      # ... and every n-th hole verified anyway
+    verify_quantile: float = 0.95    # ... when this quantile of the residual is within accept_mm
+    still_s: tuple = ()              # ((move s, s to in position and still after it), ...), interpolated
+    approx_error_mm: float = 0.35    # mean approximate-stage error: the first precise correction's length
+    fixed_phases: dict = field(default_factory=dict)   # phase -> kind -> s (framing, calibration, plan)
+    process: Process = PAPER
+
+    def settle(self, kind):
+        p = self.process
+        return {"servo": self.servo_settle_s if p.servo_settle_s is None else p.servo_settle_s,
+                "photo": p.photo_settle_s, "offset": p.offset_settle_s}[kind]
+
+    def slide_s(self, d_m):
+        """The cushioned stroke from rest to rest (constant speed, finite acceleration) over d."""
+        v, a = self.slide_speed_m_s, self.slide_accel_m_s2
+        d = max(0.0, d_m)
+        return d / v + v / a if d >= v * v / a else 2.0 * math.sqrt(d / a)
+
+    def slide_from_rest_s(self, d_m):
+        """Time for the slide to pass d from rest towards a far end (accelerating, then at speed)."""
+        v, a = self.slide_speed_m_s, self.slide_accel_m_s2
+        d = max(0.0, d_m)
+        return math.sqrt(2 * d / a) if d <= v * v / (2 * a) else v / a + (d - v * v / (2 * a)) / v
+
+    def slide_to_rest_s(self, d_m):
+        """Time the slide needs for its last d before it stops on its end (the cushion)."""
+        v, a = self.slide_speed_m_s, self.slide_accel_m_s2
+        d = max(0.0, d_m)
+        return math.sqrt(2 * d / a) if d <= v * v / (2 * a) else v / (2 * a) + (d - v * v / (2 * a)) / v
+
+    def slide_full_s(self):
+        """A whole stroke, done when the slide is within the controller's window of its end."""
+        return self.slide_s(self.slide_stroke_m) - self.slide_to_rest_s(self.slide_window_m)
+
+    def still_after(self, move_s):
+        """Time after a move's trajectory ends until the encoders say in position and still."""
+        if not self.still_s:
+            return 0.0
+        T, S = np.array(self.still_s, float).T
+        return float(np.interp(move_s, T, S))
+
+    def slide_lead_s(self, move_s):
+        """When to start extending the slide during a move of ``move_s`` so that
+        ``process.slide_lead_m`` of the stroke is left as the move ends (0: at once)."""
+        S = self.slide_s(self.slide_stroke_m)
+        return max(0.0, move_s - S + self.slide_to_rest_s(self.process.slide_lead_m))
+
+    def residual_sigma_mm(self):
+        """1-sigma per axis of the error one correction leaves: repeatability and detection."""
+        return math.hypot(self.repeatability_mm / 3.0, self.subpixel_px * self.mm_per_px)
+
+    def skips(self, n):
+        """Whether the n-th hole (1-based) screws without a verifying photo (process fast):
+        after the warm-up, except the audited ones, if the residual's 95 % bound is accepted."""
+        if not (self.process.skip_verify and self.verify_warmup) or n <= self.verify_warmup:
+            return False
+        if n % self.verify_audit_every == 0:
+            return False
+        return self.residual_sigma_mm() * math.sqrt(-2.0 * math.log(1.0 - self.verify_quantile)) <= self.servo_accept_mm
+
+    def corrections(self):
+        """P(k precise corrections), k = 1, 2: the first precise photo finds the approximate
+        error (tenths of a mm, always above the tolerance); after a correction the error is
+        the repeatability scatter plus detection noise (Rayleigh), accepted below the
+        tolerance, and after ``servo_target_iterations`` below ``accept``."""
+        sigma = self.residual_sigma_mm()
+        p_over = math.exp(-self.servo_tolerance_mm ** 2 / (2 * sigma ** 2))
+        return {1: 1.0 - p_over, 2: p_over}
+
+
+# ---------------------------------------------------------------------------- the clock
+class Clock:
+    """Runs actions with the controller's rules: each action starts on a tick and ends on the
+    first tick at which it is done; books its time per phase and kind."""
+
+    def __init__(self, cell: CellTiming, phases=None):
+        self.c = cell
+        self.t = 0.0
+        self.last_exposure = -1e9
+        self.phases = phases if phases is not None else {}
+        self.phase = "start"
+
+    def _ticks(self, d):
+        tick = self.c.tick_s
+        return 0.0 if d <= 1e-12 else math.ceil(d / tick - 1e-9) * tick
+
+    def _book(self, kind, d):
+        if d > 0:
+            b = self.phases.setdefault(self.phase, {})
+            b[kind] = b.get(kind, 0.0) + d
+        self.t += d
+
+    def move(self, q0, q1, settle_s=0.0, still=True):
+        """Returns the move's whole duration (trajectory and settling, in ticks): the fixed wait,
+        and at least until the arm is in position and still (``still`` False: in position)."""
+        T = float(move_duration(q0, q1))
+        if T <= 0.0:            # nothing to move: the fixed wait only
+            d = self._ticks(settle_s)
+            self._book("settle", d)
+            return d
+        extra = max(settle_s, self.c.still_after(T) if still else 0.0)
+        total = self._ticks(T + extra)
+        self._book("move", T)
+        self._book("settle", total - T)
+        return total
+
+    def photo(self):
+        ready = self.last_exposure + 1.0 / self.c.camera_fps
+        self.last_exposure = max(self.t, ready)
+        self._book("photo", max(self.c.tick_s, self._ticks(ready - self.t)))
+
+    def compute(self, s):
+        self._book("compute", self._ticks(s))
+
+    def slide_rest(self, s):
+        """The slide action: until the slide is where the program waits for (``s`` from now)."""
+        self._book("slide", self._ticks(s))
+
+    def wait(self, s):
+        self._book("wait", self._ticks(s))
+
+    def tighten(self, size):
+        self._book("tighten", self._ticks(self.c.tighten_s[size]) + self.c.verdict_ticks * self.c.tick_s)

@@ -1,0 +1,206 @@
+"""The predicted timeline of the screwing part, hole by hole (``predict_holes``) and of the
+whole run (``predict_run``), on the controller's clock rules (``planning.cycle_clock``)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .cycle_clock import CellTiming, Clock
+from .cycle_process import camera_stop, flip_j6
+from .moves import move_duration
+
+
+# ---------------------------------------------------------------------------- per hole
+def feed_trip(clock: Clock, q_from, q_feeder, q_back=None):
+    """Presenter feeding: to the feeder (the driver over it), pick (slide down, up), and back
+    to ``q_back`` (the paper's order: after the precise positioning) or on to the next hole
+    (``q_back`` None: fast, the pick on the way). Returns the pose it ends in."""
+    c = clock.c
+    p = c.process
+    clock.phase = "feed"
+    clock.compute(c.ik_s)
+    if p.slide_overlap:
+        T = float(move_duration(q_from, q_feeder))
+        slide_end = clock._ticks(c.slide_lead_s(T)) + c.slide_full_s()
+        done = clock.move(q_from, q_feeder)
+        clock.slide_rest(slide_end - done)
+    else:
+        clock.move(q_from, q_feeder)
+        clock.slide_rest(c.slide_full_s())
+    clock.slide_rest(c.slide_full_s() if p.retract_clear_m is None else c.slide_from_rest_s(p.retract_clear_m))
+    if q_back is None:
+        return q_feeder
+    clock.move(q_feeder, q_back, c.settle("servo"))
+    return q_back
+
+
+def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_corr=None, skip=False, q_feeder=None):
+    """From ``q_from`` to the camera over the hole, ``corrections`` precise corrections (with
+    ``skip`` the one correction goes straight into the offset move, no verifying photo), the
+    offset move (J6 half turn), slide, tightening, slide up. Returns the driver pose.
+
+    The first stop is where the approximate stage measured the hole (``q_corr``, a typical
+    approximate error away from the drawn stop ``q_cam``); the correction brings the camera
+    onto the hole."""
+    c = clock.c
+    p = c.process
+    look = c.detect_s(c.image_pixels, c.holes_per_photo_view) + c.register_s
+    clock.phase = "precise"
+    q_first = np.asarray(q_cam if q_corr is None else q_corr, float)
+    q_on = np.asarray(q_cam, float)
+    q_now = q_first
+    for k in range(1 if skip else corrections + 1):
+        clock.compute(c.ik_s)
+        clock.move(q_from if k == 0 else q_now, q_first if k == 0 else q_on, c.settle("servo"))
+        q_now = q_first if k == 0 else q_on
+        clock.photo()
+        clock.compute(look)
+    if skip:
+        clock.compute(c.ik_s)        # the corrected stop, not visited
+    q = q_on if corrections else q_first
+    if q_feeder is not None:         # the paper's order: the feeder trip from the hole and back
+        q_now = feed_trip(clock, q_now, q_feeder, q_now)
+    clock.phase = "screw"
+    q_d = flip_j6(q)
+    clock.compute(c.ik_s)              # the offset correction (shift_q)
+    if p.slide_overlap:
+        T = float(move_duration(q_now, q_d))
+        slide_end = clock._ticks(c.slide_lead_s(T)) + c.slide_full_s()
+        done = clock.move(q_now, q_d, c.settle("offset"), still=p.offset_still)
+        clock.slide_rest(slide_end - done)
+    else:
+        clock.move(q_now, q_d, c.settle("offset"))
+        clock.slide_rest(c.slide_full_s())
+    clock.wait(p.seat_wait_s)
+    clock.tighten(size)
+    if p.retract_clear_m is None:
+        clock.slide_rest(c.slide_full_s())
+    else:
+        clock.slide_rest(c.slide_from_rest_s(p.retract_clear_m))
+    return q_d
+
+
+@dataclass
+class Prediction:
+    phases: dict                     # phase -> kind -> s
+    total_s: float
+    holes: int
+    per_hole_s: float                # mean, photos included (as summary.mean_hole_cycle_s)
+
+    def phase_totals(self):
+        return {p: float(sum(k.values())) for p, k in self.phases.items()}
+
+    def to_json(self):
+        return {"total_s": self.total_s, "holes": self.holes, "per_hole_s": self.per_hole_s,
+                "phases": {p: {k: round(v, 4) for k, v in ks.items()} for p, ks in self.phases.items()},
+                "phase_totals_s": {p: round(v, 4) for p, v in self.phase_totals().items()}}
+
+
+@dataclass
+class HoleStops:
+    """Every stop of the screwing part, per camera orientation o (+1, -1): ``photo[o][k]``
+    camera over photo k; ``first[o][i]`` where the approximate stage sends the camera for hole
+    i (a typical approximate error off the drawing); ``cam[o][i]`` camera over hole i;
+    ``feeder[o][size]`` the driver over that size's presenter feeder (empty: blow feed)."""
+    photo: dict
+    first: dict
+    cam: dict
+    sizes: list
+    feeder: dict = field(default_factory=dict)
+
+
+def hole_stops(solver, xy, sizes, photo_centres, q_seed, correction_mm=0.0, feeders_mm=None) -> HoleStops:
+    """Every stop of the screwing part in both orientations, seeded along ``xy``'s order;
+    ``first`` is the camera stop moved by a typical first precise correction."""
+    cam = {o: np.empty((len(xy), 6)) for o in (1, -1)}
+    first = {o: np.empty((len(xy), 6)) for o in (1, -1)}
+    photo = {o: np.empty((len(photo_centres), 6)) for o in (1, -1)}
+    feeder = {}
+    d = np.array([1.0, 1.0]) * correction_mm / math.sqrt(2.0)
+    for o in (1, -1):
+        q = q_seed
+        for i, p in enumerate(xy):
+            q = camera_stop(solver, p, o, q)
+            cam[o][i] = q
+            first[o][i] = camera_stop(solver, np.asarray(p, float) + d, o, q) if correction_mm else q
+        q = q_seed
+        for k, c in enumerate(photo_centres):
+            q = camera_stop(solver, c, o, q)
+            photo[o][k] = q
+        if feeders_mm:
+            feeder[o] = {s: flip_j6(camera_stop(solver, p, o, q_seed)) for s, p in feeders_mm.items()}
+    return HoleStops(photo, first, cam, list(sizes), feeder)
+
+
+def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, phases=None):
+    """Predicted timeline of the screwing part for holes in ``order`` (indices); each hole's
+    sub-area photo (``photo_of[i]``) is taken before its first hole. Orientation alternates
+    after every screw, as the cell's offset move leaves it; feeding (presenter) is the trip
+    after the precise positioning (paper) or on the way to the hole (fast). The expected
+    number of corrections weights the per-hole timelines. Returns (phases, holes)."""
+    probs = cell.corrections()
+    clock = Clock(cell, phases)
+    q, o, n = np.asarray(q_start, float), 1, 0
+    look = cell.detect_s(cell.image_pixels, cell.holes_per_subarea_view) + cell.register_s
+    taken = set()
+    on_the_way = cell.process.slide_overlap
+    for i in order:
+        k = photo_of[i]
+        if k not in taken:
+            taken.add(k)
+            clock.phase = "photo"
+            qp = stops.photo[o][k]
+            clock.compute(cell.ik_s)
+            clock.move(q, qp, cell.settle("photo"), still=cell.process.photo_still)
+            clock.photo()
+            clock.compute(look)
+            q = qp
+        qf = stops.feeder[o][stops.sizes[i]] if stops.feeder else None
+        if qf is not None and on_the_way:
+            q = feed_trip(clock, q, qf)
+            qf = None
+        # expectation over the number of corrections: run each and weight the books
+        t0, exp0 = clock.t, clock.last_exposure
+        base = {p: dict(v) for p, v in clock.phases.items()}
+        books, ts, exps = [], [], []
+        skip = cell.skips(n + 1)
+        for m, pm in ({1: 1.0} if skip else probs).items():
+            clock.t, clock.last_exposure = t0, exp0
+            clock.phases = {p: dict(v) for p, v in base.items()}
+            qd = precise_and_screw(clock, q, stops.cam[o][i], stops.sizes[i], m, stops.first[o][i], skip, qf)
+            books.append((pm, clock.phases))
+            ts.append((pm, clock.t))
+            exps.append((pm, clock.last_exposure))
+        clock.phases = _weighted(books)
+        clock.t = sum(pm * t for pm, t in ts)
+        clock.last_exposure = max(e for _, e in exps)
+        q, o, n = qd, -o, n + 1
+    if phases is not None:
+        phases.clear()
+        phases.update(clock.phases)
+    return clock.phases, n
+
+
+def _weighted(books):
+    out = {}
+    for pm, ph in books:
+        for p, ks in ph.items():
+            d = out.setdefault(p, {})
+            for k, v in ks.items():
+                d[k] = d.get(k, 0.0) + pm * v
+    return out
+
+
+def predict_run(cell: CellTiming, q_start, stops: HoleStops, order, photo_of) -> Prediction:
+    """The whole run: the cell's fixed phases (framing, calibration, plan) and the holes."""
+    phases = {p: dict(k) for p, k in cell.fixed_phases.items()}
+    hole_phases, n = predict_holes(cell, q_start, stops, order, photo_of)
+    for p, ks in hole_phases.items():
+        d = phases.setdefault(p, {})
+        for k, v in ks.items():
+            d[k] = d.get(k, 0.0) + v
+    total = float(sum(sum(k.values()) for k in phases.values()))
+    screwing = float(sum(sum(hole_phases[p].values()) for p in hole_phases))
+    return Prediction(phases, total, n, screwing / n if n else 0.0)
