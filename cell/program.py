@@ -98,6 +98,10 @@ class CellProgram(ProgramBase):
         # photos, as the paper's and the layout's, that is photo by photo)
         photo_of = {h: k for k, p in enumerate(plan.photos) for h in p.hole_ids}
         views = {}
+        if self.batch_holes() > 1:
+            yield from self._batched_holes(plan, photo_of, views)
+            yield Emit({"type": "done", "compute_s": self.compute_s})
+            return
         for hid in self.todo(plan):
             pi = photo_of[hid]
             carry = []
@@ -130,17 +134,69 @@ class CellProgram(ProgramBase):
         yield from self.compute("plan", self.lat.plan(len(self.panel.holes)))
         return self.k.plan
 
-    def work_hole(self, view, hid, carry=()):
+    def _record(self, view, hid, carry=()):
         hole = self.panel.hole(hid)
         self.holes_started += 1
         self.notes = list(carry)
+        return hole, {"notes": self.notes, "type": "hole", "id": hid, "size": hole.size, "photo": view.index,
+                      "iterations": [], "precise_iterations": 0, "result": "failed", "reason": "", "verdict": None,
+                      "distances": {}, "final_measured_mm": None}
+
+    def work_hole(self, view, hid, carry=()):
+        hole, rec = self._record(view, hid, carry)
         c0 = self.compute_s
-        rec = {"notes": self.notes, "type": "hole", "id": hid, "size": hole.size, "photo": view.index, "iterations": [],
-               "precise_iterations": 0, "result": "failed", "reason": "", "verdict": None, "distances": {},
-               "final_measured_mm": None}
         yield from self._hole_steps(view, hole, rec)
         rec["compute_s"] = self.compute_s - c0
         return rec
+
+    def batch_holes(self) -> int:
+        """Holes positioned per J6 half turn (``Process.batch_holes``; one with presenter feeding,
+        whose pick puts the driver between holes)."""
+        return 1 if self.cfg.feed == "presenter" else max(1, int(self.cfg.proc.batch_holes))
+
+    def _batched_holes(self, plan, photo_of, views):
+        """Holes in plan order, in batches: each hole of a batch positioned (its sub-area photo on
+        first need, approximate and precise positioning) and its verified camera stop kept; then
+        one half turn onto the last of them and the driver back along the batch (``screw`` with
+        ``leg_sign``). A hole not found fails at once; the batch's others go on."""
+        from planning.cycle_time import turn_sign
+
+        todo = self.todo(plan)
+        K = self.batch_holes()
+        for b0 in range(0, len(todo), K):
+            kept = []
+            for hid in todo[b0:b0 + K]:
+                pi = photo_of[hid]
+                carry = []
+                if pi not in views:
+                    yield Phase("photo")
+                    views[pi] = yield from subarea_photo(self, pi, plan.photos[pi].center_mm)
+                    carry = views[pi].notes
+                hole, rec = self._record(views[pi], hid, carry)
+                c0 = self.compute_s
+                yield Phase("approximate")
+                target = yield from approximate(self, views[pi], hole, rec)
+                q = None
+                if target is not None:
+                    yield Phase("precise")
+                    q = yield from precise(self, hole, target, rec)
+                rec["compute_s"] = self.compute_s - c0
+                if q is None:
+                    yield Emit(rec)
+                    continue
+                self.q = self.last_camera_q = q
+                kept.append((hole, q, rec, self.notes))
+            sign = None
+            for hole, q, rec, notes in reversed(kept):
+                self.notes = notes
+                c0 = self.compute_s
+                yield Phase("screw")
+                q_cam = q
+                yield from screw(self, hole, q, rec, leg_sign=sign)
+                if sign is None:
+                    sign = turn_sign(q_cam, self.q)
+                rec["compute_s"] += self.compute_s - c0
+                yield Emit(rec)
 
     def _hole_steps(self, view, hole, rec):
         yield Phase("approximate")

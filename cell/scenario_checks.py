@@ -82,8 +82,8 @@ def check_scenario(s, source: str) -> None:
     check_simulator_config(s.simulator_config, source)
     non_negative("fov_margin_mm", s.fov_margin_mm)
     non_negative("max_holes", s.max_holes)
-    if s.process not in ("fast", "paper"):
-        raise InputError(source, "process", f"must be fast or paper, got {s.process!r}")
+    if s.process not in ("fast", "paper", "fast_single"):
+        raise InputError(source, "process", f"must be fast, fast_single or paper, got {s.process!r}")
     if s.sequence not in ("optimised", "row"):
         raise InputError(source, "sequence", f"must be optimised or row, got {s.sequence!r}")
     non_negative("random_seed", s.random_seed)

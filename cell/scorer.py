@@ -26,6 +26,7 @@ from pydrake.systems.framework import LeafSystem
 class ScorerState:
     frames: dict = field(default_factory=dict)     # frame number -> true servo-ray hit in true {F}, mm
     tightens: dict = field(default_factory=dict)   # frame number before the tightening -> bit truth
+    tightens_seq: dict = field(default_factory=dict)   # n-th spindle start -> bit truth (a batch: no photo between)
     trigger: int = 0
     spindle: float = 0.0
     seen: int = 0                                  # controller events processed
@@ -74,6 +75,7 @@ class Scorer(LeafSystem):
         if spin > 0.5 >= s.spindle:
             bit = dict(self._bit.Eval(context))
             s.tightens[trig] = bit | {"t": context.get_time()}
+            s.tightens_seq[len(s.tightens_seq) + 1] = s.tightens[trig]
         s.spindle = spin
         events = self._events.Eval(context)
         for e in events[s.seen:]:
@@ -87,7 +89,10 @@ class Scorer(LeafSystem):
         for it in e.get("iterations", []):
             hit = s.frames.get(it.get("frame"))
             iters.append(None if hit is None or h is None else float(np.hypot(*(hit - h))))
-        bit = s.tightens.get(e.get("tighten_after_frame")) if "tighten_after_frame" in e else None
+        if "tighten_seq" in e:
+            bit = s.tightens_seq.get(e["tighten_seq"])
+        else:
+            bit = s.tightens.get(e.get("tighten_after_frame")) if "tighten_after_frame" in e else None
         truth = {"iterations_true_mm": iters, "screwed_hole_id": None, "bit_error_mm": None, "bit_error_xy_mm": None}
         if bit is not None:
             truth["screwed_hole_id"] = bit.get("hole_id")

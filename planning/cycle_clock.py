@@ -85,6 +85,16 @@ class CellTiming:
         S = self.slide_s(self.slide_stroke_m)
         return max(0.0, move_s - S + self.slide_to_rest_s(self.process.slide_lead_m))
 
+    def leg_slide_at_s(self, move_s):
+        """A driver leg (batch): the move starts once the bit has cleared the screw head
+        (``retract_clear_m``) and the slide goes on up to its end (a blow-fed screw reaches
+        the nosepiece there); it extends again from rest at the top, no earlier than the
+        offset move's lead rule allows, so the bit never reaches the plate before the move ends."""
+        p = self.process
+        clear = 0.0 if p.retract_clear_m is None else self.slide_from_rest_s(p.retract_clear_m)
+        to_top = self.slide_s(self.slide_stroke_m) - clear
+        return max(to_top, self.slide_lead_s(move_s))
+
     def residual_sigma_mm(self):
         """1-sigma per axis of the error one correction leaves: repeatability and detection."""
         return math.hypot(self.repeatability_mm / 3.0, self.subpixel_px * self.mm_per_px)

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .cycle_clock import CellTiming, Clock
-from .cycle_process import camera_stop, flip_j6
+from .cycle_process import camera_stop, flip_j6, turn_j6, turn_sign
 from .moves import move_duration
 
 
@@ -44,8 +44,18 @@ def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_cor
     The first stop is where the approximate stage measured the hole (``q_corr``, a typical
     approximate error away from the drawn stop ``q_cam``); the correction brings the camera
     onto the hole."""
+    q_now, q = precise_part(clock, q_from, q_cam, corrections, q_corr, skip)
+    if q_feeder is not None:         # the paper's order: the feeder trip from the hole and back
+        q_now = feed_trip(clock, q_now, q_feeder, q_now)
+    q_d = flip_j6(q)
+    screw_part(clock, q_now, q_d, size)
+    return q_d
+
+
+def precise_part(clock: Clock, q_from, q_cam, corrections: int, q_corr=None, skip=False):
+    """The precise positioning (see ``precise_and_screw``). Returns (the pose the arm is in,
+    the corrected camera stop the offset move starts from)."""
     c = clock.c
-    p = c.process
     look = c.detect_s(c.image_pixels, c.holes_per_photo_view) + c.register_s
     clock.phase = "precise"
     q_first = np.asarray(q_cam if q_corr is None else q_corr, float)
@@ -59,18 +69,24 @@ def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_cor
         clock.compute(look)
     if skip:
         clock.compute(c.ik_s)        # the corrected stop, not visited
-    q = q_on if corrections else q_first
-    if q_feeder is not None:         # the paper's order: the feeder trip from the hole and back
-        q_now = feed_trip(clock, q_now, q_feeder, q_now)
+    return q_now, (q_on if corrections else q_first)
+
+
+def screw_part(clock: Clock, q_now, q_d, size, leg=False):
+    """The move to the driver stop ``q_d`` (the offset move, or with ``leg`` a batch's driver
+    leg from the screw before), slide, tightening, slide up until clear."""
+    c = clock.c
+    p = c.process
     clock.phase = "screw"
-    q_d = flip_j6(q)
     clock.compute(c.ik_s)              # the offset correction (shift_q)
     if p.slide_overlap:
         T = float(move_duration(q_now, q_d))
-        slide_end = clock._ticks(c.slide_lead_s(T)) + c.slide_full_s()
+        slide_end = clock._ticks(c.leg_slide_at_s(T) if leg else c.slide_lead_s(T)) + c.slide_full_s()
         done = clock.move(q_now, q_d, c.settle("offset"), still=p.offset_still)
         clock.slide_rest(slide_end - done)
     else:
+        if leg:                        # the slide up first (the paper's order)
+            clock.slide_rest(c.slide_full_s() - c.slide_from_rest_s(p.retract_clear_m or 0.0))
         clock.move(q_now, q_d, c.settle("offset"))
         clock.slide_rest(c.slide_full_s())
     clock.wait(p.seat_wait_s)
@@ -79,7 +95,6 @@ def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_cor
         clock.slide_rest(c.slide_full_s())
     else:
         clock.slide_rest(c.slide_from_rest_s(p.retract_clear_m))
-    return q_d
 
 
 @dataclass
@@ -134,53 +149,94 @@ def hole_stops(solver, xy, sizes, photo_centres, q_seed, correction_mm=0.0, feed
     return HoleStops(photo, first, cam, list(sizes), feeder)
 
 
+def batch_size(cell: CellTiming, stops: HoleStops) -> int:
+    """Holes per J6 half turn: the process's batch, one with presenter feeding."""
+    return 1 if stops.feeder else max(1, int(cell.process.batch_holes))
+
+
+def batches(order, k):
+    """The holes in ``order`` cut into consecutive batches of ``k``."""
+    order = list(order)
+    return [order[i:i + k] for i in range(0, len(order), k)]
+
+
 def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, phases=None):
     """Predicted timeline of the screwing part for holes in ``order`` (indices); each hole's
     sub-area photo (``photo_of[i]``) is taken before its first hole. Orientation alternates
-    after every screw, as the cell's offset move leaves it; feeding (presenter) is the trip
-    after the precise positioning (paper) or on the way to the hole (fast). The expected
-    number of corrections weights the per-hole timelines. Returns (phases, holes)."""
-    probs = cell.corrections()
+    after every half turn, as the cell's offset move leaves it: after every screw, or with a
+    batch (``Process.batch_holes``) after every batch, whose holes are positioned in order and
+    screwed in reverse order. Feeding (presenter) is the trip after the precise positioning
+    (paper) or on the way to the hole (fast). The expected number of corrections weights the
+    per-hole timelines. Returns (phases, holes)."""
     clock = Clock(cell, phases)
     q, o, n = np.asarray(q_start, float), 1, 0
-    look = cell.detect_s(cell.image_pixels, cell.holes_per_subarea_view) + cell.register_s
     taken = set()
-    on_the_way = cell.process.slide_overlap
-    for i in order:
-        k = photo_of[i]
-        if k not in taken:
-            taken.add(k)
-            clock.phase = "photo"
-            qp = stops.photo[o][k]
-            clock.compute(cell.ik_s)
-            clock.move(q, qp, cell.settle("photo"), still=cell.process.photo_still)
-            clock.photo()
-            clock.compute(look)
-            q = qp
-        qf = stops.feeder[o][stops.sizes[i]] if stops.feeder else None
-        if qf is not None and on_the_way:
-            q = feed_trip(clock, q, qf)
-            qf = None
-        # expectation over the number of corrections: run each and weight the books
-        t0, exp0 = clock.t, clock.last_exposure
-        base = {p: dict(v) for p, v in clock.phases.items()}
-        books, ts, exps = [], [], []
-        skip = cell.skips(n + 1)
-        for m, pm in ({1: 1.0} if skip else probs).items():
-            clock.t, clock.last_exposure = t0, exp0
-            clock.phases = {p: dict(v) for p, v in base.items()}
-            qd = precise_and_screw(clock, q, stops.cam[o][i], stops.sizes[i], m, stops.first[o][i], skip, qf)
-            books.append((pm, clock.phases))
-            ts.append((pm, clock.t))
-            exps.append((pm, clock.last_exposure))
-        clock.phases = _weighted(books)
-        clock.t = sum(pm * t for pm, t in ts)
-        clock.last_exposure = max(e for _, e in exps)
-        q, o, n = qd, -o, n + 1
+    K = batch_size(cell, stops)
+    for batch in batches(order, K):
+        kept = []
+        for i in batch:
+            q = _photo_on_first_need(clock, stops, photo_of, taken, i, o, q)
+            qf = stops.feeder[o][stops.sizes[i]] if stops.feeder else None
+            if qf is not None and cell.process.slide_overlap:
+                q = feed_trip(clock, q, qf)
+                qf = None
+            skip = cell.skips(n + 1)
+            n += 1
+            if K == 1:
+                q = _expected(clock, skip, lambda m: precise_and_screw(clock, q, stops.cam[o][i], stops.sizes[i], m,
+                                                                       stops.first[o][i], skip, qf))
+                continue
+            q, q_cam = _expected(clock, skip, lambda m: precise_part(clock, q, stops.cam[o][i], m, stops.first[o][i], skip))
+            kept.append((i, q_cam))
+        if K > 1 and kept:              # one half turn, then the driver legs back along the batch
+            i, q_cam = kept[-1]
+            q_d = flip_j6(q_cam)
+            screw_part(clock, q, q_d, stops.sizes[i])
+            sign = turn_sign(q_cam, q_d)
+            for i, q_cam in reversed(kept[:-1]):
+                q_next = turn_j6(q_cam, sign)
+                screw_part(clock, q_d, q_next, stops.sizes[i], leg=True)
+                q_d = q_next
+            q = q_d
+        o = -o
     if phases is not None:
         phases.clear()
         phases.update(clock.phases)
     return clock.phases, n
+
+
+def _photo_on_first_need(clock, stops, photo_of, taken, i, o, q):
+    c = clock.c
+    k = photo_of[i]
+    if k in taken:
+        return q
+    taken.add(k)
+    clock.phase = "photo"
+    qp = stops.photo[o][k]
+    clock.compute(c.ik_s)
+    clock.move(q, qp, c.settle("photo"), still=c.process.photo_still)
+    clock.photo()
+    clock.compute(c.detect_s(c.image_pixels, c.holes_per_subarea_view) + c.register_s)
+    return qp
+
+
+def _expected(clock: Clock, skip, run):
+    """``run(m)`` for each number m of precise corrections, its books weighted by P(m)."""
+    probs = {1: 1.0} if skip else clock.c.corrections()
+    t0, exp0 = clock.t, clock.last_exposure
+    base = {p: dict(v) for p, v in clock.phases.items()}
+    books, ts, exps, out = [], [], [], None
+    for m, pm in probs.items():
+        clock.t, clock.last_exposure = t0, exp0
+        clock.phases = {p: dict(v) for p, v in base.items()}
+        out = run(m)
+        books.append((pm, clock.phases))
+        ts.append((pm, clock.t))
+        exps.append((pm, clock.last_exposure))
+    clock.phases = _weighted(books)
+    clock.t = sum(pm * t for pm, t in ts)
+    clock.last_exposure = max(e for _, e in exps)
+    return out
 
 
 def _weighted(books):

@@ -110,7 +110,8 @@ def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_M
 
     ``cycle`` (a ``planning.cycle_time.CellTiming``, the cell's): the hole order is then
     optimised on the cycle-time model's predicted cycle -- orientation alternating with every
-    offset move, photos taken on first need, feeders on the way -- and ``cycle_time_s`` /
+    offset move, photos taken on first need, feeders on the way, the fast process's batches
+    (camera path out, driver legs back) -- and ``cycle_time_s`` /
     ``baseline_cycle_time_s`` are the model's predicted runs of this plan and of the paper's
     (grid photos, row order, ``process: paper``); ``predicted`` holds both predictions."""
     if sequence not in ("optimised", "row"):
@@ -170,6 +171,8 @@ def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, c
     import time
     from dataclasses import replace
 
+    from .cycle_holes import batch_size
+    from .cycle_order import batch_costs, batch_order_cost
     from .cycle_time import PAPER, hole_stops, optimise_order, predict_run, travel_costs
 
     t0 = time.perf_counter()
@@ -190,7 +193,15 @@ def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, c
         hop, via, sh, sv = travel_costs(cycle, hs, photo_of, stops.home)
         n = len(seq.holes)
         budget = iterations if iterations is not None else min(20000, 60 * n * n)
-        order, _ = optimise_order(hop, via, photo_of, list(seq.holes), sh, sv, iterations=budget, seed=seed)
+        k = batch_size(cycle, hs)
+        cost_fn = None
+        if k > 1:       # batches: camera path out, driver legs back (cycle_order.batch_order_cost)
+            tables = batch_costs(cycle, hs, photo_of)
+
+            def cost_fn(o):
+                return batch_order_cost(hop, via, photo_of, o, sh, sv, tables, k)
+        order, _ = optimise_order(hop, via, photo_of, list(seq.holes), sh, sv, iterations=budget, seed=seed,
+                                  cost_fn=cost_fn)
         photos, photo_q, lay = layout.photos, stops.photo, layout
         pred = predict_run(cycle, stops.home, hs, order, photo_of)
         g_photo_of = photo_of

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from planning.cycle_time import FAST, PAPER, CellTiming, Clock, flip_j6, precise_and_screw
+from planning.cycle_time import FAST, FAST_SINGLE, PAPER, CellTiming, Clock, flip_j6, precise_and_screw
 
 
 def _cell(proc):
@@ -103,3 +103,61 @@ def test_order_cost_alternates_orientation_and_takes_photos_on_first_need():
     assert c <= order_cost(hop, via, photo_of, [2, 1, 0], sh, sv) and sorted(best) == [0, 1, 2]
     assert c == pytest.approx(min(order_cost(hop, via, photo_of, list(p), sh, sv)
                                   for p in __import__("itertools").permutations(range(3))))
+
+
+def _stops(n, dj1=0.05):
+    """n holes whose camera stops differ by dj1 on J1 only (no IK: hand-computable moves)."""
+    from planning.cycle_time import HoleStops
+
+    q0 = np.array([0.1, -1.2, 1.0, -1.4, -1.57, 0.2])
+    cam = {o: np.array([q0 + [k * dj1, 0, 0, 0, 0, 0] for k in range(n)]) for o in (1, -1)}
+    photo = {o: cam[o][:1].copy() for o in (1, -1)}
+    return HoleStops(photo=photo, first={o: cam[o].copy() for o in (1, -1)}, cam=cam, sizes=["M3"] * n), q0
+
+
+def test_driver_leg_by_hand():
+    from planning.cycle_time import screw_part, turn_j6
+
+    c = Clock(_cell(FAST))
+    q = np.array([0.1, -1.2, 1.0, -1.4, -1.57, 0.2])
+    q1 = q + [0.05, 0, 0, 0, 0, 0]
+    screw_part(c, turn_j6(q, 1), turn_j6(q1, 1), "M3", leg=True)
+    # J1 0.05 rad at v = pi, a = 8, j = 60: neither limit reached, T = 4 (d / 2j)^(1/3) = 0.2988 -> 0.30
+    T = 4.0 * (0.05 / 120.0) ** (1.0 / 3.0)
+    assert c.phases["screw"]["move"] == pytest.approx(T, abs=1e-9)
+    # the slide goes on up from 4 mm clear: stroke 0.3667 s less 0.0733 s = 0.2933 -> starts at tick 0.30,
+    # down (less the 0.2 mm window) 0.3484 later = 0.6484; the move is done at 0.30 -> slide 0.36
+    # total: ik 0.02 + 0.30 + 0.36 + tighten 0.74 + verdict 0.02 + retract until clear 0.08
+    assert sum(c.phases["screw"].values()) == pytest.approx(0.02 + 0.30 + 0.36 + 0.76 + 0.08, abs=1e-6)
+
+
+@pytest.mark.parametrize("proc, turns", [(FAST, 1), (FAST_SINGLE, 3)])
+def test_a_batch_makes_one_half_turn(proc, turns):
+    from planning.cycle_time import predict_holes
+
+    stops, q0 = _stops(3)
+    cell = _cell(proc)
+    phases, n = predict_holes(cell, q0, stops, [0, 1, 2], {0: 0, 1: 0, 2: 0})
+    half = 1.0 + math.pi / 12.0 + 12.0 / 90.0
+    leg = 4.0 * (0.05 / 120.0) ** (1.0 / 3.0)
+    # batch (3 <= BATCH_HOLES): one half turn at hole 2, then legs 2 -> 1 -> 0
+    assert n == 3
+    assert phases["screw"]["move"] == pytest.approx(half + 2 * leg if turns == 1 else 3 * half, abs=1e-6)
+
+
+def test_batch_order_cost_by_hand():
+    from planning.cycle_order import batch_order_cost
+
+    hop = {1: np.full((3, 3), 1.0), -1: np.full((3, 3), 2.0)}
+    via = {o: hop[o] + 100 for o in (1, -1)}
+    cam = {1: np.array([[0, 3, 4], [5, 0, 6], [7, 8, 0]], float)}
+    cam[-1] = 10 * cam[1]
+    cam_via = {o: cam[o] + 1000 for o in (1, -1)}
+    leg = {o: cam[o] / 10 for o in (1, -1)}
+    photo_of = {0: 0, 1: 0, 2: 1}
+    sh, sv = np.array([0.5, 0.6, 0.7]), np.array([50.0, 60.0, 70.0])
+    # k = 2: batch [0, 1] (o = +1): start via 50 + cam[1][0,1] 3 + leg[1][1,0] 0.5;
+    # batch [2] (o = -1) from the driver over 0 through photo 1: via[-1][0, 2] = 102
+    assert batch_order_cost(hop, via, photo_of, [0, 1, 2], sh, sv, (cam, cam_via, leg), 2) == pytest.approx(155.5)
+    # k = 3: 50 + cam[1][0,1] 3 + leg[1][1,0] 0.5 + cam_via[1][1,2] 1006 + leg[1][2,1] 0.8
+    assert batch_order_cost(hop, via, photo_of, [0, 1, 2], sh, sv, (cam, cam_via, leg), 3) == pytest.approx(1060.3)

@@ -192,6 +192,7 @@ class ProgramBase:
         self.compute_s = 0.0             # simulated compute time so far (latency model)
         self.residuals_mm = []           # measured error after one precise correction (verifying photos)
         self.holes_started = 0
+        self.tightenings = 0             # Tighten actions so far (the scorer counts spindle starts alike)
 
     # ------------------------------------------------------------------ servo statistics
     def note_residual(self, err_mm: float):

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from models.arm import UR5E_LIMITS
 from models.end_effector import SLIDE_STROKE
-from planning.cycle_time import PAPER, CellTiming
+from planning.cycle_time import PAPER, CellTiming, turn_j6
 from planning.moves import move_duration
 
 from ..controller import Move, Reverse, Slide, Tighten, Wait
@@ -27,15 +28,21 @@ OFFSET_SETTLE_S = PAPER.offset_settle_s      # (kept names: the paper's procedur
 SEAT_WAIT_S = PAPER.seat_wait_s              # the screw sits in the countersink; the arm settles from the slide's stop
 
 
-def slide_lead_s(b: ProgramBase, q0, q1) -> float | None:
-    """When to start the slide during the move q0 -> q1 (fast process), None: after it."""
-    p = b.cfg.proc
-    if not p.slide_overlap:
+def _slide_timing(b: ProgramBase) -> CellTiming:
+    return CellTiming(tick_s=0.0, camera_fps=1.0, image_pixels=0, detect_s=None, register_s=0.0, ik_s=0.0,
+                      slide_stroke_m=SLIDE_STROKE, slide_speed_m_s=b.cfg.slide_speed_m_s,
+                      slide_accel_m_s2=b.cfg.slide_accel_m_s2, slide_window_m=0.0, tighten_s={}, process=b.cfg.proc)
+
+
+def slide_lead_s(b: ProgramBase, q0, q1, leg=False) -> float | None:
+    """When to start the slide during the move q0 -> q1 (fast process), None: after it.
+    ``leg``: a batch's driver leg, the slide still on its way up from the screw before
+    (``CellTiming.leg_slide_at_s``: it extends again from rest at the top)."""
+    if not b.cfg.proc.slide_overlap:
         return None
-    t = CellTiming(tick_s=0.0, camera_fps=1.0, image_pixels=0, detect_s=None, register_s=0.0, ik_s=0.0,
-                   slide_stroke_m=SLIDE_STROKE, slide_speed_m_s=b.cfg.slide_speed_m_s,
-                   slide_accel_m_s2=b.cfg.slide_accel_m_s2, slide_window_m=0.0, tighten_s={}, process=p)
-    return t.slide_lead_s(float(move_duration(q0, q1)))
+    t = _slide_timing(b)
+    T = float(move_duration(q0, q1))
+    return t.leg_slide_at_s(T) if leg else t.slide_lead_s(T)
 
 
 def feed(b: ProgramBase, hole, q, rec):
@@ -61,23 +68,39 @@ def feed(b: ProgramBase, hole, q, rec):
     return True
 
 
-def screw(b: ProgramBase, hole, q, rec):
+def screw(b: ProgramBase, hole, q, rec, leg_sign=None):
     """From the camera centred over the hole (joint angles q): offset move, tighten, judge.
     Fills ``rec`` (verdict, distances, curve, result, reason). The tool stays where the offset
-    move left it, with the camera the other way round (``b.orient`` flips)."""
+    move left it, with the camera the other way round (``b.orient`` flips).
+
+    ``leg_sign`` (a batch, ``Process.batch_holes``): the half turn has been made (J6 turned
+    that way) and the driver stands over the batch's previous hole; q is this hole's verified
+    camera stop, measured in the orientation before the turn. The driver goes straight to q
+    with J6 half a turn on (joints 1-5 of the verified stop) and the offset correction of that
+    orientation; ``b.orient`` stays."""
     p = b.cfg.proc
-    q_d = flip_j6(q)
-    off = b.offset_for(b.orient, (hole.x_mm, hole.y_mm))
+    measured = b.orient if leg_sign is None else -b.orient
+    q_d = flip_j6(q) if leg_sign is None else turn_j6(q, leg_sign)
+    if leg_sign is not None and not UR5E_LIMITS.lower[5] <= q_d[5] <= UR5E_LIMITS.upper[5]:
+        q_d = flip_j6(q)             # past J6's range that way: the other way round (a slower leg)
+    off = b.offset_for(measured, (hole.x_mm, hole.y_mm))
     if np.any(off):
         q_d = yield from b.shift_q(q_d, "driver_axis", -off)
-    yield Move(q_d, settle_s=p.offset_settle_s, label="offset move", in_position_rad=p.in_position_rad,
-               slide_at_s=slide_lead_s(b, q, q_d), still=p.offset_still)
-    b.q = q_d
-    b.orient = -b.orient
+    if leg_sign is not None:
+        yield Move(q_d, settle_s=p.offset_settle_s, label="driver leg", in_position_rad=p.in_position_rad,
+                   slide_at_s=slide_lead_s(b, b.q, q_d, leg=True), still=p.offset_still)
+        b.q = q_d
+    else:
+        yield Move(q_d, settle_s=p.offset_settle_s, label="offset move", in_position_rad=p.in_position_rad,
+                   slide_at_s=slide_lead_s(b, q, q_d), still=p.offset_still)
+        b.q = q_d
+        b.orient = -b.orient
     yield Slide(True)
     if p.seat_wait_s > 0:
         yield Wait(p.seat_wait_s)
     rec["tighten_after_frame"] = b.last_frame
+    b.tightenings += 1
+    rec["tighten_seq"] = b.tightenings        # the scorer's key when no photo came between two tightenings (a batch)
     verdict = yield Tighten(hole.size)
     ok = verdict is not None and getattr(verdict, "label", None) == "ok"
     if not ok:
