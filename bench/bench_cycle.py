@@ -6,8 +6,9 @@ Parts:
 * ``settle``: how long the simulated arm takes after a move's trajectory until it is in
   position and still (the table ``cell.cycle_inputs.ARM_STILL_S`` comes from this).
 * ``runs`` (default): for each scenario and each configuration (``paper-row``: the paper's
-  procedure and row order; ``paper``: the paper's procedure, optimised order; ``fast``: the
-  fast process, optimised order) simulate (``--max-holes N`` for a quick run) or read an
+  procedure and row order; ``paper``: the paper's procedure, optimised order; ``fast_single``:
+  the fast process with one hole per J6 half turn; ``fast``: the fast process with its batches
+  of holes per half turn, optimised order) simulate (``--max-holes N`` for a quick run) or read an
   existing run folder (``--from DIR``), then print predicted vs simulated whole run, the
   error, s per screw (``summary.mean_hole_cycle_s``) as a ratio to ``paper-row`` of the same
   cell, and the accuracy (ok, max screwdriver-axis error, wrong holes).
@@ -28,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Tee, bench_out, checkout_line, load_line  # noqa: E402  (puts this checkout first)
 
 CONFIGS = {"paper-row": "process: paper\nsequence: row", "paper": "process: paper\nsequence: optimised",
-           "fast": "process: fast\nsequence: optimised"}
+           "fast_single": "process: fast_single\nsequence: optimised", "fast": "process: fast\nsequence: optimised"}
 
 
 def settle_probe(scenario="fast"):

@@ -231,3 +231,42 @@ def test_steps_import_only_the_base_and_nothing_reads_the_wall_clock():
                 assert name.split(".")[0] not in ("time", "datetime"), (path.name, name)
                 if path.parent.name == "steps":
                     assert name.split(".")[-1] not in steps, (path.name, name)
+
+
+def test_batch_driver_leg_goes_to_the_verified_stop_half_a_turn_on():
+    """A batch's driver leg (process fast): joints 1-5 of the hole's verified camera stop, J6
+    half a turn on the way the batch's half turn went, the slide started from the top (its
+    stroke 0.3667 s less the 0.0733 s to 4 mm clear, by hand), the camera orientation kept;
+    each tightening numbered for the scorer. Driven by hand, no simulation."""
+    from types import SimpleNamespace
+
+    from cell.controller import Slide, Tighten
+    from cell.diagram import controller_config
+    from cell.program import CellProgram
+    from cell.station import nominal_plate_pose
+    from cell.steps.screwing import screw
+    from models.panel import load_panel
+    from cell.scenario import panel_path
+
+    sc = load_scenario("ideal", text="process: fast")
+    b = CellProgram(controller_config(sc), load_panel(panel_path(sc)), nominal_plate_pose(sc))
+    b.k.X_WF = b.X_WF_prior
+    hole = b.panel.holes[0]
+    q_cam = np.asarray(b.home_q(), float)
+    b.q, b.orient = q_cam + [0.02, 0, 0, 0, 0, -math.pi], -1      # the driver over the hole before
+    rec = {}
+    gen = screw(b, hole, q_cam, rec, leg_sign=-1.0)
+    acts, result = [], None
+    try:
+        while True:
+            a = gen.send(result)
+            acts.append(a)
+            result = SimpleNamespace(label="ok", distances={}, curve=None) if isinstance(a, Tighten) else None
+    except StopIteration:
+        pass
+    move = next(a for a in acts if isinstance(a, Move))
+    assert move.label == "driver leg" and move.still
+    assert np.allclose(move.q[:5], q_cam[:5]) and move.q[5] == pytest.approx(q_cam[5] - math.pi)   # ideal: no offset
+    assert move.slide_at_s == pytest.approx(0.03 / 0.1 + 0.1 / 1.5 - (0.1 / 1.5 + (0.004 - 0.01 / 3.0) / 0.1))
+    assert b.orient == -1 and rec["tighten_seq"] == 1 and rec["result"] == "ok"
+    assert [type(a) for a in acts[-2:]] == [Tighten, Slide]
