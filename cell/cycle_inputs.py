@@ -45,6 +45,13 @@ ARM_STILL_S = ((0.047, 0.053), (0.056, 0.044), (0.102, 0.118), (0.299, 0.161), (
                (1.395, 0.145))
 
 
+# A batch's driver leg whose slide lands after the arm is still (cell.steps.screwing: the seat
+# check): the arm settles from the slide's stop in 0.18 s (simulated timeline, `fast` scenario,
+# 4 holes, process fast: 0.36 s more settling over the two legs where the slide landed late; the
+# bit error on those two holes went from 0.044 / 0.038 mm without the check to 0.022 / 0.024 mm).
+SEAT_STILL_S = 0.18
+
+
 def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
     from models.end_effector import SLIDE_STROKE
 
@@ -63,7 +70,7 @@ def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
         servo_accept_mm=config.servo_accept_mm, servo_target_iterations=config.servo_target_iterations,
         repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
-        fixed_phases=fixed_phases or {}, process=process(config.process))
+        seat_still_s=SEAT_STILL_S, fixed_phases=fixed_phases or {}, process=process(config.process))
 
 
 # ---------------------------------------------------------------------------- the nominal cell

@@ -42,6 +42,7 @@ class CellTiming:
     verify_quantile: float = 0.95    # ... when this quantile of the residual is within accept_mm
     still_s: tuple = ()              # ((move s, s to in position and still after it), ...), interpolated
     approx_error_mm: float = 0.35    # mean approximate-stage error: the first precise correction's length
+    seat_still_s: float = 0.0        # a driver leg whose slide lands after the arm is still: its settling from the stop
     fixed_phases: dict = field(default_factory=dict)   # phase -> kind -> s (framing, calibration, plan)
     process: Process = PAPER
 

@@ -84,6 +84,8 @@ def screw_part(clock: Clock, q_now, q_d, size, leg=False):
         slide_end = clock._ticks(c.leg_slide_at_s(T) if leg else c.slide_lead_s(T)) + c.slide_full_s()
         done = clock.move(q_now, q_d, c.settle("offset"), still=p.offset_still)
         clock.slide_rest(slide_end - done)
+        if leg and slide_end > done:   # the arm settles from the slide's stop (the seat check)
+            clock._book("settle", clock._ticks(c.seat_still_s))
     else:
         if leg:                        # the slide up first (the paper's order)
             clock.slide_rest(c.slide_full_s() - c.slide_from_rest_s(p.retract_clear_m or 0.0))

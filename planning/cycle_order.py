@@ -51,7 +51,8 @@ def batch_costs(cell: CellTiming, stops: HoleStops, photo_of):
         done = _moves(cell, C, C, cell.settle("offset"), p.offset_still, T=T)
         at = np.vectorize(cell.leg_slide_at_s)(T) if p.slide_overlap else np.zeros_like(T)
         slide = _ticks(cell, at) + cell.slide_full_s()
-        leg[o] = _ticks(cell, cell.ik_s) + done + _ticks(cell, np.maximum(0.0, slide - done))
+        seat = np.where(slide > done, _ticks(cell, cell.seat_still_s), 0.0)
+        leg[o] = _ticks(cell, cell.ik_s) + done + _ticks(cell, np.maximum(0.0, slide - done)) + seat
     return cam, cam_via, leg
 
 

@@ -96,6 +96,10 @@ def screw(b: ProgramBase, hole, q, rec, leg_sign=None):
         b.q = q_d
         b.orient = -b.orient
     yield Slide(True)
+    if leg_sign is not None and p.slide_overlap:
+        # a driver leg's slide lands after the arm is still (it went up to its end first): the
+        # arm settles from the slide's stop, detected on the encoders (no move, no new scatter)
+        yield Move(q_d, settle_s=0.0, label="seat", in_position_rad=p.in_position_rad, still=True)
     if p.seat_wait_s > 0:
         yield Wait(p.seat_wait_s)
     rec["tighten_after_frame"] = b.last_frame
