@@ -129,6 +129,12 @@ def test_driver_leg_by_hand():
     # down (less the 0.2 mm window) 0.3484 later = 0.6484; the move is done at 0.30 -> slide 0.36
     # total: ik 0.02 + 0.30 + 0.36 + tighten 0.74 + verdict 0.02 + retract until clear 0.08
     assert sum(c.phases["screw"].values()) == pytest.approx(0.02 + 0.30 + 0.36 + 0.76 + 0.08, abs=1e-6)
+    # the slide landed after the arm was done: the seat check's settling is added (0.18 s -> 0.18)
+    from dataclasses import replace
+
+    c2 = Clock(replace(_cell(FAST), seat_still_s=0.18))
+    screw_part(c2, turn_j6(q, 1), turn_j6(q1, 1), "M3", leg=True)
+    assert c2.phases["screw"]["settle"] - c.phases["screw"].get("settle", 0.0) == pytest.approx(0.18, abs=1e-9)
 
 
 @pytest.mark.parametrize("proc, turns", [(FAST, 1), (FAST_SINGLE, 3)])
