@@ -70,7 +70,18 @@ def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
         servo_accept_mm=config.servo_accept_mm, servo_target_iterations=config.servo_target_iterations,
         repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
-        seat_still_s=SEAT_STILL_S, fixed_phases=fixed_phases or {}, process=process(config.process))
+        seat_still_s=SEAT_STILL_S, fixed_phases=fixed_phases or {}, process=_cell_process(config))
+
+
+def _cell_process(config):
+    """The process as this cell runs it: one hole per half turn with presenter feeding or on a
+    loose board (``CellProgram.batch_holes``; the loose board's own order, cell.steps.drift)."""
+    from dataclasses import replace
+
+    p = process(config.process)
+    board = getattr(config, "board", None)
+    loose = board is not None and not board.fixtured
+    return replace(p, batch_holes=1) if (loose or config.feed == "presenter") else p
 
 
 # ---------------------------------------------------------------------------- the nominal cell

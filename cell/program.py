@@ -151,8 +151,10 @@ class CellProgram(ProgramBase):
 
     def batch_holes(self) -> int:
         """Holes positioned per J6 half turn (``Process.batch_holes``; one with presenter feeding,
-        whose pick puts the driver between holes)."""
-        return 1 if self.cfg.feed == "presenter" else max(1, int(self.cfg.proc.batch_holes))
+        whose pick puts the driver between holes, and on a loose board)."""
+        from .cycle_inputs import _cell_process
+
+        return max(1, int(_cell_process(self.cfg).batch_holes))
 
     def _batched_holes(self, plan, photo_of, views):
         """Holes in plan order, in batches: each hole of a batch positioned (its sub-area photo on
