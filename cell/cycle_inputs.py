@@ -45,6 +45,44 @@ ARM_STILL_S = ((0.047, 0.053), (0.056, 0.044), (0.102, 0.118), (0.299, 0.161), (
                (1.395, 0.145))
 
 
+def fault_spindle_s(size: str, fault: str, seeds: int = 8, dt: float = 0.002) -> float:
+    """Expected spindle time to the done flag of a tightening with an injected fault: the
+    process model itself run on its nominal parameters (mean over ``seeds`` seeded runs),
+    capped at the Tighten action's timeout."""
+    from quality.process_model import ScrewCase, TighteningProcess
+
+    from .controller import Tighten
+
+    cap = Tighten(size).timeout_s
+    out = []
+    for seed in range(seeds):
+        proc = TighteningProcess(ScrewCase(size=size, fault=fault), 0.0, np.random.default_rng(seed))
+        t = 0.0
+        while not proc.st.finished and t < cap:
+            proc.advance(dt, 1.0)
+            t += dt
+        out.append(t)
+    return float(np.mean(out))
+
+
+def hole_fates(scenario, panel) -> dict:
+    """The faults a scenario injects, as the model's hole fates (``CellTiming.hole_fates``): a
+    missing or occluded hole is looked for in one re-centred photo and failed; a missing screw,
+    cross thread, filled hole or worn thread is tightened for the process model's time, judged
+    not ok and reversed out."""
+    index = {h.id: i for i, h in enumerate(panel.holes)}
+    fates = {}
+    for f in getattr(scenario, "faults", ()) or ():
+        i = index.get(getattr(f, "hole_id", None))
+        if i is None:
+            continue
+        if f.kind in ("missing_hole", "occluded_hole"):
+            fates[i] = "not_found"
+        elif f.kind in ("missing_screw", "cross_thread", "already_filled", "worn_thread"):
+            fates[i] = fault_spindle_s(panel.holes[i].size, f.kind)
+    return fates
+
+
 # A batch's driver leg whose slide lands after the arm is still (cell.steps.screwing: the seat
 # check): the arm settles from the slide's stop in 0.18 s (simulated timeline, `fast` scenario,
 # 4 holes, process fast: 0.36 s more settling over the two legs where the slide landed late; the
@@ -206,6 +244,7 @@ def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None, fixed=Non
     ``fixed_phases`` if already computed."""
     phases, cell = fixed or fixed_phases(scenario, config, panel, X_WF_nominal)
     timing = cell_timing(config, panel, phases)
+    timing.hole_fates = hole_fates(scenario, panel)
     view_counts(timing, config, panel, plan.photos)
     order, photo_of, stops = _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes)
     return predict_run(timing, cell.q, stops, order, photo_of)

@@ -43,6 +43,10 @@ class CellTiming:
     still_s: tuple = ()              # ((move s, s to in position and still after it), ...), interpolated
     approx_error_mm: float = 0.35    # mean approximate-stage error: the first precise correction's length
     seat_still_s: float = 0.0        # a driver leg whose slide lands after the arm is still: its settling from the stop
+    # faults the scenario injects (hole index -> fate): "not_found" (one re-centred photo, no
+    # screw), or a rejected tightening's spindle time (s; then reversed out and fully retracted)
+    hole_fates: dict = field(default_factory=dict)
+    reverse_s: float = 1.2           # the program's Reverse action
     fixed_phases: dict = field(default_factory=dict)   # phase -> kind -> s (framing, calibration, plan)
     process: Process = PAPER
 
@@ -170,5 +174,6 @@ class Clock:
     def wait(self, s):
         self._book("wait", self._ticks(s))
 
-    def tighten(self, size):
-        self._book("tighten", self._ticks(self.c.tighten_s[size]) + self.c.verdict_ticks * self.c.tick_s)
+    def tighten(self, size, spindle_s=None):
+        s = self.c.tighten_s[size] if spindle_s is None else spindle_s
+        self._book("tighten", self._ticks(s) + self.c.verdict_ticks * self.c.tick_s)

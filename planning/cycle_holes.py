@@ -36,7 +36,8 @@ def feed_trip(clock: Clock, q_from, q_feeder, q_back=None):
     return q_back
 
 
-def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_corr=None, skip=False, q_feeder=None):
+def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_corr=None, skip=False, q_feeder=None,
+                      reject_s=None):
     """From ``q_from`` to the camera over the hole, ``corrections`` precise corrections (with
     ``skip`` the one correction goes straight into the offset move, no verifying photo), the
     offset move (J6 half turn), slide, tightening, slide up. Returns the driver pose.
@@ -48,7 +49,7 @@ def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_cor
     if q_feeder is not None:         # the paper's order: the feeder trip from the hole and back
         q_now = feed_trip(clock, q_now, q_feeder, q_now)
     q_d = flip_j6(q)
-    screw_part(clock, q_now, q_d, size)
+    screw_part(clock, q_now, q_d, size, reject_s=reject_s)
     return q_d
 
 
@@ -72,9 +73,10 @@ def precise_part(clock: Clock, q_from, q_cam, corrections: int, q_corr=None, ski
     return q_now, (q_on if corrections else q_first)
 
 
-def screw_part(clock: Clock, q_now, q_d, size, leg=False):
+def screw_part(clock: Clock, q_now, q_d, size, leg=False, reject_s=None):
     """The move to the driver stop ``q_d`` (the offset move, or with ``leg`` a batch's driver
-    leg from the screw before), slide, tightening, slide up until clear."""
+    leg from the screw before), slide, tightening, slide up until clear. ``reject_s``: a
+    tightening judged not ok after that spindle time: reversed out, the slide fully up."""
     c = clock.c
     p = c.process
     clock.phase = "screw"
@@ -92,8 +94,11 @@ def screw_part(clock: Clock, q_now, q_d, size, leg=False):
         clock.move(q_now, q_d, c.settle("offset"))
         clock.slide_rest(c.slide_full_s())
     clock.wait(p.seat_wait_s)
-    clock.tighten(size)
-    if p.retract_clear_m is None:
+    clock.tighten(size, reject_s)
+    if reject_s is not None:
+        clock._book("reverse", clock._ticks(c.reverse_s))
+        clock.slide_rest(c.slide_full_s())
+    elif p.retract_clear_m is None:
         clock.slide_rest(c.slide_full_s())
     else:
         clock.slide_rest(c.slide_from_rest_s(p.retract_clear_m))
@@ -174,10 +179,15 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
     q, o, n = np.asarray(q_start, float), 1, 0
     taken = set()
     K = batch_size(cell, stops)
+    fates = cell.hole_fates
     for batch in batches(order, K):
         kept = []
         for i in batch:
             q = _photo_on_first_need(clock, stops, photo_of, taken, i, o, q)
+            if fates.get(i) == "not_found":     # one re-centred photo over the drawn hole, then failed
+                n += 1
+                q = _recentre(clock, q, stops.cam[o][i])
+                continue
             qf = stops.feeder[o][stops.sizes[i]] if stops.feeder else None
             if qf is not None and cell.process.slide_overlap:
                 q = feed_trip(clock, q, qf)
@@ -186,25 +196,37 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
             n += 1
             if K == 1:
                 q = _expected(clock, skip, lambda m: precise_and_screw(clock, q, stops.cam[o][i], stops.sizes[i], m,
-                                                                       stops.first[o][i], skip, qf))
+                                                                       stops.first[o][i], skip, qf, fates.get(i)))
+                o = -o
                 continue
             q, q_cam = _expected(clock, skip, lambda m: precise_part(clock, q, stops.cam[o][i], m, stops.first[o][i], skip))
             kept.append((i, q_cam))
         if K > 1 and kept:              # one half turn, then the driver legs back along the batch
             i, q_cam = kept[-1]
             q_d = flip_j6(q_cam)
-            screw_part(clock, q, q_d, stops.sizes[i])
+            screw_part(clock, q, q_d, stops.sizes[i], reject_s=fates.get(i))
             sign = turn_sign(q_cam, q_d)
             for i, q_cam in reversed(kept[:-1]):
                 q_next = turn_j6(q_cam, sign)
-                screw_part(clock, q_d, q_next, stops.sizes[i], leg=True)
+                screw_part(clock, q_d, q_next, stops.sizes[i], leg=True, reject_s=fates.get(i))
                 q_d = q_next
             q = q_d
-        o = -o
+            o = -o
     if phases is not None:
         phases.clear()
         phases.update(clock.phases)
     return clock.phases, n
+
+
+def _recentre(clock, q, q_cam):
+    """A hole the sub-area photo does not give: a photo re-centred over it (``approximate``)."""
+    c = clock.c
+    clock.phase = "approximate"
+    clock.compute(c.ik_s)
+    clock.move(q, q_cam, c.settle("photo"))
+    clock.photo()
+    clock.compute(c.detect_s(c.image_pixels, c.holes_per_subarea_view) + c.register_s)
+    return np.asarray(q_cam, float)
 
 
 def _photo_on_first_need(clock, stops, photo_of, taken, i, o, q):

@@ -167,3 +167,23 @@ def test_batch_order_cost_by_hand():
     assert batch_order_cost(hop, via, photo_of, [0, 1, 2], sh, sv, (cam, cam_via, leg), 2) == pytest.approx(155.5)
     # k = 3: 50 + cam[1][0,1] 3 + leg[1][1,0] 0.5 + cam_via[1][1,2] 1006 + leg[1][2,1] 0.8
     assert batch_order_cost(hop, via, photo_of, [0, 1, 2], sh, sv, (cam, cam_via, leg), 3) == pytest.approx(1060.3)
+
+
+def test_fates_of_injected_faults_by_hand():
+    """A hole not found costs one re-centred photo and no screw (the orientation stays); a
+    rejected tightening its spindle time, the 1.2 s reversal and a full retract."""
+    from dataclasses import replace
+
+    from planning.cycle_time import predict_holes
+
+    stops, q0 = _stops(3)
+    cell = replace(_cell(FAST_SINGLE), hole_fates={1: "not_found", 2: 1.0})
+    phases, n = predict_holes(cell, q0, stops, [0, 1, 2], {0: 0, 1: 0, 2: 0})
+    half = 1.0 + math.pi / 12.0 + 12.0 / 90.0
+    assert n == 3 and phases["screw"]["move"] == pytest.approx(2 * half, abs=1e-6)
+    assert phases["screw"]["reverse"] == pytest.approx(1.2)
+    # tightening: hole 0 0.74 + 0.02, hole 2 1.00 + 0.02; slide up: hole 0 until clear 0.08,
+    # hole 2 the whole stroke 0.3484 -> 0.36
+    assert phases["screw"]["tighten"] == pytest.approx(0.76 + 1.02, abs=1e-9)
+    assert phases["screw"]["slide"] == pytest.approx(0.06 + 0.08 + 0.06 + 0.36, abs=1e-9)   # see test_screw_phase_by_hand
+    assert phases["approximate"]["photo"] == pytest.approx(0.02)
