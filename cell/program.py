@@ -183,11 +183,17 @@ class CellProgram(ProgramBase):
                     yield Phase("precise")
                     q = yield from precise(self, hole, target, rec)
                 rec["compute_s"] = self.compute_s - c0
+                last_ok = q is not None
                 if q is None:
                     yield Emit(rec)
                     continue
                 self.q = self.last_camera_q = q
                 kept.append((hole, q, rec, self.notes))
+            if kept and not last_ok:
+                # the batch's last hole failed: back over the last kept one first, so that the
+                # half turn (and the slide timed on it) starts where it is planned from
+                self.q = kept[-1][1]
+                yield Move(self.q, label="precise")
             sign = None
             for hole, q, rec, notes in reversed(kept):
                 self.notes = notes

@@ -180,6 +180,7 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
     taken = set()
     K = batch_size(cell, stops)
     fates = cell.hole_fates
+    c = cell
     for batch in batches(order, K):
         kept = []
         for i in batch:
@@ -203,6 +204,9 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
             kept.append((i, q_cam))
         if K > 1 and kept:              # one half turn, then the driver legs back along the batch
             i, q_cam = kept[-1]
+            if batch[-1] != i:          # the batch's last hole failed: back over the last kept one
+                clock.move(q, q_cam, c.settle("photo"))
+                q = q_cam
             q_d = flip_j6(q_cam)
             screw_part(clock, q, q_d, stops.sizes[i], reject_s=fates.get(i))
             sign = turn_sign(q_cam, q_d)
