@@ -155,7 +155,9 @@ class Scenario:
     random_seed: int = 0
     latency: Latency = field(default_factory=Latency)   # simulated compute time (cell/latency.py)
     board: Board = field(default_factory=Board)         # fixtured (default) or loose on its carrier (cell/board.py)
-    process: str = "paper"                         # "fast" (overlaps, encoder settling) or "paper" (the paper's waits)
+    process: str = "paper"                         # "fast" (overlaps, encoder settling, holes in batches per J6
+                                                   # half turn), "fast_single" (the same, one hole per half turn)
+                                                   # or "paper" (the paper's waits)
     sequence: str = "optimised"                    # "optimised" (predicted-cycle order) or "row" (the paper's row order)
 
 
