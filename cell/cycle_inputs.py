@@ -88,6 +88,15 @@ def hole_fates(scenario, panel) -> dict:
 # 4 holes, process fast: 0.36 s more settling over the two legs where the slide landed late; the
 # bit error on those two holes went from 0.044 / 0.038 mm without the check to 0.022 / 0.024 mm).
 SEAT_STILL_S = 0.18
+# A driver leg's stillness beyond ARM_STILL_S: the slide is on its way down as the move ends and
+# its motion keeps the arm from being still 0.08 s longer (fast, 4 holes, no seat check: 0.24 s
+# more settling than the table over its 3 legs). Reported on `default` (docs/cycle-time.md).
+LEG_STILL_S = 0.08
+# The tightening action lasts the spindle's time plus VERDICT_TICKS controller ticks: the done
+# flag read on the next tick, the observer's verdict after it, and the tick rounding of a
+# spread spindle time (default, fast_single, 30 holes: 0.795 s a tightening against the model's
+# 0.74 s of spindle ticks, 2.75 ticks more, rounded to 3; with 1 the whole run came 1.0 s short).
+VERDICT_TICKS = 3
 
 
 def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
@@ -108,7 +117,7 @@ def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
         servo_accept_mm=config.servo_accept_mm, servo_target_iterations=config.servo_target_iterations,
         repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
-        seat_still_s=SEAT_STILL_S, fixed_phases=fixed_phases or {}, process=_cell_process(config))
+        seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, fixed_phases=fixed_phases or {}, process=_cell_process(config))
 
 
 def _cell_process(config):

@@ -43,6 +43,7 @@ class CellTiming:
     still_s: tuple = ()              # ((move s, s to in position and still after it), ...), interpolated
     approx_error_mm: float = 0.35    # mean approximate-stage error: the first precise correction's length
     seat_still_s: float = 0.0        # a driver leg whose slide lands after the arm is still: its settling from the stop
+    leg_still_s: float = 0.0         # a driver leg's stillness beyond ``still_s`` (the slide moves as it ends)
     # faults the scenario injects (hole index -> fate): "not_found" (one re-centred photo, no
     # screw), or a rejected tightening's spindle time (s; then reversed out and fully retracted)
     hole_fates: dict = field(default_factory=dict)
@@ -145,15 +146,16 @@ class Clock:
             b[kind] = b.get(kind, 0.0) + d
         self.t += d
 
-    def move(self, q0, q1, settle_s=0.0, still=True):
+    def move(self, q0, q1, settle_s=0.0, still=True, still_extra_s=0.0):
         """Returns the move's whole duration (trajectory and settling, in ticks): the fixed wait,
-        and at least until the arm is in position and still (``still`` False: in position)."""
+        and at least until the arm is in position and still (``still`` False: in position;
+        ``still_extra_s`` more when the slide moves at the move's end, a batch's driver leg)."""
         T = float(move_duration(q0, q1))
         if T <= 0.0:            # nothing to move: the fixed wait only
             d = self._ticks(settle_s)
             self._book("settle", d)
             return d
-        extra = max(settle_s, self.c.still_after(T) if still else 0.0)
+        extra = max(settle_s, self.c.still_after(T) + still_extra_s if still else 0.0)
         total = self._ticks(T + extra)
         self._book("move", T)
         self._book("settle", total - T)

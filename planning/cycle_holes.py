@@ -84,7 +84,8 @@ def screw_part(clock: Clock, q_now, q_d, size, leg=False, reject_s=None):
     if p.slide_overlap:
         T = float(move_duration(q_now, q_d))
         slide_end = clock._ticks(c.leg_slide_at_s(T) if leg else c.slide_lead_s(T)) + c.slide_full_s()
-        done = clock.move(q_now, q_d, c.settle("offset"), still=p.offset_still)
+        done = clock.move(q_now, q_d, c.settle("offset"), still=p.offset_still,
+                          still_extra_s=c.leg_still_s if leg else 0.0)
         clock.slide_rest(slide_end - done)
         if leg and slide_end > done:   # the arm settles from the slide's stop (the seat check)
             clock._book("settle", clock._ticks(c.seat_still_s))

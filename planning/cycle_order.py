@@ -16,12 +16,13 @@ def _ticks(cell, d):
     return np.ceil(np.asarray(d, float) / cell.tick_s - 1e-9) * cell.tick_s
 
 
-def _moves(cell: CellTiming, Q0, Q1, settle, still=True, T=None):
+def _moves(cell: CellTiming, Q0, Q1, settle, still=True, T=None, extra_s=0.0):
     """(n, m) move times Q0[a] -> Q1[b] in ticks, with the settling the clock gives them."""
     table = np.array(cell.still_s, float).T if cell.still_s else None
     if T is None:
         T = move_duration(np.asarray(Q0)[:, None, :], np.asarray(Q1)[None, :, :])
-    extra = np.maximum(settle, np.interp(T, *table)) if (still and table is not None) else np.full_like(T, settle)
+    extra = (np.maximum(settle, np.interp(T, *table) + extra_s) if (still and table is not None)
+             else np.full_like(T, settle))
     return np.where(T > 0, _ticks(cell, T + extra), _ticks(cell, settle))
 
 
@@ -48,7 +49,7 @@ def batch_costs(cell: CellTiming, stops: HoleStops, photo_of):
         cam_via[o] = _moves(cell, C, P, cell.settle("photo"), p.photo_still) + shot_s(cell) + \
             np.diag(_moves(cell, P, F, cell.settle("servo")))[None, :]
         T = move_duration(C[:, None, :], C[None, :, :])
-        done = _moves(cell, C, C, cell.settle("offset"), p.offset_still, T=T)
+        done = _moves(cell, C, C, cell.settle("offset"), p.offset_still, T=T, extra_s=cell.leg_still_s)
         at = np.vectorize(cell.leg_slide_at_s)(T) if p.slide_overlap else np.zeros_like(T)
         slide = _ticks(cell, at) + cell.slide_full_s()
         seat = np.where(slide > done, _ticks(cell, cell.seat_still_s), 0.0)
