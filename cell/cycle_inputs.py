@@ -45,6 +45,60 @@ ARM_STILL_S = ((0.047, 0.053), (0.056, 0.044), (0.102, 0.118), (0.299, 0.161), (
                (1.395, 0.145))
 
 
+def fault_spindle_s(size: str, fault: str, seeds: int = 8, dt: float = 0.002) -> float:
+    """Expected spindle time to the done flag of a tightening with an injected fault: the
+    process model itself run on its nominal parameters (mean over ``seeds`` seeded runs),
+    capped at the Tighten action's timeout."""
+    from quality.process_model import ScrewCase, TighteningProcess
+
+    from .controller import Tighten
+
+    cap = Tighten(size).timeout_s
+    out = []
+    for seed in range(seeds):
+        proc = TighteningProcess(ScrewCase(size=size, fault=fault), 0.0, np.random.default_rng(seed))
+        t = 0.0
+        while not proc.st.finished and t < cap:
+            proc.advance(dt, 1.0)
+            t += dt
+        out.append(t)
+    return float(np.mean(out))
+
+
+def hole_fates(scenario, panel) -> dict:
+    """The faults a scenario injects, as the model's hole fates (``CellTiming.hole_fates``): a
+    missing or occluded hole is looked for in one re-centred photo and failed; a missing screw,
+    cross thread, filled hole or worn thread is tightened for the process model's time, judged
+    not ok and reversed out."""
+    index = {h.id: i for i, h in enumerate(panel.holes)}
+    fates = {}
+    for f in getattr(scenario, "faults", ()) or ():
+        i = index.get(getattr(f, "hole_id", None))
+        if i is None:
+            continue
+        if f.kind in ("missing_hole", "occluded_hole"):
+            fates[i] = "not_found"
+        elif f.kind in ("missing_screw", "cross_thread", "already_filled", "worn_thread"):
+            fates[i] = fault_spindle_s(panel.holes[i].size, f.kind)
+    return fates
+
+
+# A batch's driver leg whose slide lands after the arm is still (cell.steps.screwing: the seat
+# check): the arm settles from the slide's stop in 0.18 s (simulated timeline, `fast` scenario,
+# 4 holes, process fast: 0.36 s more settling over the two legs where the slide landed late; the
+# bit error on those two holes went from 0.044 / 0.038 mm without the check to 0.022 / 0.024 mm).
+SEAT_STILL_S = 0.18
+# A driver leg's stillness beyond ARM_STILL_S: the slide is on its way down as the move ends and
+# its motion keeps the arm from being still 0.08 s longer (fast, 4 holes, no seat check: 0.24 s
+# more settling than the table over its 3 legs). Reported on `default` (docs/cycle-time.md).
+LEG_STILL_S = 0.08
+# The tightening action lasts the spindle's time plus VERDICT_TICKS controller ticks: the done
+# flag read on the next tick, the observer's verdict after it, and the tick rounding of a
+# spread spindle time (default, fast_single, 30 holes: 0.795 s a tightening against the model's
+# 0.74 s of spindle ticks, 2.75 ticks more, rounded to 3; with 1 the whole run came 1.0 s short).
+VERDICT_TICKS = 3
+
+
 def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
     from models.end_effector import SLIDE_STROKE
 
@@ -63,7 +117,18 @@ def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
         servo_accept_mm=config.servo_accept_mm, servo_target_iterations=config.servo_target_iterations,
         repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
-        fixed_phases=fixed_phases or {}, process=process(config.process))
+        seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, fixed_phases=fixed_phases or {}, process=_cell_process(config))
+
+
+def _cell_process(config):
+    """The process as this cell runs it: one hole per half turn with presenter feeding or on a
+    loose board (``CellProgram.batch_holes``; the loose board's own order, cell.steps.drift)."""
+    from dataclasses import replace
+
+    p = process(config.process)
+    board = getattr(config, "board", None)
+    loose = board is not None and not board.fixtured
+    return replace(p, batch_holes=1) if (loose or config.feed == "presenter") else p
 
 
 # ---------------------------------------------------------------------------- the nominal cell
@@ -188,6 +253,7 @@ def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None, fixed=Non
     ``fixed_phases`` if already computed."""
     phases, cell = fixed or fixed_phases(scenario, config, panel, X_WF_nominal)
     timing = cell_timing(config, panel, phases)
+    timing.hole_fates = hole_fates(scenario, panel)
     view_counts(timing, config, panel, plan.photos)
     order, photo_of, stops = _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes)
     return predict_run(timing, cell.q, stops, order, photo_of)
