@@ -1,0 +1,108 @@
+"""Groups too large for one ILP: a certified LP bound, a cover tile by tile, and re-optimisation
+sweeps of the photos of one tile at a time (large-neighbourhood search). Deterministic work
+only; no optimality is claimed beyond the bound."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .layout_ilp import _ilp_group
+
+
+WINDOW_HOLES = 400           # groups up to this size are one ILP; larger ones go tile by tile
+TILE_HOLES = 1500            # holes per tile of a large group (re-optimisation tiles: twice that)
+LNS_PASSES = 2               # re-optimisation sweeps over a large group (two tile offsets each)
+TILE_NODE_LIMIT = 100        # nodes per tile ILP (no optimality is claimed for a large group)
+TILE_REL_GAP = 0.01          # a tile ILP stops within 1 % of its own bound
+
+
+def _lp(A):
+    """LP relaxation (HiGHS interior point): (certified integer bound, primal x). The bound comes
+    from the dual: any y >= 0 with A y <= 1 on every candidate proves sum(y) photos, so the
+    solver's dual is scaled to be exactly feasible before it is summed (no tolerance can
+    overclaim)."""
+    from scipy.optimize import linprog
+
+    m, n = A.shape
+    A = A.tocsr().astype(float)
+    res = linprog(np.ones(m), A_ub=-A.T.tocsr(), b_ub=-np.ones(n), bounds=(0, None), method="highs-ipm")
+    if res.status != 0:
+        return 1, np.zeros(m)
+    y = np.maximum(-np.asarray(res.ineqlin.marginals, float), 0.0)
+    load = float((A @ y).max()) if m else 1.0
+    return max(1, int(math.ceil(y.sum() / max(1.0, load) - 1e-9))), np.asarray(res.x, float)
+
+
+def _tiles(pts, holes_per_tile, offset=0.0):
+    """Tile index of each point on a square grid sized for about ``holes_per_tile`` points per
+    tile, shifted by ``offset`` tiles; tiles are numbered row by row, serpentine."""
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    area = max(float(np.prod(np.maximum(hi - lo, 1.0))), 1.0)
+    s = math.sqrt(area * holes_per_tile / max(len(pts), 1))
+    ij = np.floor((pts - lo) / s + offset).astype(int)
+    ncol = int(ij[:, 0].max()) + 1
+    col = np.where(ij[:, 1] % 2 == 0, ij[:, 0], ncol - 1 - ij[:, 0])
+    return ij[:, 1] * ncol + col
+
+
+def _large_group_cover(A, centres, xy, window, nodes):
+    """Cover a group too large for one ILP; returns (chosen rows of A, certified LP bound).
+
+    1. LP relaxation: its certified bound, and every candidate at x = 1 is taken.
+    2. The remaining holes tile by tile (about ``window`` = ``TILE_HOLES`` holes each): an exact ILP over every
+       candidate that covers one of the tile's still uncovered holes.
+    3. ``LNS_PASSES`` re-optimisation sweeps over tiles at two offsets: the photos centred in a
+       tile, and the holes only they cover, are re-solved exactly; kept only if fewer.
+    All steps are deterministic work; no optimality claim beyond the bound."""
+    m, n = A.shape
+    Ar, Ac = A.tocsr(), A.tocsc()
+    lb, x = _lp(Ar)
+    count = np.zeros(n, dtype=np.int64)
+    chosen = np.zeros(m, dtype=bool)
+
+    def take(rows, sign=1):
+        for k in rows:
+            chosen[k] = sign > 0
+            count[Ar.indices[Ar.indptr[k]:Ar.indptr[k + 1]]] += sign
+
+    def solve(holes):
+        sub = Ac[:, holes].tocsr()
+        cand = np.flatnonzero(np.diff(sub.indptr) > 0)
+        ch, _, _, _ = _ilp_group(sub[cand], min(nodes, TILE_NODE_LIMIT), TILE_REL_GAP)
+        return cand[ch]
+
+    take(np.flatnonzero(x > 1 - 1e-6))
+    tile = _tiles(xy, window)
+    for t in np.unique(tile):
+        todo = np.flatnonzero((tile == t) & (count == 0))
+        if len(todo):
+            take(solve(todo))
+    ctile_base = centres
+    for _ in range(LNS_PASSES):
+        for off in (0.5, 0.0):
+            pts = np.vstack([xy, ctile_base])
+            tiles_all = _tiles(pts, 2 * window, off)
+            ct = tiles_all[n:]
+            for t in np.unique(ct[chosen]):
+                P = np.flatnonzero(chosen & (ct == t))
+                if len(P) < 2:
+                    continue
+                own = np.zeros(n, dtype=np.int64)
+                for k in P:
+                    own[Ar.indices[Ar.indptr[k]:Ar.indptr[k + 1]]] += 1
+                excl = np.flatnonzero((own > 0) & (own == count))
+                if len(excl) == 0:
+                    take(P, -1)
+                    continue
+                new = solve(excl)
+                if len(new) < len(P):
+                    take(P, -1)
+                    take(new)
+    out = np.flatnonzero(chosen)
+    return out, min(lb, len(out))
+
+
+def lp_bound(A) -> int:
+    """ceil of the LP relaxation, certified from the dual (``_lp``): a proven lower bound."""
+    return _lp(A)[0] if A.shape[1] else 0
