@@ -15,6 +15,8 @@ TILE_HOLES = 1500            # holes per tile of a large group (re-optimisation 
 LNS_PASSES = 2               # re-optimisation sweeps over a large group (two tile offsets each)
 TILE_NODE_LIMIT = 100        # nodes per tile ILP (no optimality is claimed for a large group)
 TILE_REL_GAP = 0.01          # a tile ILP stops within 1 % of its own bound
+TILE_PORTFOLIO = (800,)      # further tile sizes tried while the gap is above TARGET_GAP
+TARGET_GAP = 0.01            # stop trying tile sizes at this gap (photos - bound) / photos
 
 
 def _lp(A):
@@ -46,7 +48,7 @@ def _tiles(pts, holes_per_tile, offset=0.0):
     return ij[:, 1] * ncol + col
 
 
-def _large_group_cover(A, centres, xy, window, nodes):
+def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_gap=None):
     """Cover a group too large for one ILP; returns (chosen rows of A, certified LP bound).
 
     1. LP relaxation: its certified bound, and every candidate at x = 1 is taken.
@@ -54,10 +56,29 @@ def _large_group_cover(A, centres, xy, window, nodes):
        candidate that covers one of the tile's still uncovered holes.
     3. ``LNS_PASSES`` re-optimisation sweeps over tiles at two offsets: the photos centred in a
        tile, and the holes only they cover, are re-solved exactly; kept only if fewer.
-    All steps are deterministic work; no optimality claim beyond the bound."""
+    Steps 2-3 run for each tile size of the portfolio ``(window,) + TILE_PORTFOLIO`` in turn (the
+    best cover is kept) until the gap to the bound is at most ``target_gap`` (``TARGET_GAP``):
+    where tile borders fall changes the cover by a few per cent, and a second tiling is cheap
+    beside the first. The stop reads the gap, never the clock. All steps are deterministic work;
+    no optimality claim beyond the bound."""
     m, n = A.shape
     Ar, Ac = A.tocsr(), A.tocsc()
     lb, x = _lp(Ar)
+    sizes = [int(window)] + [int(t) for t in (TILE_PORTFOLIO if tile_sizes is None else tile_sizes) if int(t) != int(window)]
+    target = TARGET_GAP if target_gap is None else float(target_gap)
+    best = None
+    for size in sizes:
+        out = _tile_and_reoptimise(Ar, Ac, centres, xy, x, size, nodes)
+        if best is None or len(out) < len(best):
+            best = out
+        if (len(best) - lb) <= target * len(best):
+            break
+    return best, min(lb, len(best))
+
+
+def _tile_and_reoptimise(Ar, Ac, centres, xy, x, window, nodes):
+    """Steps 2-3 of ``_large_group_cover`` for one tile size, from the LP's x = 1 candidates."""
+    m, n = Ar.shape
     count = np.zeros(n, dtype=np.int64)
     chosen = np.zeros(m, dtype=bool)
 
@@ -99,8 +120,7 @@ def _large_group_cover(A, centres, xy, window, nodes):
                 if len(new) < len(P):
                     take(P, -1)
                     take(new)
-    out = np.flatnonzero(chosen)
-    return out, min(lb, len(out))
+    return np.flatnonzero(chosen)
 
 
 def lp_bound(A) -> int:
