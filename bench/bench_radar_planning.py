@@ -6,14 +6,15 @@ radar plates (a lattice of module footprints, border screws, a few random holes)
 holes, and, for honesty, on the clustered and uniform generators at the same hole density
 (2,000 holes: at 5,000 they take minutes and the gap is far above 1 %); beside the paper's
 grid and the greedy cover measured in the same run. Tour: ``solve_tour_xy`` (coordinates, no
-matrix) against LKH-3 (elkai, one run, default parameters) and the paper's row-by-row order.
+matrix) against LKH-3 (elkai's LKH-3.0.8, one run, ``LKH_PARAMS``; cached in bench/lkh_reference.json
+with its binary, parameters, date and load unless ``--lkh`` recomputes it) and the paper's row-by-row order.
 Memory: peak RSS of one planning call in a fresh process above the RSS just before it, per hole.
 
 Every algorithm runs on a deterministic work budget (nodes, kicks); the times printed are CPU
 seconds of this process (all threads) and wall seconds, both as measured on a shared machine.
 Outputs: out/bench_radar_planning.json (and the printed tables).
 
-    python bench/bench_radar_planning.py [--quick] [--no-lkh]
+    python bench/bench_radar_planning.py [--quick] [--no-lkh | --lkh] [--part layout|tour|memory ...]
 """
 from __future__ import annotations
 
@@ -84,25 +85,80 @@ def bench_layout(n, kinds, seeds, rows):
                   flush=True)
 
 
-def lkh_tour(P):
-    """LKH-3 through elkai (one run, default parameters), coordinates in micrometres."""
+LKH_PARAMS = {"RUNS": 1, "MAX_TRIALS": 1000, "CANDIDATE_SET_TYPE": "POPMUSIC", "INITIAL_PERIOD": 1000, "SEED": 1}
+LKH_CACHE = ROOT / "bench" / "lkh_reference.json"
+
+
+def _lkh_binary():
     import elkai
+    from importlib.metadata import version
 
-    sol = elkai.Coordinates2D({i: (float(x * 1000), float(y * 1000)) for i, (x, y) in enumerate(P)}).solve_tsp(runs=1)
-    return np.array(sol[:-1], dtype=int)
+    return f"elkai {version('elkai')} (LKH-3.0.8 compiled in), in-process"
 
 
-def bench_tour(n, seeds, use_lkh, rows):
+def lkh_tour(P, params=None):
+    """LKH-3 through elkai's LKH entry point with explicit parameters (one run, a bounded trial
+    budget; POPMUSIC candidates: LKH's default alpha candidates need an O(n^2) subgradient
+    ascent that did not finish in 15 CPU minutes at 10,000 points). Coordinates in micrometres
+    (EUC_2D rounds distances to integers)."""
+    from elkai import _elkai
+
+    params = {**LKH_PARAMS, **(params or {})}
+    par = "".join(f"{k} = {v}\n" for k, v in params.items()) + "PROBLEM_FILE = :stdin:\n"
+    prob = (f"TYPE : TSP\nDIMENSION : {len(P)}\nEDGE_WEIGHT_TYPE : EUC_2D\nNODE_COORD_SECTION\n"
+            + "".join(f"{i + 1} {x * 1000:.0f} {y * 1000:.0f}\n" for i, (x, y) in enumerate(P)))
+    return np.asarray(_elkai.solve_problem(par, prob), dtype=int) - 1
+
+
+def _panel_key(kind, P):
+    import hashlib
+
+    return f"{kind}-{len(P)}-{hashlib.sha1(np.ascontiguousarray(np.round(P, 6)).tobytes()).hexdigest()[:12]}"
+
+
+def lkh_reference(kind, P, recompute):
+    """LKH-3's tour length for this panel: recomputed (and appended to ``LKH_CACHE`` with the
+    binary, parameters, date and load) when ``recompute``, else the latest cached record,
+    labelled as cached; None if neither. Records are only appended, never replaced."""
+    key = _panel_key(kind, P)
+    cache = json.loads(LKH_CACHE.read_text()) if LKH_CACHE.exists() else {}
+    if not recompute:
+        return cache[key][-1] if cache.get(key) else None
+    load = os.getloadavg()[0]
+    t = _clock()
+    L = tour_length_xy(P, lkh_tour(P))
+    cpu, wall = _since(t)
+    rec = {"lkh_mm": L, "cpu_s": cpu, "wall_s": wall, "params": LKH_PARAMS, "binary": _lkh_binary(),
+           "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load_average": load, "source": "cached"}
+    store_lkh_reference(key, rec)
+    return {**rec, "source": "computed"}
+
+
+def store_lkh_reference(key, rec):
+    """Append one LKH record to ``LKH_CACHE`` (atomic rename, fsynced)."""
+    cache = json.loads(LKH_CACHE.read_text()) if LKH_CACHE.exists() else {}
+    cache.setdefault(key, []).append(rec)
+    tmp = LKH_CACHE.with_suffix(".tmp")
+    with open(tmp, "w") as f:
+        f.write(json.dumps(cache, indent=1, sort_keys=True) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, LKH_CACHE)
+
+
+def bench_tour(n, seeds, lkh_mode, rows, kinds=("radar", "uniform")):
+    """lkh_mode: "cached" (read ``LKH_CACHE``), "recompute" or "off"."""
     try:
         import elkai  # noqa: F401
-        have_lkh = use_lkh
     except ImportError:
-        have_lkh = False
-        print("elkai (LKH-3) is not importable: install the bench extras; LKH columns skipped")
-    print(f"\nScrew order, {n} holes, Euclidean closed tour (mm); ours: {default_kicks(n)} kicks (default budget)")
+        if lkh_mode == "recompute":
+            print("elkai (LKH-3) is not importable: install the bench extras; LKH recomputation skipped")
+            lkh_mode = "cached"
+    print(f"\nScrew order, {n} holes, Euclidean closed tour (mm); ours: {default_kicks(n)} kicks (default budget); "
+          f"LKH-3: {' '.join(f'{k}={v}' for k, v in LKH_PARAMS.items())} ({lkh_mode})")
     print(f"{'panel':>8} {'seed':>4} {'ours mm':>10} {'CPU s':>6} {'wall s':>6} {'LKH-3 mm':>10} {'CPU s':>7} "
-          f"{'wall s':>7} {'vs LKH %':>8} {'rows mm':>10} {'vs rows %':>9}")
-    for kind in ("radar", "uniform"):
+          f"{'wall s':>7} {'vs LKH %':>8} {'rows mm':>10} {'vs rows %':>9}  LKH source")
+    for kind in kinds:
         for seed in seeds:
             P = layout_panel(kind, n, seed).xy()
             t = _clock()
@@ -110,15 +166,17 @@ def bench_tour(n, seeds, use_lkh, rows):
             cpu, wall = _since(t)
             assert sorted(tour) == list(range(len(P)))
             base = tour_length_xy(P, row_by_row(P, 5.0))
-            ref = lkh_cpu = lkh_wall = float("nan")
-            if have_lkh:
-                t = _clock()
-                ref = tour_length_xy(P, lkh_tour(P))
-                lkh_cpu, lkh_wall = _since(t)
+            ref = None if lkh_mode == "off" else lkh_reference(kind, P, lkh_mode == "recompute")
+            nan = float("nan")
+            lkh_mm, lkh_cpu, lkh_wall = (ref["lkh_mm"], ref["cpu_s"], ref["wall_s"]) if ref else (nan, nan, nan)
+            label = (f"{ref['source']}: {ref['binary']}, {ref['date']}, load {ref['load_average']:.1f}" if ref
+                     else ("not run" if lkh_mode == "off" else "no cached reference (run with --lkh)"))
             rows.append({"panel": kind, "seed": seed, "holes": len(P), "ours_mm": L, "cpu_s": cpu, "wall_s": wall,
-                         "lkh_mm": ref, "lkh_cpu_s": lkh_cpu, "lkh_wall_s": lkh_wall, "rows_mm": base})
-            print(f"{kind:>8} {seed:>4} {L:>10.1f} {cpu:>6.2f} {wall:>6.2f} {ref:>10.1f} {lkh_cpu:>7.1f} {lkh_wall:>7.1f} "
-                  f"{100 * (L / ref - 1):>8.2f} {base:>10.1f} {100 * (1 - L / base):>9.1f}", flush=True)
+                         "lkh_mm": lkh_mm, "lkh_cpu_s": lkh_cpu, "lkh_wall_s": lkh_wall, "rows_mm": base,
+                         "lkh": ref})
+            print(f"{kind:>8} {seed:>4} {L:>10.1f} {cpu:>6.2f} {wall:>6.2f} {lkh_mm:>10.1f} {lkh_cpu:>7.1f} "
+                  f"{lkh_wall:>7.1f} {100 * (L / lkh_mm - 1):>8.2f} {base:>10.1f} {100 * (1 - L / base):>9.1f}  {label}",
+                  flush=True)
 
 
 def _status_kb(field):
@@ -175,8 +233,10 @@ def bench_memory(sizes, rows):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one seed, 2,000 / 4,000 holes, radar panels only")
-    ap.add_argument("--no-lkh", action="store_true",
-                    help="skip LKH-3 (default parameters take more than 15 CPU minutes at 10,000 holes)")
+    ap.add_argument("--no-lkh", action="store_true", help="no LKH-3 column at all")
+    ap.add_argument("--lkh", action="store_true",
+                    help=f"recompute LKH-3 (tens of minutes at 10,000 holes on a loaded machine) and store it in "
+                         f"{LKH_CACHE.relative_to(ROOT)}; default: read that cache, labelled as cached")
     ap.add_argument("--part", choices=("layout", "tour", "memory"), action="append",
                     help="run only this part (repeatable; default: all three)")
     ap.add_argument("--memory-child", nargs=2, metavar=("WHAT", "N"), help=argparse.SUPPRESS)
@@ -190,11 +250,12 @@ def main(argv=None):
     print(f"load average at start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     result = {"layout": [], "tour": [], "memory": [], "command": " ".join([Path(sys.executable).name] + sys.argv)}
     parts = set(args.part or ("layout", "tour", "memory"))
+    lkh_mode = "off" if args.no_lkh else ("recompute" if args.lkh else "cached")
     if args.quick:
         if "layout" in parts:
             bench_layout(2000, ("radar",), (0,), result["layout"])
         if "tour" in parts:
-            bench_tour(4000, (0,), not args.no_lkh, result["tour"])
+            bench_tour(4000, (0,), lkh_mode, result["tour"])
         if "memory" in parts:
             bench_memory({"layout": (500, 2000), "tour": (1000, 4000)}, result["memory"])
     else:
@@ -202,7 +263,7 @@ def main(argv=None):
             bench_layout(5000, ("radar",), (0, 1, 2), result["layout"])
             bench_layout(2000, ("clustered", "uniform"), (0,), result["layout"])
         if "tour" in parts:
-            bench_tour(10000, (0,), not args.no_lkh, result["tour"])
+            bench_tour(10000, (0,), lkh_mode, result["tour"])
         if "memory" in parts:
             bench_memory({"layout": (1000, 2500, 5000), "tour": (1000, 2500, 5000, 10000)}, result["memory"])
     path = OUT / ("bench_radar_planning.json" if not args.part else f"bench_radar_planning_{'_'.join(sorted(parts))}.json")
