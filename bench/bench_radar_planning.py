@@ -260,7 +260,7 @@ def main(argv=None):
             bench_memory({"layout": (500, 2000), "tour": (1000, 4000)}, result["memory"])
     else:
         if "layout" in parts:
-            bench_layout(5000, ("radar",), (0, 1, 2), result["layout"])
+            bench_layout(5000, ("radar",), (0, 1, 2, 3, 4), result["layout"])   # 3, 4: held out (choices made on 0-2)
             bench_layout(2000, ("clustered", "uniform"), (0,), result["layout"])
         if "tour" in parts:
             bench_tour(10000, (0,), lkh_mode, result["tour"])

@@ -15,6 +15,7 @@ TILE_HOLES = 1500            # holes per tile of a large group (re-optimisation 
 LNS_PASSES = 2               # re-optimisation sweeps over a large group (two tile offsets each)
 TILE_NODE_LIMIT = 100        # nodes per tile ILP (no optimality is claimed for a large group)
 TILE_REL_GAP = 0.01          # a tile ILP stops within 1 % of its own bound
+TILE_MAX_NONZEROS = 25_000   # a tile ILP above this many matrix entries is halved (radar tiles: <= 17,100)
 TILE_PORTFOLIO = (800,)      # further tile sizes tried while the gap is above TARGET_GAP
 TARGET_GAP = 0.01            # stop trying tile sizes at this gap (photos - bound) / photos
 
@@ -90,6 +91,21 @@ def _tile_and_reoptimise(Ar, Ac, centres, xy, x, window, nodes):
     def solve(holes):
         sub = Ac[:, holes].tocsr()
         cand = np.flatnonzero(np.diff(sub.indptr) > 0)
+        if sub.nnz > TILE_MAX_NONZEROS and len(holes) > 1:
+            # bounded work: HiGHS's root (LP, cuts, heuristics) is not bounded by the node budget
+            # nor by its simplex iteration limit, so a tile too dense for it is halved in space
+            # (the longer side at its median hole) and the halves are solved one after the other
+            P = xy[holes]
+            ax = int(np.ptp(P[:, 1]) > np.ptp(P[:, 0]))
+            first = np.argsort(P[:, ax], kind="stable")[:len(holes) // 2]
+            mask = np.zeros(len(holes), dtype=bool)
+            mask[first] = True
+            got = solve(holes[mask])
+            cov = np.zeros(n, dtype=bool)
+            for k in got:
+                cov[Ar.indices[Ar.indptr[k]:Ar.indptr[k + 1]]] = True
+            rest = holes[~mask][~cov[holes[~mask]]]
+            return np.union1d(got, solve(rest)) if len(rest) else got
         ch, _, _, _ = _ilp_group(sub[cand], min(nodes, TILE_NODE_LIMIT), TILE_REL_GAP)
         return cand[ch]
 

@@ -33,8 +33,8 @@ from models.errors import InputError
 from .layout_candidates import _EPS, _as_matrix, _maximal_sets, candidate_sets, covers, half_widths  # noqa: F401
 from .layout_ilp import (DEFAULT_NODE_LIMIT, NODES_PER_SECOND, _ilp_group, essential_rows,  # noqa: F401
                          greedy_cover, node_budget)
-from .layout_large import (LNS_PASSES, TARGET_GAP, TILE_HOLES, TILE_NODE_LIMIT, TILE_PORTFOLIO,  # noqa: F401
-                           TILE_REL_GAP, WINDOW_HOLES, _large_group_cover, _lp, _tiles, lp_bound)
+from .layout_large import (LNS_PASSES, TARGET_GAP, TILE_HOLES, TILE_MAX_NONZEROS, TILE_NODE_LIMIT,  # noqa: F401
+                           TILE_PORTFOLIO, TILE_REL_GAP, WINDOW_HOLES, _large_group_cover, _lp, _tiles, lp_bound)
 from .layout_photos import Photo, _photos, assign_nearest, constellation_ambiguity  # noqa: F401
 
 

@@ -1,0 +1,47 @@
+"""Large-group layout path: the dense-tile guard bounds every HiGHS model it builds, the tile-size
+portfolio never does worse than its first tiling, and both keep a valid cover above the bound."""
+import numpy as np
+
+from planning import layout_large as LL
+from planning.panel_generators import clustered_panel, radar_panel
+from planning.subarea_layout import candidate_sets, half_widths
+
+FOV = (64.1, 48.1)
+
+
+def _instance(panel):
+    xy = panel.xy()
+    a, b = half_widths([h.countersink_mm for h in panel.holes], FOV, 1.0)
+    cen, A = candidate_sets(xy, a, b)
+    return xy, cen, A.tocsr()
+
+
+def _covers_all(A, chosen):
+    return bool(np.all(np.asarray(A[chosen].sum(axis=0)).ravel() > 0))
+
+
+def test_dense_tiles_are_halved_below_the_nonzero_cap(monkeypatch):
+    xy, cen, A = _instance(clustered_panel(260, 200, 140, seed=3, n_clusters=8))
+    seen = []
+    orig = LL._ilp_group
+
+    def spy(S, nodes, gap=0.0):
+        seen.append(S.nnz)
+        return orig(S, nodes, gap)
+
+    cap = max(200, A.nnz // 12)             # far below one tile of the whole group
+    monkeypatch.setattr(LL, "_ilp_group", spy)
+    monkeypatch.setattr(LL, "TILE_MAX_NONZEROS", cap)
+    chosen, lb = LL._large_group_cover(A, cen, xy, 200, 50, tile_sizes=())
+    assert seen and max(seen) <= cap         # every ILP handed to HiGHS is within the cap ...
+    assert _covers_all(A, chosen)            # ... and the halves still cover every hole
+    assert 1 <= lb <= len(chosen)
+    assert lb == LL.lp_bound(A)              # the bound is the certified LP bound, untouched
+
+
+def test_portfolio_is_never_worse_than_its_first_tiling():
+    xy, cen, A = _instance(radar_panel(700, seed=4))
+    one, lb1 = LL._large_group_cover(A, cen, xy, 300, 50, tile_sizes=())
+    many, lb2 = LL._large_group_cover(A, cen, xy, 300, 50, tile_sizes=(150, 500), target_gap=0.0)
+    assert lb1 == lb2 <= len(many) <= len(one)
+    assert _covers_all(A, one) and _covers_all(A, many)
