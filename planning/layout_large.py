@@ -15,7 +15,7 @@ TILE_HOLES = 1500            # holes per tile of a large group (re-optimisation 
 LNS_PASSES = 2               # re-optimisation sweeps over a large group (two tile offsets each)
 TILE_NODE_LIMIT = 100        # nodes per tile ILP (no optimality is claimed for a large group)
 TILE_REL_GAP = 0.01          # a tile ILP stops within 1 % of its own bound
-TILE_MAX_NONZEROS = 25_000   # a tile ILP above this many matrix entries is halved (radar tiles: <= 17,100)
+TILE_MAX_NONZEROS = 40_000   # a tile ILP above this many matrix entries is halved (radar tiles: <= 25,047)
 TILE_PORTFOLIO = (800,)      # further tile sizes tried while the gap is above TARGET_GAP
 TARGET_GAP = 0.01            # stop trying tile sizes at this gap (photos - bound) / photos
 
