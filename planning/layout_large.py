@@ -11,12 +11,12 @@ from .layout_ilp import _ilp_group
 
 
 WINDOW_HOLES = 400           # groups up to this size are one ILP; larger ones go tile by tile
-TILE_HOLES = 1500            # holes per tile of a large group (re-optimisation tiles: twice that)
+TILE_HOLES = 800             # holes per tile of a large group (re-optimisation tiles: twice that)
 LNS_PASSES = 2               # re-optimisation sweeps over a large group (two tile offsets each)
 TILE_NODE_LIMIT = 100        # nodes per tile ILP (no optimality is claimed for a large group)
 TILE_REL_GAP = 0.01          # a tile ILP stops within 1 % of its own bound
 TILE_MAX_NONZEROS = 40_000   # a tile ILP above this many matrix entries is halved (radar tiles: <= 25,047)
-TILE_PORTFOLIO = (800,)      # further tile sizes tried while the gap is above TARGET_GAP
+TILE_PORTFOLIO = (1500,)     # further tile sizes tried while the gap is above TARGET_GAP
 TARGET_GAP = 0.01            # stop trying tile sizes at this gap (photos - bound) / photos
 
 
