@@ -6,6 +6,7 @@
 default:
   panel: paper_plate
   random_seed: 1
+  process: fast   # holes in batches per J6 half turn (docs/cycle-time.md); `process: paper` is the paper's procedure
 
 # Same cell with a quarter-resolution camera (916 x 687, 0.07 mm/px): fast tests and sweeps.
 fast:
