@@ -93,3 +93,34 @@ def find_dot_center(image, radius_px: float, search=None):
         w = np.clip((1.0 - rel) / (1.0 - dark), 0.0, 1.0) * inner
         cr, cc_ = float((w * rr).sum() / w.sum()), float((w * cc).sum() / w.sum())
     return cr + r0, cc_ + c0
+
+
+def find_new_dot(before, after, radius_px: float, min_contrast: float = 0.3, margin_px: float = 0.0):
+    """(row, col) of the one dark dot of about ``radius_px`` that is in ``after`` but not in
+    ``before`` (two frames from the same camera pose, before and after a press): the marks
+    already on the coupon cancel, so the new one is found anywhere in the frame, not only near
+    where it was expected. It is refused (MarkerNotFoundError) when nothing new darkens the frame
+    by ``min_contrast`` of its background, or when a second new dot nearly as dark is further
+    than two dot diameters away (ambiguous: never pick one). Returns the coarse centre; the
+    sub-pixel centre is ``find_dot_center`` on ``after`` about it."""
+    import cv2
+
+    a = to_grey(after).astype(np.float32)
+    b = to_grey(before).astype(np.float32)
+    if a.shape != b.shape:
+        raise ValueError("before and after frames differ in size")
+    k = max(3, int(2 * radius_px) | 1)
+    bg = np.maximum(cv2.blur(b, (4 * k + 1, 4 * k + 1)), 1e-3)
+    drop = cv2.blur((b - a) / bg, (k, k))          # > 0 where the frame got darker, relative
+    m = int(max(margin_px, 2.6 * radius_px + 3))
+    if m:
+        drop[:m], drop[-m:], drop[:, :m], drop[:, -m:] = 0, 0, 0, 0
+    r, c = np.unravel_index(int(np.argmax(drop)), drop.shape)
+    peak = float(drop[r, c])
+    if peak < min_contrast:
+        raise MarkerNotFoundError(f"no new dark dot in the frame (largest darkening {peak:.2f})")
+    rr, cc = np.ogrid[0:drop.shape[0], 0:drop.shape[1]]
+    rest = np.where(np.hypot(rr - r, cc - c) > 4 * radius_px, drop, 0.0)
+    if float(rest.max()) > 0.5 * peak:
+        raise MarkerNotFoundError("two new dark dots in the frame (ambiguous)")
+    return float(r), float(c)

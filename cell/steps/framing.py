@@ -19,12 +19,15 @@ from ..controller import LaserReading, Move
 from .base import ProgramBase, ProgramError
 
 EDGE_BRACKET_MM = 7.0        # edge probes start +- this around the drawing's edge ...
-EDGE_SEARCH_MM = 21.0        # ... and widen in bracket steps up to this (arm + placement error)
+EDGE_SEARCH_MM = 21.0        # ... and widen in bracket steps up to this (arm + placement error) ...
+EDGE_WALK_MAX_MM = 45.0      # ... and outwards while the face still answers, up to this: the placement's
+                             # yaw is about corner a, so at x = 400 mm 2 deg alone moves the y = 0 edge 14 mm
 EDGE_RESOLUTION_MM = 0.01
 PLANE_INSET_MM = 12.0
 LASER_CLEARANCE_MM = 2.5     # probe points keep this far from any countersink
-FACE_BAND_M = 1.5e-3         # a laser return within this of the levelled face is "on the face" (the
-                             # nominal model's height error varies by tenths of a mm over the plate)
+FACE_STEP_FRACTION = 0.5     # off the face the beam drops by the plate's thickness (onto the fixture):
+                             # a return less than half of that below the local face height is "on the face"
+FACE_TRACK_M = 1.0e-3        # ... and one this close to it also updates that height (not a grazing return)
 
 
 def clear_mask(b: ProgramBase, P, margin_mm=LASER_CLEARANCE_MM):
@@ -75,9 +78,18 @@ def laser_at(b: ProgramBase, X_WF, p_F_mm, q_seed):
     return T[:3, 3] + r * T[:3, 2], q
 
 
-def on_face(X_WF, hit):
-    """A return from the working face (not the plate's side, grazed at the edge)."""
-    return hit is not None and abs((X_WF.inverse() @ hit)[2]) < FACE_BAND_M
+def face_height(X_WF, hit) -> float | None:
+    """The height of a laser return along the frame estimate's normal (m), None for no return."""
+    return None if hit is None else float((X_WF.inverse() @ hit)[2])
+
+
+def on_face(z, z_face, thickness_m) -> bool:
+    """A return from the working face, judged as a *step in range* against the face height read
+    on the same probe line (``z_face``), not against the levelled frame: through the nominal
+    kinematics the face's computed height differs by millimetres across the plate when the arm's
+    absolute error is a few mm (docs/sweep.md), while off the face the beam drops by the plate's
+    thickness onto the fixture. Nearby readings share the arm's error (it is smooth)."""
+    return z is not None and z_face is not None and abs(z - z_face) < FACE_STEP_FRACTION * thickness_m
 
 
 def level(b: ProgramBase, q):
@@ -117,38 +129,62 @@ def level(b: ProgramBase, q):
 
 
 def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
-    """Bisection across an edge (``axis`` 1: the y = 0 edge, 0: the x = 0 edge) by laser
-    return from the face (on the plate) / no return or a return from below the face (off
-    it, or grazing its side). Returns the edge point (world) and q."""
+    """Bisection across an edge (``axis`` 1: the y = 0 edge, 0: the x = 0 edge) by the laser's
+    *step in range*: off the plate the beam drops by the plate's thickness onto the fixture (or
+    returns nothing). Every reading is judged against the face height read on the same probe line
+    (``on_face``), never against the levelled frame: through the nominal kinematics the computed
+    face height differs by millimetres across the plate at a few mm of arm error, as much as half
+    the step (docs/sweep.md). Returns the edge point (world) and q."""
     q_box = [q]
+    thick = b.panel.thickness_mm * 1e-3
+    z_face = [None]            # the face height on this probe line, once it is known
 
-    def probe(s):
+    def read(s):
         p = p0.copy()
         p[axis] = s
         hit, q_box[0] = yield from laser_at(b, X_WF, p, q_box[0])
-        return hit if on_face(X_WF, hit) else None
+        return hit, face_height(X_WF, hit)
 
-    # bracket the edge: inwards (as far as the probe line is clear of holes) until the face
-    # answers, then outwards in bracket steps until it does not
-    inside = inner_mm
-    hit_in = yield from probe(inside)
-    steps = []
+    def probe(s):
+        hit, z = yield from read(s)
+        if not on_face(z, z_face[0], thick):
+            if z is not None and z > z_face[0] + FACE_STEP_FRACTION * thick:
+                raise ProgramError(f"edge probe: a surface {1e3 * (z - z_face[0]):.1f} mm above the face near {p0} mm "
+                                   "(the face height on this line is not consistent)")
+            return None
+        if abs(z - z_face[0]) < FACE_TRACK_M:
+            z_face[0] = z      # follow the face (its computed height drifts slowly along the line)
+        return hit
+
+    # the face height: the highest of two readings inside the edge (the inner one may be on the
+    # fixture when the plate sits inwards; the deeper one only where the probe line is clear of holes)
+    deeper = []
     for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_SEARCH_MM + 0.01, EDGE_BRACKET_MM):
         p = p0.copy()
         p[axis] = s
         if clear_mask(b, p)[0]:
-            steps.append(s)
-    while hit_in is None and steps:
-        inside = steps.pop(0)
-        hit_in = yield from probe(inside)
+            deeper.append(float(s))
+    inside, hit_in = None, None
+    readings = []
+    for s in [inner_mm] + deeper:
+        hit, z = yield from read(s)
+        if z is not None:
+            readings.append((s, hit, z))
+        if len(readings) >= 2:
+            break
+    if readings:
+        z_face[0] = max(z for _, _, z in readings)
+        face = [(s, hit) for s, hit, z in readings if on_face(z, z_face[0], thick)]
+        inside, hit_in = min(face, key=lambda f: f[0])
     outside = -EDGE_BRACKET_MM
-    hit_out = yield from probe(outside)
-    while hit_out is not None and outside > -EDGE_SEARCH_MM:
+    hit_out = (yield from probe(outside)) if hit_in is not None else None
+    while hit_out is not None and outside > -EDGE_WALK_MAX_MM:
         inside, hit_in = outside, hit_out
         outside -= EDGE_BRACKET_MM
         hit_out = yield from probe(outside)
     if hit_in is None or hit_out is not None:
-        raise ProgramError(f"edge probe: no plate edge within +-{EDGE_SEARCH_MM} mm of {p0} mm (check the plate placement)")
+        raise ProgramError(f"edge probe: no plate edge within +-{EDGE_SEARCH_MM} mm (outwards {EDGE_WALK_MAX_MM}) of {p0} mm "
+                           "(check the plate placement)")
     while inside - outside > EDGE_RESOLUTION_MM:
         mid = 0.5 * (inside + outside)
         hit = yield from probe(mid)
@@ -156,6 +192,14 @@ def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
             inside, hit_in = mid, hit
         else:
             outside = mid
+    # a hole's countersink also drops the beam (the placement can slide holes onto the probe line):
+    # beyond a true edge the face stays silent for more than the widest countersink; if it answers
+    # again, the step was a hole and the framing is refused, never guessed
+    beyond = max((h.countersink_mm for h in b.panel.holes), default=0.0) + 1.0
+    hit, z = yield from read(outside - beyond)
+    if on_face(z, z_face[0], thick):
+        raise ProgramError(f"edge probe: the face answers {beyond:.1f} mm beyond the step found near {p0} mm "
+                           "(a hole, not the plate edge)")
     # the edge lies between the last return and the first no-return: step half the gap out
     step = np.zeros(3)
     step[axis] = -0.5 * (inside - outside) * 1e-3

@@ -16,13 +16,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from perception.marker import MarkerNotFoundError, find_new_dot
 from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
 from .base import ProgramBase, ProgramError, flip_j6, offset_at  # noqa: F401 (offset_at re-exported)
 
 MARK_DISC_MM = 0.8
-OFFSET_PRESSES = 4           # marks per camera orientation
+OFFSET_PRESSES = 4           # marks per camera orientation (the first one uncorrected)
+OFFSET_MAX_PRESSES = 8       # ... at most, when the check asks for a re-calibration
+OFFSET_CHECK_SIGMAS = 3.5    # a verified press lands within this many sigma of the repeatability
+OFFSET_FINE_SEARCH_MM = 1.5  # a corrected press's mark is looked for this close to the servo pixel
 MARK_SPACING_MM = 8.0        # between marks on the coupon
 PRESS_DWELL_S = 0.15         # the bit rests on the coupon
 FAR_PRESSES = 2              # marks per orientation at the far coupon (each starts from the near estimate)
@@ -43,39 +47,95 @@ def press_mark(b: ProgramBase, p_F, correction_mm):
     return q_c
 
 
+def check_tolerance_mm(b: ProgramBase, n_fine: int) -> float:
+    """How far a press made with a verified offset may land from the servo pixel: the press's own
+    scatter and the estimate's (the mean of ``n_fine`` presses), OFFSET_CHECK_SIGMAS deep. The
+    scatter per axis is the larger of the arm's datasheet repeatability (3 sigma) and what this
+    cell measured: the nine-point fit's residual (camera stops and detection, per axis)."""
+    sigma = b.cfg.repeatability_mm / 3.0
+    aff = b.k.affine
+    if aff is not None and np.isfinite(getattr(aff, "rms_mm", np.nan)):
+        sigma = max(sigma, float(aff.rms_mm) / np.sqrt(2.0))
+    return OFFSET_CHECK_SIGMAS * sigma * float(np.sqrt(1.0 + 1.0 / max(n_fine, 1)))
+
+
+def press_spot(p, k, row):
+    """The k-th mark of an orientation: OFFSET_PRESSES on a row MARK_SPACING_MM apart, then the
+    extra ones of a re-calibration half-way between them."""
+    j, extra = k % OFFSET_PRESSES, k // OFFSET_PRESSES
+    return p + np.array([MARK_SPACING_MM * (j - (OFFSET_PRESSES - 1) / 2) + 0.5 * MARK_SPACING_MM * extra, row])
+
+
+def coarse_mark(b: ProgramBase, spot):
+    """The first press of an orientation, uncorrected: its mark lands within the tool's build
+    tolerance and the J6 half-turn residual, several mm at large arm errors, so it is looked for in
+    the whole frame as the one dark dot that was not there before the press (``find_new_dot``:
+    earlier marks cancel, two new dots are refused). Returns its pixel."""
+    q_c = yield from b.camera_q(spot)
+    yield Move(q_c, label="offset")
+    before = yield from b.photo("offset (before the press)")
+    yield from press_mark(b, spot, np.zeros(2))
+    after = yield from b.photo("offset")
+    r = 0.5 * MARK_DISC_MM / b.mm_per_px_nominal
+    try:
+        rc0 = find_new_dot(before, after, r)
+    except MarkerNotFoundError as e:
+        raise ProgramError(f"offset calibration: no dark {MARK_DISC_MM} mm disc found in the frame ({e})") from None
+    rc = yield from b.find_dot(after, MARK_DISC_MM, "offset calibration", search=(rc0[0], rc0[1], 3.0 * r + 6.0))
+    return rc
+
+
 def offset_calibration(b: ProgramBase):
     """Mark-and-look, in both camera orientations (the offset move is a J6 half turn from
-    either): press a mark, turn back, measure it. Every approach scatters by the arm's
-    repeatability, so OFFSET_PRESSES marks are pressed per orientation, each with the
-    correction learnt so far (it must land on the servo pixel; what it misses by refines the
-    estimate), and the estimates are averaged. ``offset_check_mm`` is the largest miss of a
-    corrected press. Sets ``b.k.offset_mm``, ``offset_flipped_mm``, ``offset_check_mm``."""
+    either): press a mark, turn back, measure it. The first press of an orientation is uncorrected
+    (``coarse_mark``); every later one is corrected by the estimate so far and must land on the
+    servo pixel: what it misses by refines the estimate. The coarse mark only seeds the second
+    press: a shift of several mm commanded through the nominal kinematics lands off by a fraction
+    of a per cent of it, so its estimate is biased; the offset is the mean of the corrected presses.
+
+    It is verified: a press corrected by that mean must land within ``check_tolerance_mm`` (the
+    measured repeatability). If it does not, more presses re-calibrate it, up to
+    OFFSET_MAX_PRESSES; an offset still not verified stops the run (nothing is screwed with it).
+    ``offset_check_mm`` is the largest miss of the last verifying press of each orientation. Sets
+    ``b.k.offset_mm``, ``offset_flipped_mm``, ``offset_check_mm``."""
     if b.cfg.offset == "nominal":
         return
     p = b.coupon_F("press")
-    misses = []
+    checks, extra = [], 0
     for orient, row in ((1, 0.0), (-1, MARK_SPACING_MM)):
         b.orient = orient
-        estimates = []
-        for k in range(OFFSET_PRESSES):
-            spot = p + np.array([MARK_SPACING_MM * (k - (OFFSET_PRESSES - 1) / 2), row])
-            correction = np.mean(estimates, axis=0) if estimates else np.zeros(2)
-            yield from press_mark(b, spot, correction)
+        rc = yield from coarse_mark(b, press_spot(p, 0, row))
+        coarse = b.eq10(rc)
+        fine, miss_last, tol = [], None, None
+        for k in range(1, OFFSET_MAX_PRESSES):
+            correction = np.mean(fine, axis=0) if fine else coarse
+            yield from press_mark(b, press_spot(p, k, row), correction)
             img = yield from b.photo("offset")
-            # the first mark of an orientation lands within the tool's build tolerance
-            # (a few mm when the last link's twist is off); later ones on the servo pixel
-            half = (0.75 * MARK_SPACING_MM if not estimates else 1.5) / b.mm_per_px_nominal
+            half = OFFSET_FINE_SEARCH_MM / b.mm_per_px_nominal
             rc = yield from b.find_dot(img, MARK_DISC_MM, "offset calibration", search=(b.centre[0], b.centre[1], half))
             miss = b.eq10(rc)
-            if estimates:
-                misses.append(float(np.hypot(*miss)))
-            estimates.append(correction + miss)
+            if fine:                      # a press made with a fine estimate: the check
+                tol = check_tolerance_mm(b, len(fine))
+                miss_last = float(np.hypot(*miss))
+            fine.append(correction + miss)
+            if miss_last is not None and k + 1 >= OFFSET_PRESSES and miss_last <= tol:
+                break
+        extra += max(0, k + 1 - OFFSET_PRESSES)
+        if miss_last is None or miss_last > tol:
+            b.orient = 1
+            raise ProgramError(f"offset calibration: not verified within {tol:.3f} mm after {k + 1} presses "
+                               f"(camera orientation {orient:+d}: the last corrected press missed by {miss_last:.3f} mm)")
+        checks.append(miss_last)
         if orient > 0:
-            b.k.offset_mm = np.mean(estimates, axis=0)
+            b.k.offset_mm = np.mean(fine, axis=0)
         else:
-            b.k.offset_flipped_mm = np.mean(estimates, axis=0)
+            b.k.offset_flipped_mm = np.mean(fine, axis=0)
     b.orient = 1
-    b.k.offset_check_mm = max(misses) if misses else float("nan")
+    b.k.offset_check_mm = max(checks)
+    b.k.offset_check_tol_mm = tol
+    if extra:
+        b.log(f"offset calibration: re-calibrated with {extra} more press(es) to verify it within {tol:.3f} mm")
+    yield Emit({"type": "offset_check", "check_mm": b.k.offset_check_mm, "tolerance_mm": tol, "extra_presses": extra})
     if b.cfg.offset != "map":
         return
     try:

@@ -1,0 +1,189 @@
+"""The framing and the offset calibration on every cell (issue 15, the population's failures).
+
+- Framing: the laser edge search judges a return by the *step in range* on its own probe line,
+  not by an absolute band about the levelled frame. The laser here is a hand-built world along
+  one probe line: the plate face 4.2 mm above the frame estimate (what the nominal kinematics
+  gave on a seed with 6 mm of arm error), the fixture 8 mm (the plate's thickness) below it, the
+  table below that and the coupon back at face height beyond; the expectation is where that
+  world puts the edge.
+- Offset mark: a mark pressed several mm off-centre is found anywhere in the frame as the one new
+  dark dot (synthetic frames, the expectation is where the dot was drawn).
+- Offset check: a driver whose commanded shifts are scaled by (I + E) (the nominal kinematics'
+  error) must be calibrated to the fixed point (I + E)^-1 r0 by hand, and a scatter far above
+  the repeatability must stop the calibration instead of screwing with it.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from cell.steps import framing, offset
+from cell.steps.base import ControllerConfig, ProgramBase, ProgramError
+from models.panel import load_panel
+from perception.marker import MarkerNotFoundError, find_dot_center, find_new_dot
+
+ROOT = Path(__file__).resolve().parents[1]
+ROWS, COLS, FOCAL = 687, 916, 2142.857          # the `fast` camera
+
+
+def drive(gen):
+    try:
+        while True:
+            gen.send(None)
+    except StopIteration as e:
+        return e.value
+
+
+@pytest.fixture
+def b():
+    panel = load_panel(ROOT / "models" / "panels" / "paper_plate.yaml")
+    return ProgramBase(ControllerConfig(image_rows=ROWS, image_cols=COLS, focal_x_px=FOCAL), panel, RigidTransform())
+
+
+def line_world(edge_mm, face_mm=4.2, drift_per_mm=0.02, hole=None, thickness_mm=8.0):
+    """Height (mm, along the frame's normal; None = no return) at s mm along the x = 0 probe
+    line (s > edge_mm: on the plate)."""
+    def z(s):
+        if s >= edge_mm:
+            if hole is not None and hole[0] <= s <= hole[1]:
+                return face_mm - thickness_mm          # the bore: the beam reaches the fixture
+            return face_mm + drift_per_mm * s
+        if s >= edge_mm - 20.0:
+            return face_mm - thickness_mm              # the fixture, 20 mm wider than the plate
+        if s >= edge_mm - 30.0:
+            return face_mm - 28.0                      # the table
+        return face_mm + 0.1                           # the coupon, back at the face height
+    return z
+
+
+def fake_laser(monkeypatch, z_of_s, axis=0):
+    probes = []
+
+    def laser_at(b, X_WF, p_F_mm, q_seed):
+        s = float(p_F_mm[axis])
+        probes.append(s)
+        z = z_of_s(s)
+        return (None if z is None else np.array([p_F_mm[0], p_F_mm[1], z]) * 1e-3), q_seed
+        yield
+
+    monkeypatch.setattr(framing, "laser_at", laser_at)
+    return probes
+
+
+@pytest.mark.parametrize("edge_mm", [2.67, -17.5, -30.0])
+def test_edge_found_by_the_step_in_range_where_the_levelled_band_saw_only_the_fixture(b, monkeypatch, edge_mm):
+    """2.67 mm inside (seed 8 at 6 mm: the face 4.2 mm above the estimate, the fixture 3.8 mm
+    below it, so the old +-1.5 mm band took neither for the face), and 17.5 / 30 mm outside (the
+    plate yawed 2 deg about corner a: beyond the old +-21 mm search at x = 400 mm)."""
+    fake_laser(monkeypatch, line_world(edge_mm))
+    p0 = np.array([0.0, 100.0])
+    edge_W, _ = drive(framing.find_edge(b, RigidTransform(), p0, 0, None))
+    assert edge_W[0] * 1e3 == pytest.approx(edge_mm, abs=framing.EDGE_RESOLUTION_MM)
+    assert edge_W[2] * 1e3 == pytest.approx(4.2 + 0.02 * edge_mm, abs=0.05)     # on the face, not the fixture
+
+
+def test_a_countersink_on_the_probe_line_is_refused_not_taken_for_the_edge(b, monkeypatch):
+    fake_laser(monkeypatch, line_world(-20.0, hole=(-8.0, -4.0)))
+    with pytest.raises(ProgramError, match="a hole, not the plate edge"):
+        drive(framing.find_edge(b, RigidTransform(), np.array([0.0, 100.0]), 0, None))
+
+
+def test_no_face_anywhere_is_refused(b, monkeypatch):
+    fake_laser(monkeypatch, lambda s: None)
+    with pytest.raises(ProgramError, match="no plate edge"):
+        drive(framing.find_edge(b, RigidTransform(), np.array([0.0, 100.0]), 0, None))
+
+
+# ---------------------------------------------------------------------------- offset mark
+def _frame(dots, rng, shift=(0.0, 0.0), radius=5.7):
+    rr, cc = np.mgrid[0:ROWS, 0:COLS].astype(float)
+    img = 200.0 - 60.0 * ((rr - ROWS / 2) ** 2 + (cc - COLS / 2) ** 2) / ROWS ** 2      # ring-light fall-off
+    for r, c in dots:
+        d = np.hypot(rr - r - shift[0], cc - c - shift[1])
+        img = img * (1.0 - 0.8 * np.clip(radius + 0.5 - d, 0.0, 1.0))
+    return np.clip(img + rng.normal(0.0, 2.0, img.shape), 0, 255).astype(np.uint8)
+
+
+def test_a_mark_far_off_centre_is_the_one_new_dot_and_never_an_old_one():
+    rng = np.random.default_rng(3)
+    r = 5.7                                   # a 0.8 mm disc at the fast camera's 0.07 mm/px
+    centre = ((ROWS - 1) / 2, (COLS - 1) / 2)
+    old = [(centre[0], centre[1] - 114.0), (centre[0] + 114.0, centre[1])]        # marks 8 mm away
+    new = (centre[0] + 80.3, centre[1] - 70.6)                                   # 7.5 mm off-centre
+    before, after = _frame(old, rng), _frame(old + [new], rng, shift=(0.1, -0.1))   # + repeatability
+    rc0 = find_new_dot(before, after, r)
+    rc = find_dot_center(after, r, (rc0[0], rc0[1], 3 * r + 6))
+    assert np.hypot(rc[0] - new[0] - 0.1, rc[1] - new[1] + 0.1) < 0.5
+    # the old windowed search (+-6 mm about the centre) could not hold its ring: it was refused
+    with pytest.raises(MarkerNotFoundError):
+        find_new_dot(before, _frame(old, rng, shift=(0.1, 0.1)), r)                 # nothing new
+    with pytest.raises(MarkerNotFoundError, match="ambiguous"):
+        find_new_dot(before, _frame(old + [new, (100.0, 700.0)], rng), r)          # two new
+
+
+# ---------------------------------------------------------------------------- offset check
+def fake_presses(b, monkeypatch, r0, E, sigma, rng):
+    """The driver lands at r0 - (I + E) c (+ scatter) from the servo pixel for a commanded
+    correction c; the camera measures that miss (eq10 = identity on mm)."""
+    last = {}
+
+    def land(c):
+        return np.asarray(r0) - (np.eye(2) + E) @ np.asarray(c) + rng.normal(0.0, sigma, 2)
+
+    def coarse_mark(b, spot):
+        last["miss"] = land(np.zeros(2))
+        return last["miss"]
+        yield
+
+    def press_mark(b, spot, correction):
+        last["miss"] = land(correction)
+        return None
+        yield
+
+    def photo(label="", roi=None):
+        return None
+        yield
+
+    def find_dot(img, disc, what, search=None):
+        return last["miss"]
+        yield
+
+    monkeypatch.setattr(offset, "coarse_mark", coarse_mark)
+    monkeypatch.setattr(offset, "press_mark", press_mark)
+    monkeypatch.setattr(b, "photo", photo)
+    monkeypatch.setattr(b, "find_dot", find_dot)
+    monkeypatch.setattr(b, "eq10", lambda rc, A=None: np.asarray(rc, float))
+    monkeypatch.setattr(b, "coupon_F", lambda key: np.zeros(2))
+
+
+def test_offset_is_the_fixed_point_of_the_corrected_presses_and_verified(b, monkeypatch):
+    r0 = np.array([5.2, -1.8])                              # a 5.5 mm half-turn residual
+    E = np.array([[0.012, -0.004], [0.006, 0.010]])          # ~1.3 % error of a commanded shift
+    fake_presses(b, monkeypatch, r0, E, 0.002, np.random.default_rng(5))
+    events = []
+    gen = offset.offset_calibration(b)
+    try:
+        a = gen.send(None)
+        while True:
+            events.append(a)
+            a = gen.send(None)
+    except StopIteration:
+        pass
+    want = np.linalg.solve(np.eye(2) + E, r0)                # lands on the servo pixel (by hand)
+    assert np.hypot(*(b.k.offset_mm - want)) < 0.005
+    # the old estimate (the mean of all four, the uncorrected one included) is off by ~E r0 / 4
+    assert np.hypot(*(E @ r0)) / 4 > 0.015
+    tol = offset.check_tolerance_mm(b, 2)
+    assert tol == pytest.approx(offset.OFFSET_CHECK_SIGMAS * 0.02 / 3 * np.sqrt(1.5))
+    assert b.k.offset_check_mm <= tol
+    chk = [e for e in events if getattr(e, "record", {}).get("type") == "offset_check"]
+    assert chk and chk[0].record["extra_presses"] == 0
+
+
+def test_an_offset_that_cannot_be_verified_stops_the_run_instead_of_screwing(b, monkeypatch):
+    fake_presses(b, monkeypatch, np.array([3.0, 1.0]), np.zeros((2, 2)), 0.05, np.random.default_rng(7))
+    with pytest.raises(ProgramError, match="not verified within"):
+        drive(offset.offset_calibration(b))
