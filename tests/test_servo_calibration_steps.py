@@ -187,3 +187,22 @@ def test_an_offset_that_cannot_be_verified_stops_the_run_instead_of_screwing(b, 
     fake_presses(b, monkeypatch, np.array([3.0, 1.0]), np.zeros((2, 2)), 0.05, np.random.default_rng(7))
     with pytest.raises(ProgramError, match="not verified within"):
         drive(offset.offset_calibration(b))
+
+
+def test_press_spots_stay_on_the_coupon_clear_of_the_marker_and_of_every_earlier_mark(b):
+    from cell.station import coupon_layout_F
+
+    b.k.X_WF = b.X_WF_prior
+    lay = coupon_layout_F(b.panel)
+    c, marker = b.coupon_F("centre"), b.coupon_F("marker")
+    coarse = b.coupon_F("press") + np.asarray(offset.COARSE_SPOT_MM[1])
+    # the coarse spot: an uncorrected mark 9 mm off in any direction still lands on the coupon
+    assert np.all(np.abs(coarse - c) + 9.0 < lay["half"]) and np.hypot(*(coarse - marker)) > lay["marker_radius"] + 9.0
+    marks = [coarse + [5.0, -2.0]]
+    for _ in range(7):
+        free = offset.free_spots(b, marks, coarse)
+        s = free[0]
+        assert np.all(np.abs(s - c) <= lay["half"] - offset.SPOT_EDGE_MM + 1e-9)
+        assert np.hypot(*(s - marker)) >= lay["marker_radius"] + offset.MARK_CLEARANCE_MM
+        assert min(np.hypot(*(s - np.asarray(m))) for m in marks) >= offset.MARK_CLEARANCE_MM
+        marks.append(s + [0.01, -0.01])

@@ -21,13 +21,20 @@ from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
 from .base import ProgramBase, ProgramError, flip_j6, offset_at  # noqa: F401 (offset_at re-exported)
+from .positioning import to_orient
 
 MARK_DISC_MM = 0.8
 OFFSET_PRESSES = 4           # marks per camera orientation (the first one uncorrected)
 OFFSET_MAX_PRESSES = 8       # ... at most, when the check asks for a re-calibration
 OFFSET_CHECK_SIGMAS = 3.5    # a verified press lands within this many sigma of the repeatability
 OFFSET_FINE_SEARCH_MM = 1.5  # a corrected press's mark is looked for this close to the servo pixel
-MARK_SPACING_MM = 8.0        # between marks on the coupon
+MARK_SPACING_MM = 8.0        # between marks on the far coupon
+COARSE_SPOT_MM = {1: (8.0, 3.0), -1: (-8.0, 3.0)}   # first press of each orientation, from the press point:
+                             # >= 10 mm inside every coupon edge and from the marker, so an uncorrected
+                             # mark (several mm off at large arm errors) still lands on the white coupon
+SPOT_GRID_MM = 4.0           # later presses on this grid ...
+SPOT_EDGE_MM = 3.0           # ... this far inside the coupon's edges ...
+MARK_CLEARANCE_MM = 4.0      # ... and this far from every mark already there (and the printed marker's edge)
 PRESS_DWELL_S = 0.15         # the bit rests on the coupon
 FAR_PRESSES = 2              # marks per orientation at the far coupon (each starts from the near estimate)
 FAR_SEARCH_MM = 1.5          # a far mark is looked for this close to the servo pixel
@@ -59,11 +66,24 @@ def check_tolerance_mm(b: ProgramBase, n_fine: int) -> float:
     return OFFSET_CHECK_SIGMAS * sigma * float(np.sqrt(1.0 + 1.0 / max(n_fine, 1)))
 
 
-def press_spot(p, k, row):
-    """The k-th mark of an orientation: OFFSET_PRESSES on a row MARK_SPACING_MM apart, then the
-    extra ones of a re-calibration half-way between them."""
-    j, extra = k % OFFSET_PRESSES, k // OFFSET_PRESSES
-    return p + np.array([MARK_SPACING_MM * (j - (OFFSET_PRESSES - 1) / 2) + 0.5 * MARK_SPACING_MM * extra, row])
+def free_spots(b: ProgramBase, marks, near):
+    """Press spots on the coupon (mm, {F}), nearest ``near`` first: a SPOT_GRID_MM grid at least
+    SPOT_EDGE_MM inside the coupon's edges, clear of the printed marker, and at least
+    MARK_CLEARANCE_MM from every mark already pressed (``marks``, where they were measured), so
+    the small search about the servo pixel never holds an old mark."""
+    from ..station import coupon_layout_F
+
+    c = b.coupon_F("centre")
+    half = coupon_layout_F(b.panel)["half"] - SPOT_EDGE_MM
+    marker = b.coupon_F("marker")
+    r_marker = coupon_layout_F(b.panel)["marker_radius"] + MARK_CLEARANCE_MM
+    g = np.arange(-half, half + 1e-9, SPOT_GRID_MM)
+    P = np.array([[c[0] + x, c[1] + y] for y in g for x in g])
+    ok = np.hypot(*(P - marker).T) >= r_marker
+    for m in marks:
+        ok &= np.hypot(*(P - np.asarray(m)).T) >= MARK_CLEARANCE_MM
+    P = P[ok]
+    return P[np.argsort(np.hypot(*(P - np.asarray(near)).T), kind="stable")]
 
 
 def coarse_mark(b: ProgramBase, spot):
@@ -101,19 +121,32 @@ def offset_calibration(b: ProgramBase):
     if b.cfg.offset == "nominal":
         return
     p = b.coupon_F("press")
-    checks, extra = [], 0
-    for orient, row in ((1, 0.0), (-1, MARK_SPACING_MM)):
+    checks, extra, coarse_mm, shift_err_mm = [], 0, [], []
+    marks = []                      # where the marks pressed so far were measured (mm, {F})
+    for orient in (1, -1):
         b.orient = orient
-        rc = yield from coarse_mark(b, press_spot(p, 0, row))
+        # spots and marks are kept as the calibrated camera measures them (the coupon's own
+        # frame); the half-turned camera sees them the half-turn residual apart (``to_orient``)
+        spot = p + np.asarray(COARSE_SPOT_MM[orient])
+        rc = yield from coarse_mark(b, to_orient(b, spot, 1, orient))
         coarse = b.eq10(rc)
+        marks.append(spot + coarse)
+        coarse_mm.append(float(np.hypot(*coarse)))
         fine, miss_last, tol = [], None, None
         for k in range(1, OFFSET_MAX_PRESSES):
+            free = free_spots(b, marks, spot)
+            if not len(free):
+                b.orient = 1
+                raise ProgramError("offset calibration: no free spot left on the coupon")
             correction = np.mean(fine, axis=0) if fine else coarse
-            yield from press_mark(b, press_spot(p, k, row), correction)
+            yield from press_mark(b, to_orient(b, free[0], 1, orient), correction)
             img = yield from b.photo("offset")
             half = OFFSET_FINE_SEARCH_MM / b.mm_per_px_nominal
             rc = yield from b.find_dot(img, MARK_DISC_MM, "offset calibration", search=(b.centre[0], b.centre[1], half))
             miss = b.eq10(rc)
+            marks.append(free[0] + miss)
+            if not fine:                  # corrected by the coarse mark: the commanded shift's own error
+                shift_err_mm.append(float(np.hypot(*miss)))
             if fine:                      # a press made with a fine estimate: the check
                 tol = check_tolerance_mm(b, len(fine))
                 miss_last = float(np.hypot(*miss))
@@ -135,7 +168,8 @@ def offset_calibration(b: ProgramBase):
     b.k.offset_check_tol_mm = tol
     if extra:
         b.log(f"offset calibration: re-calibrated with {extra} more press(es) to verify it within {tol:.3f} mm")
-    yield Emit({"type": "offset_check", "check_mm": b.k.offset_check_mm, "tolerance_mm": tol, "extra_presses": extra})
+    yield Emit({"type": "offset_check", "check_mm": b.k.offset_check_mm, "tolerance_mm": tol, "extra_presses": extra,
+                "coarse_mm": coarse_mm, "shift_error_mm": shift_err_mm})
     if b.cfg.offset != "map":
         return
     try:
