@@ -32,6 +32,8 @@ MARK_SPACING_MM = 8.0        # between marks on the far coupon
 COARSE_SPOT_MM = {1: (8.0, 3.0), -1: (-8.0, 3.0)}   # first press of each orientation, from the press point:
                              # >= 10 mm inside every coupon edge and from the marker, so an uncorrected
                              # mark (several mm off at large arm errors) still lands on the white coupon
+COARSE_RETRY_SPOT_MM = (0.0, 4.0)   # ... and where it is pressed again if its mark is not seen (the middle:
+                             # 18 mm from the sides, 13 mm from the bottom, 11 mm from the marker's edge)
 SPOT_GRID_MM = 4.0           # later presses on this grid ...
 SPOT_EDGE_MM = 3.0           # ... this far inside the coupon's edges ...
 MARK_CLEARANCE_MM = 4.0      # ... and this far from every mark already there (and the printed marker's edge)
@@ -122,13 +124,25 @@ def offset_calibration(b: ProgramBase):
         return
     p = b.coupon_F("press")
     checks, extra, coarse_mm, shift_err_mm = [], 0, [], []
+    refused = ProgramError("offset calibration: no free spot for the first press")
     marks = []                      # where the marks pressed so far were measured (mm, {F})
     for orient in (1, -1):
         b.orient = orient
         # spots and marks are kept as the calibrated camera measures them (the coupon's own
         # frame); the half-turned camera sees them the half-turn residual apart (``to_orient``)
-        spot = p + np.asarray(COARSE_SPOT_MM[orient])
-        rc = yield from coarse_mark(b, to_orient(b, spot, 1, orient))
+        rc = None
+        for spot in (p + np.asarray(COARSE_SPOT_MM[orient]), p + np.asarray(COARSE_RETRY_SPOT_MM)):
+            if marks and min(np.hypot(*(spot - m)) for m in marks) < MARK_CLEARANCE_MM:
+                continue
+            try:
+                rc = yield from coarse_mark(b, to_orient(b, spot, 1, orient))
+                break
+            except ProgramError as e:    # landed off the white coupon (or on the marker): once more,
+                refused = e              # from the coupon's middle -- a new press, never a guess
+                b.log(f"{e}: pressing again from the coupon's middle")
+        if rc is None:
+            b.orient = 1
+            raise refused
         coarse = b.eq10(rc)
         marks.append(spot + coarse)
         coarse_mm.append(float(np.hypot(*coarse)))
