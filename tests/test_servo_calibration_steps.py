@@ -2,10 +2,11 @@
 
 - Framing: the laser edge search judges a return by the *step in range* on its own probe line,
   not by an absolute band about the levelled frame. The laser here is a hand-built world along
-  one probe line: the plate face 4.2 mm above the frame estimate (what the nominal kinematics
-  gave on a seed with 6 mm of arm error), the fixture 8 mm (the plate's thickness) below it, the
-  table below that and the coupon back at face height beyond; the expectation is where that
-  world puts the edge.
+  one probe line: the plate face 2.2 mm above the frame estimate (beyond the old 1.5 mm band),
+  drifting along the line, the fixture 8 mm (the plate's thickness) below it, the table below
+  that and the coupon back at face height beyond; the expectation is where that world puts the
+  edge. The levelling's points: one on the fixture (the plate yawed about corner a) must be
+  moved onto the face before the plane is fitted.
 - Offset mark: a mark pressed several mm off-centre is found anywhere in the frame as the one new
   dark dot (synthetic frames, the expectation is where the dot was drawn).
 - Offset check: a driver whose commanded shifts are scaled by (I + E) (the nominal kinematics'
@@ -43,7 +44,7 @@ def b():
     return ProgramBase(ControllerConfig(image_rows=ROWS, image_cols=COLS, focal_x_px=FOCAL), panel, RigidTransform())
 
 
-def line_world(edge_mm, face_mm=4.2, drift_per_mm=0.02, hole=None, thickness_mm=8.0):
+def line_world(edge_mm, face_mm=2.2, drift_per_mm=0.02, hole=None, thickness_mm=8.0):
     """Height (mm, along the frame's normal; None = no return) at s mm along the x = 0 probe
     line (s > edge_mm: on the plate)."""
     def z(s):
@@ -75,14 +76,13 @@ def fake_laser(monkeypatch, z_of_s, axis=0):
 
 @pytest.mark.parametrize("edge_mm", [2.67, -17.5, -30.0])
 def test_edge_found_by_the_step_in_range_where_the_levelled_band_saw_only_the_fixture(b, monkeypatch, edge_mm):
-    """2.67 mm inside (seed 8 at 6 mm: the face 4.2 mm above the estimate, the fixture 3.8 mm
-    below it, so the old +-1.5 mm band took neither for the face), and 17.5 / 30 mm outside (the
-    plate yawed 2 deg about corner a: beyond the old +-21 mm search at x = 400 mm)."""
+    """2.67 mm inside, and 17.5 / 30 mm outside (the plate yawed 2 deg about corner a: beyond the
+    old +-21 mm search at x = 400 mm); the face 2.2 mm above the estimate, outside the old band."""
     fake_laser(monkeypatch, line_world(edge_mm))
     p0 = np.array([0.0, 100.0])
     edge_W, _ = drive(framing.find_edge(b, RigidTransform(), p0, 0, None))
     assert edge_W[0] * 1e3 == pytest.approx(edge_mm, abs=framing.EDGE_RESOLUTION_MM)
-    assert edge_W[2] * 1e3 == pytest.approx(4.2 + 0.02 * edge_mm, abs=0.05)     # on the face, not the fixture
+    assert edge_W[2] * 1e3 == pytest.approx(2.2 + 0.02 * edge_mm, abs=0.05)     # on the face, not the fixture
 
 
 def test_a_countersink_on_the_probe_line_is_refused_not_taken_for_the_edge(b, monkeypatch):
@@ -95,6 +95,31 @@ def test_no_face_anywhere_is_refused(b, monkeypatch):
     fake_laser(monkeypatch, lambda s: None)
     with pytest.raises(ProgramError, match="no plate edge"):
         drive(framing.find_edge(b, RigidTransform(), np.array([0.0, 100.0]), 0, None))
+
+
+def test_a_levelling_point_on_the_fixture_is_moved_onto_the_face(b, monkeypatch):
+    """Seed 33 of 1-100 (plate yawed 1.96 deg about corner a): the point 12 mm inside the drawing's
+    edge at x = 480 mm read the fixture, 7.4 mm below the other two, and the plane through it was
+    tilted by degrees. The world: the plate's y = 0 edge at y = 17 mm near x = 480 mm."""
+    def z(p):
+        return 0.5e-3 if p[1] > 17.0 else 0.5e-3 - 8e-3
+
+    def laser_at(b, X_WF, p_F_mm, q_seed):
+        p = np.asarray(p_F_mm, float)
+        return np.array([p[0] * 1e-3, p[1] * 1e-3, z(p)]), q_seed
+        yield
+
+    monkeypatch.setattr(framing, "laser_at", laser_at)
+    pts = [np.array([20.0, 30.0]), np.array([480.0, 12.0]), np.array([250.0, 188.0])]
+    hits = [np.array([p[0] * 1e-3, p[1] * 1e-3, z(p)]) for p in pts]
+    new_pts, new_hits, _ = drive(framing.plane_points_on_face(b, RigidTransform(), pts, hits, None))
+    assert all(h[2] == pytest.approx(0.5e-3) for h in new_hits)               # all three on the face
+    assert np.allclose(new_pts[0], pts[0]) and np.allclose(new_pts[2], pts[2])
+    assert new_pts[1][1] > 17.0 and np.hypot(*(new_pts[1] - pts[1])) <= framing.PLANE_STEP_IN_MM + 2.0
+    # a point that never reaches the face within the steps is refused
+    monkeypatch.setattr(framing, "laser_at", lambda b, X, p, q: (yield from laser_at(b, X, [p[0], 0.0], q)))
+    with pytest.raises(ProgramError, match="below the face"):
+        drive(framing.plane_points_on_face(b, RigidTransform(), pts, [hits[0], hits[1] * [1, 0, 1], hits[2]], None))
 
 
 # ---------------------------------------------------------------------------- offset mark

@@ -24,6 +24,8 @@ EDGE_WALK_MAX_MM = 45.0      # ... and outwards while the face still answers, up
                              # yaw is about corner a, so at x = 400 mm 2 deg alone moves the y = 0 edge 14 mm
 EDGE_RESOLUTION_MM = 0.01
 PLANE_INSET_MM = 12.0
+PLANE_STEP_IN_MM = 10.0      # a levelling point found off the face moves this far inwards per try ...
+PLANE_STEPS_IN = 3           # ... at most this often (30 mm: 2 deg of yaw at 450 mm + placement + arm)
 LASER_CLEARANCE_MM = 2.5     # probe points keep this far from any countersink
 FACE_STEP_FRACTION = 0.5     # off the face the beam drops by the plate's thickness (onto the fixture):
                              # a return less than half of that below the local face height is "on the face"
@@ -84,12 +86,42 @@ def face_height(X_WF, hit) -> float | None:
 
 
 def on_face(z, z_face, thickness_m) -> bool:
-    """A return from the working face, judged as a *step in range* against the face height read
-    on the same probe line (``z_face``), not against the levelled frame: through the nominal
-    kinematics the face's computed height differs by millimetres across the plate when the arm's
-    absolute error is a few mm (docs/sweep.md), while off the face the beam drops by the plate's
-    thickness onto the fixture. Nearby readings share the arm's error (it is smooth)."""
+    """A return from the working face, judged as a *step in range*: off the face the beam drops by
+    the plate's thickness onto the fixture, so a return within half of that of the face height
+    ``z_face`` is on it. The old absolute band (1.5 mm about the levelled frame) was narrower than
+    what a levelling point on the fixture did to the frame (docs/sweep.md)."""
     return z is not None and z_face is not None and abs(z - z_face) < FACE_STEP_FRACTION * thickness_m
+
+
+def plane_points_on_face(b: ProgramBase, X, pts, hits, q):
+    """The levelling's points must be on the face: with the plate yawed about corner a, a point
+    12 mm inside the drawing's edge can lie on the fixture, a plate thickness lower, and the
+    plane through it is then tilted by degrees (docs/sweep.md). Nothing near the plate is above
+    its face, so a reading more than half the thickness below the highest of the three is off
+    it: that point is moved inwards (diagonally at a corner) in PLANE_STEP_IN_MM steps until it reads
+    the face; if it never does, the framing is refused."""
+    thick = b.panel.thickness_mm * 1e-3
+    W, H = b.panel.width_mm, b.panel.height_mm
+    start = [np.asarray(p, float) for p in pts]
+    pts, hits = list(pts), list(hits)
+    z = [face_height(X, h) for h in hits]
+    steps = [0] * len(pts)
+
+    def low():       # the first point off the face, or None (a point moved up may raise the top)
+        return next((i for i, zi in enumerate(z) if max(z) - zi >= FACE_STEP_FRACTION * thick), None)
+
+    while (i := low()) is not None:
+        steps[i] += 1
+        if steps[i] > PLANE_STEPS_IN:
+            raise ProgramError(f"three-point framing: the reading near {np.round(start[i], 1).tolist()} mm stays "
+                               f"{1e3 * (max(z) - z[i]):.1f} mm below the face {PLANE_STEPS_IN * PLANE_STEP_IN_MM:g} mm inwards")
+        d = np.sign(np.array([W / 2, H / 2]) - start[i])      # inwards across both nearby edges
+        pts[i] = clear_point_near(b, start[i] + steps[i] * PLANE_STEP_IN_MM * d / np.linalg.norm(d))
+        hits[i], q = yield from laser_at(b, X, pts[i], q)
+        if hits[i] is None:
+            raise ProgramError(f"three-point framing: no laser return at {pts[i]} mm")
+        z[i] = face_height(X, hits[i])
+    return pts, hits, q
 
 
 def level(b: ProgramBase, q):
@@ -110,6 +142,8 @@ def level(b: ProgramBase, q):
             if hit is None:
                 raise ProgramError(f"three-point framing: no laser return at {p} mm")
             P.append(hit)
+        if it == 0:
+            plane_pts, P, q = yield from plane_points_on_face(b, X, plane_pts, P, q)
         P = np.array(P)
         n = np.cross(P[1] - P[0], P[2] - P[0])
         n /= np.linalg.norm(n) * np.sign(n[2])
@@ -131,13 +165,13 @@ def level(b: ProgramBase, q):
 def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
     """Bisection across an edge (``axis`` 1: the y = 0 edge, 0: the x = 0 edge) by the laser's
     *step in range*: off the plate the beam drops by the plate's thickness onto the fixture (or
-    returns nothing). Every reading is judged against the face height read on the same probe line
-    (``on_face``), never against the levelled frame: through the nominal kinematics the computed
-    face height differs by millimetres across the plate at a few mm of arm error, as much as half
-    the step (docs/sweep.md). Returns the edge point (world) and q."""
+    returns nothing). A reading is on the face within half that step of the face height: the
+    levelled face to begin with, then the face as read on the same probe line (``on_face``), so
+    the slow drift of the computed height along the line (the arm's error) is followed. Returns
+    the edge point (world) and q."""
     q_box = [q]
     thick = b.panel.thickness_mm * 1e-3
-    z_face = [None]            # the face height on this probe line, once it is known
+    z_face = [0.0]             # the levelled face to begin with, then the face as read on this line
 
     def read(s):
         p = p0.copy()
@@ -148,34 +182,24 @@ def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
     def probe(s):
         hit, z = yield from read(s)
         if not on_face(z, z_face[0], thick):
-            if z is not None and z > z_face[0] + FACE_STEP_FRACTION * thick:
-                raise ProgramError(f"edge probe: a surface {1e3 * (z - z_face[0]):.1f} mm above the face near {p0} mm "
-                                   "(the face height on this line is not consistent)")
             return None
         if abs(z - z_face[0]) < FACE_TRACK_M:
             z_face[0] = z      # follow the face (its computed height drifts slowly along the line)
         return hit
 
-    # the face height: the highest of two readings inside the edge (the inner one may be on the
-    # fixture when the plate sits inwards; the deeper one only where the probe line is clear of holes)
+    # inwards from the drawing's edge (as far as the probe line is clear of holes) until the face
+    # answers, then outwards in bracket steps until it does not
     deeper = []
-    for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_SEARCH_MM + 0.01, EDGE_BRACKET_MM):
+    for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_WALK_MAX_MM + 0.01, EDGE_BRACKET_MM):
         p = p0.copy()
         p[axis] = s
         if clear_mask(b, p)[0]:
             deeper.append(float(s))
-    inside, hit_in = None, None
-    readings = []
-    for s in [inner_mm] + deeper:
-        hit, z = yield from read(s)
-        if z is not None:
-            readings.append((s, hit, z))
-        if len(readings) >= 2:
-            break
-    if readings:
-        z_face[0] = max(z for _, _, z in readings)
-        face = [(s, hit) for s, hit, z in readings if on_face(z, z_face[0], thick)]
-        inside, hit_in = min(face, key=lambda f: f[0])
+    inside = inner_mm
+    hit_in = yield from probe(inside)
+    while hit_in is None and deeper:
+        inside = deeper.pop(0)
+        hit_in = yield from probe(inside)
     outside = -EDGE_BRACKET_MM
     hit_out = (yield from probe(outside)) if hit_in is not None else None
     while hit_out is not None and outside > -EDGE_WALK_MAX_MM:
