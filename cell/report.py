@@ -98,6 +98,8 @@ def calibration_figures(truth, scenario, events) -> dict:
                               "rotation_error_deg": float(math.degrees(math.atan2(Rrel[1, 0] - Rrel[0, 1], Rrel[0, 0] + Rrel[1, 1])))})
     fig["offset"] = {"correction_mm": list(cal["offset_mm"]), "correction_flipped_mm": list(cal["offset_flipped_mm"]),
                      "check_residual_mm": cal["offset_check_mm"]}
+    if _last(events, "offset_check") is not None:    # the offset's verification (cell.steps.offset)
+        fig["offset"]["verification"] = {k: v for k, v in _last(events, "offset_check").items() if k != "type"}
     if _last(events, "offset_map") is not None:      # calibration.offset: map (cell.steps.offset)
         fig["offset_map"] = {k: v for k, v in _last(events, "offset_map").items() if k != "type"}
     return fig
