@@ -5,6 +5,11 @@ that leaves joints 1-5, and with them the arm's absolute error, untouched. The b
 mark on the coupon after a half turn; the camera, turned back, measures where the mark is: that
 residual (tool geometry) is the offset correction, in both camera orientations.
 
+Every cell (issue 15): the first, uncorrected mark of an orientation can land several mm off, so
+it is pressed well inside the coupon and found in the whole frame as the one new dark dot; the
+offset is then verified against the measured repeatability, re-calibrated by more presses if it
+misses, and a run whose offset cannot be verified stops before any screw (docs/sweep.md).
+
 That residual is not the same over the plate (issue 15): the arm's errors tilt joint 6 a little
 differently at every pose, and with ~8 mm of arm error the correction learnt at the coupon is
 off by ~0.05 mm at the plate's far end, nearly linearly in x. So the marks are pressed at a
