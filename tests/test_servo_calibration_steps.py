@@ -231,3 +231,48 @@ def test_press_spots_stay_on_the_coupon_clear_of_the_marker_and_of_every_earlier
         assert np.hypot(*(s - marker)) >= lay["marker_radius"] + offset.MARK_CLEARANCE_MM
         assert min(np.hypot(*(s - np.asarray(m))) for m in marks) >= offset.MARK_CLEARANCE_MM
         marks.append(s + [0.01, -0.01])
+
+
+def test_population_cell_33_is_framed_within_its_arm_error_on_the_station():
+    """Seed 33 of the population's draw (1.75 mm of arm error, plate 4.6 mm / 1.96 deg): before
+    this fix the framing stopped ("no plate edge within +-21 mm"), and a line-relative band alone
+    framed it 26.7 mm off at the worst hole (the fixture's edge). Expectation: through the nominal
+    kinematics a frame is off by about the arm's absolute error, so every hole within it + 1 mm."""
+    from cell import sweep
+    from cell.controller import Emit, Move
+    from cell.diagram import MakeCellDiagram, start_simulator
+    from cell.report import calibration_figures
+    from cell.scenario import load_scenario
+    from cell.station import sample_truth
+
+    base = load_scenario("fast")
+    cfg = sweep.population_configs(1, 33, 8.0, (5.0, 2.0))[0]
+    arm_base, poses = sweep.base_arm_errors(base), sweep.working_poses(base)
+
+    def measure(scale):
+        trial = sweep.config_scenario(base, cfg, 0.0)
+        trial.arm_errors = sweep.scaled_arm(arm_base, scale)
+        truth = sample_truth(trial)
+        return sweep.absolute_error_mm(truth.dh_nominal, truth.dh_true, poses)
+
+    scale, measured = sweep.calibrate_arm_scale(measure, cfg["arm_error_mm"])
+    scenario = sweep.config_scenario(base, cfg, 0.0)
+    scenario.arm_errors = sweep.scaled_arm(arm_base, scale)
+
+    def steps(b):
+        q = b.home_q()
+        yield Move(q)
+        yield from framing.three_point_framing(b, q)
+        yield Emit({"type": "framing", **b.k.framing})
+        yield Emit({"type": "done", "compute_s": b.compute_s})
+
+    cell = MakeCellDiagram(scenario, steps=steps)
+    sim = start_simulator(cell)
+    ctx = sim.get_mutable_context()
+    sim.Initialize()
+    port = cell.diagram.GetOutputPort("sim.scored_events")
+    while not any(e.get("type") in ("done", "error") for e in port.Eval(ctx)) and ctx.get_time() < 120.0:
+        sim.AdvanceTo(ctx.get_time() + 1.0)
+    events = list(port.Eval(ctx))
+    fe = calibration_figures(cell.truth, scenario, events)["frame_error"]
+    assert fe["hole_position_error_max_mm"] <= measured + 1.0, (measured, fe)
