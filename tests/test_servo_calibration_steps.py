@@ -85,6 +85,21 @@ def test_edge_found_by_the_step_in_range_where_the_levelled_band_saw_only_the_fi
     assert edge_W[2] * 1e3 == pytest.approx(2.2 + 0.02 * edge_mm, abs=0.05)     # on the face, not the fixture
 
 
+def test_a_grazing_return_at_the_edge_does_not_lower_the_edge_point(b, monkeypatch):
+    """The beam straddling the edge returns a height between face and fixture (seed 33: -1.3 to
+    -2.8 mm against a face at 0 and the fixture at -8); inside the half-step band it counts as the
+    face, but the edge point keeps the face's height, or the frame through it tilts (the `fast`
+    default was framed 0.7 deg off that way and its offset presses then missed the coupon)."""
+    world = line_world(2.67)
+
+    def z(s):
+        return 2.2 - 3.0 if 2.67 <= s < 2.67 + 0.3 else world(s)      # a 0.3 mm graze band
+
+    fake_laser(monkeypatch, z)
+    edge_W, _ = drive(framing.find_edge(b, RigidTransform(), np.array([0.0, 100.0]), 0, None))
+    assert edge_W[2] * 1e3 == pytest.approx(2.2 + 0.02 * 2.67, abs=0.05)
+
+
 def test_a_countersink_on_the_probe_line_is_refused_not_taken_for_the_edge(b, monkeypatch):
     fake_laser(monkeypatch, line_world(-20.0, hole=(-8.0, -4.0)))
     with pytest.raises(ProgramError, match="a hole, not the plate edge"):

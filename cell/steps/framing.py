@@ -172,6 +172,7 @@ def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
     q_box = [q]
     thick = b.panel.thickness_mm * 1e-3
     z_face = [0.0]             # the levelled face to begin with, then the face as read on this line
+    seen = [False]
 
     def read(s):
         p = p0.copy()
@@ -183,8 +184,9 @@ def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
         hit, z = yield from read(s)
         if not on_face(z, z_face[0], thick):
             return None
-        if abs(z - z_face[0]) < FACE_TRACK_M:
-            z_face[0] = z      # follow the face (its computed height drifts slowly along the line)
+        if not seen[0] or abs(z - z_face[0]) < FACE_TRACK_M:
+            z_face[0] = z      # the face as read here; then followed (it drifts slowly along the line)
+            seen[0] = True
         return hit
 
     # inwards from the drawing's edge (as far as the probe line is clear of holes) until the face
@@ -224,9 +226,13 @@ def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
     if on_face(z, z_face[0], thick):
         raise ProgramError(f"edge probe: the face answers {beyond:.1f} mm beyond the step found near {p0} mm "
                            "(a hole, not the plate edge)")
-    # the edge lies between the last return and the first no-return: step half the gap out
+    # the edge lies between the last return and the first no-return: step half the gap out. The
+    # last return may graze the edge (a height between the face and the fixture, still within the
+    # half-step band): the edge point takes the face's height read on this line, or it would tilt
+    # the frame by as much as that graze over the distance between the frame's points
     step = np.zeros(3)
     step[axis] = -0.5 * (inside - outside) * 1e-3
+    step[2] = z_face[0] - face_height(X_WF, hit_in)
     return hit_in + X_WF.rotation().matrix() @ step, q_box[0]
 
 
