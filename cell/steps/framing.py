@@ -19,8 +19,8 @@ from ..controller import LaserReading, Move
 from .base import ProgramBase, ProgramError
 
 EDGE_BRACKET_MM = 7.0        # edge probes start +- this around the drawing's edge ...
-EDGE_SEARCH_MM = 21.0        # ... and widen in bracket steps up to this (arm + placement error) ...
-EDGE_WALK_MAX_MM = 45.0      # ... and outwards while the face still answers, up to this: the placement's
+EDGE_SEARCH_MM = 21.0        # ... the probe line is chosen clear of holes this far outside the edge ...
+EDGE_WALK_MAX_MM = 45.0      # ... and the bracket walks in and out in bracket steps up to this: the placement's
                              # yaw is about corner a, so at x = 400 mm 2 deg alone moves the y = 0 edge 14 mm
 EDGE_RESOLUTION_MM = 0.01
 PLANE_INSET_MM = 12.0
