@@ -19,12 +19,17 @@ from ..controller import LaserReading, Move
 from .base import ProgramBase, ProgramError
 
 EDGE_BRACKET_MM = 7.0        # edge probes start +- this around the drawing's edge ...
-EDGE_SEARCH_MM = 21.0        # ... and widen in bracket steps up to this (arm + placement error)
+EDGE_SEARCH_MM = 21.0        # ... the probe line is chosen clear of holes this far outside the edge ...
+EDGE_WALK_MAX_MM = 45.0      # ... and the bracket walks in and out in bracket steps up to this: the placement's
+                             # yaw is about corner a, so at x = 400 mm 2 deg alone moves the y = 0 edge 14 mm
 EDGE_RESOLUTION_MM = 0.01
 PLANE_INSET_MM = 12.0
+PLANE_STEP_IN_MM = 10.0      # a levelling point found off the face moves this far inwards per try ...
+PLANE_STEPS_IN = 3           # ... at most this often (30 mm: 2 deg of yaw at 450 mm + placement + arm)
 LASER_CLEARANCE_MM = 2.5     # probe points keep this far from any countersink
-FACE_BAND_M = 1.5e-3         # a laser return within this of the levelled face is "on the face" (the
-                             # nominal model's height error varies by tenths of a mm over the plate)
+FACE_STEP_FRACTION = 0.5     # off the face the beam drops by the plate's thickness (onto the fixture):
+                             # a return less than half of that below the local face height is "on the face"
+FACE_TRACK_M = 1.0e-3        # ... and one this close to it also updates that height (not a grazing return)
 
 
 def clear_mask(b: ProgramBase, P, margin_mm=LASER_CLEARANCE_MM):
@@ -75,9 +80,48 @@ def laser_at(b: ProgramBase, X_WF, p_F_mm, q_seed):
     return T[:3, 3] + r * T[:3, 2], q
 
 
-def on_face(X_WF, hit):
-    """A return from the working face (not the plate's side, grazed at the edge)."""
-    return hit is not None and abs((X_WF.inverse() @ hit)[2]) < FACE_BAND_M
+def face_height(X_WF, hit) -> float | None:
+    """The height of a laser return along the frame estimate's normal (m), None for no return."""
+    return None if hit is None else float((X_WF.inverse() @ hit)[2])
+
+
+def on_face(z, z_face, thickness_m) -> bool:
+    """A return from the working face, judged as a *step in range*: off the face the beam drops by
+    the plate's thickness onto the fixture, so a return within half of that of the face height
+    ``z_face`` is on it. The old absolute band (1.5 mm about the levelled frame) was narrower than
+    what a levelling point on the fixture did to the frame (docs/sweep.md)."""
+    return z is not None and z_face is not None and abs(z - z_face) < FACE_STEP_FRACTION * thickness_m
+
+
+def plane_points_on_face(b: ProgramBase, X, pts, hits, q):
+    """The levelling's points must be on the face: with the plate yawed about corner a, a point
+    12 mm inside the drawing's edge can lie on the fixture, a plate thickness lower, and the
+    plane through it is then tilted by degrees (docs/sweep.md). Nothing near the plate is above
+    its face, so a reading more than half the thickness below the highest of the three is off
+    it: that point is moved inwards (diagonally at a corner) in PLANE_STEP_IN_MM steps until it reads
+    the face; if it never does, the framing is refused."""
+    thick = b.panel.thickness_mm * 1e-3
+    W, H = b.panel.width_mm, b.panel.height_mm
+    start = [np.asarray(p, float) for p in pts]
+    pts, hits = list(pts), list(hits)
+    z = [face_height(X, h) for h in hits]
+    steps = [0] * len(pts)
+
+    def low():       # the first point off the face, or None (a point moved up may raise the top)
+        return next((i for i, zi in enumerate(z) if max(z) - zi >= FACE_STEP_FRACTION * thick), None)
+
+    while (i := low()) is not None:
+        steps[i] += 1
+        if steps[i] > PLANE_STEPS_IN:
+            raise ProgramError(f"three-point framing: the reading near {np.round(start[i], 1).tolist()} mm stays "
+                               f"{1e3 * (max(z) - z[i]):.1f} mm below the face {PLANE_STEPS_IN * PLANE_STEP_IN_MM:g} mm inwards")
+        d = np.sign(np.array([W / 2, H / 2]) - start[i])      # inwards across both nearby edges
+        pts[i] = clear_point_near(b, start[i] + steps[i] * PLANE_STEP_IN_MM * d / np.linalg.norm(d))
+        hits[i], q = yield from laser_at(b, X, pts[i], q)
+        if hits[i] is None:
+            raise ProgramError(f"three-point framing: no laser return at {pts[i]} mm")
+        z[i] = face_height(X, hits[i])
+    return pts, hits, q
 
 
 def level(b: ProgramBase, q):
@@ -98,6 +142,8 @@ def level(b: ProgramBase, q):
             if hit is None:
                 raise ProgramError(f"three-point framing: no laser return at {p} mm")
             P.append(hit)
+        if it == 0:
+            plane_pts, P, q = yield from plane_points_on_face(b, X, plane_pts, P, q)
         P = np.array(P)
         n = np.cross(P[1] - P[0], P[2] - P[0])
         n /= np.linalg.norm(n) * np.sign(n[2])
@@ -117,38 +163,54 @@ def level(b: ProgramBase, q):
 
 
 def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
-    """Bisection across an edge (``axis`` 1: the y = 0 edge, 0: the x = 0 edge) by laser
-    return from the face (on the plate) / no return or a return from below the face (off
-    it, or grazing its side). Returns the edge point (world) and q."""
+    """Bisection across an edge (``axis`` 1: the y = 0 edge, 0: the x = 0 edge) by the laser's
+    *step in range*: off the plate the beam drops by the plate's thickness onto the fixture (or
+    returns nothing). A reading is on the face within half that step of the face height: the
+    levelled face to begin with, then the face as read on the same probe line (``on_face``), so
+    the slow drift of the computed height along the line (the arm's error) is followed. Returns
+    the edge point (world) and q."""
     q_box = [q]
+    thick = b.panel.thickness_mm * 1e-3
+    z_face = [0.0]             # the levelled face to begin with, then the face as read on this line
+    seen = [False]
 
-    def probe(s):
+    def read(s):
         p = p0.copy()
         p[axis] = s
         hit, q_box[0] = yield from laser_at(b, X_WF, p, q_box[0])
-        return hit if on_face(X_WF, hit) else None
+        return hit, face_height(X_WF, hit)
 
-    # bracket the edge: inwards (as far as the probe line is clear of holes) until the face
+    def probe(s):
+        hit, z = yield from read(s)
+        if not on_face(z, z_face[0], thick):
+            return None
+        if not seen[0] or abs(z - z_face[0]) < FACE_TRACK_M:
+            z_face[0] = z      # the face as read here; then followed (it drifts slowly along the line)
+            seen[0] = True
+        return hit
+
+    # inwards from the drawing's edge (as far as the probe line is clear of holes) until the face
     # answers, then outwards in bracket steps until it does not
-    inside = inner_mm
-    hit_in = yield from probe(inside)
-    steps = []
-    for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_SEARCH_MM + 0.01, EDGE_BRACKET_MM):
+    deeper = []
+    for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_WALK_MAX_MM + 0.01, EDGE_BRACKET_MM):
         p = p0.copy()
         p[axis] = s
         if clear_mask(b, p)[0]:
-            steps.append(s)
-    while hit_in is None and steps:
-        inside = steps.pop(0)
+            deeper.append(float(s))
+    inside = inner_mm
+    hit_in = yield from probe(inside)
+    while hit_in is None and deeper:
+        inside = deeper.pop(0)
         hit_in = yield from probe(inside)
     outside = -EDGE_BRACKET_MM
-    hit_out = yield from probe(outside)
-    while hit_out is not None and outside > -EDGE_SEARCH_MM:
+    hit_out = (yield from probe(outside)) if hit_in is not None else None
+    while hit_out is not None and outside > -EDGE_WALK_MAX_MM:
         inside, hit_in = outside, hit_out
         outside -= EDGE_BRACKET_MM
         hit_out = yield from probe(outside)
     if hit_in is None or hit_out is not None:
-        raise ProgramError(f"edge probe: no plate edge within +-{EDGE_SEARCH_MM} mm of {p0} mm (check the plate placement)")
+        raise ProgramError(f"edge probe: no plate edge within +-{EDGE_SEARCH_MM} mm (outwards {EDGE_WALK_MAX_MM}) of {p0} mm "
+                           "(check the plate placement)")
     while inside - outside > EDGE_RESOLUTION_MM:
         mid = 0.5 * (inside + outside)
         hit = yield from probe(mid)
@@ -156,9 +218,21 @@ def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
             inside, hit_in = mid, hit
         else:
             outside = mid
-    # the edge lies between the last return and the first no-return: step half the gap out
+    # a hole's countersink also drops the beam (the placement can slide holes onto the probe line):
+    # beyond a true edge the face stays silent for more than the widest countersink; if it answers
+    # again, the step was a hole and the framing is refused, never guessed
+    beyond = max((h.countersink_mm for h in b.panel.holes), default=0.0) + 1.0
+    hit, z = yield from read(outside - beyond)
+    if on_face(z, z_face[0], thick):
+        raise ProgramError(f"edge probe: the face answers {beyond:.1f} mm beyond the step found near {p0} mm "
+                           "(a hole, not the plate edge)")
+    # the edge lies between the last return and the first no-return: step half the gap out. The
+    # last return may graze the edge (a height between the face and the fixture, still within the
+    # half-step band): the edge point takes the face's height read on this line, or it would tilt
+    # the frame by as much as that graze over the distance between the frame's points
     step = np.zeros(3)
     step[axis] = -0.5 * (inside - outside) * 1e-3
+    step[2] = z_face[0] - face_height(X_WF, hit_in)
     return hit_in + X_WF.rotation().matrix() @ step, q_box[0]
 
 

@@ -5,6 +5,11 @@ that leaves joints 1-5, and with them the arm's absolute error, untouched. The b
 mark on the coupon after a half turn; the camera, turned back, measures where the mark is: that
 residual (tool geometry) is the offset correction, in both camera orientations.
 
+Every cell (issue 15): the first, uncorrected mark of an orientation can land several mm off, so
+it is pressed well inside the coupon and found in the whole frame as the one new dark dot; the
+offset is then verified against the measured repeatability, re-calibrated by more presses if it
+misses, and a run whose offset cannot be verified stops before any screw (docs/sweep.md).
+
 That residual is not the same over the plate (issue 15): the arm's errors tilt joint 6 a little
 differently at every pose, and with ~8 mm of arm error the correction learnt at the coupon is
 off by ~0.05 mm at the plate's far end, nearly linearly in x. So the marks are pressed at a
@@ -16,14 +21,27 @@ from __future__ import annotations
 
 import numpy as np
 
+from perception.marker import MarkerNotFoundError, find_new_dot
 from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
 from .base import ProgramBase, ProgramError, flip_j6, offset_at  # noqa: F401 (offset_at re-exported)
+from .positioning import to_orient
 
 MARK_DISC_MM = 0.8
-OFFSET_PRESSES = 4           # marks per camera orientation
-MARK_SPACING_MM = 8.0        # between marks on the coupon
+OFFSET_PRESSES = 4           # marks per camera orientation (the first one uncorrected)
+OFFSET_MAX_PRESSES = 8       # ... at most, when the check asks for a re-calibration
+OFFSET_CHECK_SIGMAS = 3.5    # a verified press lands within this many sigma of the repeatability
+OFFSET_FINE_SEARCH_MM = 1.5  # a corrected press's mark is looked for this close to the servo pixel
+MARK_SPACING_MM = 8.0        # between marks on the far coupon
+COARSE_SPOT_MM = {1: (8.0, 3.0), -1: (-8.0, 3.0)}   # first press of each orientation, from the press point:
+                             # >= 10 mm inside every coupon edge and from the marker, so an uncorrected
+                             # mark (several mm off at large arm errors) still lands on the white coupon
+COARSE_RETRY_SPOT_MM = (0.0, 4.0)   # ... and where it is pressed again if its mark is not seen (the middle:
+                             # 18 mm from the sides, 13 mm from the bottom, 11 mm from the marker's edge)
+SPOT_GRID_MM = 4.0           # later presses on this grid ...
+SPOT_EDGE_MM = 3.0           # ... this far inside the coupon's edges ...
+MARK_CLEARANCE_MM = 4.0      # ... and this far from every mark already there (and the printed marker's edge)
 PRESS_DWELL_S = 0.15         # the bit rests on the coupon
 FAR_PRESSES = 2              # marks per orientation at the far coupon (each starts from the near estimate)
 FAR_SEARCH_MM = 1.5          # a far mark is looked for this close to the servo pixel
@@ -43,39 +61,134 @@ def press_mark(b: ProgramBase, p_F, correction_mm):
     return q_c
 
 
+def check_tolerance_mm(b: ProgramBase, n_fine: int) -> float:
+    """How far a press made with a verified offset may land from the servo pixel: the press's own
+    scatter and the estimate's (the mean of ``n_fine`` presses), OFFSET_CHECK_SIGMAS deep. The
+    scatter per axis is the larger of the arm's datasheet repeatability (3 sigma) and what this
+    cell measured: the nine-point fit's residual (camera stops and detection, per axis)."""
+    sigma = b.cfg.repeatability_mm / 3.0
+    aff = b.k.affine
+    if aff is not None and np.isfinite(getattr(aff, "rms_mm", np.nan)):
+        sigma = max(sigma, float(aff.rms_mm) / np.sqrt(2.0))
+    return OFFSET_CHECK_SIGMAS * sigma * float(np.sqrt(1.0 + 1.0 / max(n_fine, 1)))
+
+
+def free_spots(b: ProgramBase, marks, near):
+    """Press spots on the coupon (mm, {F}), nearest ``near`` first: a SPOT_GRID_MM grid at least
+    SPOT_EDGE_MM inside the coupon's edges, clear of the printed marker, and at least
+    MARK_CLEARANCE_MM from every mark already pressed (``marks``, where they were measured), so
+    the small search about the servo pixel never holds an old mark."""
+    from ..station import coupon_layout_F
+
+    c = b.coupon_F("centre")
+    half = coupon_layout_F(b.panel)["half"] - SPOT_EDGE_MM
+    marker = b.coupon_F("marker")
+    r_marker = coupon_layout_F(b.panel)["marker_radius"] + MARK_CLEARANCE_MM
+    g = np.arange(-half, half + 1e-9, SPOT_GRID_MM)
+    P = np.array([[c[0] + x, c[1] + y] for y in g for x in g])
+    ok = np.hypot(*(P - marker).T) >= r_marker
+    for m in marks:
+        ok &= np.hypot(*(P - np.asarray(m)).T) >= MARK_CLEARANCE_MM
+    P = P[ok]
+    return P[np.argsort(np.hypot(*(P - np.asarray(near)).T), kind="stable")]
+
+
+def coarse_mark(b: ProgramBase, spot):
+    """The first press of an orientation, uncorrected: its mark lands within the tool's build
+    tolerance and the J6 half-turn residual, several mm at large arm errors, so it is looked for in
+    the whole frame as the one dark dot that was not there before the press (``find_new_dot``:
+    earlier marks cancel, two new dots are refused). Returns its pixel."""
+    q_c = yield from b.camera_q(spot)
+    yield Move(q_c, label="offset")
+    before = yield from b.photo("offset (before the press)")
+    yield from press_mark(b, spot, np.zeros(2))
+    after = yield from b.photo("offset")
+    r = 0.5 * MARK_DISC_MM / b.mm_per_px_nominal
+    try:
+        rc0 = find_new_dot(before, after, r)
+    except MarkerNotFoundError as e:
+        raise ProgramError(f"offset calibration: no dark {MARK_DISC_MM} mm disc found in the frame ({e})") from None
+    rc = yield from b.find_dot(after, MARK_DISC_MM, "offset calibration", search=(rc0[0], rc0[1], 3.0 * r + 6.0))
+    return rc
+
+
 def offset_calibration(b: ProgramBase):
     """Mark-and-look, in both camera orientations (the offset move is a J6 half turn from
-    either): press a mark, turn back, measure it. Every approach scatters by the arm's
-    repeatability, so OFFSET_PRESSES marks are pressed per orientation, each with the
-    correction learnt so far (it must land on the servo pixel; what it misses by refines the
-    estimate), and the estimates are averaged. ``offset_check_mm`` is the largest miss of a
-    corrected press. Sets ``b.k.offset_mm``, ``offset_flipped_mm``, ``offset_check_mm``."""
+    either): press a mark, turn back, measure it. The first press of an orientation is uncorrected
+    (``coarse_mark``); every later one is corrected by the estimate so far and must land on the
+    servo pixel: what it misses by refines the estimate. The coarse mark only seeds the second
+    press: a shift of several mm commanded through the nominal kinematics lands off by a fraction
+    of a per cent of it, so its estimate is biased; the offset is the mean of the corrected presses.
+
+    It is verified: a press corrected by that mean must land within ``check_tolerance_mm`` (the
+    measured repeatability). If it does not, more presses re-calibrate it, up to
+    OFFSET_MAX_PRESSES; an offset still not verified stops the run (nothing is screwed with it).
+    ``offset_check_mm`` is the largest miss of the last verifying press of each orientation. Sets
+    ``b.k.offset_mm``, ``offset_flipped_mm``, ``offset_check_mm``."""
     if b.cfg.offset == "nominal":
         return
     p = b.coupon_F("press")
-    misses = []
-    for orient, row in ((1, 0.0), (-1, MARK_SPACING_MM)):
+    checks, extra, coarse_mm, shift_err_mm = [], 0, [], []
+    refused = ProgramError("offset calibration: no free spot for the first press")
+    marks = []                      # where the marks pressed so far were measured (mm, {F})
+    for orient in (1, -1):
         b.orient = orient
-        estimates = []
-        for k in range(OFFSET_PRESSES):
-            spot = p + np.array([MARK_SPACING_MM * (k - (OFFSET_PRESSES - 1) / 2), row])
-            correction = np.mean(estimates, axis=0) if estimates else np.zeros(2)
-            yield from press_mark(b, spot, correction)
+        # spots and marks are kept as the calibrated camera measures them (the coupon's own
+        # frame); the half-turned camera sees them the half-turn residual apart (``to_orient``)
+        rc = None
+        for spot in (p + np.asarray(COARSE_SPOT_MM[orient]), p + np.asarray(COARSE_RETRY_SPOT_MM)):
+            if marks and min(np.hypot(*(spot - m)) for m in marks) < MARK_CLEARANCE_MM:
+                continue
+            try:
+                rc = yield from coarse_mark(b, to_orient(b, spot, 1, orient))
+                break
+            except ProgramError as e:    # landed off the white coupon (or on the marker): once more,
+                refused = e              # from the coupon's middle -- a new press, never a guess
+                b.log(f"{e}: pressing again from the coupon's middle")
+        if rc is None:
+            b.orient = 1
+            raise refused
+        coarse = b.eq10(rc)
+        marks.append(spot + coarse)
+        coarse_mm.append(float(np.hypot(*coarse)))
+        fine, miss_last, tol = [], None, None
+        for k in range(1, OFFSET_MAX_PRESSES):
+            free = free_spots(b, marks, spot)
+            if not len(free):
+                b.orient = 1
+                raise ProgramError("offset calibration: no free spot left on the coupon")
+            correction = np.mean(fine, axis=0) if fine else coarse
+            yield from press_mark(b, to_orient(b, free[0], 1, orient), correction)
             img = yield from b.photo("offset")
-            # the first mark of an orientation lands within the tool's build tolerance
-            # (a few mm when the last link's twist is off); later ones on the servo pixel
-            half = (0.75 * MARK_SPACING_MM if not estimates else 1.5) / b.mm_per_px_nominal
+            half = OFFSET_FINE_SEARCH_MM / b.mm_per_px_nominal
             rc = yield from b.find_dot(img, MARK_DISC_MM, "offset calibration", search=(b.centre[0], b.centre[1], half))
             miss = b.eq10(rc)
-            if estimates:
-                misses.append(float(np.hypot(*miss)))
-            estimates.append(correction + miss)
+            marks.append(free[0] + miss)
+            if not fine:                  # corrected by the coarse mark: the commanded shift's own error
+                shift_err_mm.append(float(np.hypot(*miss)))
+            if fine:                      # a press made with a fine estimate: the check
+                tol = check_tolerance_mm(b, len(fine))
+                miss_last = float(np.hypot(*miss))
+            fine.append(correction + miss)
+            if miss_last is not None and k + 1 >= OFFSET_PRESSES and miss_last <= tol:
+                break
+        extra += max(0, k + 1 - OFFSET_PRESSES)
+        if miss_last is None or miss_last > tol:
+            b.orient = 1
+            raise ProgramError(f"offset calibration: not verified within {tol:.3f} mm after {k + 1} presses "
+                               f"(camera orientation {orient:+d}: the last corrected press missed by {miss_last:.3f} mm)")
+        checks.append(miss_last)
         if orient > 0:
-            b.k.offset_mm = np.mean(estimates, axis=0)
+            b.k.offset_mm = np.mean(fine, axis=0)
         else:
-            b.k.offset_flipped_mm = np.mean(estimates, axis=0)
+            b.k.offset_flipped_mm = np.mean(fine, axis=0)
     b.orient = 1
-    b.k.offset_check_mm = max(misses) if misses else float("nan")
+    b.k.offset_check_mm = max(checks)
+    b.k.offset_check_tol_mm = tol
+    if extra:
+        b.log(f"offset calibration: re-calibrated with {extra} more press(es) to verify it within {tol:.3f} mm")
+    yield Emit({"type": "offset_check", "check_mm": b.k.offset_check_mm, "tolerance_mm": tol, "extra_presses": extra,
+                "coarse_mm": coarse_mm, "shift_error_mm": shift_err_mm})
     if b.cfg.offset != "map":
         return
     try:
