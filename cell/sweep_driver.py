@@ -17,7 +17,9 @@ from __future__ import annotations
 import copy
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -150,6 +152,19 @@ def _line(k, total, res, el, eta, running):
             + f"  {el:.0f}s elapsed, ETA {eta}, {running} running{flag}")
 
 
+def _terminate_as_interrupt():
+    """SIGTERM (a batch scheduler, ``kill``, a container stop) ends a sweep as Ctrl-C does: the
+    running tasks are cancelled and every finished configuration stays recorded. Returns the
+    handler to restore (None when not on the main thread, where no handler can be set)."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def _raise(signum, frame):
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, _raise)
+
+
 def run(args) -> int:
     from pydrake.common.yaml import yaml_dump_typed
 
@@ -223,6 +238,7 @@ def run(args) -> int:
     pending, failed = {}, []
     t0, last_note, n_new = time.perf_counter(), time.perf_counter(), 0
     queue = list(todo)
+    previous_term = _terminate_as_interrupt()
     try:
         while queue or pending:
             while queue and len(pending) < engine.workers:
@@ -271,6 +287,9 @@ def run(args) -> int:
             engine.cancel(list(pending))
             engine.shutdown()
         raise
+    finally:
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
     journal.close()
     if engine:
         engine.shutdown()

@@ -343,3 +343,23 @@ def test_population_flags_are_checked(tmp_path, capsys):
         assert main(["sweep", *argv, "--out", str(tmp_path / "s")]) == 2
         err = capsys.readouterr().err
         assert err.startswith("screwcell: error:") and field in err and len(err.strip().splitlines()) == 1
+
+
+def test_sigterm_ends_a_sweep_as_ctrl_c_does():
+    """A batch scheduler's SIGTERM must reach the sweep's KeyboardInterrupt path (cancel the
+    running tasks, keep every finished configuration) and the old handler comes back after."""
+    import os
+    import signal
+
+    from cell.sweep_driver import _terminate_as_interrupt
+
+    before = signal.getsignal(signal.SIGTERM)
+    previous = _terminate_as_interrupt()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):      # the handler runs between bytecodes
+                pass
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert signal.getsignal(signal.SIGTERM) is before
