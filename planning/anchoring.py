@@ -16,6 +16,15 @@ Otherwise the first screw is the one the board holds (M / hold below ``RISK_RATI
 the tour, the second the farthest from it that holds, and then the tour, deferring any hole that
 may turn the board until more screws hold it. It reports what the order buys (predicted slips, worst torque-to-hold ratio) and costs
 (extra travel and time against the base order), both for the base order and for its own.
+
+Moving the anchors out of their places in the tour shifts every hole between their old places
+by one or two positions, and with one hole per J6 half turn the camera orientation alternates
+hole by hole: a one-place shift flips the half-turn parity of that whole stretch (on the paper
+plate at mu 0.05, 17 holes at 6.6 s instead of 4.8 s, +21 s against a travel estimate of
++0.34 s). Given the cycle-time model's own order cost (``order_cost_s``, e.g.
+``loose_order_cost`` on the plan's tables), the holes after the anchors are therefore
+re-planned on that cost once the prefix locks the board (``locked_prefix``: the holding couple
+only grows with more screws tight, so any order of the rest is then as safe as the naive one).
 """
 from __future__ import annotations
 
@@ -127,14 +136,60 @@ def board_can_move(ratios, keep_below: float = KEEP_RATIO) -> bool:
     return bool(len(ratios)) and max(ratios) >= keep_below
 
 
+def loose_order_cost(tables: dict, photo_of, order) -> float:
+    """The cycle-time model's order-dependent seconds of ``order`` (hole indices) as the loose
+    board runs it (``tables``: ``Plan.order_tables``, ``planning.cycle_order.travel_costs``):
+    one hole per J6 half turn, the camera orientation alternating hole by hole from +1, and a
+    sub-area photo at every visit of a photo (``photo_of``: index -> photo; the loose cell
+    re-photographs when it comes back, the board may have moved since)."""
+    hop, via, sh, sv = tables["hop"], tables["via"], tables["start_hop"], tables["start_via"]
+    t, o, prev = 0.0, 1, None
+    for j in order:
+        if prev is None:
+            t += sv[j]
+        else:
+            t += (via if photo_of[j] != photo_of[prev] else hop)[o][prev, j]
+        prev, o = j, -o
+    return float(t)
+
+
+def locked_prefix(model: BoardModel, xy_m, sizes, order) -> int:
+    """The shortest prefix of ``order`` (at least its two anchors) after which every remaining
+    screw is below ``RISK_RATIO`` of its holding couple with only the prefix tight; len(order)
+    if none. The couple only grows with more screws tight (more terms in the Fermat-Weber sum,
+    more torsional grip), so the rest may then go in any order."""
+    for m in range(min(2, len(order)), len(order) + 1):
+        pinned = list(order[:m])
+        if all(model.torque_Nm[sizes[k]] < RISK_RATIO * holding_couple_Nm(model, xy_m, sizes, k, pinned)[0]
+               for k in order[m:]):
+            return m
+    return len(order)
+
+
+def replan_rest(order, m: int, order_cost_s, iterations: int | None = None, seed: int = 0):
+    """``order`` with its first ``m`` holes kept and the rest re-ordered by the cycle-time
+    model's local search (``planning.cycle_order.optimise_order``: fixed budget, deterministic)
+    on ``order_cost_s`` of the whole order; never costlier than ``order`` by that cost."""
+    from .cycle_order import optimise_order
+
+    prefix, rest = list(order[:m]), list(order[m:])
+    n = len(rest)
+    budget = iterations if iterations is not None else min(20000, 60 * n * n)
+    best, _ = optimise_order(None, None, None, rest, None, None, iterations=budget, seed=seed,
+                             cost_fn=lambda r: order_cost_s(prefix + list(r)))
+    return prefix + list(best), budget
+
+
 def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=None, lookahead: int = 0,
-                   keep_below: float = KEEP_RATIO) -> AnchorPlan:
+                   keep_below: float = KEEP_RATIO, order_cost_s=None, replan_iterations: int | None = None) -> AnchorPlan:
     """The pinning-aware order of ``base_order`` (ids). The base order (the cycle-optimal tour)
     is kept as it is when the board cannot move in it (``board_can_move``: every torque below
     ``keep_below`` of its holding couple); otherwise anchors are chosen with the margin
     ``RISK_RATIO``. ``photo_of`` (id -> photo index), if given, counts the extra photo visits
     in the time cost. ``lookahead`` bounds how far a hole predicted to slip may be deferred
-    (0: any distance)."""
+    (0: any distance). ``order_cost_s`` (hole indices -> s), the cycle-time model's order cost:
+    the holes after the locking prefix are re-planned on it (``replan_rest``) and the report's
+    ``cycle_model`` gives the base, naive-insertion and re-planned orders' predicted seconds."""
     index = {h: i for i, h in enumerate(ids)}
     base = [index[h] for h in base_order]
     xy_mm = np.asarray(xy_mm, float).reshape(-1, 2)
@@ -163,6 +218,18 @@ def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=No
             pick = next((k for k in rest[:limit] if ratio(k, order) < RISK_RATIO), rest[0])
             order.append(pick)
             rest.remove(pick)
+    naive, cycle = list(order), None
+    if order_cost_s is not None:
+        base_s, naive_s = order_cost_s(base), order_cost_s(naive)
+        m, budget = len(order), 0
+        if order != list(base):
+            m = locked_prefix(model, xy, sizes, order)
+            if m < len(order) - 1:
+                order, budget = replan_rest(order, m, order_cost_s, replan_iterations)
+        anchored_s = order_cost_s(order)
+        cycle = {"base_s": base_s, "naive_s": naive_s, "anchored_s": anchored_s, "extra_s": anchored_s - base_s,
+                 "naive_extra_s": naive_s - base_s, "locked_prefix": m, "replanned": order != naive,
+                 "iterations": budget, "naive_order": [ids[k] for k in naive]}
     report = {"base_can_move": board_can_move(base_ratios, keep_below), "kept_base": order == list(base),
               "keep_below": float(keep_below),
               "base": _cost(model, xy, xy_mm, sizes, base, photo_of, ids),
@@ -170,7 +237,9 @@ def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=No
               "anchors": [ids[order[0]], ids[order[1]]] if len(order) > 1 else [ids[order[0]]]}
     b, a = report["base"], report["anchored"]
     report["extra_travel_mm"] = a["travel_mm"] - b["travel_mm"]
-    report["extra_time_s"] = a["time_s"] - b["time_s"]
+    report["extra_time_s"] = a["time_s"] - b["time_s"]       # the travel estimate (TRAVEL_MM_PER_S, PHOTO_VISIT_S)
+    report["cycle_model"] = cycle                            # the cycle-time model's (None without order_cost_s)
+    report["predicted_extra_cycle_s"] = None if cycle is None else cycle["extra_s"]
     return AnchorPlan([ids[k] for k in order], report)
 
 

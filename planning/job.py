@@ -33,6 +33,8 @@ class Plan:
     baseline_sequence: list = field(default_factory=list)
     timing_s: dict = field(default_factory=dict)
     predicted: dict = field(default_factory=dict)   # "plan", "paper": planning.cycle_time.Prediction (with ``cycle``)
+    order_tables: dict = field(default_factory=dict)  # the optimised order's cost tables (with ``cycle``): hop, via,
+                                                      # start_hop, start_via, photo_of, batch (planning.cycle_order)
 
     @property
     def reduction(self) -> float:
@@ -185,6 +187,7 @@ def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, c
 
     g_stops, g_photo_of = model(grid.photos)
     paper = predict_run(replace(cycle, process=PAPER), stops.home, g_stops, list(base.holes), g_photo_of)
+    order_tables = {}
     if sequence == "row":
         photos, order, photo_q, lay = grid.photos, list(base.holes), grid_q, grid
         pred = predict_run(cycle, stops.home, g_stops, order, g_photo_of)
@@ -205,6 +208,8 @@ def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, c
         photos, photo_q, lay = layout.photos, stops.photo, layout
         pred = predict_run(cycle, stops.home, hs, order, photo_of)
         g_photo_of = photo_of
+        order_tables = {"hop": hop, "via": via, "start_hop": sh, "start_via": sv, "photo_of": photo_of, "batch": k,
+                        "batch_tables": tables if k > 1 else None}
     first_need = []
     for i in order:
         k = g_photo_of[i] if sequence == "row" else photo_of[i]
@@ -217,4 +222,5 @@ def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, c
         hole_driver_q={ids[i]: stops.driver[i] for i in range(len(ids))}, home_q=stops.home,
         cycle_time_s=pred.total_s, baseline_cycle_time_s=paper.total_s, photos_lower_bound=layout.lower_bound,
         optimal=layout.optimal if sequence != "row" else False, layout=lay, baseline_layout=grid,
-        baseline_sequence=[ids[i] for i in base.holes], timing_s=t, predicted={"plan": pred, "paper": paper})
+        baseline_sequence=[ids[i] for i in base.holes], timing_s=t, predicted={"plan": pred, "paper": paper},
+        order_tables=order_tables)

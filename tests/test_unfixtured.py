@@ -359,3 +359,48 @@ def test_the_turn_rate_is_read_from_the_pose_tracks():
     recs = [{"plate_drift": {"track": [[0.0, 0, 0, 0.0], [0.1, 0, 0, -1.0], [0.3, 0, 0, -5.0]]}},
             {"plate_drift": {"track": [[5.0, 0, 0, -5.0]]}}, {"plate_drift": None}]
     assert max_turn_rate_deg_s(recs) == pytest.approx(20.0)
+
+
+def test_the_rest_is_replanned_on_the_cycle_model_when_the_anchors_flip_the_half_turn_parity():
+    """Six holes on a line through a 0.4 x 0.2 m board's centre, its 20 N weight on one point
+    there, the bit pressing 30 N: alone, a hole d from the centre is held by mu 20 N d = 4 d
+    N m (mu 0.2), so an M2 (0.35 N m) at d = 0.06 m slips (1.46) and at d = 0.18 m holds (0.49).
+    The tour B A C E G D starts at B (slips): A (the earliest that holds) goes first, D (the
+    farthest from A) second. The cycle model here: every move 1 s, +2 s when the camera's half
+    turn is not the one the hole has in the tour (orientation alternating hole by hole, +1 at the
+    first). Naive insertion A D B C E G puts A, C, E and G on the wrong half turn: 6 + 4 x 2 = 14 s
+    against the tour's 6 s. Once A and D are tight every hole holds, so the rest may go in any
+    order: on half turns + - + - three of B C E G want + and one -, so one stays wrong, and with
+    A: 6 + 2 x 2 = 10 s."""
+    from planning.anchoring import RISK_RATIO, BoardModel, anchored_order, locked_prefix, loose_order_cost, slip_ratios
+
+    x = {"A": 20.0, "B": 260.0, "C": 140.0, "D": 380.0, "E": 300.0, "G": 100.0}
+    ids, sizes = list(x), ["M2"] * len(x)
+    xy_mm = np.array([[x[h], 100.0] for h in ids])
+    model = BoardModel(width_m=0.4, height_m=0.2, weight_N=20.0, mu_static=0.2, press_force_N=30.0,
+                       torque_Nm={"M2": 0.35}, grip={"M2": (300.0, 0.3)}, cell_m=0.4)
+    tour = ["B", "A", "C", "E", "G", "D"]
+    want = {ids.index(h): (1 if n % 2 == 0 else -1) for n, h in enumerate(tour)}
+    pen = {o: np.array([0.0 if want[j] == o else 2.0 for j in range(len(ids))]) for o in (1, -1)}
+    hop = {o: np.ones((len(ids), len(ids))) + pen[o][None, :] for o in (1, -1)}
+    tables = {"hop": hop, "via": hop, "start_hop": 1.0 + pen[1], "start_via": 1.0 + pen[1]}
+    one_photo = {j: 0 for j in range(len(ids))}
+
+    def cost(order):
+        return loose_order_cost(tables, one_photo, order)
+
+    idx = [ids.index(h) for h in tour]
+    assert cost(idx) == pytest.approx(6.0)
+    plan = anchored_order(ids, xy_mm, sizes, tour, model, order_cost_s=cost)
+    cm = plan.report["cycle_model"]
+    assert cm["naive_order"] == ["A", "D", "B", "C", "E", "G"] and plan.order[:2] == ["A", "D"]
+    assert cm["base_s"] == pytest.approx(6.0) and cm["naive_s"] == pytest.approx(14.0)
+    assert cm["anchored_s"] == pytest.approx(10.0) and plan.report["predicted_extra_cycle_s"] == pytest.approx(4.0)
+    assert cm["locked_prefix"] == 2 == locked_prefix(model, xy_mm * 1e-3, sizes, [ids.index(h) for h in cm["naive_order"]])
+    assert cost([ids.index(h) for h in plan.order]) == pytest.approx(10.0) and cm["replanned"]
+    r = slip_ratios(model, xy_mm * 1e-3, sizes, [ids.index(h) for h in plan.order])
+    assert r[0] < RISK_RATIO and max(r[1:]) < RISK_RATIO                  # as safe as the naive order
+    # without the cycle model the naive order stays, and a kept tour costs nothing extra
+    assert anchored_order(ids, xy_mm, sizes, tour, model).order == cm["naive_order"]
+    ok = anchored_order(ids, xy_mm, sizes, ["A", "D", "B"], model, order_cost_s=cost)
+    assert ok.report["kept_base"] and ok.report["cycle_model"]["extra_s"] == 0.0

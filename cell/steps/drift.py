@@ -152,7 +152,17 @@ def screw_order(b: ProgramBase, plan, todo) -> tuple[list, dict]:
     if mode == "plan":
         return list(todo), {"mode": "plan"}
     photo_of = _photo_of(plan)
-    ap = anchored_order(ids, xy, [h.size for h in panel.holes], list(todo), anchor_model(panel, board), photo_of)
+    cost = None
+    tables = getattr(plan, "order_tables", None)
+    if tables and int(tables.get("batch", 1)) == 1:     # the cycle model's cost, as this cell runs the holes
+        from planning.anchoring import loose_order_cost
+
+        at = {i: photo_of[h] for i, h in enumerate(ids) if h in photo_of}
+
+        def cost(order):
+            return loose_order_cost(tables, at, order)
+    ap = anchored_order(ids, xy, [h.size for h in panel.holes], list(todo), anchor_model(panel, board), photo_of,
+                        order_cost_s=cost)
     return ap.order, {"mode": "anchored", **ap.report}
 
 
