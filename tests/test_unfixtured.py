@@ -404,3 +404,18 @@ def test_the_rest_is_replanned_on_the_cycle_model_when_the_anchors_flip_the_half
     assert anchored_order(ids, xy_mm, sizes, tour, model).order == cm["naive_order"]
     ok = anchored_order(ids, xy_mm, sizes, ["A", "D", "B"], model, order_cost_s=cost)
     assert ok.report["kept_base"] and ok.report["cycle_model"]["extra_s"] == 0.0
+
+
+def test_a_loose_board_keeps_one_hole_per_half_turn():
+    """``unfixtured`` derives ``process: fast`` from ``default``, which batches holes per J6
+    half turn on the fixtured plate; on the loose board the cell runs (and the plan's cycle
+    model costs) one hole per half turn, the process ``planning.anchoring.loose_order_cost``
+    assumes (orientation alternating hole by hole)."""
+    from cell.cycle_inputs import _cell_process
+    from cell.diagram import controller_config
+    from cell.scenario import load_scenario
+
+    loose, fixed = load_scenario("unfixtured"), load_scenario("default")
+    assert loose.process == fixed.process == "fast"
+    assert _cell_process(controller_config(fixed)).batch_holes > 1
+    assert _cell_process(controller_config(loose)).batch_holes == 1
