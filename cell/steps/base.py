@@ -368,3 +368,17 @@ def _shifted(det, origin):
     kw = {k: getattr(det, k) + (dr if "row" in k else dc) for k in
           ("row_px", "col_px", "bore_row_px", "bore_col_px", "countersink_row_px", "countersink_col_px") if k in names}
     return replace(det, **kw)
+
+
+def flip_shift(b: "ProgramBase") -> np.ndarray:
+    """The J6 half-turn residual measured at the nine-point step (mm; zero before it)."""
+    return np.asarray(getattr(b.k, "flip_shift_mm", np.zeros(2)), float)
+
+
+def to_orient(b: "ProgramBase", p, src: int, dst: int) -> np.ndarray:
+    """A position measured with the camera in orientation ``src``, as the camera in ``dst``
+    measures it (the half-turn residual apart)."""
+    p = np.asarray(p, float)
+    if src == dst:
+        return p
+    return p + flip_shift(b) if dst < 0 else p - flip_shift(b)

@@ -26,7 +26,7 @@ from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
 from .base import ProgramBase, ProgramError, flip_j6, offset_at  # noqa: F401 (offset_at re-exported)
-from .positioning import to_orient
+from .base import to_orient
 
 MARK_DISC_MM = 0.8
 OFFSET_PRESSES = 4           # marks per camera orientation (the first one uncorrected)

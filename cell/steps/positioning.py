@@ -26,7 +26,7 @@ import numpy as np
 from perception.registration import register_constellation, target_identity_check
 
 from ..controller import Move
-from .base import ProgramBase, _shifted
+from .base import ProgramBase, _shifted, flip_shift, to_orient  # noqa: F401  (flip_shift re-exported)
 
 SUBAREA_BOUND_MM = 7.5       # least bound of a sub-area photo (what the drawing may be off by)
 PRECISE_BOUND_MM = 2.0       # least bound of a precise photo, after the drawing offset found here
@@ -54,19 +54,6 @@ def servo_errors(b: ProgramBase) -> ServoErrors:
     if st is None:
         st = b._servo_errors = ServoErrors(drawing_mm=[float(np.hypot(*b.k.coupon_shift_mm))])
     return st
-
-
-def flip_shift(b: ProgramBase) -> np.ndarray:
-    return np.asarray(getattr(b.k, "flip_shift_mm", np.zeros(2)), float)
-
-
-def to_orient(b: ProgramBase, p, src: int, dst: int) -> np.ndarray:
-    """A position measured with the camera in orientation ``src``, as the camera in ``dst``
-    measures it (the half-turn residual apart)."""
-    p = np.asarray(p, float)
-    if src == dst:
-        return p
-    return p + flip_shift(b) if dst < 0 else p - flip_shift(b)
 
 
 def _retry(reg, bound_mm) -> bool:
