@@ -5,7 +5,11 @@ README's figures are for. Cost: about 90 s of CPU (measured: 81 s user + 8 s sys
 
 Bounds are the paper's targets, or 1.5x the level measured for this run (seed 1, commit
 fabda0b) where that is tighter: README `default` run, 30 holes, max 0.0294 mm; frame error
-1.858 mm / 0.157 deg; affine rms 0.0092 mm; offset check 0.020 mm.
+1.858 mm / 0.157 deg; affine rms 0.0092 mm; offset check 0.020 mm. The affine rms is bounded
+by the arm's repeatability instead (the scenario's 3-sigma scatter radius, 0.02 mm): nine
+repeatability-limited points cannot fit worse than that, and the framing of commit 831984e
+(levelling off the fixture refused, edges by the step in range) moved it to 0.0142 mm on this
+seed (frame 1.850 mm / 0.223 deg), with every hole's final error lower (README: max 0.026 mm).
 """
 import pytest
 
@@ -43,6 +47,6 @@ def test_calibration_within_its_bounds(run_10mp):
     report, _ = run_10mp
     cal = report["calibration"]
     assert cal["frame_error"]["origin_mm"] <= 2.8 and cal["frame_error"]["angle_deg"] <= 0.24
-    assert cal["affine"]["rms_mm"] <= 0.014
+    assert cal["affine"]["rms_mm"] <= load_scenario("default").arm_errors.repeatability_mm
     assert abs(cal["affine"]["scale_error_pct"]) <= 0.2 and abs(cal["affine"]["rotation_error_deg"]) <= 0.05
     assert cal["offset"]["check_residual_mm"] <= 0.031
