@@ -103,13 +103,8 @@ class CellProgram(ProgramBase):
             yield Emit({"type": "done", "compute_s": self.compute_s})
             return
         for hid in self.todo(plan):
-            pi = photo_of[hid]
-            carry = []
-            if pi not in views:
-                yield Phase("photo")
-                views[pi] = yield from subarea_photo(self, pi, plan.photos[pi].center_mm)
-                carry = views[pi].notes
-            rec = yield from self.work_hole(views[pi], hid, carry)
+            view, carry = yield from self._view(plan, views, photo_of[hid])
+            rec = yield from self.work_hole(view, hid, carry)
             yield Emit(rec)
         yield Emit({"type": "done", "compute_s": self.compute_s})
 
@@ -133,6 +128,15 @@ class CellProgram(ProgramBase):
                              sequence=self.cfg.sequence, photos_on_holes=self.cfg.proc.photos_on_holes, cycle=cycle)
         yield from self.compute("plan", self.lat.plan(len(self.panel.holes)))
         return self.k.plan
+
+    def _view(self, plan, views, pi):
+        """Sub-area photo ``pi``, taken on its first need; returns (view, the notes its taking
+        left, which go with the first hole recorded from it, else none)."""
+        if pi in views:
+            return views[pi], []
+        yield Phase("photo")
+        views[pi] = yield from subarea_photo(self, pi, plan.photos[pi].center_mm)
+        return views[pi], views[pi].notes
 
     def _record(self, view, hid, carry=()):
         hole = self.panel.hole(hid)
@@ -168,16 +172,11 @@ class CellProgram(ProgramBase):
         for b0 in range(0, len(todo), K):
             kept = []
             for hid in todo[b0:b0 + K]:
-                pi = photo_of[hid]
-                carry = []
-                if pi not in views:
-                    yield Phase("photo")
-                    views[pi] = yield from subarea_photo(self, pi, plan.photos[pi].center_mm)
-                    carry = views[pi].notes
-                hole, rec = self._record(views[pi], hid, carry)
+                view, carry = yield from self._view(plan, views, photo_of[hid])
+                hole, rec = self._record(view, hid, carry)
                 c0 = self.compute_s
                 yield Phase("approximate")
-                target = yield from approximate(self, views[pi], hole, rec)
+                target = yield from approximate(self, view, hole, rec)
                 q = None
                 if target is not None:
                     yield Phase("precise")
