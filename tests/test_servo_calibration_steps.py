@@ -15,33 +15,20 @@
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
 from cell.steps import framing, offset
-from cell.steps.base import ControllerConfig, ProgramBase, ProgramError
-from models.panel import load_panel
+from cell.steps.base import ProgramError
 from perception.marker import MarkerNotFoundError, find_dot_center, find_new_dot
+from step_helpers import COLS, ROWS, drive, fast_program
 
-ROOT = Path(__file__).resolve().parents[1]
-ROWS, COLS, FOCAL = 687, 916, 2142.857          # the `fast` camera
-
-
-def drive(gen):
-    try:
-        while True:
-            gen.send(None)
-    except StopIteration as e:
-        return e.value
 
 
 @pytest.fixture
 def b():
-    panel = load_panel(ROOT / "models" / "panels" / "paper_plate.yaml")
-    return ProgramBase(ControllerConfig(image_rows=ROWS, image_cols=COLS, focal_x_px=FOCAL), panel, RigidTransform())
+    return fast_program()
 
 
 def line_world(edge_mm, face_mm=2.2, drift_per_mm=0.02, hole=None, thickness_mm=8.0):

@@ -9,38 +9,22 @@ hole (taken after the offset move, camera half-turned) was refused every time (d
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
 
-from cell.steps.base import ControllerConfig, ProgramBase
 from cell.steps.positioning import PRECISE_BOUND_MM, ServoErrors, to_orient, widen
 from models.end_effector import WORKING_DISTANCE
-from models.panel import load_panel
 from models.screw_sizes import SCREW_SIZES
 from perception.calibration import nine_point_affine
 from perception.holes import DetectedHole
 from perception.registration import register_constellation, target_identity_check
-
-ROOT = Path(__file__).resolve().parents[1]
-ROWS, COLS, FOCAL = 687, 916, 2142.857          # the `fast` camera
-
-
-def drive(gen):
-    """Run a step generator whose actions need no answer (Compute only)."""
-    try:
-        while True:
-            gen.send(None)
-    except StopIteration as e:
-        return e.value
+from step_helpers import COLS, FOCAL, ROWS, drive, fast_program
 
 
 @pytest.fixture
 def program():
-    panel = load_panel(ROOT / "models" / "panels" / "paper_plate.yaml")
-    b = ProgramBase(ControllerConfig(image_rows=ROWS, image_cols=COLS, focal_x_px=FOCAL), panel, RigidTransform())
+    b = fast_program()
     s = WORKING_DISTANCE * 1e3 / FOCAL
     A = np.array([[0.0, -s], [s, 0.0]])                       # columns along X_F, rows along -Y_F
     centre = np.array(b.centre)
