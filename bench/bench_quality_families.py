@@ -61,7 +61,14 @@ from quality.verdict import UNKNOWN, classify_curve, classify_radius, teaching_l
 # the pooled rows kept here; the full grid is in docs/quality.md. Ties go to the first in order.
 # Must contain the default (conformal.ANGLE_THRESHOLD_FRAC, COMBINE, SMALL_N_TAIL, SIDES).
 T100, T110, T111, T000 = (1.0, 0.0, 0.0), (1.0, 1.0, 0.0), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
-VARIANTS = [(0.85, "bonferroni", T110, True, "runs", "mondrian", None),
+# one tail weight per side of the angle window (below, above the taught median): late side only,
+# its mirror (early side only), and late side with no tail on the shut-off torque's low side
+T11L, T11E, T1HL = (1.0, 1.0, (0.0, 1.0)), (1.0, 1.0, (1.0, 0.0)), (1.0, (0.0, 1.0), (0.0, 1.0))
+VARIANTS = [(0.85, "bonferroni", T11L, True, "runs", "mondrian", None),
+            (0.85, "bonferroni", T11E, True, "runs", "mondrian", None),
+            (0.85, "bonferroni", T1HL, True, "runs", "mondrian", None),
+            (0.85, "bonferroni", T11L, True, "runs", "mondrian", "cap"),
+            (0.85, "bonferroni", T110, True, "runs", "mondrian", None),
             (0.85, "bonferroni", T100, True, "runs", "mondrian", None),
             (0.85, "bonferroni", T111, True, "runs", "mondrian", None),
             (0.85, "bonferroni", T000, True, "runs", "mondrian", None),
@@ -167,7 +174,10 @@ def score(truth, pred, multiclass):
 
 
 def _w(m) -> str:
-    return "/".join(f"{x:g}" for x in m) if isinstance(m, (list, tuple)) else f"{m:g}"
+    """Tail weights as text: 1/1/0 (per component), a pair per side as (below|above): 1/1/0|1."""
+    if isinstance(m, (list, tuple)):
+        return "/".join("|".join(f"{y:g}" for y in x) if isinstance(x, (list, tuple)) else f"{x:g}" for x in m)
+    return f"{m:g}"
 
 
 def vkey(v) -> str:
@@ -251,9 +261,9 @@ DEFAULT = {False: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.
                    conformal.SIDES, None),
            True: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL, True, NEAREST,
                   conformal.SIDES, None)}
-# the previous pass's default (pooled sides; tail 1/0/0 good-only, 1/1/0 labelled), beside the new one
-PREVIOUS_DEFAULT = {False: (0.85, "bonferroni", T110, True, "runs", "pooled", None),
-                    True: (0.85, "bonferroni", T100, True, "runs", "pooled", None)}
+# the previous pass's default (per-side edges, tail 1/1/0 in both protocols), beside the new one
+PREVIOUS_DEFAULT = {False: (0.85, "bonferroni", T110, True, "runs", "mondrian", None),
+                    True: (0.85, "bonferroni", T110, True, "runs", "mondrian", None)}
 
 
 def variant_table(results) -> str:
@@ -271,7 +281,7 @@ def variant_table(results) -> str:
 def render(results, chosen) -> str:
     """README table: the default configuration (``conformal.COMBINE``, ``conformal.SMALL_N_TAIL``)
     and, beside it, the variant chosen on the other three families."""
-    cols = list(METHODS[:-1]) + ["last pass (pooled sides)", "new (default)", "new, variant chosen on the other families"]
+    cols = list(METHODS[:-1]) + ["last pass (tail 1/1/0)", "new (default)", "new, variant chosen on the other families"]
     lines = ["| family | teaching | n test | " + " | ".join(cols) + " |", "|---|---|---|" + "---|" * len(cols)]
 
     def cell(x):

@@ -51,14 +51,17 @@ from .curve import Curve
 DEFAULT_ALPHA = 0.01
 # Weight of the exponential-tail step beyond the largest calibration score when alpha is below
 # 1/(n + 1) (too few good runs for the distribution-free guarantee), per component (shape,
-# shut-off torque, angle): 0 = the largest taught deviation, 1 = the fitted tail's alpha quantile.
-# Good-only teaching, with the per-side edges (``SIDES``): the shape's and each side of the shut-off
-# torque's tail, none on the angle window: chosen leave-one-family-out in
-# bench/bench_quality_families.py with CS351 JSON, vdi2230 or forming held out (CS351 CSV held out:
-# pooled with a tail on everything, which lets its aborts in). Before (pooled sides): (1, 0, 0).
-# A tail on the angle window lets CS351 thread-forming aborts in (their 1.2 Nm crossing lies a few
-# degrees before the good runs'); see docs/quality.md.
-SMALL_N_TAIL = (1.0, 1.0, 0.0)
+# shut-off torque, angle): 0 = the largest taught deviation, 1 = the fitted tail's alpha quantile; a
+# pair = (below the taught median, above it), each edge of that window on its own (``edges.py``).
+# Chosen leave-one-family-out in bench/bench_quality_families.py (both protocols; with CS351 JSON,
+# vdi2230 or forming held out): a tail on the shape, on both sides of the shut-off torque and on the
+# *late* side of the angle window only. Why not the early side: CS351's thread-forming aborts reach
+# the threshold torque a few degrees before the good runs' earliest (as plain CSV, where phases do
+# not reject them), so any step beyond the good runs there lets them in (FA 3.6-4.9 %); on the late
+# side no family has a failure near the good runs, and the good runs' own spread there was a third of
+# the false rejects (CS351: 9 of 35, ratios 1.01-1.34 of the edge). The mirror (tail early, not late)
+# is in the grid too. Before this pass: (1, 1, 0); before that (pooled sides): (1, 0, 0).
+SMALL_N_TAIL = (1.0, 1.0, (0.0, 1.0))
 # How each window's two edges are calibrated: "mondrian" = each side of the taught median on the
 # good runs that lay on that side (Mondrian conformal, the category being the side; a fresh good
 # run on that side exceeds the edge with probability <= alpha / m given its side), "pooled" = one
@@ -75,10 +78,10 @@ COMBINE = "bonferroni"
 COMBINES = ("bonferroni", "max", "joint")
 # Labelled teaching: taught failure runs bound the accept region (``failure_bound``), so the
 # limits may reach further beyond the largest taught deviation. Same grid and cost (10 x false
-# accepts + false rejects): shape and shut-off torque tails, none on the angle, with CS351 JSON or
-# forming held out and on all four together (shape only with vdi2230 held out, 1 for all with
-# CS351 CSV held out).
-SMALL_N_TAIL_LABELLED = (1.0, 1.0, 0.0)
+# accepts + false rejects): as good-only (the late side of the angle window with a tail, the early
+# side without), with CS351 JSON, vdi2230 or forming held out (1 for all with CS351 CSV held out).
+# Before this pass: (1, 1, 0).
+SMALL_N_TAIL_LABELLED = (1.0, 1.0, (0.0, 1.0))
 # Fewest exceedances the exponential tail's scale is estimated from (the top quarter of the
 # scores when there are more): its relative standard error is 1 / sqrt(k), and the step to the
 # alpha quantile multiplies it by log(k / (n alpha)) (about 6 with 8 good runs), so two
@@ -157,15 +160,28 @@ def decide(comps: list[float], acc: dict, alpha: float, margin: float | None = N
 
 def tail_weights(margin, m: int) -> list[float]:
     """The tail weight of every component: one number for all, or one per component (shape,
-    shut-off torque, angle)."""
+    shut-off torque, angle). A component given one weight per side gets the smaller here: one
+    pooled radius serves both its edges, and it must not open the side taught without a tail."""
+    return [min(w) for w in side_tail_weights(margin, m)]
+
+
+def side_tail_weights(margin, m: int) -> list[tuple[float, float]]:
+    """(below the taught median, above it) tail weight of every component's two edges."""
+    def pair(x):
+        if isinstance(x, (list, tuple)):
+            v = [float(y) for y in x] or [0.0]
+            return (v[0], v[-1])
+        return (float(x), float(x))
     if isinstance(margin, (list, tuple)):
-        w = [float(x) for x in margin][:m]
-        return w + [w[-1] if w else 0.0] * (m - len(w))
-    return [float(margin)] * m
+        w = [pair(x) for x in margin][:m]
+        return w + [w[-1] if w else (0.0, 0.0)] * (m - len(w))
+    return [pair(margin)] * m
 
 
 def _margin_json(m):
-    return [float(x) for x in m] if isinstance(m, (list, tuple)) else float(m)
+    if isinstance(m, (list, tuple)):
+        return [_margin_json(x) for x in m]
+    return float(m)
 
 
 def n_tests(acc: dict) -> int:

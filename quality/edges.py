@@ -40,7 +40,8 @@ def _cols(acc):
 
 def side_radii(acc: dict, alpha: float, weights: list[float]) -> list[list[float]]:
     """[radius below, radius above] per component, each calibrated on the taught good runs that
-    lay on that side of the median, at alpha / m with the component's tail weight."""
+    lay on that side of the median, at alpha / m with the component's tail weight on that side
+    (``weights[j]``: one number for both sides or a pair (below, above))."""
     from .conformal import radius
     cols = _cols(acc)
     m = sum(1 for c in cols if c)
@@ -51,12 +52,13 @@ def side_radii(acc: dict, alpha: float, weights: list[float]) -> list[list[float
             out.append([math.inf, math.inf])
             continue
         e = []
-        for s in (-1, 1):
+        w = weights[j] if isinstance(weights[j], (list, tuple)) else (weights[j], weights[j])
+        for si, s in enumerate((-1, 1)):
             sc = [x for x, sd in zip(col, csd[j]) if sd == s]
             if j == 0 or len(sc) < MIN_SIDE_RUNS:
                 sc = col                # the shape has one side; too few runs on this side: pooled
             sc = [x for x in sc if np.isfinite(x)]
-            e.append(radius(sc or [-math.inf], alpha / max(m, 1), weights[j])[0])
+            e.append(radius(sc or [-math.inf], alpha / max(m, 1), float(w[si]))[0])
         out.append(e)
     return out
 
@@ -128,11 +130,11 @@ def placed_edges(acc: dict, base: list[list[float]], full: list[list[float]], mo
 def edges_for(acc: dict, alpha: float, radii: list[float], m: int) -> list[list[float]] | None:
     """The per-side edges the acceptance record asks for (None: one pooled radius per component,
     as files written before)."""
-    from .conformal import SMALL_N_TAIL, tail_weights
+    from .conformal import SMALL_N_TAIL, side_tail_weights
     if acc.get("combine", "bonferroni") != "bonferroni" or not (acc.get("sides") == "mondrian" or acc.get("failure_edges")):
         return None
     acc = dict(acc, component_scores=acc["component_scores"][:m])
-    w = tail_weights(acc.get("margin", SMALL_N_TAIL), m)
+    w = side_tail_weights(acc.get("margin", SMALL_N_TAIL), m)
     mond = acc.get("sides") == "mondrian"
     base = side_radii(acc, alpha, w) if mond else [[r, r] for r in radii[:m]]
     if acc.get("failure_edges") and acc.get("failure_scores"):

@@ -50,6 +50,25 @@ def test_too_few_runs_on_a_side_pool_and_old_files_keep_one_radius():
     assert edges.edges_for(_acc(), 0.01, [1.0, 5.0], 2) == [[1.0, 1.0], [1.1, 5.0]]
 
 
+def test_a_tail_on_one_side_of_a_window_only():
+    """Tail weights per side (below, above the median): the side without a tail keeps the largest
+    score seen there (LOW: 1.1), the other reaches its own fitted tail -- hand calculation on HIGH:
+    u = 1.0, g = mean(1, 2, 3, 4) = 2.5, r = u + g log(4 / (5 x 0.005)); the mirror too. One pooled
+    radius (files without per-side edges) takes the smaller weight, and the pair survives the
+    templates file's JSON."""
+    from quality.conformal import side_tail_weights, tail_weights
+    r_high = 1.0 + 2.5 * math.log(4 / (5 * 0.01 / 2))
+    r_low = 0.5 + 0.45 * math.log(4 / (5 * 0.01 / 2))
+    acc = _acc(margin=json.loads(json.dumps([0.0, (0.0, 1.0)])))
+    E = edges.edges_for(acc, 0.01, [1.0, 5.0], 2)
+    assert E[0] == [1.0, 1.0] and E[1][0] == 1.1 and E[1][1] == pytest.approx(r_high)
+    E = edges.edges_for(_acc(margin=[0.0, [1.0, 0.0]]), 0.01, [1.0, 5.0], 2)
+    assert E[1][0] == pytest.approx(r_low) and E[1][1] == 5.0
+    assert tail_weights([1.0, [0.0, 1.0]], 3) == [1.0, 0.0, 0.0]
+    assert side_tail_weights([1.0, [0.0, 1.0]], 3) == [(1.0, 1.0), (0.0, 1.0), (0.0, 1.0)]
+    assert side_tail_weights(0.5, 2) == [(0.5, 0.5)] * 2
+
+
 def test_side_p_value_ranks_among_the_runs_on_the_same_side():
     """Hand calculation: 1.05 below the median ranks among LOW (one score >= it): p = 2 / 6;
     the shape at 0 ranks first (p = 1); Bonferroni over two components: 2/3. Above the
@@ -124,6 +143,13 @@ def test_fitted_templates_calibrate_per_side_and_bad_keys_are_refused(tmp_path):
     med, e = ts.acceptance["feature_median"][0], v.extra["edges"][1]
     assert lo == pytest.approx(med - e[0] * ts.acceptance["scale_low"][0])
     assert hi == pytest.approx(med + e[1] * ts.acceptance["scale_high"][0])
+    # the angle window's early edge is the latest-reaching good run there (no tail, the default's
+    # weight below the median), its late edge reaches past every good run on that side
+    col, csd = ts.acceptance["component_scores"][2], ts.acceptance["component_sides"][2]
+    early, late = [x for x, s in zip(col, csd) if s < 0], [x for x, s in zip(col, csd) if s > 0]
+    ea = v.extra["edges"][2]
+    assert ea[0] == pytest.approx(max(early if len(early) >= edges.MIN_SIDE_RUNS else col))
+    assert ea[1] > max(late if len(late) >= edges.MIN_SIDE_RUNS else col)
     d = ts.to_json()
     for key, bad in (("sides", "both"), ("failure_edges", "halfway")):
         dd = json.loads(json.dumps(d))
