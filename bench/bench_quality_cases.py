@@ -9,6 +9,7 @@ distances and level features is then re-scored on all of them in seconds::
     python bench/bench_quality_cases.py --build --repeats 2     # once (the families bench's runs)
     python bench/bench_quality_cases.py                          # the default verdict on every case
     python bench/bench_quality_cases.py --family cs351-csv        # one family
+    python bench/bench_quality_cases.py --baselines               # and the baselines beside it
 
 The cache is keyed by the code of quality/ (a changed fit or normalisation rebuilds it).
 """
@@ -155,16 +156,33 @@ def judge(case, classify=classify_curve, **kw):
     return bf.score(case["truth"], pred, case["multiclass"]), pred
 
 
-def table(cases, classify=classify_curve, **kw):
-    rows = {}
+def _mean(rs):
+    return {q: sum(r[q] for r in rs) / len(rs) for q in rs[0]}
+
+
+def _cell(m):
+    return (f"{100 * m['binary']:.1f}" + (f" / {100 * m['multiclass']:.1f}" if "multiclass" in m else "")
+            + f" ({100 * m['false_accept']:.1f}, {100 * m['false_reject']:.1f})")
+
+
+def table(cases, classify=classify_curve, baselines=False, **kw):
+    rows, base = {}, {}
     for c in cases:
         r, _ = judge(c, classify, **kw)
         rows.setdefault((c["fam"], c["good_only"]), []).append(r)
+        base.setdefault((c["fam"], c["good_only"]), []).append(c["baselines"])
     for (fam, g), rs in rows.items():
-        m = {q: sum(r[q] for r in rs) / len(rs) for q in rs[0]}
+        m = _mean(rs)
         print(f"{fam:11s} {'good-only' if g else 'labelled':9s} binary {100 * m['binary']:5.1f}"
               + (f" / {100 * m['multiclass']:5.1f}" if "multiclass" in m else "        ")
               + f"  FA {100 * m['false_accept']:4.1f}  FR {100 * m['false_reject']:4.1f}  ({len(rs)} cases)")
+    if baselines:   # the baselines scored when the cases were built, beside the verdict re-scored now
+        names = list(next(iter(base.values()))[0])
+        print("\n| family | teaching | " + " | ".join(names) + " | default verdict |\n|---|---|" + "---|" * (len(names) + 1))
+        for (fam, g), rs in rows.items():
+            b = base[(fam, g)]
+            print(f"| {fam} | {'good-only 40' if g else 'labelled'} | "
+                  + " | ".join(_cell(_mean([x[n] for x in b])) for n in names) + f" | {_cell(_mean(rs))} |")
     return rows
 
 
@@ -173,11 +191,12 @@ def main(argv=None):
     ap.add_argument("--build", action="store_true", help="fit and cache the cases not cached yet")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--family", action="append", help="only this family (repeatable)")
+    ap.add_argument("--baselines", action="store_true", help="also a markdown table with the cached baselines")
     a = ap.parse_args(argv)
     names = a.family or ["cs351-json", "cs351-csv", "vdi2230", "forming"]
     if a.build:
         build(names, a.repeats)
-    table(load(names, a.repeats))
+    table(load(names, a.repeats), baselines=a.baselines)
 
 
 if __name__ == "__main__":
