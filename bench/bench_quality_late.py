@@ -1,0 +1,162 @@
+"""Late-angle faults (``quality/late_faults.py``) judged by the template sets of the leave-one-family-
+out bench: false accepts of each unseen late-angle class under the default tail (late side of the
+angle window, ``conformal.SMALL_N_TAIL``) and the previous default (1, 1, 0), beside the 1-NN.
+
+The template sets, training runs and good test runs are the cached cases of
+``bench_quality_cases.py`` (vdi2230 and forming, good-only 40 and labelled 8 per class, draws 0-1,
+sizes M2/M3/M5; build them once with ``python bench/bench_quality_cases.py --build``). The late-angle
+classes are never taught (labelled teaching taught the five classes of the family only): an
+unseen fault, as on a line that has not met it yet. Test runs: ``--n`` per class, size and draw, from
+their own random stream ([300, draw, size]); the soft-joint severity sweep draws [301, draw, size, f].
+False rejects of each tail setting are re-scored on the cached cases' own test sets, same run::
+
+    python bench/bench_quality_late.py            # --n 20, severity sweep 1.25-6
+    python bench/bench_quality_late.py --n 5 --no-sweep
+"""
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import bench_quality_cases as bc  # noqa: E402
+import bench_quality_families as bf  # noqa: E402
+from quality import conformal  # noqa: E402
+from quality.late_faults import LATE_CLASSES, forming_late_curves, late_curves, simulate_forming_late, simulate_late  # noqa: E402
+from quality.process_model import random_params  # noqa: E402
+from quality.verdict import classify_curve  # noqa: E402
+
+SIZES = ("M2", "M3", "M5")
+TAILS = {"default": None, "previous (1/1/0)": (1.0, 1.0, 0.0), "no tail (0/0/0)": (0.0, 0.0, 0.0),
+         "no shape tail (0/1/0|1)": (0.0, 1.0, (0.0, 1.0)), "no shape tail (0/1/0)": (0.0, 1.0, 0.0)}
+SWEEP = (1.25, 1.5, 2.0, 3.0, 6.0)
+
+
+def verdicts(case, curves, margin):
+    ts = case["ts"]
+    keep = ts.acceptance.get("margin")
+    if margin is not None:
+        ts.acceptance["margin"] = margin
+    try:
+        return [classify_curve(c, ts) for c in curves]
+    finally:
+        ts.acceptance["margin"] = keep
+
+
+def late_test(fam, size, rep, n):
+    k = int(round(10 * float(size[1:])))
+    rng = np.random.default_rng([300, rep, k])
+    return late_curves(size, n, rng) if fam == "vdi2230" else forming_late_curves(size, n, rng)
+
+
+def sweep_test(fam, size, rep, n, f):
+    k = int(round(10 * float(size[1:])))
+    rng = np.random.default_rng([301, rep, k, int(100 * f)])
+    if fam == "vdi2230":
+        return [simulate_late("soft_joint", size, rng, f, random_params(rng), float(rng.uniform(0.001, 0.003)))
+                for _ in range(n)]
+    return [simulate_forming_late("soft_joint", size, rng, f) for _ in range(n)]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--n", type=int, default=20, help="runs per late class, size and draw")
+    ap.add_argument("--no-sweep", action="store_true", help="skip the soft-joint severity sweep")
+    ap.add_argument("--repeats", type=int, default=2)
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    cases = bc.load(["vdi2230", "forming"], a.repeats)
+    if not cases:
+        sys.exit("no cached cases: run python bench/bench_quality_cases.py --build --family vdi2230 --family forming")
+    default = {False: conformal.SMALL_N_TAIL_LABELLED, True: conformal.SMALL_N_TAIL}
+    fa, fr, sw, why = {}, {}, {}, {}
+    for i, case in enumerate(cases):
+        fam, g, rep, size = case["fam"], case["good_only"], case["rep"], SIZES[case["part"]]
+        steps = fam == "vdi2230"
+        prot = "good-only" if g else "labelled"
+        raw = late_test(fam, size, rep, a.n)
+        te = [bf.bare(c, steps) for c in raw]
+        for x, c in zip(te, raw):
+            x.label = c.label
+        nn = bf.nn_predict(case["train"], te, g)
+        for name, mg in TAILS.items():
+            mgv = default[g] if mg is None else mg
+            vs = verdicts(case, te, mgv)
+            for c, v, p in zip(te, vs, nn):
+                fa.setdefault((fam, prot, c.label, name), []).append(v.label == "ok")
+                if name == "default" and v.label != "ok":
+                    why.setdefault((fam, prot, c.label), []).append(v.reason.split(";")[0][:60])
+            for c, p in zip(te, nn):
+                if name == "default":
+                    fa.setdefault((fam, prot, c.label, "1-NN"), []).append(p == "ok")
+            r, _ = bc.judge(case) if mg is None else judge_margin(case, mgv)
+            fr.setdefault((fam, prot, name), []).append(r)
+        if not a.no_sweep:
+            for f in SWEEP:
+                st = [bf.bare(c, steps) for c in sweep_test(fam, size, rep, max(5, a.n // 2), f)]
+                for name, mg in TAILS.items():
+                    vs = verdicts(case, st, default[g] if mg is None else mg)
+                    sw.setdefault((fam, prot, f, name), []).extend(v.label == "ok" for v in vs)
+        print(f"  case {i + 1}/{len(cases)} {fam} {prot} draw {rep} {size}: {time.perf_counter() - t0:.0f} s", flush=True)
+    methods = ["1-NN"] + list(TAILS)
+    print("\nfalse accepts of unseen late-angle faults, % (runs):\n")
+    print("| family | teaching | class | " + " | ".join(methods) + " |\n|---|---|---|" + "---|" * len(methods))
+    rec = {"fa": {}, "fr": {}, "sweep": {}, "n": a.n}
+    for fam in ("vdi2230", "forming"):
+        for prot in ("good-only", "labelled"):
+            for cls in LATE_CLASSES:
+                if (fam, prot, cls, "1-NN") not in fa:
+                    continue
+                xs = [fa[(fam, prot, cls, m)] for m in methods]
+                print(f"| {fam} | {prot} | {cls} | " + " | ".join(f"{100 * np.mean(x):.1f} ({len(x)})" for x in xs) + " |")
+                rec["fa"][f"{fam}|{prot}|{cls}"] = {m: float(np.mean(x)) for m, x in zip(methods, xs)}
+    print("\nthe same template sets on their cached test sets (five classes + good), binary % (FA, FR):\n")
+    print("| family | teaching | " + " | ".join(TAILS) + " |\n|---|---|" + "---|" * len(TAILS))
+    for fam in ("vdi2230", "forming"):
+        for prot in ("good-only", "labelled"):
+            ms = [bc._mean(fr[(fam, prot, n)]) for n in TAILS if (fam, prot, n) in fr]
+            if ms:
+                print(f"| {fam} | {prot} | " + " | ".join(
+                    f"{100 * m['binary']:.1f} ({100 * m['false_accept']:.1f}, {100 * m['false_reject']:.1f})" for m in ms) + " |")
+                rec["fr"][f"{fam}|{prot}"] = dict(zip(TAILS, ms))
+    if sw:
+        print("\nsoft-joint severity sweep (rise angle x f), false accepts %:\n")
+        print("| family | teaching | f | " + " | ".join(TAILS) + " |\n|---|---|---|" + "---|" * len(TAILS))
+        for fam in ("vdi2230", "forming"):
+            for prot in ("good-only", "labelled"):
+                for f in SWEEP:
+                    if (fam, prot, f, "default") in sw:
+                        print(f"| {fam} | {prot} | {f:g} | " + " | ".join(
+                            f"{100 * np.mean(sw[(fam, prot, f, n)]):.1f} ({len(sw[(fam, prot, f, n)])})" for n in TAILS) + " |")
+                        rec["sweep"][f"{fam}|{prot}|{f:g}"] = {n: float(np.mean(sw[(fam, prot, f, n)])) for n in TAILS}
+    print("\nwhat rejected them (default, first reason, count):")
+    for k, v in sorted(why.items()):
+        u, cnt = np.unique(v, return_counts=True)
+        top = sorted(zip(cnt, u), reverse=True)[:3]
+        print(f"  {k}: " + "; ".join(f"{c}x {s}" for c, s in top))
+    out = bf.OUT / "late.json"
+    out.write_text(json.dumps(rec, indent=1))
+    print(f"\n-> {out} ({time.perf_counter() - t0:.0f} s)")
+
+
+def judge_margin(case, margin):
+    ts = case["ts"]
+    keep = ts.acceptance.get("margin")
+    ts.acceptance["margin"] = margin
+    try:
+        return bc.judge(case)
+    finally:
+        ts.acceptance["margin"] = keep
+
+
+if __name__ == "__main__":
+    main()

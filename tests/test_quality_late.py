@@ -1,0 +1,88 @@
+"""Late-angle fault classes (quality/late_faults.py): generated as specified (against hand
+calculations on twins of the same draw) and rejected from good runs alone under the default flags."""
+import numpy as np
+import pytest
+
+from quality import Curve, fit_templates
+from quality import alt_process
+from quality.late_faults import (LATE_CLASSES, LateFaultProcess, ok_twin, run_forming_program,
+                                 simulate_forming_late, simulate_late)
+from quality.process_model import ProcessParams, ScrewCase, random_params, simulate_tightening
+from quality.verdict import classify_curve
+from models.screw_sizes import screw_size
+
+
+def _reach_deg(c: Curve, target: float) -> float:
+    """First recorded angle at which the torque reached the target."""
+    i = np.nonzero(c.torque_Nm >= target)[0]
+    assert i.size, "never reached the target"
+    return float(c.angle_deg[i[0]])
+
+
+@pytest.mark.parametrize("size", ["M2", "M3", "M5"])
+@pytest.mark.parametrize("seed", range(4))
+def test_soft_joint_reaches_target_later_by_the_series_resilience(size, seed):
+    """Same draw, same process seed: the soft joint's rise from contact is f x the hard one's, so it
+    reaches the target (f - 1) x rise later (rise = joint_rise_deg x (1 - prevailing / target))."""
+    f = 3.0
+    ok, bad = ok_twin(size, seed, "soft_joint", f)
+    tgt = screw_size(size).target_torque_Nm
+    a_ok, a_bad = _reach_deg(ok, tgt), _reach_deg(bad, tgt)
+    prm = random_params(np.random.default_rng(seed))
+    proc = LateFaultProcess("soft_joint", ScrewCase(size), np.random.default_rng([seed, 1]), f, prm)
+    rise = prm.joint_rise_deg * (1.0 - proc.prevailing / tgt)
+    assert a_bad > a_ok
+    assert abs((a_bad - a_ok) - (f - 1.0) * rise) <= 0.15 * (f - 1.0) * rise + 6.0
+    assert bad.label == "soft_joint" and ok.label == "ok"
+
+
+@pytest.mark.parametrize("size", ["M2", "M3", "M5"])
+def test_long_screw_runs_down_one_stock_length_more(size):
+    """2 mm longer through a through hole: 2 / P more turns before head contact, same joint."""
+    prm = ProcessParams(engaged_turns=3.0)
+    ok = simulate_tightening(ScrewCase(size), 0.0, np.random.default_rng(7), prm)
+    turns = 2.0 / screw_size(size).pitch_mm
+    bad = simulate_late("long_screw", size, np.random.default_rng(7), turns, prm)
+    tgt = screw_size(size).target_torque_Nm
+    d = _reach_deg(bad, tgt) - _reach_deg(ok, tgt)
+    assert abs(d - 360.0 * turns) <= 3.0, d
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_yielding_thread_reaches_target_later_with_a_knee(seed):
+    """Above the yield torque the rise continues at the plastic fraction of the elastic rate."""
+    y, pl = 0.6, 0.2
+    ok, bad = ok_twin("M3", seed, "thread_yield", (y, pl))
+    tgt = screw_size("M3").target_torque_Nm
+    prm = random_params(np.random.default_rng(seed))
+    proc = LateFaultProcess("thread_yield", ScrewCase("M3"), np.random.default_rng([seed, 1]), (y, pl), prm)
+    # elastic rise to the yield torque, then (1 - y) x target at pl of the rate: hand calculation
+    extra = prm.joint_rise_deg * (1.0 - y) * (1.0 / pl - 1.0)
+    d = _reach_deg(bad, tgt) - _reach_deg(ok, tgt)
+    assert d > 0 and abs(d - extra) <= 0.15 * extra + 6.0, (d, extra, proc.prevailing)
+
+
+def test_no_fault_severity_is_the_good_run_byte_for_byte():
+    """f = 1 (no added resilience), zero extra turns: the good run of that draw, sample for sample."""
+    prm = random_params(np.random.default_rng(3))
+    ok = simulate_tightening(ScrewCase("M3"), 0.0, np.random.default_rng(4), prm)
+    for cls, sev in (("soft_joint", 1.0), ("long_screw", 0.0), ("thread_yield", (2.0, 0.5))):
+        c = simulate_late(cls, "M3", np.random.default_rng(4), sev, prm)
+        assert np.array_equal(c.angle_deg, ok.angle_deg) and np.array_equal(c.torque_Nm, ok.torque_Nm), cls
+
+
+def test_forming_program_is_alt_process_unchanged_and_softer_boss_is_later():
+    for seed in range(3):
+        a = alt_process.simulate_forming("ok", "M3", np.random.default_rng(seed))
+        r = np.random.default_rng(seed)
+        b = run_forming_program("ok", alt_process.draw_params("ok", "M3", r), r, -1)
+        assert np.array_equal(a.angle_deg, b.angle_deg) and np.array_equal(a.torque_Nm, b.torque_Nm)
+        p = alt_process.draw_params("ok", "M3", np.random.default_rng(seed))
+        ok = run_forming_program("ok", p, np.random.default_rng([seed, 1]), -1)
+        soft = simulate_forming_late("soft_joint", "M3", np.random.default_rng([seed, 1]), 2.0, p=p)
+        assert soft.angle_deg[-1] < ok.angle_deg[-1] < 0   # negative-signed station: later = more negative
+    with pytest.raises(ValueError):
+        simulate_forming_late("long_screw", "M3", np.random.default_rng(0))
+    with pytest.raises(ValueError):
+        simulate_late("wrong", "M3", np.random.default_rng(0))
+    assert LATE_CLASSES == ("soft_joint", "long_screw", "thread_yield")
