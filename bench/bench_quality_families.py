@@ -64,7 +64,12 @@ T100, T110, T111, T000 = (1.0, 0.0, 0.0), (1.0, 1.0, 0.0), (1.0, 1.0, 1.0), (0.0
 # one tail weight per side of the angle window (below, above the taught median): late side only,
 # its mirror (early side only), and late side with no tail on the shut-off torque's low side
 T11L, T11E, T1HL = (1.0, 1.0, (0.0, 1.0)), (1.0, 1.0, (1.0, 0.0)), (1.0, (0.0, 1.0), (0.0, 1.0))
-VARIANTS = [(0.85, "bonferroni", T11L, True, "runs", "mondrian", None),
+# tails on the shut-off torque only (the default since bench_quality_late.py: the shape's and the
+# angle's tails let late-angle faults in), and with the late side of the angle window
+T010, T01L = (0.0, 1.0, 0.0), (0.0, 1.0, (0.0, 1.0))
+VARIANTS = [(0.85, "bonferroni", T010, True, "runs", "mondrian", None),
+            (0.85, "bonferroni", T01L, True, "runs", "mondrian", None),
+            (0.85, "bonferroni", T11L, True, "runs", "mondrian", None),
             (0.85, "bonferroni", T11E, True, "runs", "mondrian", None),
             (0.85, "bonferroni", T1HL, True, "runs", "mondrian", None),
             (0.85, "bonferroni", T11L, True, "runs", "mondrian", "cap"),
@@ -261,9 +266,9 @@ DEFAULT = {False: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.
                    conformal.SIDES, None),
            True: (conformal.ANGLE_THRESHOLD_FRAC, conformal.COMBINE, conformal.SMALL_N_TAIL, True, NEAREST,
                   conformal.SIDES, None)}
-# the previous pass's default (per-side edges, tail 1/1/0 in both protocols), beside the new one
-PREVIOUS_DEFAULT = {False: (0.85, "bonferroni", T110, True, "runs", "mondrian", None),
-                    True: (0.85, "bonferroni", T110, True, "runs", "mondrian", None)}
+# the previous pass's default (per-side edges, tail 1/1/(0|1) in both protocols), beside the new one
+PREVIOUS_DEFAULT = {False: (0.85, "bonferroni", T11L, True, "runs", "mondrian", None),
+                    True: (0.85, "bonferroni", T11L, True, "runs", "mondrian", None)}
 
 
 def variant_table(results) -> str:
@@ -281,7 +286,7 @@ def variant_table(results) -> str:
 def render(results, chosen) -> str:
     """README table: the default configuration (``conformal.COMBINE``, ``conformal.SMALL_N_TAIL``)
     and, beside it, the variant chosen on the other three families."""
-    cols = list(METHODS[:-1]) + ["last pass (tail 1/1/0)", "new (default)", "new, variant chosen on the other families"]
+    cols = list(METHODS[:-1]) + ["last pass (tail 1/1/0|1)", "new (default)", "new, variant chosen on the other families"]
     lines = ["| family | teaching | n test | " + " | ".join(cols) + " |", "|---|---|---|" + "---|" * len(cols)]
 
     def cell(x):

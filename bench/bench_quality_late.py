@@ -1,6 +1,7 @@
 """Late-angle faults (``quality/late_faults.py``) judged by the template sets of the leave-one-family-
-out bench: false accepts of each unseen late-angle class under the default tail (late side of the
-angle window, ``conformal.SMALL_N_TAIL``) and the previous default (1, 1, 0), beside the 1-NN.
+out bench: false accepts of each unseen late-angle class under the default tails (``conformal.SMALL_N_TAIL``,
+0/1/0 since this bench), the last pass's default (a tail on the late side of the angle window) and
+the one before (1, 1, 0), beside the 1-NN.
 
 The template sets, training runs and good test runs are the cached cases of
 ``bench_quality_cases.py`` (vdi2230 and forming, good-only 40 and labelled 8 per class, draws 0-1,
@@ -36,8 +37,10 @@ from quality.process_model import random_params  # noqa: E402
 from quality.verdict import classify_curve  # noqa: E402
 
 SIZES = ("M2", "M3", "M5")
-TAILS = {"default": None, "previous (1/1/0)": (1.0, 1.0, 0.0), "no tail (0/0/0)": (0.0, 0.0, 0.0),
-         "no shape tail (0/1/0|1)": (0.0, 1.0, (0.0, 1.0)), "no shape tail (0/1/0)": (0.0, 1.0, 0.0)}
+# the default (conformal.SMALL_N_TAIL / _LABELLED, now 0/1/0), the last pass's default (late-side angle
+# tail), the one before it, no tail at all, and the shut-off torque's and the late side's tails only
+TAILS = {"default": None, "last pass (1/1/0|1)": (1.0, 1.0, (0.0, 1.0)), "before (1/1/0)": (1.0, 1.0, 0.0),
+         "no tail (0/0/0)": (0.0, 0.0, 0.0), "0/1/0|1": (0.0, 1.0, (0.0, 1.0))}
 SWEEP = (1.25, 1.5, 2.0, 3.0, 6.0)
 
 

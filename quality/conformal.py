@@ -53,15 +53,22 @@ DEFAULT_ALPHA = 0.01
 # 1/(n + 1) (too few good runs for the distribution-free guarantee), per component (shape,
 # shut-off torque, angle): 0 = the largest taught deviation, 1 = the fitted tail's alpha quantile; a
 # pair = (below the taught median, above it), each edge of that window on its own (``edges.py``).
-# Chosen leave-one-family-out in bench/bench_quality_families.py (both protocols; with CS351 JSON,
-# vdi2230 or forming held out): a tail on the shape, on both sides of the shut-off torque and on the
+# The last pass chose, leave-one-family-out in bench/bench_quality_families.py (both protocols; with
+# CS351 JSON, vdi2230 or forming held out), (1, 1, (0, 1)): a tail on the shape, on both sides of the shut-off torque and on the
 # *late* side of the angle window only. Why not the early side: CS351's thread-forming aborts reach
 # the threshold torque a few degrees before the good runs' earliest (as plain CSV, where phases do
 # not reject them), so any step beyond the good runs there lets them in (FA 3.6-4.9 %); on the late
 # side no family has a failure near the good runs, and the good runs' own spread there was a third of
 # the false rejects (CS351: 9 of 35, ratios 1.01-1.34 of the edge). The mirror (tail early, not late)
-# is in the grid too. Before this pass: (1, 1, 0); before that (pooled sides): (1, 0, 0).
-SMALL_N_TAIL = (1.0, 1.0, (0.0, 1.0))
+# is in the grid too.
+# This pass (late-angle faults, quality/late_faults.py, bench/bench_quality_late.py): the tails on
+# the shape and on the angle window's late side let unseen late-angle faults in -- long screws into
+# the late tail (vdi2230 good-only false accepts 10 -> 25 %), soft joints and yielding threads past
+# the shape's tail (forming soft boss 22 -> 52 %) -- so only the shut-off torque keeps its tail (no
+# late-angle fault moves it). Chosen on vdi2230 and forming with their late classes (each held out
+# picks the same), reported on CS351: good-only false rejects 1.7 -> 2.3 % (JSON), 1.9 -> 2.5 % (CSV).
+# Before this pass: (1, 1, (0, 1)); before that (1, 1, 0); before that (pooled sides) (1, 0, 0).
+SMALL_N_TAIL = (0.0, 1.0, 0.0)
 # How each window's two edges are calibrated: "mondrian" = each side of the taught median on the
 # good runs that lay on that side (Mondrian conformal, the category being the side; a fresh good
 # run on that side exceeds the edge with probability <= alpha / m given its side), "pooled" = one
@@ -80,8 +87,9 @@ COMBINES = ("bonferroni", "max", "joint")
 # limits may reach further beyond the largest taught deviation. Same grid and cost (10 x false
 # accepts + false rejects): as good-only (the late side of the angle window with a tail, the early
 # side without), with CS351 JSON, vdi2230 or forming held out (1 for all with CS351 CSV held out).
-# Before this pass: (1, 1, 0).
-SMALL_N_TAIL_LABELLED = (1.0, 1.0, (0.0, 1.0))
+# This pass: as good-only, (0, 1, 0), for the same late-angle faults (they are not taught).
+# Before this pass: (1, 1, (0, 1)); before that (1, 1, 0).
+SMALL_N_TAIL_LABELLED = (0.0, 1.0, 0.0)
 # Fewest exceedances the exponential tail's scale is estimated from (the top quarter of the
 # scores when there are more): its relative standard error is 1 / sqrt(k), and the step to the
 # alpha quantile multiplies it by log(k / (n alpha)) (about 6 with 8 good runs), so two

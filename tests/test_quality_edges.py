@@ -143,13 +143,18 @@ def test_fitted_templates_calibrate_per_side_and_bad_keys_are_refused(tmp_path):
     med, e = ts.acceptance["feature_median"][0], v.extra["edges"][1]
     assert lo == pytest.approx(med - e[0] * ts.acceptance["scale_low"][0])
     assert hi == pytest.approx(med + e[1] * ts.acceptance["scale_high"][0])
-    # the angle window's early edge is the latest-reaching good run there (no tail, the default's
-    # weight below the median), its late edge reaches past every good run on that side
+    # each edge of the angle window is the most extreme good run's leave-one-out score on its side
+    # (the default has no tail on the angle: late-angle faults, bench/bench_quality_late.py); with the
+    # last pass's late-side tail the late edge reached past every good run there
     col, csd = ts.acceptance["component_scores"][2], ts.acceptance["component_sides"][2]
     early, late = [x for x, s in zip(col, csd) if s < 0], [x for x, s in zip(col, csd) if s > 0]
     ea = v.extra["edges"][2]
     assert ea[0] == pytest.approx(max(early if len(early) >= edges.MIN_SIDE_RUNS else col))
+    assert ea[1] == pytest.approx(max(late if len(late) >= edges.MIN_SIDE_RUNS else col))
+    ts.acceptance["margin"] = [1.0, 1.0, [0.0, 1.0]]
+    ea = classify_curve(good_curves("M3", 1, np.random.default_rng(22))[0], ts).extra["edges"][2]
     assert ea[1] > max(late if len(late) >= edges.MIN_SIDE_RUNS else col)
+    ts.acceptance["margin"] = [0.0, 1.0, 0.0]
     d = ts.to_json()
     for key, bad in (("sides", "both"), ("failure_edges", "halfway")):
         dd = json.loads(json.dumps(d))

@@ -86,3 +86,32 @@ def test_forming_program_is_alt_process_unchanged_and_softer_boss_is_later():
     with pytest.raises(ValueError):
         simulate_late("wrong", "M3", np.random.default_rng(0))
     assert LATE_CLASSES == ("soft_joint", "long_screw", "thread_yield")
+
+
+@pytest.fixture(scope="module")
+def good_vdi():
+    rng = np.random.default_rng(1)
+    good = [simulate_tightening(ScrewCase("M3", None, f"ok{i}"), 0.0, rng, random_params(rng),
+                                period_s=float(rng.uniform(0.001, 0.003))) for i in range(40)]
+    return fit_templates([Curve(c.angle_deg, c.torque_Nm, label="ok") for c in good])
+
+
+def test_good_runs_alone_reject_late_angle_faults_under_the_default_flags(good_vdi):
+    """One-class teaching (40 good runs, no flag): a fibre-gasket soft joint (x6 resilience), a
+    thread yielding at 0.45 x target, a screw one stock length too long; a softer forming boss."""
+    from dataclasses import replace
+    assert good_vdi.acceptance["margin"] == [0.0, 1.0, 0.0]      # no shape or angle tail: the default
+    r = np.random.default_rng(21)
+    runs = [simulate_late("soft_joint", "M3", r, 6.0, random_params(r)) for _ in range(4)]
+    runs += [simulate_late("thread_yield", "M3", r, (0.45, 0.1), random_params(r)) for _ in range(4)]
+    runs += [simulate_late("long_screw", "M3", r, 4.0, replace(random_params(r), engaged_turns=5.5)) for _ in range(4)]
+    for c in runs:
+        v = classify_curve(Curve(c.angle_deg, c.torque_Nm, source=c.label), good_vdi)
+        assert v.label != "ok", (c.label, v.reason)
+        assert v.p_value is not None and 0 < v.p_value <= 1 and v.failed
+    rng = np.random.default_rng(2)
+    forming = fit_templates([alt_process.simulate_forming("ok", "M4", rng) for _ in range(40)])
+    r = np.random.default_rng(3)
+    for _ in range(4):
+        v = classify_curve(simulate_forming_late("soft_joint", "M4", r, 6.0), forming)
+        assert v.label != "ok" and v.p_value is not None, v.reason
