@@ -70,13 +70,58 @@ def sweep_test(fam, size, rep, n, f):
     return [simulate_forming_late("soft_joint", size, rng, f) for _ in range(n)]
 
 
+def soften(c, f: float, snug_frac: float = 0.5):
+    """A real run made softer: the angle turned above ``snug_frac`` x its peak torque stretched by f
+    (a resilience in series scales the angle per torque increment; from half the peak, not from head
+    contact, so the run's own seating before that is kept as recorded)."""
+    a, t = c.angle_deg.copy(), c.torque_Nm
+    k = int(np.argmax(np.abs(t)))
+    below = np.nonzero(np.abs(t[:k + 1]) < snug_frac * abs(t[k]))[0]
+    s = int(below[-1]) if below.size else 0
+    a[s + 1:] = a[s] + f * (a[s + 1:] - a[s])
+    out = bf.Curve(a, t.copy(), step=c.step, source=c.source)
+    out.label = "soft_joint"
+    return out
+
+
+def cs351_soft(n, reps, fs=(1.5, 2.0, 3.0)):
+    """CS351's own good test runs softened (never taught), judged by the cached CS351 template sets."""
+    cases = bc.load(["cs351-json", "cs351-csv"], reps)
+    default = {False: conformal.SMALL_N_TAIL_LABELLED, True: conformal.SMALL_N_TAIL}
+    res = {}
+    for case in cases:
+        rng = np.random.default_rng([302, case["rep"]])
+        ok = [c for c, y in zip(case["test"], case["truth"]) if y == "ok"]
+        pick = [ok[i] for i in rng.choice(len(ok), min(n, len(ok)), replace=False)]
+        prot = "good-only" if case["good_only"] else "labelled"
+        for f in fs:
+            te = [soften(c, f) for c in pick]
+            for name, mg in TAILS.items():
+                vs = verdicts(case, te, default[case["good_only"]] if mg is None else mg)
+                res.setdefault((case["fam"], prot, f, name), []).extend(v.label == "ok" for v in vs)
+        print(f"  {case['fam']} {prot} draw {case['rep']}", flush=True)
+    print("\nCS351 good runs softened (angle above half the peak x f), false accepts %:\n")
+    print("| family | teaching | f | " + " | ".join(TAILS) + " |\n|---|---|---|" + "---|" * len(TAILS))
+    for k in sorted({k[:3] for k in res}):
+        print(f"| {k[0]} | {k[1]} | {k[2]:g} | " + " | ".join(
+            f"{100 * np.mean(res[k + (n_,)]):.1f} ({len(res[k + (n_,)])})" for n_ in TAILS) + " |")
+    return {f"{k[0]}|{k[1]}|{k[2]:g}|{k[3]}": float(np.mean(v)) for k, v in res.items()}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--n", type=int, default=20, help="runs per late class, size and draw")
     ap.add_argument("--no-sweep", action="store_true", help="skip the soft-joint severity sweep")
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--cs351", type=int, default=0, metavar="N",
+                    help="only: N of CS351's good test runs per case softened (x1.5, 2, 3) and judged")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
+    if a.cs351:
+        rec = cs351_soft(a.cs351, a.repeats)
+        (bf.OUT / "late_cs351.json").write_text(json.dumps(rec, indent=1))
+        print(f"\n-> {bf.OUT / 'late_cs351.json'} ({time.perf_counter() - t0:.0f} s)")
+        return
     cases = bc.load(["vdi2230", "forming"], a.repeats)
     if not cases:
         sys.exit("no cached cases: run python bench/bench_quality_cases.py --build --family vdi2230 --family forming")
