@@ -343,3 +343,38 @@ def test_three_point_checks_against_drawing_positions(tmp_path, capsys):
     near = [X_BF @ np.array([x, y, 0.0]) for x, y in ([5, 5], [495, 6], [250, 196.5])]
     path = _pts_csv(tmp_path, [list(p) + n for p, n in zip(near, nominal)], "x_mm,y_mm,z_mm,x_F_mm,y_F_mm")
     assert main(["calibrate", "three-point", path]) == 0
+
+
+def test_a_shallow_graze_at_an_edge_does_not_tilt_the_frame(monkeypatch):
+    """Three-point framing of a flat plate lying level in the prior frame, whose x = 400 mm edge
+    probe grazes 0.4 mm below the face over the last 0.3 mm of the face (a graze shallow enough to
+    pass for the face's slow drift). The frame's plane is the levelled one: its normal stays on
+    the true normal and its height on the face, whatever the edge heights (seed 1 of `default`:
+    a 0.94 mm graze at that edge tilted the frame 0.22 deg, 1 % of image scale at x = 450 mm).
+    Through the edge point the plane would tilt 0.4 mm / 400 mm = 0.057 deg."""
+    import math
+
+    from cell.steps import framing
+    from step_helpers import drive, fast_program
+
+    b = fast_program()
+    W, H, T = b.panel.width_mm, b.panel.height_mm, b.panel.thickness_mm
+
+    def z_of(x, y):
+        if 0.0 <= x <= W and 0.0 <= y <= H:
+            return -0.4 if (x > 300.0 and y < 0.3) else 0.0
+        return -T                                   # the fixture, a plate thickness down
+
+    def laser_at(b_, X, p_F_mm, q):
+        p = X.GetAsMatrix4() @ np.r_[np.asarray(p_F_mm, float) * 1e-3, 0.0, 1.0]
+        return np.array([p[0], p[1], z_of(p[0] * 1e3, p[1] * 1e3) * 1e-3]), q
+        yield
+
+    monkeypatch.setattr(framing, "laser_at", laser_at)
+    drive(framing.three_point_framing(b, None))
+    X = b.k.X_WF
+    tilt = math.degrees(math.acos(min(1.0, X.rotation().matrix()[2, 2])))
+    assert tilt < 1e-3, tilt
+    assert abs(X.translation()[2]) < 1e-6
+    assert np.allclose(X.translation()[:2], [0.0, 0.0], atol=2e-5)     # the corner, to the bisection
+    assert b.k.framing["plane_check_mm"] < 0.01 and b.k.framing["plane_check_n"] >= 3

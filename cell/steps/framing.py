@@ -29,7 +29,11 @@ PLANE_STEPS_IN = 3           # ... at most this often (30 mm: 2 deg of yaw at 45
 LASER_CLEARANCE_MM = 2.5     # probe points keep this far from any countersink
 FACE_STEP_FRACTION = 0.5     # off the face the beam drops by the plate's thickness (onto the fixture):
                              # a return less than half of that below the local face height is "on the face"
-FACE_TRACK_M = 1.0e-3        # ... and one this close to it also updates that height (not a grazing return)
+FACE_TRACK_M = 0.5e-3        # ... and one this close to it also updates that height: the arm's drift along a
+                             # line, <= 0.02 mm/mm over a 14 mm bracket step (0.28 mm), plus noise; a graze at
+                             # the edge can drop less (seed 1 of `default`: 0.94 mm, tracked by the old 1 mm band).
+                             # Edge heights no longer set the plane (three_point_framing), only this judgement
+EDGE_FACE_INSET_MM = 1.0     # face readings this far inside a found edge check the levelled plane (no graze)
 
 
 def clear_mask(b: ProgramBase, P, margin_mm=LASER_CLEARANCE_MM):
@@ -162,13 +166,14 @@ def level(b: ProgramBase, q):
     return X, P, n, spreads, q
 
 
-def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
+def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM, face_readings=None):
     """Bisection across an edge (``axis`` 1: the y = 0 edge, 0: the x = 0 edge) by the laser's
     *step in range*: off the plate the beam drops by the plate's thickness onto the fixture (or
     returns nothing). A reading is on the face within half that step of the face height: the
     levelled face to begin with, then the face as read on the same probe line (``on_face``), so
     the slow drift of the computed height along the line (the arm's error) is followed. Returns
-    the edge point (world) and q."""
+    the edge point (world) and q; ``face_readings`` (a list) gets the face returns read at least
+    EDGE_FACE_INSET_MM inside the edge (world points), which no graze reaches."""
     q_box = [q]
     thick = b.panel.thickness_mm * 1e-3
     z_face = [0.0]             # the levelled face to begin with, then the face as read on this line
@@ -180,6 +185,8 @@ def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
         hit, q_box[0] = yield from laser_at(b, X_WF, p, q_box[0])
         return hit, face_height(X_WF, hit)
 
+    faces = []
+
     def probe(s):
         hit, z = yield from read(s)
         if not on_face(z, z_face[0], thick):
@@ -187,6 +194,7 @@ def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
         if not seen[0] or abs(z - z_face[0]) < FACE_TRACK_M:
             z_face[0] = z      # the face as read here; then followed (it drifts slowly along the line)
             seen[0] = True
+        faces.append((float(s), hit))
         return hit
 
     # inwards from the drawing's edge (as far as the probe line is clear of holes) until the face
@@ -233,16 +241,26 @@ def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM):
     step = np.zeros(3)
     step[axis] = -0.5 * (inside - outside) * 1e-3
     step[2] = z_face[0] - face_height(X_WF, hit_in)
+    if face_readings is not None:
+        face_readings.extend(h for s, h in faces if s >= inside + EDGE_FACE_INSET_MM)
     return hit_in + X_WF.rotation().matrix() @ step, q_box[0]
 
 
 def three_point_framing(b: ProgramBase, q):
-    """Sets ``b.k.X_WF`` and ``b.k.framing``; returns the last joint angles."""
+    """Sets ``b.k.X_WF`` and ``b.k.framing``; returns the last joint angles.
+
+    The edges give the frame's origin and X axis only; its plane is the levelled one (three
+    face points far from any step, repeated until they agree). An edge point's height is read
+    next to a step, where the beam can graze: on seed 1 of `default` one graze 0.94 mm below
+    the face, taken for the face, tilted the frame 0.22 deg, so the camera stood 1.2 mm low at
+    x = 450 mm, the sub-area photos' scale was 1 % off and four of them were refused
+    (docs/registration.md). The face read along the edge lines, away from the steps, checks
+    the plane (``plane_check_mm``)."""
     W, H = b.panel.width_mm, b.panel.height_mm
     X, P, n, spreads, q = yield from level(b, q)
     # edge probes: the probe line must be clear of holes from EDGE_SEARCH_MM outside the edge
     # to a few mm inside it (less on panels whose holes come close to the edge)
-    e_pts = []
+    e_pts, faces = [], []
     for target, axis in (((0.2 * W, 0.0), 1), ((0.8 * W, 0.0), 1), ((0.0, 0.5 * H), 0)):
         p0 = None
         for inner in (EDGE_BRACKET_MM, 5.0, 3.5):
@@ -255,19 +273,22 @@ def three_point_framing(b: ProgramBase, q):
                 continue
         if p0 is None:
             raise ProgramError(f"no hole-free laser probe line across the edge near {target} mm")
-        edge, q = yield from find_edge(b, X, p0, axis, q, inner)
+        edge, q = yield from find_edge(b, X, p0, axis, q, inner, face_readings=faces)
         e_pts.append(edge)
-    e1, e2, e3 = e_pts
+    centre = P.mean(axis=0)
+    onto = lambda p: p - n * float(np.dot(p - centre, n))      # onto the levelled plane
+    e1, e2, e3 = (onto(e) for e in e_pts)
     d = e2 - e1
-    d -= n * np.dot(d, n)
     d /= np.linalg.norm(d)
     a = e1 + np.dot(e3 - e1, d) * d
     c = P[2]
     X_est = three_point_frame(a, e2, c)
     yield from b.compute("fit", b.lat.fit_s)
+    check = [float(np.dot(f - centre, n)) * 1e3 for f in faces]
     b.k.X_WF = X_est
     b.k.framing = {"laser_dropouts_recovered": b.laser_dropouts, "a_W": a.tolist(), "b_W": e2.tolist(), "c_W": c.tolist(),
                    "level_iterations": len(spreads), "height_spread_mm": [float(s * 1e3) for s in spreads],
+                   "plane_check_mm": float(max(map(abs, check))) if check else None, "plane_check_n": len(check),
                    "X_WF": X_est.GetAsMatrix4().tolist()}
     return q
 
