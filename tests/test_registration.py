@@ -423,3 +423,23 @@ def test_json_and_correct_round_trip():
         if hid is not None and tr.detections[i].complete:
             p = res.correct(tr.predicted[ids.index(hid)])[0]
             assert math.hypot(*(p - [tr.detections[i].row_px, tr.detections[i].col_px])) < 2.0
+
+
+@pytest.mark.parametrize("fraction, accepted", [(0.9, True), (1.1, False)])
+def test_rigid_model_tolerates_scale_error_up_to_the_derived_bound(fraction, accepted):
+    """A sub-area photo of the paper plate (two holes d = 50 mm apart) seen at the wrong image
+    scale, as a camera off its working distance sees it (1 mm low at 150 mm: +0.67 %). After the
+    rigid fit each hole is off by eps d / 2; two matches score 2 - 3 (eps d / 2 g)^2 >= min_score
+    0.5, so the rigid model holds up to eps = sqrt(2) g / d = 0.99 % for the 0.35 mm gate
+    (docs/registration.md, "Scale error"). Beyond it the photo is refused, never mis-mapped."""
+    eps = fraction * math.sqrt(2.0) * 0.35 / 50.0
+    rng = np.random.default_rng(3)
+    tr = make_trial(rng, PAPER, np.array([350.0, 40.0]), np.array([2.0, -1.5]), 0.0, 0.0, scale=1.0 + eps)
+    assert sorted(t for t in tr.truth) == ["P106", "P107"]
+    res = register(tr)
+    assert wrong(tr, res) == 0
+    if accepted:
+        assert not res.refused, res.reason
+        assert res.rms_px * S == pytest.approx(eps * 25.0, rel=0.02)       # eps d / 2, in mm
+    else:
+        assert res.refused and res.reason.startswith("weak evidence"), res.reason
