@@ -3,8 +3,9 @@
 Three readings far apart level the plate frame and fix its height (repeated until the heights
 agree within the laser noise); bisection on the laser's return across the a-b edge (twice)
 and the x = 0 edge finds the edges. a is their corner, b a point on the a-b edge, c a point of
-the face far from both: ``three_point_frame(a, b, c)`` (Eqs. 1-4). Every point comes from the
-*nominal* model's flange pose, as on a real controller.
+the face far from both: ``three_point_frame(a, b, c)`` (Eqs. 1-4), with a and b taken in the
+levelled plane (an edge's height is read beside a step, where the beam can graze). Every point
+comes from the *nominal* model's flange pose, as on a real controller.
 """
 from __future__ import annotations
 
