@@ -130,8 +130,11 @@ def plane_points_on_face(b: ProgramBase, X, pts, hits, q):
 
 
 def level(b: ProgramBase, q):
-    """Three readings -> plane; tilt the frame estimate onto it; repeat until consistent.
-    Returns (levelled frame, the three face points, height spreads, q)."""
+    """Three readings -> plane; tilt the frame estimate onto it; repeat until consistent. The
+    plane is the least-squares one through every reading of the levelling points (each round
+    reads them again: n rounds average the laser noise down by sqrt(n)). Returns (levelled
+    frame, whose origin lies in the plane, the last three face points, the plane normal,
+    height spreads, q)."""
     from pydrake.math import RigidTransform, RotationMatrix
 
     W, H = b.panel.width_mm, b.panel.height_mm
@@ -139,7 +142,7 @@ def level(b: ProgramBase, q):
     X = b.X_WF_prior
     ins = PLANE_INSET_MM
     plane_pts = [clear_point_near(b, p) for p in ((ins + 8, ins), (W - ins - 8, ins), (W / 2, H - ins))]
-    spreads = []
+    spreads, face = [], []
     for it in range(4):
         P = []
         for p in plane_pts:
@@ -150,8 +153,8 @@ def level(b: ProgramBase, q):
         if it == 0:
             plane_pts, P, q = yield from plane_points_on_face(b, X, plane_pts, P, q)
         P = np.array(P)
-        n = np.cross(P[1] - P[0], P[2] - P[0])
-        n /= np.linalg.norm(n) * np.sign(n[2])
+        face.extend(P)              # every reading of a levelling point is a face point (world)
+        n, centre = plane_fit(np.array(face))
         # heights of the three points along the prior's normal: "consistent readings"
         z = [float((X.inverse() @ p)[2]) for p in P]
         spreads.append(max(z) - min(z))
@@ -159,12 +162,19 @@ def level(b: ProgramBase, q):
         axis = np.cross(R_old[:, 2], n)
         ang = math.asin(min(1.0, np.linalg.norm(axis)))
         R = R_old if ang < 1e-9 else _axis_angle(axis / np.linalg.norm(axis), ang) @ R_old
-        origin = X.translation() + n * float(np.dot(P.mean(axis=0) - X.translation(), n))
+        origin = X.translation() + n * float(np.dot(centre - X.translation(), n))
         X = RigidTransform(RotationMatrix(R), origin)
         yield from b.compute("fit", b.lat.fit_s)
         if spreads[-1] <= 4 * sigma and it > 0:
             break
     return X, P, n, spreads, q
+
+
+def plane_fit(P):
+    """Least-squares plane through points P (N x 3, N >= 3): (unit normal with +z, centroid)."""
+    centre = P.mean(axis=0)
+    n = np.linalg.svd(P - centre)[2][-1]
+    return n / (np.linalg.norm(n) * np.sign(n[2])), centre
 
 
 def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM, face_readings=None):
@@ -276,13 +286,13 @@ def three_point_framing(b: ProgramBase, q):
             raise ProgramError(f"no hole-free laser probe line across the edge near {target} mm")
         edge, q = yield from find_edge(b, X, p0, axis, q, inner, face_readings=faces)
         e_pts.append(edge)
-    centre = P.mean(axis=0)
+    centre = X.translation()                                    # in the levelled plane
     onto = lambda p: p - n * float(np.dot(p - centre, n))      # onto the levelled plane
     e1, e2, e3 = (onto(e) for e in e_pts)
     d = e2 - e1
     d /= np.linalg.norm(d)
     a = e1 + np.dot(e3 - e1, d) * d
-    c = P[2]
+    c = onto(P[2])
     X_est = three_point_frame(a, e2, c)
     yield from b.compute("fit", b.lat.fit_s)
     check = [float(np.dot(f - centre, n)) * 1e3 for f in faces]
