@@ -115,7 +115,10 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--cs351", type=int, default=0, metavar="N",
                     help="only: N of CS351's good test runs per case softened (x1.5, 2, 3) and judged")
+    ap.add_argument("--quick", action="store_true", help="5 runs per class, one repeat, no severity sweep")
     a = ap.parse_args(argv)
+    if a.quick:
+        a.n, a.repeats, a.no_sweep = min(a.n, 5), 1, True
     t0 = time.perf_counter()
     if a.cs351:
         rec = cs351_soft(a.cs351, a.repeats)
