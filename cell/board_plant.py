@@ -324,9 +324,9 @@ class BoardScorer(Scorer):
         self._track = self.DeclareAbstractState(AbstractValue.Make(TrackState()))
         self._cur = None
 
-    def _ray_hit_F(self, context):
+    def _camera_F(self, context):
         self._X_FW = self._X_in.Eval(context).inverse()
-        return super()._ray_hit_F(context)
+        return super()._camera_F(context)
 
     def _update(self, context, state):
         tr = state.get_mutable_abstract_state(self._track).get_mutable_value()

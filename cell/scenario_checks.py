@@ -76,8 +76,8 @@ def check_scenario(s, source: str) -> None:
     non_negative("servo.roi_half_mm", v.roi_half_mm)
     if s.calibration.nine_point != "procedure":
         raise InputError(source, "calibration.nine_point", f"only 'procedure' is implemented, got {s.calibration.nine_point!r}")
-    if s.calibration.offset not in ("procedure", "nominal", "map"):
-        raise InputError(source, "calibration.offset", f"must be procedure, map or nominal, got {s.calibration.offset!r}")
+    if s.calibration.offset not in ("procedure", "nominal", "map", "pixel"):
+        raise InputError(source, "calibration.offset", f"must be procedure, pixel, map or nominal, got {s.calibration.offset!r}")
     check_plant_config(s.plant_config, source)
     check_simulator_config(s.simulator_config, source)
     non_negative("fov_margin_mm", s.fov_margin_mm)

@@ -24,7 +24,7 @@ from pydrake.systems.framework import LeafSystem
 
 @dataclass
 class ScorerState:
-    frames: dict = field(default_factory=dict)     # frame number -> true servo-ray hit in true {F}, mm
+    frames: dict = field(default_factory=dict)     # frame number -> true camera pose in true {F} (4x4)
     tightens: dict = field(default_factory=dict)   # frame number before the tightening -> bit truth
     tightens_seq: dict = field(default_factory=dict)   # n-th spindle start -> bit truth (a batch: no photo between)
     trigger: int = 0
@@ -42,11 +42,8 @@ class Scorer(LeafSystem):
         self._X_FW = X_WF_true.inverse()
         # the ray through the pixel the servo centres holes on (not the optical axis: the
         # offset calibration is referred to that pixel, whatever the principal point is)
-        if intrinsics is not None and servo_px is not None:
-            cx, cy = intrinsics.center_x() - 0.5, intrinsics.center_y() - 0.5
-            self._ray_C = np.array([(servo_px[1] - cx) / intrinsics.focal_x(), (servo_px[0] - cy) / intrinsics.focal_y(), 1.0])
-        else:
-            self._ray_C = np.array([0.0, 0.0, 1.0])
+        self._intr = intrinsics
+        self._ray_C = self._ray(servo_px)
         self._holes_F = {k: (self._X_FW @ np.asarray(v, float))[:2] * 1e3 for k, v in hole_xyz_W.items()}
         self._cam = self.DeclareAbstractInputPort("camera_pose", AbstractValue.Make(RigidTransform()))
         self._bit = self.DeclareAbstractInputPort("bit_hole", AbstractValue.Make({}))
@@ -59,17 +56,28 @@ class Scorer(LeafSystem):
                                        lambda c, o: o.set_value(c.get_abstract_state(self._state).get_value().scored),
                                        {self.all_state_ticket()})
 
-    def _ray_hit_F(self, context):
-        """Where the true servo ray meets the true plate plane, mm in the true {F}."""
-        X = self._X_FW @ self._cam.Eval(context)
-        o, d = X.translation(), X.rotation().matrix() @ self._ray_C
+    def _ray(self, px):
+        """The camera-frame ray through pixel (row, col); the optical axis without intrinsics."""
+        if self._intr is None or px is None:
+            return np.array([0.0, 0.0, 1.0])
+        cx, cy = self._intr.center_x() - 0.5, self._intr.center_y() - 0.5
+        return np.array([(px[1] - cx) / self._intr.focal_x(), (px[0] - cy) / self._intr.focal_y(), 1.0])
+
+    def _camera_F(self, context):
+        """The true camera pose in the true {F} (4x4): where any pixel's ray meets the plate."""
+        return (self._X_FW @ self._cam.Eval(context)).GetAsMatrix4()
+
+    @staticmethod
+    def _hit_F(X, ray_C):
+        """Where a ray of the camera at pose X (true {F}) meets the true plate plane, mm."""
+        o, d = X[:3, 3], X[:3, :3] @ ray_C
         return (o - (o[2] / d[2]) * d)[:2] * 1e3
 
     def _update(self, context, state):
         s = state.get_mutable_abstract_state(self._state).get_mutable_value()
         trig = int(round(self._trigger.Eval(context)[0]))
         if trig != s.trigger:
-            s.frames[trig] = self._ray_hit_F(context)
+            s.frames[trig] = self._camera_F(context)
             s.trigger = trig
         spin = float(self._spindle.Eval(context)[0])
         if spin > 0.5 >= s.spindle:
@@ -86,9 +94,11 @@ class Scorer(LeafSystem):
         hid = e["id"]
         h = self._holes_F.get(hid)
         iters = []
+        # the pixel the servo put the hole on: the image centre, or the driver pixel (cell.steps.offset)
+        ray = self._ray_C if e.get("servo_px") is None else self._ray(e["servo_px"])
         for it in e.get("iterations", []):
-            hit = s.frames.get(it.get("frame"))
-            iters.append(None if hit is None or h is None else float(np.hypot(*(hit - h))))
+            X = s.frames.get(it.get("frame"))
+            iters.append(None if X is None or h is None else float(np.hypot(*(self._hit_F(X, ray) - h))))
         if "tighten_seq" in e:
             bit = s.tightens_seq.get(e["tighten_seq"])
         else:

@@ -345,7 +345,11 @@ class ProgramBase:
         return p[:2] * 1e3 + self.k.coupon_shift_mm
 
     def offset_for(self, orient, p_F_mm=None):
-        """The offset correction; at a point of the plate (mm, {F}), from the offset map."""
+        """The offset correction; at a point of the plate (mm, {F}), from the offset map. Zero
+        with a driver pixel (``cell.steps.offset.driver_pixel_calibration``): the precise step
+        put the hole on it, so the offset move is the pure J6 half turn."""
+        if getattr(self.k, "driver_px", None):
+            return np.zeros(2)
         if p_F_mm is not None and self.k.offset_map is not None:
             return offset_at(self.k.offset_map, 1 if orient > 0 else -1, p_F_mm[0])
         return self.k.offset_mm if orient > 0 else self.k.offset_flipped_mm

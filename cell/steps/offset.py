@@ -127,6 +127,8 @@ def offset_calibration(b: ProgramBase):
     ``b.k.offset_mm``, ``offset_flipped_mm``, ``offset_check_mm``."""
     if b.cfg.offset == "nominal":
         return
+    if b.cfg.offset == "pixel":
+        return (yield from driver_pixel_calibration(b))
     p = b.coupon_F("press")
     checks, extra, coarse_mm, shift_err_mm = [], 0, [], []
     refused = ProgramError("offset calibration: no free spot for the first press")
@@ -235,3 +237,107 @@ def far_offset_calibration(b: ProgramBase):
                 "offset_mm": [b.k.offset_mm.tolist(), far[1].tolist()],
                 "offset_flipped_mm": [b.k.offset_flipped_mm.tolist(), far[-1].tolist()],
                 "change_mm": [change[1].tolist(), change[-1].tolist()]})
+
+
+def first_mark(b: ProgramBase, p, marks):
+    """The first, uncorrected press of the current orientation (``coarse_mark``), from the
+    COARSE_SPOT_MM spot and, if its mark is not seen, once more from the coupon's middle.
+    Returns (spot, pixel) or raises the refusal."""
+    orient = b.orient
+    refused = ProgramError("offset calibration: no free spot for the first press")
+    for spot in (p + np.asarray(COARSE_SPOT_MM[orient]), p + np.asarray(COARSE_RETRY_SPOT_MM)):
+        if marks and min(np.hypot(*(spot - m)) for m in marks) < MARK_CLEARANCE_MM:
+            continue
+        try:
+            rc = yield from coarse_mark(b, to_orient(b, spot, 1, orient))
+            return spot, rc
+        except ProgramError as e:    # landed off the white coupon (or on the marker): once more,
+            refused = e              # from the coupon's middle -- a new press, never a guess
+            b.log(f"{e}: pressing again from the coupon's middle")
+    raise refused
+
+
+def driver_pixel_calibration(b: ProgramBase):
+    """The driver pixel (scenario ``calibration.offset: pixel``): the pixel on which the camera
+    sees the mark the bit presses after a pure J6 half turn from the camera's stop, per camera
+    orientation. The camera goes back to the very joint angles it pressed from, so no commanded
+    Cartesian move stands between the press and the look: unlike the offset *correction* (a
+    several-mm shift executed through the nominal kinematics, whose error changes over the plate:
+    docs/sweep.md, "The offset transfer"), the pixel holds wherever the camera is. The precise
+    step then servoes the hole onto this pixel (``driver_aim_mm``) and the offset move is the
+    pure half turn.
+
+    Every press is alike (none is corrected), so the pixel is the mean of all of them; the first
+    is looked for in the whole frame (``coarse_mark``), the later ones within
+    OFFSET_FINE_SEARCH_MM of the estimate so far, each pressed where its mark lands on a free
+    coupon spot. Verified as the correction is: after OFFSET_PRESSES presses the last one must
+    land within ``check_tolerance_mm`` of the mean of the earlier ones, else more presses up to
+    OFFSET_MAX_PRESSES, else the run stops before any screw. Sets ``b.k.driver_px`` {orient:
+    (row, col)}, ``offset_mm`` / ``offset_flipped_mm`` (the pixel as the equivalent correction, for
+    the report) and ``offset_check_mm``."""
+    p = b.coupon_F("press")
+    marks, checks, extra, coarse_mm, tol = [], [], 0, [], None
+    b.k.driver_px = {}
+    for orient in (1, -1):
+        b.orient = orient
+        try:
+            spot, rc = yield from first_mark(b, p, marks)
+        except ProgramError:
+            b.orient = 1
+            raise
+        pixels = [np.asarray(rc, float)]
+        r = b.eq10(rc)                       # the mark's {F} position from the camera's aim point
+        marks.append(spot + r)
+        coarse_mm.append(float(np.hypot(*r)))
+        miss_last = None
+        for k in range(1, OFFSET_MAX_PRESSES):
+            u = np.mean(pixels, axis=0)
+            r = b.eq10(u)
+            free = free_spots(b, marks, spot + r)
+            if not len(free):
+                b.orient = 1
+                raise ProgramError("offset calibration: no free spot left on the coupon")
+            aim = free[0] - r                # the camera's aim, so that the mark lands on the free spot
+            q_c = yield from press_mark(b, to_orient(b, aim, 1, orient), np.zeros(2))
+            img = yield from b.photo("offset")
+            half = OFFSET_FINE_SEARCH_MM / b.mm_per_px_nominal
+            rc = yield from b.find_dot(img, MARK_DISC_MM, "offset calibration", search=(u[0], u[1], half))
+            rc = np.asarray(rc, float)
+            marks.append(aim + b.eq10(rc))
+            tol = check_tolerance_mm(b, len(pixels))
+            miss_last = float(np.hypot(*(b.A()[:, :2] @ (rc - u))))   # mm on the plate
+            pixels.append(rc)
+            if k + 1 >= OFFSET_PRESSES and miss_last <= tol:
+                break
+        extra += max(0, k + 1 - OFFSET_PRESSES)
+        if miss_last is None or miss_last > tol:
+            b.orient = 1
+            raise ProgramError(f"offset calibration: driver pixel not verified within {tol:.3f} mm after {k + 1} "
+                               f"presses (camera orientation {orient:+d}: the last press missed by {miss_last:.3f} mm)")
+        checks.append(miss_last)
+        u = np.mean(pixels, axis=0)
+        b.k.driver_px[orient] = (float(u[0]), float(u[1]))
+        if orient > 0:
+            b.k.offset_mm = b.eq10(u)
+        else:
+            b.k.offset_flipped_mm = b.eq10(u)
+    b.orient = 1
+    b.k.offset_check_mm = max(checks)
+    b.k.offset_check_tol_mm = tol
+    if extra:
+        b.log(f"offset calibration: {extra} more press(es) to verify the driver pixel within {tol:.3f} mm")
+    yield Emit({"type": "offset_check", "check_mm": b.k.offset_check_mm, "tolerance_mm": tol, "extra_presses": extra,
+                "coarse_mm": coarse_mm, "driver_px": {str(o): list(v) for o, v in b.k.driver_px.items()}})
+
+
+def driver_aim_mm(b: ProgramBase, orient=None) -> np.ndarray:
+    """Where the camera aims relative to a hole so that the hole lies on the driver pixel
+    (mm in {F}, minus the driver pixel's Eq. 10 offset); zero without a driver pixel."""
+    px = getattr(b.k, "driver_px", None)
+    o = b.orient if orient is None else orient
+    if not px or o not in px:
+        return np.zeros(2)
+    A = b.A()
+    if o != b.orient:
+        A[:, :2] *= -1
+    return -b.eq10(px[o], A)

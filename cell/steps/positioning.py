@@ -27,6 +27,7 @@ from perception.registration import register_constellation, target_identity_chec
 
 from ..controller import Move
 from .base import ProgramBase, _shifted, flip_shift, to_orient  # noqa: F401  (flip_shift re-exported)
+from .offset import driver_aim_mm
 
 SUBAREA_BOUND_MM = 7.5       # least bound of a sub-area photo (what the drawing may be off by)
 PRECISE_BOUND_MM = 2.0       # least bound of a precise photo, after the drawing offset found here
@@ -165,13 +166,19 @@ def precise(b: ProgramBase, hole, target, rec):
     q = b.q
     bound0 = st.precise_bound()
     rec["precise_bound_mm"] = bound0
+    # with a calibrated driver pixel the camera aims so that the hole lies on that pixel (the
+    # offset move is then the pure J6 half turn); else on the servo pixel, the image centre
+    aim = driver_aim_mm(b)
+    px = getattr(b.k, "driver_px", None) or {}
+    if b.orient in px:
+        rec["servo_px"] = list(px[b.orient])
     for it in range(cfg.servo_max_iterations + 1):
-        q = yield from b.camera_q(target, q)
+        q = yield from b.camera_q(target + aim, q)
         yield Move(q, settle_s=cfg.servo_settle_s, label="precise")
-        roi = b.centred_roi(cfg.precise_roi_mm)
-        dets, reg, _ = yield from b.look(target, bound_mm=bound0, correction=drawing_offset, roi=roi)
-        reg, bound = yield from widen(b, dets, reg, target, bound0, max(bound0, st.subarea_bound()), drawing_offset,
-                                      f"precise photo {it}: ", window=roi)
+        roi = b.centred_roi(cfg.precise_roi_mm + float(np.hypot(*aim)))
+        dets, reg, _ = yield from b.look(target + aim, bound_mm=bound0, correction=drawing_offset, roi=roi)
+        reg, bound = yield from widen(b, dets, reg, target + aim, bound0, max(bound0, st.subarea_bound()),
+                                      drawing_offset, f"precise photo {it}: ", window=roi)
         if not reg.refused and bound > bound0:
             rec["precise_bound_mm"] = bound
         chk = target_identity_check(reg, hole.id, dets, b.centre)
@@ -181,7 +188,7 @@ def precise(b: ProgramBase, hole, target, rec):
         # the countersink rim lies in the working face: unlike the bore (1.4-3 mm deeper, and
         # seen down to its floor) it has no parallax when the camera is tilted by the arm's
         # orientation error
-        move = b.position_of(dets[chk.detection_index], target) - target
+        move = b.position_of(dets[chk.detection_index], target + aim) - target
         err = float(np.hypot(*move))
         if it == 0:
             st.first_move_mm.append(err)      # the approximate step's observed error
@@ -201,6 +208,6 @@ def precise(b: ProgramBase, hole, target, rec):
         rec["precise_iterations"] += 1
         if it == 0 and (bound := b.skip_verification()) is not None:   # process fast
             rec["verify_skipped"], rec["predicted_error_mm"] = True, bound
-            return (yield from b.camera_q(target, q))
+            return (yield from b.camera_q(target + aim, q))
     rec["final_measured_mm"] = rec["iterations"][-1]["measured_mm"]
     return q

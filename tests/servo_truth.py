@@ -1,0 +1,165 @@
+"""The offset transfer on the true kinematics of a population cell, without rendering (issue 15).
+
+The controller's own kinematics (``cell.steps.base.Kinematics``: nominal IK, ``shift_q``,
+``flip_j6``) drive the cell's true arm and tools (``sample_truth``: perturbed DH table, tool
+mounting errors, camera mount). The visual servo is taken as converged: the camera stands where
+the true ray through its servo pixel meets the true hole. What is left is the offset move:
+
+- ``procedure``: the correction learnt at the coupon (the fixed point of its mark-and-look,
+  a J6 half turn plus an in-plane shift through the nominal kinematics) applied at the hole;
+- ``pixel``: the pixel the coupon's marks are seen on after a pure half turn, the hole servoed
+  onto it, then the pure half turn.
+
+Used by tests/test_servo_driver_pixel.py and for the figures in docs/sweep.md ("The offset
+transfer"): ``python tests/servo_truth.py SEED [FRAMING_REPORT_JSON]``.
+"""
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from cell import sweep
+from cell.scenario import load_scenario
+from cell.station import camera_intrinsics, coupon_layout_F, sample_truth
+from cell.steps.base import Kinematics, flip_j6
+from models.arm import fk_flange
+from models.end_effector import WORKING_DISTANCE as WD
+from models.end_effector import tool_frame_offsets
+
+
+class TrueCell:
+    """One population cell (``cell.sweep.population_configs``: seed, arm error drawn from it)
+    with the controller's frame estimate ``X_WF_est`` (the framing's, from its report)."""
+
+    def __init__(self, seed: int, X_WF_est: RigidTransform, base: str = "fast", arm_max_mm: float = 8.0,
+                 plate=(5.0, 2.0)):
+        base = load_scenario(base)
+        cfg = sweep.population_configs(1, seed, arm_max_mm, plate)[0]
+        poses, arm_base = sweep.working_poses(base), sweep.base_arm_errors(base)
+
+        def measure(scale):
+            t = sweep.config_scenario(base, cfg, 0.0)
+            t.arm_errors = sweep.scaled_arm(arm_base, scale)
+            tr = sample_truth(t)
+            return sweep.absolute_error_mm(tr.dh_nominal, tr.dh_true, poses)
+
+        scale, self.arm_mm = sweep.calibrate_arm_scale(measure, cfg["arm_error_mm"])
+        sc = sweep.config_scenario(base, cfg, 0.0)
+        sc.arm_errors = sweep.scaled_arm(arm_base, scale)
+        self.truth = tr = sample_truth(sc)
+        self.panel = tr.panel
+        self.kin = Kinematics((self.panel.width_mm * 1e-3, self.panel.height_mm * 1e-3, self.panel.thickness_mm * 1e-3))
+        self.X_WF_est = X_WF_est
+        off = tool_frame_offsets(tr.tool_errors_m)
+        color, _ = sc.camera.MakeCameras()
+        self.X_TC = (off["camera_optical"] @ tr.X_PB_camera.GetAsMatrix4()
+                     @ color.core().sensor_pose_in_camera_body().GetAsMatrix4())
+        self.X_TD = off["driver_axis"]
+        intr = camera_intrinsics(sc)
+        cx, cy = intr.center_x() - 0.5, intr.center_y() - 0.5
+        srow, scol = (sc.camera.height - 1) / 2.0, (sc.camera.width - 1) / 2.0
+        self.centre_ray = np.array([(scol - cx) / intr.focal_x(), (srow - cy) / intr.focal_y(), 1.0])
+        self.X_FW = tr.X_WF_true.inverse().GetAsMatrix4()
+
+    # ---------------------------------------------------------------- the truth
+    def _camera_F(self, q):
+        return self.X_FW @ fk_flange(self.truth.dh_true, q) @ self.X_TC
+
+    def ray_hit(self, q, ray):
+        """Where a camera ray meets the true plate (true {F}, mm)."""
+        T = self._camera_F(q)
+        o, d = T[:3, 3], T[:3, :3] @ ray
+        return (o - (o[2] / d[2]) * d)[:2] * 1e3
+
+    def ray_to(self, q, p):
+        """The camera ray (a pixel) on which a point of the true plate is seen."""
+        pC = np.linalg.inv(self._camera_F(q)) @ np.r_[np.asarray(p) * 1e-3, 0.0, 1.0]
+        return pC[:3] / pC[2]
+
+    def bit(self, q):
+        return (self.X_FW @ fk_flange(self.truth.dh_true, q) @ self.X_TD)[:2, 3] * 1e3
+
+    def coupon_press(self):
+        """The coupon's press point (drawn on the fixture, nominal) in the true {F}, mm."""
+        p = self.truth.X_WF_nominal @ np.r_[coupon_layout_F(self.panel)["press"] * 1e-3, 0.0]
+        return (self.truth.X_WF_true.inverse() @ p)[:2] * 1e3
+
+    def hole(self, hid):
+        return self.truth.hole_in_F_true(hid)[:2] * 1e3
+
+    # ---------------------------------------------------------------- the controller's moves
+    def camera_q(self, t, orient, seed=None):
+        """``ProgramBase.camera_q`` on the nominal model (the half-turned camera: the driver
+        stop turned back by J6)."""
+        s = self.kin.solver(self.X_WF_est)
+        if orient > 0:
+            return np.array(s.solve("camera_optical", tuple(t), WD, seed).q)
+        q = s.solve("camera_optical", *self.kin.camera_target_for("driver_axis", t, 0.0),
+                    None if seed is None else flip_j6(seed)).q
+        return flip_j6(np.array(q))
+
+    def servo(self, p, orient, ray=None):
+        """The converged visual servo: the camera where ``ray`` (default the servo pixel's)
+        meets the true point p."""
+        ray = self.centre_ray if ray is None else ray
+        t, q = np.array(p, float), None
+        for _ in range(10):
+            q = self.camera_q(t, orient, q)
+            e = self.ray_hit(q, ray) - p
+            if np.hypot(*e) < 1e-6:
+                break
+            t = t - e
+        return q
+
+    def land(self, q_camera, correction):
+        """The bit after the offset move: J6 half turn, then the correction through ``shift_q``."""
+        q = flip_j6(q_camera)
+        if np.any(correction):
+            q = self.kin.shift_q(q, "driver_axis", -np.asarray(correction, float), self.X_WF_est)
+        return self.bit(q)
+
+    # ---------------------------------------------------------------- the two calibrations
+    def coupon_correction(self, orient, presses: int = 6):
+        """The offset procedure's result: the fixed point of the corrected mark-and-look at the
+        coupon (each press corrected by the estimate, the miss added)."""
+        p = self.coupon_press()
+        q = self.servo(p, orient)
+        hit = self.ray_hit(q, self.centre_ray)
+        c = self.land(q, np.zeros(2)) - hit
+        for _ in range(presses):
+            c = c + (self.land(q, c) - hit)
+        return c
+
+    def driver_ray(self, orient):
+        """The driver pixel: where the camera, back at the stop it pressed from, sees the mark."""
+        q = self.servo(self.coupon_press(), orient)
+        return self.ray_to(q, self.land(q, np.zeros(2)))
+
+    def bit_error(self, hid, orient, method, cal):
+        """True bit error (mm, true {F}) at a hole: ``procedure`` with the coupon correction
+        ``cal``, or ``pixel`` with the driver ray ``cal``."""
+        p = self.hole(hid)
+        if method == "procedure":
+            return self.land(self.servo(p, orient), cal) - p
+        return self.land(self.servo(p, orient, cal), np.zeros(2)) - p
+
+
+def framing_estimate(report_json) -> RigidTransform:
+    return RigidTransform(np.array(json.load(open(report_json))["framing"]["X_WF"]))
+
+
+if __name__ == "__main__":
+    seed = int(sys.argv[1])
+    c = TrueCell(seed, framing_estimate(sys.argv[2]))
+    print(f"seed {seed}: arm error {c.arm_mm:.2f} mm")
+    worst = {"procedure": 0.0, "pixel": 0.0}
+    for o in (1, -1):
+        cal = {"procedure": c.coupon_correction(o), "pixel": c.driver_ray(o)}
+        for h in c.panel.holes:
+            e = {m: float(np.hypot(*c.bit_error(h.id, o, m, cal[m]))) for m in cal}
+            worst = {m: max(worst[m], e[m]) for m in e}
+            print(f"  {h.id} camera {o:+d}: procedure {e['procedure']:.4f}  pixel {e['pixel']:.4f} mm")
+    print("  worst over the plate:", {m: round(v, 4) for m, v in worst.items()})
