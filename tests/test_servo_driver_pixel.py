@@ -15,6 +15,7 @@ import pytest
 from pydrake.math import RigidTransform
 
 from cell.steps import offset
+from cell.steps.positioning import driver_aim_mm
 from cell.steps.base import ProgramError
 from step_helpers import drive, fast_program
 
@@ -80,14 +81,14 @@ def test_driver_pixel_is_the_mean_of_pure_presses_and_the_hole_is_aimed_onto_it(
     # eq10 = A (centre - u) = 0.07 * (-(centre-u)_col, (centre-u)_row) in orientation +1)
     dc = np.array(b.centre) - np.asarray(b.k.driver_px[1])
     want = -0.07 * np.array([-dc[1], dc[0]])
-    assert offset.driver_aim_mm(b) == pytest.approx(want, abs=1e-9)
-    assert offset.driver_aim_mm(b, -1) == pytest.approx(0.07 * np.array([-(np.array(b.centre) - b.k.driver_px[-1])[1],
+    assert driver_aim_mm(b) == pytest.approx(want, abs=1e-9)
+    assert driver_aim_mm(b, -1) == pytest.approx(0.07 * np.array([-(np.array(b.centre) - b.k.driver_px[-1])[1],
                                                                          (np.array(b.centre) - b.k.driver_px[-1])[0]]),
                                                         abs=1e-9)
     # the screwing step's correction is then none: the offset move is the pure half turn
     assert not np.any(b.offset_for(1, (250.0, 100.0))) and not np.any(b.offset_for(-1))
     # the report still gets the equivalent correction
-    assert b.k.offset_mm == pytest.approx(-offset.driver_aim_mm(b), abs=1e-9)
+    assert b.k.offset_mm == pytest.approx(-driver_aim_mm(b), abs=1e-9)
     chk = [e.record for e in events if getattr(e, "record", {}).get("type") == "offset_check"]
     assert chk and chk[0]["extra_presses"] == 0 and set(chk[0]["driver_px"]) == {"1", "-1"}
 

@@ -142,8 +142,9 @@ def level(b: ProgramBase, q):
             if hit is None:
                 raise ProgramError(f"three-point framing: no laser return at {p} mm")
             P.append(hit)
-        if it == 0:
-            plane_pts, P, q = yield from plane_points_on_face(b, X, plane_pts, P, q)
+        # every round: the levelled frame moves the stops, and a point near an edge of a yawed
+        # plate can fall off the face again (population cell 1017: 8 mm spreads, a 2.9 deg plane)
+        plane_pts, P, q = yield from plane_points_on_face(b, X, plane_pts, P, q)
         P = np.array(P)
         n = np.cross(P[1] - P[0], P[2] - P[0])
         n /= np.linalg.norm(n) * np.sign(n[2])
@@ -159,6 +160,10 @@ def level(b: ProgramBase, q):
         yield from b.compute("fit", b.lat.fit_s)
         if spreads[-1] <= 4 * sigma and it > 0:
             break
+    thick = b.panel.thickness_mm * 1e-3
+    if spreads[-1] >= FACE_STEP_FRACTION * thick:     # the three points are not on one face: never a plane
+        raise ProgramError(f"three-point framing: the levelling points still differ by {1e3 * spreads[-1]:.1f} mm "
+                           f"after {len(spreads)} rounds (not one face)")
     return X, P, n, spreads, q
 
 

@@ -329,15 +329,3 @@ def driver_pixel_calibration(b: ProgramBase):
     yield Emit({"type": "offset_check", "check_mm": b.k.offset_check_mm, "tolerance_mm": tol, "extra_presses": extra,
                 "coarse_mm": coarse_mm, "driver_px": {str(o): list(v) for o, v in b.k.driver_px.items()}})
 
-
-def driver_aim_mm(b: ProgramBase, orient=None) -> np.ndarray:
-    """Where the camera aims relative to a hole so that the hole lies on the driver pixel
-    (mm in {F}, minus the driver pixel's Eq. 10 offset); zero without a driver pixel."""
-    px = getattr(b.k, "driver_px", None)
-    o = b.orient if orient is None else orient
-    if not px or o not in px:
-        return np.zeros(2)
-    A = b.A()
-    if o != b.orient:
-        A[:, :2] *= -1
-    return -b.eq10(px[o], A)

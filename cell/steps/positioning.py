@@ -27,7 +27,6 @@ from perception.registration import register_constellation, target_identity_chec
 
 from ..controller import Move
 from .base import ProgramBase, _shifted, flip_shift, to_orient  # noqa: F401  (flip_shift re-exported)
-from .offset import driver_aim_mm
 
 SUBAREA_BOUND_MM = 7.5       # least bound of a sub-area photo (what the drawing may be off by)
 PRECISE_BOUND_MM = 2.0       # least bound of a precise photo, after the drawing offset found here
@@ -153,6 +152,34 @@ def approximate(b: ProgramBase, view: SubareaView, hole, rec):
     return b.position_of(d2[chk2.detection_index], guess)
 
 
+def driver_aim_mm(b: ProgramBase, orient=None) -> np.ndarray:
+    """Where the camera aims relative to a hole so that the hole lies on the driver pixel
+    (mm in {F}, minus the driver pixel's Eq. 10 offset); zero without a driver pixel."""
+    px = getattr(b.k, "driver_px", None)
+    o = b.orient if orient is None else orient
+    if not px or o not in px:
+        return np.zeros(2)
+    A = b.A()
+    if o != b.orient:
+        A[:, :2] *= -1
+    return -b.eq10(px[o], A)
+
+
+def roi_about(b: ProgramBase, px, half_mm):
+    """A read-out window at least ``half_mm`` each way about pixel ``px`` (the driver pixel: the
+    hole is servoed onto it), its corners on a 32 px grid as ``centred_roi``'s, inside the
+    frame; None: the full frame."""
+    if not half_mm or half_mm <= 0:
+        return None
+    half = half_mm / b.mm_per_px_nominal
+    lo = [int(max(0.0, np.floor((px[k] - half) / 32.0)) * 32) for k in (0, 1)]
+    n = (b.rows, b.cols)
+    hi = [int(min(n[k], np.ceil((px[k] + half) / 32.0) * 32)) for k in (0, 1)]
+    if lo == [0, 0] and hi == list(n):
+        return None
+    return (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1])
+
+
 def precise(b: ProgramBase, hole, target, rec):
     """Photo -> pixel error -> Eq. 10 -> short move, until the measured error is within the
     tolerance (or, after the paper's corrections, within what the joint accepts). Neighbours
@@ -175,7 +202,7 @@ def precise(b: ProgramBase, hole, target, rec):
     for it in range(cfg.servo_max_iterations + 1):
         q = yield from b.camera_q(target + aim, q)
         yield Move(q, settle_s=cfg.servo_settle_s, label="precise")
-        roi = b.centred_roi(cfg.precise_roi_mm + float(np.hypot(*aim)))
+        roi = b.centred_roi(cfg.precise_roi_mm) if b.orient not in px else roi_about(b, px[b.orient], cfg.precise_roi_mm)
         dets, reg, _ = yield from b.look(target + aim, bound_mm=bound0, correction=drawing_offset, roi=roi)
         reg, bound = yield from widen(b, dets, reg, target + aim, bound0, max(bound0, st.subarea_bound()),
                                       drawing_offset, f"precise photo {it}: ", window=roi)
