@@ -124,6 +124,30 @@ def test_a_levelling_point_on_the_fixture_is_moved_onto_the_face(b, monkeypatch)
         drive(framing.plane_points_on_face(b, RigidTransform(), pts, [hits[0], hits[1] * [1, 0, 1], hits[2]], None))
 
 
+def test_a_levelling_point_that_falls_off_the_face_in_a_later_round_is_moved_on_again(b, monkeypatch):
+    """Population cell 1017 (7.7 mm arm error): the first round's points were on the face, but
+    the levelled frame tilted the tool and the beam's spot moved off the plate's edge onto the
+    fixture; the later rounds read 8 mm spreads and the plane accepted after the last one was
+    tilted 2.9 deg (its presses on the coupon went 3.9 mm deep, no mark). The world: the face as
+    the nominal arm reads it rises 0.01 mm per mm of y, the beam is 150 mm long along the frame
+    normal, the fixture's edge at y = 18 mm; expectation: the face's own slope."""
+    slope, edge, beam = 0.01, 18.0, 150.0
+
+    def laser_at(b, X_WF, p_F_mm, q_seed):
+        n = X_WF.rotation().matrix()[:, 2]
+        p = (X_WF @ np.r_[np.asarray(p_F_mm, float) * 1e-3, 0.0]) * 1e3 + beam * np.r_[n[:2] / n[2], 0.0]
+        z = 0.5 + slope * p[1] - (0.0 if p[1] > edge else 8.0)
+        return np.array([p[0], p[1], z]) * 1e-3, q_seed
+        yield
+
+    monkeypatch.setattr(framing, "laser_at", laser_at)
+    X, P, n, spreads, _ = drive(framing.level(b, None))
+    assert spreads[-1] <= 4 * b.cfg.laser_noise_sigma_mm * 1e-3            # converged, on one face
+    want = np.array([0.0, -slope, 1.0]) / np.hypot(slope, 1.0)
+    assert np.degrees(np.arccos(min(1.0, float(n @ want)))) < 0.01         # the face's own slope
+    assert all(p[1] * 1e3 - beam * slope > edge for p in P)                 # every point on the plate
+
+
 # ---------------------------------------------------------------------------- offset mark
 def _frame(dots, rng, shift=(0.0, 0.0), radius=5.7):
     rr, cc = np.mgrid[0:ROWS, 0:COLS].astype(float)

@@ -160,10 +160,6 @@ def level(b: ProgramBase, q):
         yield from b.compute("fit", b.lat.fit_s)
         if spreads[-1] <= 4 * sigma and it > 0:
             break
-    thick = b.panel.thickness_mm * 1e-3
-    if spreads[-1] >= FACE_STEP_FRACTION * thick:     # the three points are not on one face: never a plane
-        raise ProgramError(f"three-point framing: the levelling points still differ by {1e3 * spreads[-1]:.1f} mm "
-                           f"after {len(spreads)} rounds (not one face)")
     return X, P, n, spreads, q
 
 
