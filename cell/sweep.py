@@ -61,6 +61,9 @@ DEFAULT_OUT = "out/sweep"
 def add_arguments(p) -> None:
     # the sweep's definition: None = not given, so that --resume can refuse a changed definition
     p.add_argument("--scenario", default=None, help=f"base scenario name or YAML file (default: {DEFAULT_SCENARIO})")
+    p.add_argument("--scenario-text", default=None, metavar="YAML",
+                   help="YAML applied over the base scenario, typed, as simulate's (e.g. 'calibration: {offset: pixel}'); "
+                        "kept in the sweep folder's base scenario")
     p.add_argument("--arm-error-mm", nargs="+", default=None, metavar="MM",
                    help="arm absolute error levels, mm (nominal vs true tool position; default 0 2 4 6 8)")
     p.add_argument("--plate-error", nargs="+", default=None, metavar="MM:DEG",

@@ -38,7 +38,8 @@ def _settings(args) -> dict:
     pop_flags = (("--population", getattr(args, "population", None)), ("--seed-start", getattr(args, "seed_start", None)),
                  ("--arm-error-max-mm", getattr(args, "arm_error_max_mm", None)),
                  ("--plate-error-max", getattr(args, "plate_error_max", None)))
-    given = [f for f, v in (("--scenario", args.scenario), ("--arm-error-mm", args.arm_error_mm),
+    given = [f for f, v in (("--scenario", args.scenario), ("--scenario-text", getattr(args, "scenario_text", None)),
+                            ("--arm-error-mm", args.arm_error_mm),
                             ("--plate-error", args.plate_error), ("--seeds", args.seeds),
                             ("--max-holes", args.max_holes), ("--out", args.out)) + pop_flags if v is not None]
     if args.resume:
@@ -71,7 +72,7 @@ def _settings(args) -> dict:
         plate = parse_plate_level(args.plate_error_max or POPULATION_PLATE)
         seed_start = _int_arg("--seed-start", args.seed_start, 0) if args.seed_start is not None else None
         return {"out": Path(args.out or DEFAULT_OUT), "resume": False, "scenario": args.scenario or DEFAULT_SCENARIO,
-                "arm_levels": [], "plate_levels": [plate], "n_seeds": 1,
+                "scenario_text": getattr(args, "scenario_text", None), "arm_levels": [], "plate_levels": [plate], "n_seeds": 1,
                 "max_holes": _int_arg("--max-holes", args.max_holes if args.max_holes is not None else "4", 0),
                 "population": {"cells": n, "seed_start": seed_start, "arm_error_max_mm": arm_max, "plate": plate}}
     for f, v in pop_flags[1:]:
@@ -81,7 +82,7 @@ def _settings(args) -> dict:
     if len(set(plate_levels)) != len(plate_levels):
         raise InputError("--plate-error", None, "levels repeat")
     return {"out": Path(args.out or DEFAULT_OUT), "resume": False, "scenario": args.scenario or DEFAULT_SCENARIO,
-            "arm_levels": parse_arm_levels(args.arm_error_mm or [str(x) for x in DEFAULT_ARM_ERRORS_MM]),
+            "scenario_text": getattr(args, "scenario_text", None), "arm_levels": parse_arm_levels(args.arm_error_mm or [str(x) for x in DEFAULT_ARM_ERRORS_MM]),
             "plate_levels": plate_levels, "n_seeds": _int_arg("--seeds", args.seeds or "1", 1),
             "max_holes": _int_arg("--max-holes", args.max_holes if args.max_holes is not None else "4", 0)}
 
@@ -177,7 +178,7 @@ def run(args) -> int:
     if parse_address(args.address):
         check_reachable(args.address)     # before anything is written
     out = st["out"]
-    base = load_scenario(str(out / BASE_SCENARIO) if st["resume"] else st["scenario"])
+    base = load_scenario(str(out / BASE_SCENARIO)) if st["resume"] else load_scenario(st["scenario"], text=st.get("scenario_text"))
     pop = st.get("population")
     if pop:
         if pop["seed_start"] is None:
@@ -191,7 +192,7 @@ def run(args) -> int:
     if st["resume"]:
         meta = st["meta"]
     else:
-        meta = {"scenario": str(st["scenario"]), "arm_error_mm": st["arm_levels"],
+        meta = {"scenario": str(st["scenario"]), "scenario_text": st.get("scenario_text"), "arm_error_mm": st["arm_levels"],
                 "plate_error": [{"xy_mm": a, "yaw_deg": b} for a, b in st["plate_levels"]], "seeds": st["n_seeds"],
                 "max_holes": st["max_holes"],
                 "arm_error_definition": "mean |nominal - true| position of camera centre and bit tip over "

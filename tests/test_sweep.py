@@ -345,6 +345,23 @@ def test_population_flags_are_checked(tmp_path, capsys):
         assert err.startswith("screwcell: error:") and field in err and len(err.strip().splitlines()) == 1
 
 
+def test_scenario_text_goes_over_the_base_and_a_resume_refuses_it(tmp_path):
+    import argparse
+
+    from cell.scenario import load_scenario
+    from cell.sweep_driver import _settings
+
+    p = argparse.ArgumentParser()
+    sweep.add_arguments(p)
+    st = _settings(p.parse_args(["--scenario", "fast", "--scenario-text", "calibration: {offset: pixel}",
+                                 "--population", "2", "--out", str(tmp_path / "s")]))
+    assert st["scenario_text"] == "calibration: {offset: pixel}"
+    assert load_scenario(st["scenario"], text=st["scenario_text"]).calibration.offset == "pixel"
+    assert load_scenario(st["scenario"]).calibration.offset == "procedure"
+    with pytest.raises(InputError, match="--scenario-text"):
+        _settings(p.parse_args(["--resume", str(tmp_path / "s"), "--scenario-text", "calibration: {offset: pixel}"]))
+
+
 def test_sigterm_ends_a_sweep_as_ctrl_c_does():
     """A batch scheduler's SIGTERM must reach the sweep's KeyboardInterrupt path (cancel the
     running tasks, keep every finished configuration) and the old handler comes back after."""
