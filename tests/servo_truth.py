@@ -82,9 +82,10 @@ class TrueCell:
     def bit(self, q):
         return (self.X_FW @ fk_flange(self.truth.dh_true, q) @ self.X_TD)[:2, 3] * 1e3
 
-    def coupon_press(self):
-        """The coupon's press point (drawn on the fixture, nominal) in the true {F}, mm."""
-        p = self.truth.X_WF_nominal @ np.r_[coupon_layout_F(self.panel)["press"] * 1e-3, 0.0]
+    def coupon_press(self, key="press"):
+        """A coupon's press point (drawn on the fixture, nominal) in the true {F}, mm; ``far_press``:
+        the far coupon of the offset map."""
+        p = self.truth.X_WF_nominal @ np.r_[coupon_layout_F(self.panel)[key] * 1e-3, 0.0]
         return (self.truth.X_WF_true.inverse() @ p)[:2] * 1e3
 
     def hole(self, hid):
@@ -122,10 +123,10 @@ class TrueCell:
         return self.bit(q)
 
     # ---------------------------------------------------------------- the two calibrations
-    def coupon_correction(self, orient, presses: int = 6):
+    def coupon_correction(self, orient, presses: int = 6, key="press"):
         """The offset procedure's result: the fixed point of the corrected mark-and-look at the
         coupon (each press corrected by the estimate, the miss added)."""
-        p = self.coupon_press()
+        p = self.coupon_press(key)
         q = self.servo(p, orient)
         hit = self.ray_hit(q, self.centre_ray)
         c = self.land(q, np.zeros(2)) - hit
@@ -151,15 +152,53 @@ def framing_estimate(report_json) -> RigidTransform:
     return RigidTransform(np.array(json.load(open(report_json))["framing"]["X_WF"]))
 
 
-if __name__ == "__main__":
-    seed = int(sys.argv[1])
-    c = TrueCell(seed, framing_estimate(sys.argv[2]))
-    print(f"seed {seed}: arm error {c.arm_mm:.2f} mm")
-    worst = {"procedure": 0.0, "pixel": 0.0}
+
+def framing_only(seed: int, out: str) -> str:
+    """Run the cell through its framing only (the sweep's ``run_config``, the nine-point step
+    replaced by a stop): its report.json holds the controller's frame estimate."""
+    from pathlib import Path
+
+    import cell.program as program
+    from cell.controller import Wait
+    from cell.steps.base import ProgramError
+
+    def stop(b, saved=None):
+        yield Wait(1.0)                      # the framing record reaches the log first
+        raise ProgramError("framing only (tests/servo_truth.py)")
+
+    program.nine_point_calibration = stop
+    base = load_scenario("fast")
+    cfg = sweep.population_configs(1, seed, 8.0, (5.0, 2.0))[0]
+    d = Path(out) / f"cell{seed}"
+    sweep.run_config(base, cfg, d, sweep.working_poses(base), sweep.base_arm_errors(base), 4)
+    return str(d / "report.json")
+
+
+def plate_errors(c: TrueCell) -> dict:
+    """Bit error (mm) at every hole in both camera orientations: the coupon correction
+    (``procedure``), the two-coupon line in x (``map``, ``cell.steps.offset.offset_at``), the
+    driver pixel (``pixel``)."""
+    from cell.steps.base import offset_at
+
+    err = {"procedure": [], "map": [], "pixel": []}
     for o in (1, -1):
-        cal = {"procedure": c.coupon_correction(o), "pixel": c.driver_ray(o)}
+        near, far = c.coupon_correction(o), c.coupon_correction(o, key="far_press")
+        M = {"x_mm": (c.coupon_press()[0], c.coupon_press("far_press")[0]), o: (near, far)}
+        ray = c.driver_ray(o)
         for h in c.panel.holes:
-            e = {m: float(np.hypot(*c.bit_error(h.id, o, m, cal[m]))) for m in cal}
-            worst = {m: max(worst[m], e[m]) for m in e}
-            print(f"  {h.id} camera {o:+d}: procedure {e['procedure']:.4f}  pixel {e['pixel']:.4f} mm")
-    print("  worst over the plate:", {m: round(v, 4) for m, v in worst.items()})
+            p = c.hole(h.id)
+            err["procedure"].append(float(np.hypot(*c.bit_error(h.id, o, "procedure", near))))
+            err["map"].append(float(np.hypot(*c.bit_error(h.id, o, "procedure", offset_at(M, o, p[0])))))
+            err["pixel"].append(float(np.hypot(*c.bit_error(h.id, o, "pixel", ray))))
+    return err
+
+
+if __name__ == "__main__":
+    # python tests/servo_truth.py SEED [REPORT_JSON]: without a report the cell is framed first
+    # (a framing-only run into out/servo_truth/cellSEED)
+    seed = int(sys.argv[1])
+    rep = sys.argv[2] if len(sys.argv) > 2 else framing_only(seed, "out/servo_truth")
+    c = TrueCell(seed, framing_estimate(rep))
+    e = plate_errors(c)
+    print(f"seed {seed} ({c.arm_mm:.2f} mm): " + "  ".join(f"{m} max {max(v):.3f} mean {np.mean(v):.3f}"
+                                                          for m, v in e.items()) + " mm")

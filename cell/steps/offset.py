@@ -16,6 +16,12 @@ off by ~0.05 mm at the plate's far end, nearly linearly in x. So the marks are p
 second, plain coupon beyond the far edge too, and the correction is interpolated linearly in x
 between the two (the offset map, ``offset_at``; scenario ``calibration.offset: map``, opt-in
 until it is measured on a population: docs/sweep.md); if the far step fails the map is one point.
+
+The driver pixel (scenario ``calibration.offset: pixel``; docs/sweep.md, "The offset transfer"):
+most of that change is not the half turn but the correction itself, a 3-12 mm shift commanded
+through the nominal kinematics, whose error (1-2 % of it) differs at every pose. So the camera
+learns instead on which pixel a pure half turn's mark is seen (``driver_pixel_calibration``),
+the precise step servoes the hole onto that pixel, and the offset move is the pure half turn.
 """
 from __future__ import annotations
 
