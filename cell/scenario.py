@@ -115,7 +115,7 @@ class Servo:
 @dataclass
 class Calibration:
     nine_point: str = "procedure"     # "procedure" or a path to a saved calibration JSON
-    offset: str = "procedure"         # camera->driver offset: "procedure", "map" (+ far coupon, issue 15) or "nominal"
+    offset: str = "pixel"             # camera->driver offset: "pixel" (the driver pixel, issue 15), "procedure", "map" (+ far coupon) or "nominal"
 
 
 def _default_camera() -> CameraConfig:

@@ -353,11 +353,11 @@ def test_scenario_text_goes_over_the_base_and_a_resume_refuses_it(tmp_path):
 
     p = argparse.ArgumentParser()
     sweep.add_arguments(p)
-    st = _settings(p.parse_args(["--scenario", "fast", "--scenario-text", "calibration: {offset: pixel}",
+    st = _settings(p.parse_args(["--scenario", "fast", "--scenario-text", "calibration: {offset: map}",
                                  "--population", "2", "--out", str(tmp_path / "s")]))
-    assert st["scenario_text"] == "calibration: {offset: pixel}"
-    assert load_scenario(st["scenario"], text=st["scenario_text"]).calibration.offset == "pixel"
-    assert load_scenario(st["scenario"]).calibration.offset == "procedure"
+    assert st["scenario_text"] == "calibration: {offset: map}"
+    assert load_scenario(st["scenario"], text=st["scenario_text"]).calibration.offset == "map"
+    assert load_scenario(st["scenario"]).calibration.offset == "pixel"
     with pytest.raises(InputError, match="--scenario-text"):
         _settings(p.parse_args(["--resume", str(tmp_path / "s"), "--scenario-text", "calibration: {offset: pixel}"]))
 
