@@ -148,6 +148,18 @@ class TrueCell:
         return self.land(self.servo(p, orient, cal), np.zeros(2)) - p
 
 
+def pixel_at_true_height(c: TrueCell, hid, orient, ray) -> np.ndarray:
+    """The driver pixel's bit error if its offset were scaled by the true ratio of the camera's
+    height at the coupon to its height at the hole (what a height measurement per photo could
+    give; docs/sweep.md, "what is left")."""
+    H_c = c._camera_F(c.servo(c.coupon_press(), orient))[2, 3]
+    p, r = c.hole(hid), np.array(ray, float)
+    for _ in range(3):
+        H_h = c._camera_F(c.servo(p, orient, r))[2, 3]
+        r = c.centre_ray + (np.asarray(ray) - c.centre_ray) * (H_c / H_h)
+    return c.land(c.servo(p, orient, r), np.zeros(2)) - p
+
+
 def framing_estimate(report_json) -> RigidTransform:
     return RigidTransform(np.array(json.load(open(report_json))["framing"]["X_WF"]))
 
@@ -194,11 +206,15 @@ def plate_errors(c: TrueCell) -> dict:
 
 
 if __name__ == "__main__":
-    # python tests/servo_truth.py SEED [REPORT_JSON]: without a report the cell is framed first
-    # (a framing-only run into out/servo_truth/cellSEED)
-    seed = int(sys.argv[1])
-    rep = sys.argv[2] if len(sys.argv) > 2 else framing_only(seed, "out/servo_truth")
+    # python tests/servo_truth.py SEED [REPORT_JSON] [--height]: without a report the cell is
+    # framed first (a framing-only run into out/servo_truth/cellSEED)
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    seed = int(args[0])
+    rep = args[1] if len(args) > 1 else framing_only(seed, "out/servo_truth")
     c = TrueCell(seed, framing_estimate(rep))
     e = plate_errors(c)
+    if "--height" in sys.argv:
+        e["pixel at the true height"] = [float(np.hypot(*pixel_at_true_height(c, h.id, o, c.driver_ray(o))))
+                                         for o in (1, -1) for h in c.panel.holes]
     print(f"seed {seed} ({c.arm_mm:.2f} mm): " + "  ".join(f"{m} max {max(v):.3f} mean {np.mean(v):.3f}"
                                                           for m, v in e.items()) + " mm")
