@@ -150,8 +150,9 @@ def level(b: ProgramBase, q):
             if hit is None:
                 raise ProgramError(f"three-point framing: no laser return at {p} mm")
             P.append(hit)
-        if it == 0:
-            plane_pts, P, q = yield from plane_points_on_face(b, X, plane_pts, P, q)
+        # every round: the levelled frame moves the stops, and a point near an edge of a yawed
+        # plate can fall off the face again (population cell 1017: 8 mm spreads, a 2.9 deg plane)
+        plane_pts, P, q = yield from plane_points_on_face(b, X, plane_pts, P, q)
         P = np.array(P)
         face.extend(P)              # every reading of a levelling point is a face point (world)
         n, centre = plane_fit(np.array(face))

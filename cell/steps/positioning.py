@@ -152,6 +152,34 @@ def approximate(b: ProgramBase, view: SubareaView, hole, rec):
     return b.position_of(d2[chk2.detection_index], guess)
 
 
+def driver_aim_mm(b: ProgramBase, orient=None) -> np.ndarray:
+    """Where the camera aims relative to a hole so that the hole lies on the driver pixel
+    (mm in {F}, minus the driver pixel's Eq. 10 offset); zero without a driver pixel."""
+    px = getattr(b.k, "driver_px", None)
+    o = b.orient if orient is None else orient
+    if not px or o not in px:
+        return np.zeros(2)
+    A = b.A()
+    if o != b.orient:
+        A[:, :2] *= -1
+    return -b.eq10(px[o], A)
+
+
+def roi_about(b: ProgramBase, px, half_mm):
+    """A read-out window at least ``half_mm`` each way about pixel ``px`` (the driver pixel: the
+    hole is servoed onto it), its corners on a 32 px grid as ``centred_roi``'s, inside the
+    frame; None: the full frame."""
+    if not half_mm or half_mm <= 0:
+        return None
+    half = half_mm / b.mm_per_px_nominal
+    lo = [int(max(0.0, np.floor((px[k] - half) / 32.0)) * 32) for k in (0, 1)]
+    n = (b.rows, b.cols)
+    hi = [int(min(n[k], np.ceil((px[k] + half) / 32.0) * 32)) for k in (0, 1)]
+    if lo == [0, 0] and hi == list(n):
+        return None
+    return (lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1])
+
+
 def precise(b: ProgramBase, hole, target, rec):
     """Photo -> pixel error -> Eq. 10 -> short move, until the measured error is within the
     tolerance (or, after the paper's corrections, within what the joint accepts). Neighbours
@@ -165,13 +193,19 @@ def precise(b: ProgramBase, hole, target, rec):
     q = b.q
     bound0 = st.precise_bound()
     rec["precise_bound_mm"] = bound0
+    # with a calibrated driver pixel the camera aims so that the hole lies on that pixel (the
+    # offset move is then the pure J6 half turn); else on the servo pixel, the image centre
+    aim = driver_aim_mm(b)
+    px = getattr(b.k, "driver_px", None) or {}
+    if b.orient in px:
+        rec["servo_px"] = list(px[b.orient])
     for it in range(cfg.servo_max_iterations + 1):
-        q = yield from b.camera_q(target, q)
+        q = yield from b.camera_q(target + aim, q)
         yield Move(q, settle_s=cfg.servo_settle_s, label="precise")
-        roi = b.centred_roi(cfg.precise_roi_mm)
-        dets, reg, _ = yield from b.look(target, bound_mm=bound0, correction=drawing_offset, roi=roi)
-        reg, bound = yield from widen(b, dets, reg, target, bound0, max(bound0, st.subarea_bound()), drawing_offset,
-                                      f"precise photo {it}: ", window=roi)
+        roi = b.centred_roi(cfg.precise_roi_mm) if b.orient not in px else roi_about(b, px[b.orient], cfg.precise_roi_mm)
+        dets, reg, _ = yield from b.look(target + aim, bound_mm=bound0, correction=drawing_offset, roi=roi)
+        reg, bound = yield from widen(b, dets, reg, target + aim, bound0, max(bound0, st.subarea_bound()),
+                                      drawing_offset, f"precise photo {it}: ", window=roi)
         if not reg.refused and bound > bound0:
             rec["precise_bound_mm"] = bound
         chk = target_identity_check(reg, hole.id, dets, b.centre)
@@ -181,7 +215,7 @@ def precise(b: ProgramBase, hole, target, rec):
         # the countersink rim lies in the working face: unlike the bore (1.4-3 mm deeper, and
         # seen down to its floor) it has no parallax when the camera is tilted by the arm's
         # orientation error
-        move = b.position_of(dets[chk.detection_index], target) - target
+        move = b.position_of(dets[chk.detection_index], target + aim) - target
         err = float(np.hypot(*move))
         if it == 0:
             st.first_move_mm.append(err)      # the approximate step's observed error
@@ -201,6 +235,6 @@ def precise(b: ProgramBase, hole, target, rec):
         rec["precise_iterations"] += 1
         if it == 0 and (bound := b.skip_verification()) is not None:   # process fast
             rec["verify_skipped"], rec["predicted_error_mm"] = True, bound
-            return (yield from b.camera_q(target, q))
+            return (yield from b.camera_q(target + aim, q))
     rec["final_measured_mm"] = rec["iterations"][-1]["measured_mm"]
     return q
