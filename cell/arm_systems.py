@@ -71,6 +71,27 @@ class GravityCompensation(LeafSystem):
         output.SetFromVector(-self._B_inv @ tau_g)
 
 
+def make_gravity_compensation(plant):
+    """``GravityCompensation`` in C++: Drake's ``InverseDynamics`` in gravity-compensation mode
+    (tau = -tau_g(q)) mapped to actuation by B^+, in one Diagram with the same ports (input
+    ``state``, output ``actuation``). The plant calls it every step; the Python system costs a
+    Python call and a Python-side plant context update there, this one none, and gives the
+    same numbers (tests/test_rtf_tick.py compares them)."""
+    from pydrake.systems.controllers import InverseDynamics
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import MatrixGain
+
+    b = DiagramBuilder()
+    inv = b.AddNamedSystem("gravity", InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    gain = b.AddNamedSystem("B_pinv", MatrixGain(np.linalg.pinv(plant.MakeActuationMatrix())))
+    b.Connect(inv.get_output_port_generalized_force(), gain.get_input_port())
+    b.ExportInput(inv.get_input_port_estimated_state(), "state")
+    b.ExportOutput(gain.get_output_port(), "actuation")
+    d = b.Build()
+    d.true_plant = plant          # InverseDynamics keeps a pointer to it: keep it alive with the diagram
+    return d
+
+
 class SlideCylinder(LeafSystem):
     """The screwdriver's pneumatic slide: a binary extend command; travel at constant speed
     with cushioned ends (a finite acceleration, as the cylinder's end cushions give), so the

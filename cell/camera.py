@@ -131,7 +131,9 @@ class CameraModel(LeafSystem):
             value.mutable_data[:] = 0
             value.mutable_data[:, :, 3] = 255
             return
-        # a monochrome sensor: one grey channel, written to R, G and B
+        # a monochrome sensor: one grey channel, written to R, G and B. In place where numpy
+        # allows, in the same float32 operations in the same order as ever (the pixels are the
+        # same bit for bit: tests/test_rtf_tick.py), without a temporary per step
         import cv2
 
         src = self._clean(context, roi)
@@ -141,14 +143,31 @@ class CameraModel(LeafSystem):
         nz = self._noise
         if nz.shot_noise or nz.read_noise_dn:
             rng = np.random.default_rng([self._seed, 11, max(n, 0)])
-            sigma = cv2.sqrt(grey * np.float32((nz.shot_noise * 255.0) ** 2 / 255.0) + np.float32(nz.read_noise_dn ** 2))
-            grey += sigma * self._noise_field(rng, roi)
-        g8 = np.clip(grey + 0.5, 0, 255).astype(np.uint8)
-        data = value.mutable_data
-        data[:, :, 0] = g8
-        data[:, :, 1] = g8
-        data[:, :, 2] = g8
-        data[:, :, 3] = 255
+            sigma = grey * np.float32((nz.shot_noise * 255.0) ** 2 / 255.0)
+            sigma += np.float32(nz.read_noise_dn ** 2)
+            cv2.sqrt(sigma, sigma)
+            self._times_noise_field(rng, roi, sigma)
+            grey += sigma
+        grey += np.float32(0.5)
+        np.clip(grey, 0, 255, out=grey)
+        g8 = grey.astype(np.uint8)
+        cv2.cvtColor(g8, cv2.COLOR_GRAY2RGBA, dst=value.mutable_data)     # grey in R, G, B; alpha 255
+
+    def _times_noise_field(self, rng, roi, sigma):
+        """``sigma *= self._noise_field(rng, roi)`` without building the rolled full-frame field:
+        the roll is four blocks of the stored field (flipped as the draw says), multiplied in
+        place block by block -- the same products, so the same pixels."""
+        r0, c0, nr, nc = roi
+        if (nr, nc) != (self._h, self._w):
+            sigma *= self._noise_field(rng, roi)
+            return
+        if getattr(self, "_field", None) is None:
+            self._field = np.random.default_rng([self._seed, 13]).standard_normal((self._h, self._w), dtype=np.float32)
+        a, b, k = int(rng.integers(self._h)), int(rng.integers(self._w)), int(rng.integers(4))
+        f = self._field
+        for rows_out, rows_in in _roll_blocks(self._h, a, bool(k & 1)):
+            for cols_out, cols_in in _roll_blocks(self._w, b, bool(k & 2)):
+                sigma[rows_out, cols_out] *= f[rows_in, cols_in]
 
     def _noise_field(self, rng, roi=None):
         """Unit Gaussian noise for one frame: a fixed field drawn once, shifted and flipped by a
@@ -200,6 +219,19 @@ class CameraModel(LeafSystem):
             cover = ((rr - row) ** 2 + (cc - col) ** 2 <= r * r).mean(axis=(2, 3))
             patch = grey[ra:rb, ca:cb]
             grey[ra:rb, ca:cb] = patch * (1 - cover) + 12.0 * cover
+
+
+def _roll_blocks(n: int, shift: int, flip: bool):
+    """(output slice, input slice) pairs with out[i] = x[(i - shift) % n] (``np.roll``), or,
+    with ``flip``, out[i] = x[(n - 1 - i - shift) % n] (the roll, then reversed)."""
+    s = shift % n
+    if not flip:                 # out[s:] = x[:n-s], out[:s] = x[n-s:]
+        return [(slice(s, n), slice(0, n - s)), (slice(0, s), slice(n - s, n))]
+    # out[i] = x[m - i] for i <= m (m = n-1-s), out[i] = x[n + m - i] after it
+    m = n - 1 - s
+    first = (slice(0, m + 1), slice(m, None, -1))
+    second = (slice(m + 1, n), slice(n - 1, m, -1))
+    return [first, second]
 
 
 def render_window(query_object, color_camera, parent_frame_id, X_PB, roi):

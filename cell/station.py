@@ -48,7 +48,7 @@ from models.end_effector import SLIDE_STROKE, LASER_OFFSET
 from models.plate_mesh import cached_plate_meshes, write_plate_meshes
 from models.robot import RobotInstances, add_arm_and_tool, add_table_and_fixture
 
-from .arm_systems import GravityCompensation, RepeatabilityNoise, SlideCylinder
+from .arm_systems import RepeatabilityNoise, SlideCylinder, make_gravity_compensation
 from .camera import CameraModel, make_render_engine
 from .laser import LASER_FOV_RAD, LASER_IMAGE_SIZE, LaserRangeSensor
 from .scenario import Scenario, panel_path
@@ -183,7 +183,11 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
 
     check_camera(scenario.camera, "scenario")     # a scenario built in code gets the same refusals
     renderer = scenario.camera.renderer_name
-    scene_graph.AddRenderer(renderer, make_render_engine(scenario.camera))
+    # the render engine sits in a SceneGraph of its own, posed only when something renders
+    # (cell.render_scene: the plant's SceneGraph re-poses its engines every 2 ms step)
+    from .render_scene import add_render_scene
+
+    render_graph, render_poses = add_render_scene(builder, plant, scene_graph, renderer, make_render_engine(scenario.camera))
 
     # --- arm: position command -> repeatability scatter -> desired state for the PD actuators
     rep_sigma = scenario.arm_errors.repeatability_mm * 1e-3 / (3.0 * REPEATABILITY_LEVER_M)
@@ -205,7 +209,7 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     else:
         add_arm_and_tool(true_copy, truth.dh_true, name="arm", tool_errors_m=truth.tool_errors_m)
     true_copy.Finalize()
-    grav = builder.AddNamedSystem("arm.gravity_compensation", GravityCompensation(true_copy))
+    grav = builder.AddNamedSystem("arm.gravity_compensation", make_gravity_compensation(true_copy))
     # plant state is [arm q(6), slide q(1), arm v(6), slide v(1)] in model order
     if board is None:
         builder.Connect(plant.get_state_output_port(), grav.get_input_port())
@@ -237,21 +241,21 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     # camera body B sits at X_PB in its base frame P (a tool frame, by default the drawing's
     # camera_optical mount with its true mounting error); the colour sensor at X_BC in B.
     tool_body = plant.GetBodyByName("tool_flange", robot.tool)
-    tool_fid = plant.GetBodyFrameIdOrThrow(tool_body.index())
+    tool_fid = render_poses.frame_id(plant.GetBodyFrameIdOrThrow(tool_body.index()))   # in the render graph
     intrinsics = camera_intrinsics(scenario)
     color_cam, depth_cam = scenario.camera.MakeCameras()
     P = plant.GetFrameByName(scenario.camera.X_PB.base_frame)
     X_TB = plant.CalcRelativeTransform(plant.CreateDefaultContext(), tool_body.body_frame(), P) @ truth.X_PB_camera
     X_TC = X_TB @ color_cam.core().sensor_pose_in_camera_body()
     rgbd = builder.AddNamedSystem("camera.sensor", RgbdSensor(tool_fid, X_TB, color_cam, depth_cam))
-    builder.Connect(scene_graph.get_query_output_port(), rgbd.query_object_input_port())
+    builder.Connect(render_graph.get_query_output_port(), rgbd.query_object_input_port())
     dropped = [f.index for f in scenario.faults if f.kind == "dropped_frame"]
     cam = builder.AddNamedSystem("camera.model", CameraModel(scenario.camera.width, scenario.camera.height,
                                                              scenario.camera_noise, scenario.random_seed, dropped,
                                                              intrinsics=intrinsics, fps=scenario.camera.fps,
                                                              render=(color_cam, tool_fid, X_TB)))
     builder.Connect(rgbd.color_image_output_port(), cam.get_input_port(0))
-    builder.Connect(scene_graph.get_query_output_port(), cam.GetInputPort("query_object"))
+    builder.Connect(render_graph.get_query_output_port(), cam.GetInputPort("query_object"))
     builder.ExportInput(cam.get_input_port(1), "camera.trigger")
     builder.ExportInput(cam.GetInputPort("roi"), "camera.roi_commanded")     # optional: full frame
     builder.ExportOutput(cam.GetOutputPort("rgb_image"), "camera.rgb_image")
@@ -268,7 +272,7 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     depth_cam = _beam_camera(renderer)
     beam = builder.AddNamedSystem("laser.beam", RgbdSensor(tool_fid, RigidTransform(LASER_OFFSET + truth.tool_errors_m["laser_beam"]),
                                                             ColorRenderCamera(depth_cam.core(), False), depth_cam))
-    builder.Connect(scene_graph.get_query_output_port(), beam.query_object_input_port())
+    builder.Connect(render_graph.get_query_output_port(), beam.query_object_input_port())
     dropouts = [f.index for f in scenario.faults if f.kind == "laser_dropout"]
     laser = builder.AddNamedSystem("laser.sensor", LaserRangeSensor(scenario.laser.min_range_m, scenario.laser.max_range_m,
                                                                      scenario.laser.noise_sigma_mm * 1e-3, scenario.laser.no_return,
@@ -324,7 +328,7 @@ def MakeCellStation(scenario: Scenario, meshcat=None, truth: CellTruth | None = 
     # --- simulation-only truth
     builder.ExportOutput(plant.get_state_output_port(), "sim.plant_state")
     builder.ExportOutput(plant.get_body_poses_output_port(), "sim.body_poses")
-    builder.ExportOutput(scene_graph.get_query_output_port(), "sim.query_object")
+    builder.ExportOutput(render_graph.get_query_output_port(), "sim.query_object")   # the scene the cameras see
 
     if meshcat is not None:
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,

@@ -254,7 +254,7 @@ def test_camera_clipping_background_and_renderer_name_are_honoured(fast):
                                     "background: {rgba: [1.0, 0.0, 0.0, 1.0]}}")
     st, sim, img = _clean_frame(sc, sample_truth(sc), cplant)
     assert (img[:, :, 0] == 255).all() and (img[:, :, 1] == 0).all() and (img[:, :, 2] == 0).all()
-    assert st.GetSubsystemByName("scene_graph").HasRenderer("cell_vtk")
+    assert st.GetSubsystemByName("render_graph").HasRenderer("cell_vtk")
     assert st.GetOutputPort("laser.distance").Eval(sim.get_context())[0] > 0
     # the default far plane sees the plate: a bright aluminium face, no background red
     _, _, img0 = _clean_frame(scenario, truth, cplant)
