@@ -99,3 +99,40 @@ def test_gravity_feed_forward_is_the_python_formula():
         got = grav.get_output_port().Eval(gctx)
         assert np.array_equal(got, want)
         assert np.abs(want).max() > 1.0          # gravity loads the joints (not a zero vector)
+
+
+def test_render_graph_renders_what_the_plant_scene_would():
+    """The cameras render from a SceneGraph of their own (cell.render_scene), so the plant's
+    SceneGraph, re-posed every plant step for contact, has no render engine to re-pose. The
+    frame must be the one the plant's SceneGraph renders with the same engine, pixel for pixel,
+    at a pose away from the start (the poses follow the plant)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from cell.camera import make_render_engine
+    from cell.scenario import load_scenario
+    from cell.station import MakeCellStation
+
+    sc = load_scenario("fast")
+    b = DiagramBuilder()
+    station = b.AddSystem(MakeCellStation(sc))
+    d = b.Build()
+    ctx = Simulator(d).get_mutable_context()
+    sg = station.GetSubsystemByName("scene_graph")
+    rg = station.GetSubsystemByName("render_graph")
+    assert not sg.HasRenderer(sc.camera.renderer_name) and rg.HasRenderer(sc.camera.renderer_name)
+    sg_ctx = sg.GetMyMutableContextFromRoot(ctx)
+    sg.AddRenderer(sg_ctx, sc.camera.renderer_name, make_render_engine(sc.camera))   # the old arrangement
+    plant = station.GetSubsystemByName("plant")
+    arm = plant.GetModelInstanceByName("arm")
+    plant.SetPositions(plant.GetMyContextFromRoot(ctx), arm, np.array([0.05, -1.5, 1.6, -1.7, -1.55, 0.3]))
+    color, _ = sc.camera.MakeCameras()
+    tool = plant.GetBodyByName("tool_flange", plant.GetModelInstanceByName("tool"))
+    X_PB = RigidTransform([0.0, 0.0, 0.05])
+    poses = station.GetSubsystemByName("render_graph.poses")
+    old = sg.get_query_output_port().Eval(sg_ctx).RenderColorImage(color, plant.GetBodyFrameIdOrThrow(tool.index()), X_PB)
+    rg_ctx = rg.GetMyContextFromRoot(ctx)
+    new = rg.get_query_output_port().Eval(rg_ctx).RenderColorImage(color, poses.frame_id(plant.GetBodyFrameIdOrThrow(tool.index())), X_PB)
+    a, b_ = np.array(old.data, copy=True), np.array(new.data, copy=True)
+    assert a.std() > 5.0                       # something in view (plate, table), not a blank frame
+    assert np.array_equal(a, b_)
