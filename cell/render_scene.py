@@ -70,8 +70,11 @@ def add_render_scene(builder, plant, scene_graph, renderer_name: str, engine):
     """A SceneGraph named ``render_graph`` holding ``engine`` and the plant's perception
     geometry, fed by ``RenderPoses`` (named ``render_graph.poses``). Returns both."""
     render_graph = builder.AddNamedSystem("render_graph", SceneGraph())
-    render_graph.AddRenderer(renderer_name, engine)
     poses = builder.AddNamedSystem("render_graph.poses", RenderPoses(plant, scene_graph, render_graph))
+    # the engine is added after the geometry, as the plant's graph had it: VTK given the
+    # geometry one by one rasterises the plate's outer edge differently (57 of 10 M pixels
+    # plate instead of table at one pose, measured), added afterwards the frames are identical
+    render_graph.AddRenderer(renderer_name, engine)
     builder.Connect(plant.get_body_poses_output_port(), poses.get_input_port())
     builder.Connect(poses.get_output_port(), render_graph.get_source_pose_port(poses.source_id))
     return render_graph, poses

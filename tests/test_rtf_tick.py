@@ -105,7 +105,9 @@ def test_render_graph_renders_what_the_plant_scene_would():
     """The cameras render from a SceneGraph of their own (cell.render_scene), so the plant's
     SceneGraph, re-posed every plant step for contact, has no render engine to re-pose. The
     frame must be the one the plant's SceneGraph renders with the same engine, pixel for pixel,
-    at a pose away from the start (the poses follow the plant)."""
+    at a pose away from the start (the poses follow the plant). At 10 MP: the plate's outer
+    edge rasterised differently (57 pixels) when the engine was added before the geometry,
+    which the quarter-resolution camera did not show."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
 
@@ -113,7 +115,7 @@ def test_render_graph_renders_what_the_plant_scene_would():
     from cell.scenario import load_scenario
     from cell.station import MakeCellStation
 
-    sc = load_scenario("fast")
+    sc = load_scenario("default")
     b = DiagramBuilder()
     station = b.AddSystem(MakeCellStation(sc))
     d = b.Build()
@@ -125,10 +127,12 @@ def test_render_graph_renders_what_the_plant_scene_would():
     sg.AddRenderer(sg_ctx, sc.camera.renderer_name, make_render_engine(sc.camera))   # the old arrangement
     plant = station.GetSubsystemByName("plant")
     arm = plant.GetModelInstanceByName("arm")
-    plant.SetPositions(plant.GetMyContextFromRoot(ctx), arm, np.array([0.05, -1.5, 1.6, -1.7, -1.55, 0.3]))
+    # the start pose over the plate (+1 mrad a joint), where the plate's outer edge is in view
+    q = np.array([-0.32600145, -1.5910841, 2.28359274, -2.26030497, -1.56979633, 2.8155912])
+    plant.SetPositions(plant.GetMyContextFromRoot(ctx), arm, q)
     color, _ = sc.camera.MakeCameras()
     tool = plant.GetBodyByName("tool_flange", plant.GetModelInstanceByName("tool"))
-    X_PB = RigidTransform([0.0, 0.0, 0.05])
+    X_PB = station.GetSubsystemByName("camera.sensor").GetX_PB(station.GetSubsystemByName("camera.sensor").GetMyContextFromRoot(ctx))
     poses = station.GetSubsystemByName("render_graph.poses")
     old = sg.get_query_output_port().Eval(sg_ctx).RenderColorImage(color, plant.GetBodyFrameIdOrThrow(tool.index()), X_PB)
     rg_ctx = rg.GetMyContextFromRoot(ctx)
