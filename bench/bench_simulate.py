@@ -11,6 +11,10 @@ timer) of the first scenario says where the CPU goes: rendering, the image model
 controller's perception and planning, the 500 Hz tool systems, and the rest (the plant's
 discrete step and the systems framework, in C++).
 
+``--step``: the station's CPU per 2 ms plant step with the arm holding still (no renders, no
+controller: the plant, its SceneGraph and the 500 Hz systems), beside ``--old``'s, each in a
+child process, alternated three times -- on a loaded machine the steadiest ratio there is.
+
 ``--quick``: 2 holes per scenario; the full run does every hole.
 """
 from __future__ import annotations
@@ -45,7 +49,7 @@ PHASES = (
     ("planning (plan, IK, moves)", (("job.py", "plan_job"), ("ik.py", "solve"), ("moves.py", "plan_move"))),
     ("tool systems (process, observers, truth)", (("screwdriver_process.py", "_update"), ("torque_observer.py", "_update"),
                                                   ("truth.py", "_update"))),
-    ("arm hardware (gravity, repeatability, slide)", (("arm_systems.py", "_calc"), ("arm_systems.py", "_update"))),
+    ("arm hardware (repeatability, slide)", (("arm_systems.py", "_calc"), ("arm_systems.py", "_update"))),
 )
 
 
@@ -149,6 +153,44 @@ def frame_cost(scenario: str = "default", repeats: int = 3) -> dict:
     return {"window": roi, "full_s": min(out["full"][1:]), "window_s": min(out["window"][1:]), "size": (H, W)}
 
 
+STEP_CODE = """
+import json, time, numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+from cell.scenario import load_scenario
+from cell.station import MakeCellStation
+q = np.array([0.0, -1.2, 1.5, -1.9, -1.57, 0.0])
+sc = load_scenario(%r)
+b = DiagramBuilder()
+st = b.AddSystem(MakeCellStation(sc))
+b.Connect(b.AddSystem(ConstantVectorSource(q)).get_output_port(), st.GetInputPort("arm.position_commanded"))
+sim = Simulator(b.Build())
+ctx = sim.get_mutable_context()
+sctx = st.GetMyContextFromRoot(ctx)
+for name in ("slide.extend", "laser.trigger", "driver.spindle_command", "camera.trigger"):
+    st.GetInputPort(name).FixValue(sctx, [0.0])
+plant = st.GetSubsystemByName("plant")
+plant.SetPositions(plant.GetMyContextFromRoot(ctx), plant.GetModelInstanceByName("arm"), q)
+sim.Initialize()
+sim.AdvanceTo(0.2)
+c0 = time.process_time()
+sim.AdvanceTo(%r + 0.2)
+print(json.dumps({"cpu_s": time.process_time() - c0, "steps": round(%r / sc.plant_config.time_step)}))
+"""
+
+
+def step_cost(checkout: Path, scenario: str = "default", sim_s: float = 4.0) -> float:
+    """CPU microseconds per plant step of the idle station of ``checkout`` (a child process)."""
+    env = dict(os.environ, PYTHONPATH=str(checkout), DRAKE_ALLOW_NETWORK="meshcat")
+    res = subprocess.run([sys.executable, "-c", STEP_CODE % (scenario, sim_s, sim_s)], cwd=str(checkout), env=env,
+                         capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"step cost run failed: {res.stderr.strip().splitlines()[-1:]}")
+    r = json.loads(res.stdout.strip().splitlines()[-1])
+    return 1e6 * r["cpu_s"] / r["steps"]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="2 holes per scenario")
@@ -157,9 +199,24 @@ def main(argv=None) -> int:
     ap.add_argument("--old", metavar="DIR", help="also run each scenario on this checkout (e.g. the code before)")
     ap.add_argument("--no-full-frame", action="store_true", help="skip the full-frame comparison runs")
     ap.add_argument("--no-profile", action="store_true")
+    ap.add_argument("--step", action="store_true", help="also the idle station's CPU per plant step (beside --old's)")
+    ap.add_argument("--step-only", action="store_true", help="only that")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON (always written to the run folder)")
     args = ap.parse_args(argv)
     max_holes = args.max_holes if args.max_holes is not None else (2 if args.quick else None)
+    if args.step or args.step_only:
+        here = Path(__file__).resolve().parents[1]
+        scen = args.scenarios.split(",")[0]
+        runs = {"this checkout": []} | ({f"old ({args.old})": []} if args.old else {})
+        for _ in range(3):                   # alternated, so both see the same load
+            for label in runs:
+                runs[label].append(step_cost(here if label == "this checkout" else Path(args.old).resolve(), scen))
+        print(f"Idle station, {scen}: CPU per 2 ms plant step (median of 3, alternated)")
+        med = {k: sorted(v)[1] for k, v in runs.items()}
+        for k, v in med.items():
+            print(f"  {k:<40} {v:>7.0f} us  ({', '.join(f'{x:.0f}' for x in runs[k])})  x {v / med['this checkout']:.2f}")
+        if args.step_only:
+            return 0
     tmp = bench_out("simulate", fresh=True)   # the runs' records are kept: out/bench/simulate/<stamp>/
     print(checkout_line("cell"))
     print(load_line())
