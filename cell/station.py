@@ -20,6 +20,10 @@ Simulation only: sim.plant_state, sim.body_poses, sim.query_object, sim.camera_r
          sim.process_status (with the true outcome), sim.bit_hole (true hole under the bit and
          the bit's error), sim.lateral_error_mm, sim.marks (marks pressed on the coupon)
 
+The cameras and the laser render from a SceneGraph of their own (``render_graph``, posed from
+the plant's body poses only when something renders: ``cell.render_scene``); ``sim.query_object``
+is that scene. The plant's ``scene_graph`` keeps contact and Meshcat's illustration.
+
 The *true* world is drawn once from the scenario's seed (``cell.cell_truth.sample_truth``): a perturbed arm
 (DH lengths, twists, encoder zeros) and a plate pose off its nominal placement. The nominal
 arm and plate pose are what the controller's own plant uses (``MakeControllerPlant``).
