@@ -167,6 +167,9 @@ def _cell(m):
 
 def table(cases, classify=classify_curve, baselines=False, **kw):
     rows, base = {}, {}
+    if not cases:
+        sys.exit("bench_quality_cases: no cached cases in this checkout: build them first with "
+                 "python bench/bench_quality_cases.py --build (or run bench/bench_quality_families.py)")
     for c in cases:
         r, _ = judge(c, classify, **kw)
         rows.setdefault((c["fam"], c["good_only"]), []).append(r)
