@@ -13,6 +13,8 @@ Parts:
   error, s per screw (``summary.mean_hole_cycle_s``) as a ratio to ``paper-row`` of the same
   cell, and the accuracy (ok, max screwdriver-axis error, wrong holes).
 * ``predict``: the model alone (no simulation) for every configuration of the scenarios.
+* ``trace``: one short simulated run (``--max-holes``) with every action's start and end time
+  of the screwing part printed (phase, action, label, s): where a phase's prediction misses.
 
     python bench/bench_cycle.py --scenario fast --max-holes 4
     python bench/bench_cycle.py --from out/run_default_paper out/run_default_fast
@@ -70,6 +72,64 @@ def settle_probe(scenario="fast"):
             print(f"{p:<18}{k.get('move', 0.0):>14.4f}{k.get('settle', 0.0):>12.4f}")
 
 
+def trace_actions(scenario, text, max_holes, out, phases=("photo", "rephoto", "approximate", "precise", "screw")):
+    """Each action the program yields, with the simulated time it started and ended (an
+    instantaneous Emit before and after it carries the controller's clock)."""
+    from cell.controller import Emit, Move, Phase, Slide
+    from cell.diagram import MakeCellDiagram, start_simulator
+    from cell.scenario import load_scenario
+
+    def steps(prog):
+        gen = prog.run()
+        r = None
+        phase = ""
+        try:
+            a = next(gen)
+            while True:
+                if isinstance(a, Phase):
+                    phase = a.name
+                    r = yield a
+                elif isinstance(a, Emit):
+                    r = yield a
+                else:
+                    yield Emit({"type": "trace", "phase": phase, "what": type(a).__name__,
+                                "label": getattr(a, "label", "") or ("extend" if isinstance(a, Slide) and a.extend else
+                                                                      "retract" if isinstance(a, Slide) else ""),
+                                "slide_at_s": getattr(a, "slide_at_s", None) if isinstance(a, Move) else None})
+                    r = yield a
+                    yield Emit({"type": "trace_end"})
+                a = gen.send(r)
+        except StopIteration:
+            return
+
+    sc = load_scenario(scenario, text=(text + "\n" if text else "") + f"max_holes: {int(max_holes)}")
+    cell = MakeCellDiagram(sc, steps=steps)
+    sim = start_simulator(cell)
+    ctx = sim.get_mutable_context()
+    sim.Initialize()
+    port = cell.diagram.GetOutputPort("controller.events")
+    t = 0.0
+    while t < 600.0 and not any(e.get("type") == "timeline" for e in port.Eval(ctx)):
+        t += 2.0
+        sim.AdvanceTo(t)
+    ev = port.Eval(ctx)
+    out(f"{'t0 s':>9}{'dt s':>8}  {'phase':<13}{'action':<12}{'label':<14}slide_at_s")
+    cur = None
+    for e in ev:
+        if e.get("type") == "trace":
+            cur = e
+        elif e.get("type") == "trace_end" and cur is not None:
+            if cur["phase"] in phases:
+                sa = cur.get("slide_at_s")
+                out(f"{cur['t_emit']:>9.3f}{e['t_emit'] - cur['t_emit']:>8.3f}  {cur['phase']:<13}{cur['what']:<12}"
+                    f"{cur['label']:<14}{'' if sa is None else f'{sa:.3f}'}")
+            cur = None
+    tl = [e for e in ev if e.get("type") == "timeline"][-1]["phases"]
+    for p in phases:
+        if p in tl:
+            out(f"{p}: " + ", ".join(f"{k} {v:.3f}" for k, v in tl[p].items()))
+
+
 def figures(run: Path) -> dict:
     """A run folder's figures, its prediction recomputed with this checkout's model from the
     plan the run made (``report.json`` keeps the plan and the simulated timeline)."""
@@ -84,12 +144,15 @@ def figures(run: Path) -> dict:
         sc.max_holes = int(mh)
     sim = r.get("cycle_time", {}).get("simulated", {})
     events = [dict(r["plan"], type="plan")] + ([{"type": "timeline", "phases": sim["phases"]}] if sim else [])
+    if r.get("anchoring"):          # a loose board: the order it ran
+        events.append(dict(r["anchoring"], type="anchoring"))
     ct = cycle_time_figures(sc, sample_truth(sc), events, s["sim_time_s"])
     pred = ct.get("predicted", {})
     return {"run": str(run), "holes": s["holes_done"], "ok": s["ok"], "wrong": s["wrong_hole"],
             "max_mm": s["final_error_mm"].get("max"), "sim_s": s["sim_time_s"], "pred_s": pred.get("total_s"),
             "err_pct": ct.get("error_pct"), "per_hole_s": s["mean_hole_cycle_s"], "pred_per_hole_s": pred.get("per_hole_s"),
-            "config": _config_of(run), "group": f"{r['panel']} {sc.camera.width} px, {s['holes_done']} holes"}
+            "config": _config_of(run), "group": f"{r['panel']} {sc.camera.width} px, {s['holes_done']} holes",
+            "phase_error_s": ct.get("phase_error_s", {})}
 
 
 def _config_of(run: Path) -> str:
@@ -147,7 +210,8 @@ def predict_only(scenarios, out):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--part", choices=("runs", "settle", "predict"), default="runs")
+    ap.add_argument("--part", choices=("runs", "settle", "predict", "trace"), default="runs")
+    ap.add_argument("--scenario-text", default="", help="YAML over each scenario (part trace)")
     ap.add_argument("--scenario", nargs="+", default=["fast"])
     ap.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
     ap.add_argument("--max-holes", type=int, default=4, help="0: the whole panel")
@@ -161,6 +225,9 @@ def main(argv=None):
     out(load_line())
     if args.part == "settle":
         settle_probe(args.scenario[0])
+        return 0
+    if args.part == "trace":
+        trace_actions(args.scenario[0], args.scenario_text, args.max_holes, out)
         return 0
     if args.part == "predict":
         predict_only(args.scenario, out)

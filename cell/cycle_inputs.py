@@ -247,16 +247,43 @@ def fixed_phases(scenario, config, panel, X_WF_nominal) -> dict:
     return phases, cell
 
 
-def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None, fixed=None) -> Prediction:
+def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None, fixed=None, loose_order=None) -> Prediction:
     """The whole run of ``scenario`` with ``plan``: fixed phases, then the holes in plan order
     (the first ``n_holes`` of them, as ``--max-holes`` runs). ``fixed``: the result of
-    ``fixed_phases`` if already computed."""
+    ``fixed_phases`` if already computed. A loose board runs its own order (``loose_order``,
+    ids: the run's ``anchoring`` record; else the one ``cell.steps.drift.screw_order`` makes
+    from the plan), its photo at every visit and its re-photos (``loose_board``)."""
     phases, cell = fixed or fixed_phases(scenario, config, panel, X_WF_nominal)
     timing = cell_timing(config, panel, phases)
     timing.hole_fates = hole_fates(scenario, panel)
     view_counts(timing, config, panel, plan.photos)
     order, photo_of, stops = _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes)
-    return predict_run(timing, cell.q, stops, order, photo_of)
+    loose = None
+    if getattr(config, "board", None) is not None and not config.board.fixtured:
+        order, loose = loose_board(config, panel, plan, order, timing.hole_fates, loose_order)
+    return predict_run(timing, cell.q, stops, order, photo_of, loose=loose)
+
+
+def loose_board(config, panel, plan, order, fates, loose_order=None):
+    """The loose board's order (indices) and its ``LooseBoard`` (the holes re-photographed):
+    what ``cell.steps.drift.loose_board_holes`` does when every tightening goes as planned."""
+    from types import SimpleNamespace
+
+    from planning.cycle_time import LooseBoard
+
+    from .steps.drift import expected_rephotos, screw_order
+
+    ids = [h.id for h in panel.holes]
+    b = SimpleNamespace(cfg=config, panel=panel)
+    todo = [ids[i] for i in order]
+    if loose_order is None:
+        loose_order, _ = screw_order(b, plan, todo)
+    keep = set(todo)
+    loose_order = [h for h in loose_order if h in keep]
+    index = {h: i for i, h in enumerate(ids)}
+    fate_ids = {ids[i]: ("not_found" if f == "not_found" else "rejected") for i, f in fates.items()}
+    rephoto = expected_rephotos(b, loose_order, fate_ids)
+    return [index[h] for h in loose_order], LooseBoard(rephoto=frozenset(index[h] for h in rephoto))
 
 
 def view_counts(timing, config, panel, photos):
@@ -278,12 +305,13 @@ def _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes=None):
     photo, and every stop of the screwing part (``planning.cycle_time.hole_stops``)."""
     from planning.cycle_time import hole_stops
     from planning.ik import _solver_for
+    from planning.job import hole_photo
 
     index = {h.id: i for i, h in enumerate(panel.holes)}
     chosen = [h for h in plan.sequence if not config.holes or h in set(config.holes)]
     limit = n_holes or config.max_holes or len(chosen)
     order = [index[h] for h in chosen[:limit]]
-    photo_of = {index[h]: k for k, p in enumerate(plan.photos) for h in p.hole_ids}
+    photo_of = {index[h]: k for h, k in hole_photo(plan.photos).items()}
     solver = _solver_for(X_WF_nominal, (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
     feeders = {f.size: tuple(f.position_mm) for f in config.feeders} if config.feed == "presenter" else None
     stops = hole_stops(solver, panel.xy(), [h.size for h in panel.holes], [p.center_mm for p in plan.photos],

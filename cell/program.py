@@ -96,7 +96,9 @@ class CellProgram(ProgramBase):
             return
         # holes in plan order, each photo taken before its first hole (for a plan grouped by
         # photos, as the paper's and the layout's, that is photo by photo)
-        photo_of = {h: k for k, p in enumerate(plan.photos) for h in p.hole_ids}
+        from planning.job import hole_photo
+
+        photo_of = hole_photo(plan.photos)
         views = {}
         if self.batch_holes() > 1:
             yield from self._batched_holes(plan, photo_of, views)

@@ -161,7 +161,9 @@ def cycle_time_figures(scenario, truth, events, sim_t) -> dict:
         prog = CellProgram(cfg, truth.panel, X)
         photos = [SimpleNamespace(center_mm=tuple(p["center_mm"]), hole_ids=list(p["holes"])) for p in plan["photos"]]
         p = SimpleNamespace(photos=photos, photo_order=plan["photo_order"], sequence=plan["sequence"], home_q=prog.home_q())
-        pred = predict(scenario, cfg, truth.panel, p, X, n_holes=plan.get("holes_todo"))
+        anch = _last(events, "anchoring")      # a loose board: the order it ran
+        pred = predict(scenario, cfg, truth.panel, p, X, n_holes=plan.get("holes_todo"),
+                       loose_order=None if anch is None else anch.get("order"))
     except Exception as e:       # a report is written whatever the model says; the reason is kept
         out["predicted"] = {"error": f"{type(e).__name__}: {e}"}
         return out

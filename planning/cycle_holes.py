@@ -168,9 +168,21 @@ def batches(order, k):
     return [order[i:i + k] for i in range(0, len(order), k)]
 
 
-def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, phases=None):
+@dataclass(frozen=True)
+class LooseBoard:
+    """How a loose board's program (``cell.steps.drift``) runs the holes, for the model: a
+    sub-area photo at every visit of a photo (the board may have moved since the last one),
+    and ``rephoto`` -- the holes re-photographed (camera over the hole, still, photo,
+    detection and registration) before they are positioned, because the controller's own
+    board model says the tightening before may have moved the board. Both follow from the
+    order and the board model, not from the run (``cell.steps.drift.expected_rephotos``)."""
+    rephoto: frozenset = frozenset()
+
+
+def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, phases=None, loose: LooseBoard | None = None):
     """Predicted timeline of the screwing part for holes in ``order`` (indices); each hole's
-    sub-area photo (``photo_of[i]``) is taken before its first hole. Orientation alternates
+    sub-area photo (``photo_of[i]``) is taken before its first hole (``loose``: at every visit,
+    and the ``loose.rephoto`` holes re-photographed, ``LooseBoard``). Orientation alternates
     after every half turn, as the cell's offset move leaves it: after every screw, or with a
     batch (``Process.batch_holes``) after every batch, whose holes are positioned in order and
     screwed in reverse order. Feeding (presenter) is the trip after the precise positioning
@@ -185,7 +197,14 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
     for batch in batches(order, K):
         kept = []
         for i in batch:
-            q = _photo_on_first_need(clock, stops, photo_of, taken, i, o, q)
+            if loose is None:
+                q = _photo_on_first_need(clock, stops, photo_of, taken, i, o, q)
+            else:
+                if photo_of[i] not in taken:       # a new visit: the photo again
+                    taken = {photo_of[i]}
+                    q = _photo(clock, stops.photo[o][photo_of[i]], q)
+                if i in loose.rephoto:
+                    q = _rephoto(clock, q, stops.cam[o][i])
             if fates.get(i) == "not_found":     # one re-centred photo over the drawn hole, then failed
                 n += 1
                 q = _recentre(clock, q, stops.cam[o][i])
@@ -235,18 +254,34 @@ def _recentre(clock, q, q_cam):
 
 
 def _photo_on_first_need(clock, stops, photo_of, taken, i, o, q):
-    c = clock.c
     k = photo_of[i]
     if k in taken:
         return q
     taken.add(k)
+    return _photo(clock, stops.photo[o][k], q)
+
+
+def _photo(clock, qp, q):
+    """The sub-area photo from stop ``qp`` (the arm in position, not still, in the fast process)."""
+    c = clock.c
     clock.phase = "photo"
-    qp = stops.photo[o][k]
     clock.compute(c.ik_s)
     clock.move(q, qp, c.settle("photo"), still=c.process.photo_still)
     clock.photo()
     clock.compute(c.detect_s(c.image_pixels, c.holes_per_subarea_view) + c.register_s)
     return qp
+
+
+def _rephoto(clock, q, q_cam):
+    """A loose board's re-photo over a hole before it is positioned: the arm still (it is a
+    measurement of the board, not only a search), a photo centred on the hole."""
+    c = clock.c
+    clock.phase = "rephoto"
+    clock.compute(c.ik_s)
+    clock.move(q, q_cam, c.settle("photo"))
+    clock.photo()
+    clock.compute(c.detect_s(c.image_pixels, c.holes_per_photo_view) + c.register_s)
+    return np.asarray(q_cam, float)
 
 
 def _expected(clock: Clock, skip, run):
@@ -278,10 +313,10 @@ def _weighted(books):
     return out
 
 
-def predict_run(cell: CellTiming, q_start, stops: HoleStops, order, photo_of) -> Prediction:
+def predict_run(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, loose: LooseBoard | None = None) -> Prediction:
     """The whole run: the cell's fixed phases (framing, calibration, plan) and the holes."""
     phases = {p: dict(k) for p, k in cell.fixed_phases.items()}
-    hole_phases, n = predict_holes(cell, q_start, stops, order, photo_of)
+    hole_phases, n = predict_holes(cell, q_start, stops, order, photo_of, loose=loose)
     for p, ks in hole_phases.items():
         d = phases.setdefault(p, {})
         for k, v in ks.items():

@@ -24,7 +24,7 @@ the whole run), ``cycle_order`` (the order-dependent tables and the order search
 keeps the one import path the cell, the planner and the tests use.
 """
 from .cycle_clock import CellTiming, Clock  # noqa: F401
-from .cycle_holes import (HoleStops, Prediction, batches, feed_trip, hole_stops, precise_and_screw,  # noqa: F401
+from .cycle_holes import (HoleStops, LooseBoard, Prediction, batches, feed_trip, hole_stops, precise_and_screw,  # noqa: F401
                           precise_part, predict_holes, predict_run, screw_part)
 from .cycle_order import optimise_order, order_cost, travel_costs  # noqa: F401
 from .cycle_process import (BATCH_HOLES, FAST, FAST_SINGLE, PAPER, PROCESSES, Process, camera_stop,  # noqa: F401

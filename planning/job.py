@@ -168,6 +168,13 @@ def plan_job(panel, X_WF=None, fov_mm=DEFAULT_FOV_MM, margin_mm=DEFAULT_MARGIN_M
         baseline_sequence=[ids[i] for i in base.holes], timing_s=t)
 
 
+def hole_photo(photos, key="hole_ids") -> dict:
+    """Which photo each hole is positioned from: the last photo (by index) that holds it. One
+    rule for the planner's order costs, the fixtured program, the loose board's program and
+    the cycle-time prediction (``key``: ``hole_ids`` gives ids, ``hole_index`` indices)."""
+    return {h: k for k, p in enumerate(photos) for h in getattr(p, key)}
+
+
 def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, cycle, sequence, seed, iterations, feeder):
     """The plan on the cycle-time model (see ``plan_job``'s ``cycle``)."""
     import time
@@ -183,7 +190,7 @@ def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, c
 
     def model(photos):
         hs = hole_stops(solver, panel.xy(), sizes, [p.center_mm for p in photos], stops.home, cycle.approx_error_mm, feeders)
-        return hs, {i: k for k, p in enumerate(photos) for i in p.hole_index}
+        return hs, hole_photo(photos, "hole_index")
 
     g_stops, g_photo_of = model(grid.photos)
     paper = predict_run(replace(cycle, process=PAPER), stops.home, g_stops, list(base.holes), g_photo_of)

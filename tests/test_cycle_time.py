@@ -187,3 +187,49 @@ def test_fates_of_injected_faults_by_hand():
     assert phases["screw"]["tighten"] == pytest.approx(0.76 + 1.02, abs=1e-9)
     assert phases["screw"]["slide"] == pytest.approx(0.06 + 0.08 + 0.06 + 0.36, abs=1e-9)   # see test_screw_phase_by_hand
     assert phases["approximate"]["photo"] == pytest.approx(0.02)
+
+
+def test_loose_board_photographs_every_visit_and_rephotographs_by_hand():
+    """A loose board (``LooseBoard``): the photo again at every visit (holes 0, 1, 2 in photos
+    0, 1, 0: three photos, not two), and a re-photo over hole 2 before it is positioned."""
+    from planning.cycle_time import LooseBoard, predict_holes
+
+    stops, q0 = _stops(3)
+    stops.photo = {o: stops.cam[o][[0, 1]].copy() for o in (1, -1)}
+    photo_of = {0: 0, 1: 1, 2: 0}
+    fixed, _ = predict_holes(_cell(FAST_SINGLE), q0, stops, [0, 1, 2], photo_of)
+    loose, _ = predict_holes(_cell(FAST_SINGLE), q0, stops, [0, 1, 2], photo_of, loose=LooseBoard(frozenset({2})))
+    # each photo: one 20 ms frame, ik 0.005 -> 0.02 and detection + registration 0.035 -> 0.04
+    assert fixed["photo"]["photo"] == pytest.approx(2 * 0.02) and loose["photo"]["photo"] == pytest.approx(3 * 0.02)
+    assert loose["photo"]["compute"] == pytest.approx(3 * 0.06)
+    # re-photo: from photo 0's stop (hole 0's) to hole 2's, J1 0.1 rad: T = 4 (0.1 / 120)^(1/3)
+    # = 0.3764 s (jerk-limited, a and v below their limits) -> 0.38; + ik 0.02, frame 0.02, look 0.04
+    T = 4.0 * (0.1 / 120.0) ** (1.0 / 3.0)
+    assert loose["rephoto"]["move"] == pytest.approx(T, abs=1e-6)
+    assert sum(loose["rephoto"].values()) == pytest.approx(0.02 + 0.38 + 0.02 + 0.04, abs=1e-6)
+    assert "rephoto" not in fixed
+
+
+def test_expected_rephotos_follow_the_controllers_board_model():
+    """The holes the loose program re-photographs: the one after each screw at or above
+    SUSPECT_RATIO of its holding couple (``planning.anchoring.slip_ratios``, every earlier
+    screw tight), and the one after a reversed screw."""
+    from types import SimpleNamespace
+
+    from cell.board import Board, CarrierFriction, anchor_model
+    from cell.steps.drift import SUSPECT_RATIO, expected_rephotos
+    from models import PANELS_DIR
+    from models.panel import load_panel
+    from planning.anchoring import slip_ratios
+
+    panel = load_panel(PANELS_DIR / "paper_plate.yaml")
+    board = Board(fixtured=False, friction=CarrierFriction(0.05, 0.04))
+    b = SimpleNamespace(cfg=SimpleNamespace(board=board), panel=panel)
+    order = ["P205", "P305", "P105", "P206", "P309", "P207", "P209", "P106"]
+    ids = [h.id for h in panel.holes]
+    r = slip_ratios(anchor_model(panel, board), panel.xy() * 1e-3, [h.size for h in panel.holes], [ids.index(h) for h in order])
+    want = [order[k + 1] for k in range(len(order) - 1) if r[k] >= SUSPECT_RATIO]
+    assert want and expected_rephotos(b, order) == want
+    # P305 reversed: P105 is re-photographed whatever its ratio; a hole not found is no tightening
+    assert "P105" in expected_rephotos(b, order, {"P305": "rejected"})
+    assert expected_rephotos(b, ["P205", "P305"], {"P205": "not_found"}) == []

@@ -32,107 +32,13 @@ import math
 
 import numpy as np
 
-from ..controller import Emit, Move
+from ..board_estimate import BoardEstimate, _kabsch  # noqa: F401  (re-exported: tests and old imports)
+from ..controller import Emit, Move, Phase
 from .base import ProgramBase, ProgramError
 
 SUSPECT_RATIO = 0.5          # model torque / holding couple above which a tightening may have moved the board
 SUBAREA_BOUND_MM = 7.5       # as cell.steps.positioning: what a sub-area photo may be off by
 REFRAME_ROTATION_DEG = 2.0   # an estimated turn beyond this re-frames the plate before the next photo
-
-
-def _kabsch(P, Q, w=None):
-    """(theta, t) of the rigid 2-D map P -> Q (rows), least squares."""
-    P, Q = np.asarray(P, float), np.asarray(Q, float)
-    w = np.ones(len(P)) if w is None else np.asarray(w, float)
-    if len(P) == 1:
-        return 0.0, Q[0] - P[0]
-    cp, cq = (w[:, None] * P).sum(0) / w.sum(), (w[:, None] * Q).sum(0) / w.sum()
-    a, b = P - cp, Q - cq
-    s = (w * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])).sum()
-    c = (w * (a * b).sum(1)).sum()
-    th = math.atan2(s, c)
-    R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
-    return th, cq - R @ cp
-
-
-class BoardEstimate:
-    """The board's motion since the start, T: p_now = R(theta) p0 + t (mm, in the framed {F}),
-    fitted to holes measured before and after it moved. Every hole keeps its position at the
-    start (``x0``: its first measurement mapped back by the estimate of then), so the plate
-    frame's own error (framing, arm) cancels: only motion is estimated. A tight screw holds its
-    place (the board turns about it), so it pairs its start position with where it was tightened."""
-
-    def __init__(self):
-        self.theta, self.t = 0.0, np.zeros(2)
-        self.x0 = {}               # hole id -> position at the start (epoch 0 coordinates)
-        self.now = {}              # hole id -> measured since the last tightening
-        self.pins = {}             # hole id -> measured position when tightened (it stays there)
-        self.epoch = 0             # tightenings so far
-        self.first = {}            # hole id -> (drawing, measured) before the first tightening
-        self.bias = (0.0, np.zeros(2))   # drawing -> start position: the plate frame's own error (rigid)
-
-    def __call__(self, p):
-        c, s = math.cos(self.theta), math.sin(self.theta)
-        p = np.asarray(p, float)
-        return np.array([c * p[0] - s * p[1], s * p[0] + c * p[1]]) + self.t
-
-    def inverse(self, q):
-        c, s = math.cos(self.theta), math.sin(self.theta)
-        d = np.asarray(q, float) - self.t
-        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
-
-    def predict(self, hid, drawing):
-        """Where hole ``hid`` is now: its start position moved by the estimate (the drawing
-        for a hole not seen yet)."""
-        return self(self.x0.get(hid, np.asarray(drawing, float)))
-
-    def observe(self, hid, m, drawing=None):
-        """A measurement of hole ``hid`` now (mm, framed {F}). Before the first tightening it
-        also measures the plate frame's own error; a hole first seen after the board may have
-        moved starts where that error puts its drawing position, so it measures the motion."""
-        m = np.asarray(m, float)
-        self.now[hid] = m
-        if self.epoch == 0 and drawing is not None:
-            self.first[hid] = (np.asarray(drawing, float), m)
-            pairs = list(self.first.values())
-            self.bias = _kabsch([p for p, _ in pairs], [q for _, q in pairs]) if len(pairs) > 1 else (0.0, m - pairs[0][0])
-        if hid not in self.x0:
-            if self.epoch == 0 or drawing is None:
-                self.x0[hid] = self.inverse(m)
-                return
-            th, t = self.bias
-            c, s = math.cos(th), math.sin(th)
-            d = np.asarray(drawing, float)
-            self.x0[hid] = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]]) + t
-        self.refit()
-
-    def refit(self):
-        pairs = [(self.x0[k], q) for k, q in self.pins.items()]
-        pairs += [(self.x0[k], q) for k, q in self.now.items() if k in self.x0 and k not in self.pins]
-        if len(pairs) >= 2:
-            self.theta, self.t = _kabsch([p for p, _ in pairs], [q for _, q in pairs])
-        elif pairs:       # one point: the turn stays as estimated, the translation follows it
-            p, q = pairs[0]
-            self.t = self.t + q - self(p)
-
-    def moved(self):
-        """A tightening happened: what was measured before it is stale (tight screws are not)."""
-        self.now = {}
-        self.epoch += 1
-
-    def reframed(self, X_old, X_new):
-        """The plate was framed again, as it lies now: the new {F} holds the motion so far, so
-        the start positions become today's positions in it and the estimate starts afresh."""
-        M = (X_new.inverse() @ X_old).GetAsMatrix4()
-        R_M, t_M = M[:2, :2], M[:2, 3] * 1e3
-        conv = lambda q: R_M @ np.asarray(q, float) + t_M          # noqa: E731
-        self.x0 = {k: conv(self(v)) for k, v in self.x0.items()}
-        self.pins = {k: conv(v) for k, v in self.pins.items()}
-        self.now = {}
-        self.theta, self.t = 0.0, np.zeros(2)
-        pairs = [(d, self.x0[k]) for k, (d, _) in self.first.items() if k in self.x0]
-        if len(pairs) > 1:
-            self.bias = _kabsch([p for p, _ in pairs], [q for _, q in pairs])
 
 
 def screw_order(b: ProgramBase, plan, todo) -> tuple[list, dict]:
@@ -167,11 +73,10 @@ def screw_order(b: ProgramBase, plan, todo) -> tuple[list, dict]:
 
 
 def _photo_of(plan) -> dict:
-    out = {}
-    for pi in plan.photo_order:
-        for h in plan.photos[pi].hole_ids:
-            out.setdefault(h, int(pi))
-    return out
+    """Each hole's photo: the planner's rule (``planning.job.hole_photo``), which its order costs use."""
+    from planning.job import hole_photo
+
+    return hole_photo(plan.photos)
 
 
 def visits(order, photo_of):
@@ -191,6 +96,7 @@ def _photo(b: ProgramBase, est: BoardEstimate, pi, c0, steps, label="photo", at=
     SubareaView = steps["view"]
     c0 = np.asarray(c0, float)
     c = est(c0) if at is None else np.asarray(at, float)
+    yield Phase("photo" if label == "photo" else "rephoto")       # the timeline's phases (as the cycle model's)
     b.q = yield from b.camera_q(c, b.q)
     yield Move(b.q, label=label)
     b.notes = []
@@ -205,6 +111,7 @@ def _photo(b: ProgramBase, est: BoardEstimate, pi, c0, steps, label="photo", at=
 
 def _reframe(b: ProgramBase, est: BoardEstimate, why: str, steps):
     X_old = b.k.X_WF
+    yield Phase("reframe")
     q = yield from b.camera_q((b.panel.width_mm / 2, b.panel.height_mm / 2), b.q, orient=1)
     b.orient = 1
     yield Move(q, label="home")
@@ -420,6 +327,29 @@ def loose_board_holes(b: ProgramBase, plan, todo, steps: dict):
     yield Emit({"type": "drift_checks", **stats})
 
 
+def expected_rephotos(b, order, fates=None) -> list:
+    """The holes of ``order`` (ids) that ``loose_board_holes`` re-photographs when every
+    tightening goes as planned: the one after a screw whose torque the controller's board
+    model puts at ``SUSPECT_RATIO`` or more of the holding couple (the screws before it tight),
+    or after a screw that is reversed (``fates``: id -> "not_found" (no tightening) or
+    "rejected"). The cycle-time model's ``LooseBoard.rephoto`` (``b`` needs ``cfg`` and ``panel``)."""
+    model, sizes = _model(b)
+    fates = fates or {}
+    pins, out, suspect = [], [], False
+    for hid in order:
+        if suspect:
+            out.append(hid)
+        suspect = False
+        fate = fates.get(hid)
+        if fate == "not_found":
+            continue
+        ratio = model.torque_Nm[sizes[hid]] / _hold(model, b, sizes, hid, pins)
+        if fate is None:
+            pins.append(hid)
+        suspect = ratio >= SUSPECT_RATIO or fate is not None
+    return out
+
+
 def _model(b):
     from ..board import anchor_model
 
@@ -435,5 +365,5 @@ def _hold(model, b, sizes, hid, pins):
     return holding_couple_Nm(model, xy, s, ids.index(hid), [ids.index(p) for p in pins])[0]
 
 
-__all__ = ["BoardEstimate", "loose_board_holes", "pivot_poses", "pivot_search", "photo_reframe", "screw_order", "visits",
+__all__ = ["BoardEstimate", "expected_rephotos", "loose_board_holes", "pivot_poses", "pivot_search", "photo_reframe", "screw_order", "visits",
            "ProgramError"]
