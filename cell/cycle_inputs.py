@@ -97,6 +97,11 @@ LEG_STILL_S = 0.08
 # spread spindle time (default, fast_single, 30 holes: 0.795 s a tightening against the model's
 # 0.74 s of spindle ticks, 2.75 ticks more, rounded to 3; with 1 the whole run came 1.0 s short).
 VERDICT_TICKS = 3
+# The approximate stage's error, the length of the first precise correction: mean of the first
+# precise photo's measured error over the 30 holes of `fast` (seed 1, process paper, whole run:
+# 0.090 mm). Reported on the others (docs/cycle-time.md): default 0.076, unfixtured_fast 0.073,
+# dense40 (8 holes) 0.114 mm. (0.35 mm before: every correction move 20-30 ms too long.)
+APPROX_ERROR_MM = 0.09
 
 
 def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
@@ -117,7 +122,7 @@ def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
         servo_accept_mm=config.servo_accept_mm, servo_target_iterations=config.servo_target_iterations,
         repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
-        seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, fixed_phases=fixed_phases or {}, process=_cell_process(config))
+        seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, approx_error_mm=APPROX_ERROR_MM, fixed_phases=fixed_phases or {}, process=_cell_process(config))
 
 
 def _cell_process(config):
@@ -287,17 +292,28 @@ def loose_board(config, panel, plan, order, fates, loose_order=None):
 
 
 def view_counts(timing, config, panel, photos):
-    """Detections per precise and per sub-area frame (the latency model's per-hole part)."""
+    """Detections per precise and per sub-area frame (the latency model's per-hole part), and
+    the precise frame's pixels: it is read out in the program's window (``centred_roi``)."""
+    from types import SimpleNamespace
+
+    from .steps.base import ProgramBase
+
     P = panel.xy()
     fw, fh = config.fov_mm
 
-    def in_view(c):
-        return int(np.sum((np.abs(P[:, 0] - c[0]) < fw / 2) & (np.abs(P[:, 1] - c[1]) < fh / 2)))
+    def in_view(c, w=fw, h=fh):
+        return int(np.sum((np.abs(P[:, 0] - c[0]) < w / 2) & (np.abs(P[:, 1] - c[1]) < h / 2)))
 
-    timing.holes_per_photo_view = float(np.mean([in_view(p) for p in P])) if len(P) else 0.0
+    cam = SimpleNamespace(rows=config.image_rows, cols=config.image_cols, mm_per_px_nominal=config.mm_per_px)
+    roi = ProgramBase.centred_roi(cam, config.precise_roi_mm)
+    rows, cols = (config.image_rows, config.image_cols) if roi is None else roi[2:]
+    timing.precise_pixels = int(rows * cols)
+    pw, ph = cols * config.mm_per_px, rows * config.mm_per_px
     # before the layout is known (the planner's own model): a frame centred on a hole
-    timing.holes_per_subarea_view = (float(np.mean([in_view(p.center_mm) for p in photos])) if photos
-                                     else timing.holes_per_photo_view)
+    full = float(np.mean([in_view(p) for p in P])) if len(P) else 0.0
+    timing.holes_per_photo_view = float(np.mean([in_view(p, pw, ph) for p in P])) if len(P) else 0.0
+    timing.holes_per_hole_frame = full
+    timing.holes_per_subarea_view = (float(np.mean([in_view(p.center_mm) for p in photos])) if photos else full)
 
 
 def _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes=None):

@@ -35,7 +35,9 @@ class CellTiming:
     repeatability_mm: float = 0.02   # 3-sigma scatter radius of repeated approaches
     mm_per_px: float = 0.0175
     subpixel_px: float = 0.1         # 1-sigma of a rim-centre detection
-    holes_per_photo_view: float = 1.0   # detections in a precise frame (neighbours included)
+    holes_per_photo_view: float = 1.0   # detections in a precise frame (neighbours included, its read-out window)
+    precise_pixels: int = 0          # pixels of a precise frame's read-out window (0: the whole frame)
+    holes_per_hole_frame: float = 0.0   # ... in a whole frame centred on a hole (re-centred photo, re-photo; 0: as precise)
     holes_per_subarea_view: float = 3.0  # ... in a sub-area photo
     verify_warmup: int = 0           # skip_verification: holes verified first (0: never skip) ...
     verify_audit_every: int = 0      # ... and every n-th hole verified anyway

@@ -57,7 +57,7 @@ def precise_part(clock: Clock, q_from, q_cam, corrections: int, q_corr=None, ski
     """The precise positioning (see ``precise_and_screw``). Returns (the pose the arm is in,
     the corrected camera stop the offset move starts from)."""
     c = clock.c
-    look = c.detect_s(c.image_pixels, c.holes_per_photo_view) + c.register_s
+    look = c.detect_s(c.precise_pixels or c.image_pixels, c.holes_per_photo_view) + c.register_s
     clock.phase = "precise"
     q_first = np.asarray(q_cam if q_corr is None else q_corr, float)
     q_on = np.asarray(q_cam, float)
@@ -84,10 +84,15 @@ def screw_part(clock: Clock, q_now, q_d, size, leg=False, reject_s=None):
     if p.slide_overlap:
         T = float(move_duration(q_now, q_d))
         slide_end = clock._ticks(c.leg_slide_at_s(T) if leg else c.slide_lead_s(T)) + c.slide_full_s()
+        # a driver leg: the slide lands after the arm is still (then the seat check settles the
+        # arm from the slide's stop), or during its settling, which the landing draws out
+        # (``leg_still_s``); which one follows from the arm's own stillness time
+        arm_still = clock._ticks(T + max(c.settle("offset"), c.still_after(T) if p.offset_still else 0.0))
+        late = leg and slide_end > arm_still
         done = clock.move(q_now, q_d, c.settle("offset"), still=p.offset_still,
-                          still_extra_s=c.leg_still_s if leg else 0.0)
+                          still_extra_s=c.leg_still_s if leg and not late else 0.0)
         clock.slide_rest(slide_end - done)
-        if leg and slide_end > done:   # the arm settles from the slide's stop (the seat check)
+        if late:                       # the arm settles from the slide's stop (the seat check)
             clock._book("settle", clock._ticks(c.seat_still_s))
     else:
         if leg:                        # the slide up first (the paper's order)
@@ -249,7 +254,7 @@ def _recentre(clock, q, q_cam):
     clock.compute(c.ik_s)
     clock.move(q, q_cam, c.settle("photo"))
     clock.photo()
-    clock.compute(c.detect_s(c.image_pixels, c.holes_per_subarea_view) + c.register_s)
+    clock.compute(c.detect_s(c.image_pixels, c.holes_per_hole_frame or c.holes_per_subarea_view) + c.register_s)
     return np.asarray(q_cam, float)
 
 
@@ -280,7 +285,7 @@ def _rephoto(clock, q, q_cam):
     clock.compute(c.ik_s)
     clock.move(q, q_cam, c.settle("photo"))
     clock.photo()
-    clock.compute(c.detect_s(c.image_pixels, c.holes_per_photo_view) + c.register_s)
+    clock.compute(c.detect_s(c.image_pixels, c.holes_per_hole_frame or c.holes_per_photo_view) + c.register_s)
     return np.asarray(q_cam, float)
 
 

@@ -233,3 +233,51 @@ def test_expected_rephotos_follow_the_controllers_board_model():
     # P305 reversed: P105 is re-photographed whatever its ratio; a hole not found is no tightening
     assert "P105" in expected_rephotos(b, order, {"P305": "rejected"})
     assert expected_rephotos(b, ["P205", "P305"], {"P205": "not_found"}) == []
+
+
+def test_a_driver_leg_is_drawn_out_by_the_landing_only_when_the_slide_lands_first():
+    """The arm is still 0.17 s after a trajectory (a flat ``still_s`` table). A short leg (J1
+    0.05 rad, T = 0.2988 s: still at 0.48 s) is done before the slide lands (0.30 + 0.350 =
+    0.650 s): it waits for it, then the seat check (0.18 s), with no landing extra. A long one
+    (J1 0.5 rad) has its slide timed to land 2 mm before its end, during its settling, which the
+    landing draws out (``leg_still_s`` 0.08 s), and no seat check."""
+    from dataclasses import replace
+
+    from planning.cycle_time import screw_part, turn_j6
+    from planning.moves import move_duration
+
+    cell = replace(_cell(FAST), seat_still_s=0.18, leg_still_s=0.08, still_s=((0.0, 0.17), (2.0, 0.17)))
+    q = np.array([0.1, -1.2, 1.0, -1.4, -1.57, 0.2])
+    short, long_ = q + [0.05, 0, 0, 0, 0, 0], q + [0.5, 0, 0, 0, 0, 0]
+    c = Clock(cell)
+    screw_part(c, turn_j6(q, 1), turn_j6(short, 1), "M3", leg=True)
+    T = 4.0 * (0.05 / 120.0) ** (1.0 / 3.0)
+    assert c.phases["screw"]["settle"] == pytest.approx(0.48 - T + 0.18, abs=1e-9)
+    assert c.phases["screw"]["slide"] == pytest.approx(0.18 + 0.08, abs=1e-9)     # 0.650 - 0.48 -> 0.18, retract 0.08
+    T = float(move_duration(turn_j6(q, 1), turn_j6(long_, 1)))
+    c = Clock(cell)
+    screw_part(c, turn_j6(q, 1), turn_j6(long_, 1), "M3", leg=True)
+    assert c.phases["screw"]["move"] + c.phases["screw"]["settle"] == pytest.approx(
+        math.ceil((T + 0.17 + 0.08) / 0.02 - 1e-9) * 0.02, abs=1e-9)
+    assert c.phases["screw"]["slide"] == pytest.approx(0.08, abs=1e-9)             # landed already: retract only
+
+
+def test_precise_frames_are_timed_on_their_read_out_window():
+    """The precise photo reads out a window (``centred_roi``): its detection latency counts the
+    window's pixels and the holes in it. The 10 MP default: 3664 x 2748 px at the nominal
+    scale; a 12 mm half window is 2 * floor((1831.5 - 12 / mm_per_px) / 32) * 32 px narrower."""
+    from cell.cycle_inputs import cell_timing, view_counts
+    from cell.diagram import controller_config
+    from cell.scenario import load_scenario, panel_path
+    from models.panel import load_panel
+
+    sc = load_scenario("default")
+    cfg = controller_config(sc)
+    panel = load_panel(panel_path(sc))
+    t = cell_timing(cfg, panel)
+    view_counts(t, cfg, panel, [])
+    half = 12.0 / cfg.mm_per_px
+    c0 = int(max(0.0, math.floor(((cfg.image_cols - 1) / 2.0 - half) / 32.0)) * 32)
+    r0 = int(max(0.0, math.floor(((cfg.image_rows - 1) / 2.0 - half) / 32.0)) * 32)
+    assert t.precise_pixels == (cfg.image_rows - 2 * r0) * (cfg.image_cols - 2 * c0) < t.image_pixels
+    assert 1.0 <= t.holes_per_photo_view <= t.holes_per_hole_frame
