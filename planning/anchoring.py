@@ -11,7 +11,10 @@ tight screws lock the board (their lateral grip times their distance).
 ``anchored_order`` is a pure function of the holes, a base order (the cycle-time tour) and the
 board model (``BoardModel``, numbers from ``cell.board``). It first asks the board physics
 whether the board can move at all in the base order (some screw's torque at or above the couple
-holding the board when it is tightened); if not, the cycle-optimal base order is kept as it is.
+holding the board when it is tightened); if not, the cycle-optimal base order is kept, or, given
+the cycle model's loose-cell cost, re-planned on it when the board cannot move in that order
+either (the tour was optimised for a photo on first need; the loose cell photographs at every
+visit).
 Otherwise the first screw is the one the board holds (M / hold below ``RISK_RATIO``) earliest in
 the tour, the second the farthest from it that holds, and then the tour, deferring any hole that
 may turn the board until more screws hold it. It reports what the order buys (predicted slips, worst torque-to-hold ratio) and costs
@@ -222,7 +225,13 @@ def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=No
     if order_cost_s is not None:
         base_s, naive_s = order_cost_s(base), order_cost_s(naive)
         m, budget = len(order), 0
-        if order != list(base):
+        if order == list(base) and len(base) > 2:
+            # the board cannot move in the tour: the tour itself re-planned on the loose cell's
+            # cost (its photo at every visit), kept if the board cannot move in it either
+            cand, budget = replan_rest(base, 0, order_cost_s, replan_iterations)
+            if order_cost_s(cand) < base_s and not board_can_move(slip_ratios(model, xy, sizes, cand), keep_below):
+                order, m = cand, 0
+        elif order != list(base):
             m = locked_prefix(model, xy, sizes, order)
             if m < len(order) - 1:
                 order, budget = replan_rest(order, m, order_cost_s, replan_iterations)
@@ -231,6 +240,7 @@ def anchored_order(ids, xy_mm, sizes, base_order, model: BoardModel, photo_of=No
                  "naive_extra_s": naive_s - base_s, "locked_prefix": m, "replanned": order != naive,
                  "iterations": budget, "naive_order": [ids[k] for k in naive]}
     report = {"base_can_move": board_can_move(base_ratios, keep_below), "kept_base": order == list(base),
+              "tour_replanned": bool(order != list(base) and not board_can_move(base_ratios, keep_below)),
               "keep_below": float(keep_below),
               "base": _cost(model, xy, xy_mm, sizes, base, photo_of, ids),
               "anchored": _cost(model, xy, xy_mm, sizes, order, photo_of, ids),

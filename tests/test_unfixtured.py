@@ -419,3 +419,24 @@ def test_a_loose_board_keeps_one_hole_per_half_turn():
     assert loose.process == fixed.process == "fast"
     assert _cell_process(controller_config(fixed)).batch_holes > 1
     assert _cell_process(controller_config(loose)).batch_holes == 1
+
+
+def test_a_safe_tour_is_replanned_on_the_loose_cells_cost_and_stays_safe():
+    """The board cannot move in the tour (mu 0.20): given the loose cell's order cost, the tour
+    is re-planned on it, and kept only where no screw reaches its holding couple."""
+    from cell.board import anchor_model
+    from planning.anchoring import anchored_order, board_can_move, slip_ratios
+
+    tour = ["P205", "P305", "P105", "P206", "P309", "P207", "P209", "P106", "P109", "P107"]
+    ids, sizes = [h.id for h in PAPER.holes], [h.size for h in PAPER.holes]
+    model = anchor_model(PAPER, Board(fixtured=False))
+    rank = {ids.index(h): k for k, h in enumerate(tour)}
+
+    def cost(order):             # cheapest with the tour's last holes first (an arbitrary, checkable cost)
+        return float(sum(k * rank[j] for k, j in enumerate(order)))
+
+    plan = anchored_order(ids, PAPER.xy(), sizes, tour, model, order_cost_s=cost, replan_iterations=3000)
+    order = [ids.index(h) for h in plan.order]
+    assert sorted(plan.order) == sorted(tour) and cost(order) < cost([ids.index(h) for h in tour])
+    assert plan.report["tour_replanned"] and not plan.report["kept_base"]
+    assert not board_can_move(slip_ratios(model, PAPER.xy() * 1e-3, sizes, order))

@@ -9,7 +9,8 @@ screw does not move: the board turns about it) and the holes of every sub-area p
 
 Per hole (``loose_board_holes``, called by the program in place of its per-photo loop):
 
-1. The order: the pinning-aware order (``planning.anchoring``) for ``sequence: optimised``, the
+1. The order: the pinning-aware order (``planning.anchoring``; a tour the board cannot move in,
+   re-planned on the loose cell's cycle cost) for ``sequence: optimised``, the
    paper's row order for ``row`` (or ``board.order`` forcing either, or ``plan`` for the tour).
 2. A sub-area photo is registered around where the estimate puts the holes now (its bound
    covers only what is still unknown).
