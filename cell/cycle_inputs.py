@@ -102,6 +102,11 @@ VERDICT_TICKS = 3
 # 0.090 mm). Reported on the others (docs/cycle-time.md): default 0.076, unfixtured_fast 0.073,
 # dense40 (8 holes) 0.114 mm. (0.35 mm before: every correction move 20-30 ms too long.)
 APPROX_ERROR_MM = 0.09
+# Where the approximate stage finds a hole against its drawn place in the framed {F} (the log's
+# ``approx_error_mm``): mean 0.738 mm over the 30 holes of the same `fast` run; default (fast
+# process) 0.524, default paper row order 0.693, unfixtured_fast 0.721 mm. The first precise move
+# is this long when the camera already stood over the drawn hole (a photo centred on it).
+DRAWING_OFFSET_MM = 0.74
 
 
 def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
@@ -122,7 +127,8 @@ def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
         servo_accept_mm=config.servo_accept_mm, servo_target_iterations=config.servo_target_iterations,
         repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
-        seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, approx_error_mm=APPROX_ERROR_MM, fixed_phases=fixed_phases or {}, process=_cell_process(config))
+        seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, approx_error_mm=APPROX_ERROR_MM,
+        drawing_offset_mm=DRAWING_OFFSET_MM, fixed_phases=fixed_phases or {}, process=_cell_process(config))
 
 
 def _cell_process(config):
@@ -331,6 +337,6 @@ def _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes=None):
     solver = _solver_for(X_WF_nominal, (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
     feeders = {f.size: tuple(f.position_mm) for f in config.feeders} if config.feed == "presenter" else None
     stops = hole_stops(solver, panel.xy(), [h.size for h in panel.holes], [p.center_mm for p in plan.photos],
-                       plan.home_q, timing.approx_error_mm, feeders)
+                       plan.home_q, timing.approx_error_mm, feeders, timing.drawing_offset_mm)
     return order, photo_of, stops
 

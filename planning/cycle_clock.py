@@ -44,6 +44,8 @@ class CellTiming:
     verify_quantile: float = 0.95    # ... when this quantile of the residual is within accept_mm
     still_s: tuple = ()              # ((move s, s to in position and still after it), ...), interpolated
     approx_error_mm: float = 0.35    # mean approximate-stage error: the first precise correction's length
+    drawing_offset_mm: float = 0.0   # mean offset of a hole from its drawn place (framed {F}): the first precise
+                                     # move's length when the camera already stood over the drawn hole
     seat_still_s: float = 0.0        # a driver leg whose slide lands after the arm is still: its settling from the stop
     leg_still_s: float = 0.0         # a driver leg's stillness beyond ``still_s`` (the slide moves as it ends)
     # faults the scenario injects (hole index -> fate): "not_found" (one re-centred photo, no
@@ -116,13 +118,17 @@ class CellTiming:
             return False
         return self.residual_sigma_mm() * math.sqrt(-2.0 * math.log(1.0 - self.verify_quantile)) <= self.servo_accept_mm
 
-    def corrections(self):
+    def corrections(self, over=False):
         """P(k precise corrections), k = 1, 2: the first precise photo finds the approximate
         error (tenths of a mm, always above the tolerance); after a correction the error is
         the repeatability scatter plus detection noise (Rayleigh), accepted below the
-        tolerance, and after ``servo_target_iterations`` below ``accept``."""
+        tolerance, and after ``servo_target_iterations`` below ``accept``. ``over``: the camera
+        already stood over the hole for the photo that found it (no move since), so the first
+        precise photo sees that same scatter and needs no correction with P(k = 0)."""
         sigma = self.residual_sigma_mm()
         p_over = math.exp(-self.servo_tolerance_mm ** 2 / (2 * sigma ** 2))
+        if over:
+            return {0: 1.0 - p_over, 1: p_over * (1.0 - p_over), 2: p_over * p_over}
         return {1: 1.0 - p_over, 2: p_over}
 
 

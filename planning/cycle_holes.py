@@ -137,13 +137,25 @@ class HoleStops:
     cam: dict
     sizes: list
     feeder: dict = field(default_factory=dict)
+    xy: object = None                # hole positions (mm, {F}) and ...
+    photo_xy: object = None          # ... photo centres: a hole at its photo's centre (``centred``)
+    near: dict = None                # near[o][i]: camera stop a typical drawing offset off hole i
+
+    def centred(self, i, k, tol_mm=0.05) -> bool:
+        """Hole i at photo k's centre: the camera stands over it when the photo is taken."""
+        if self.xy is None or self.photo_xy is None:
+            return False
+        return bool(np.hypot(*(np.asarray(self.xy[i], float) - np.asarray(self.photo_xy[k], float))) <= tol_mm)
 
 
-def hole_stops(solver, xy, sizes, photo_centres, q_seed, correction_mm=0.0, feeders_mm=None) -> HoleStops:
+def hole_stops(solver, xy, sizes, photo_centres, q_seed, correction_mm=0.0, feeders_mm=None, over_mm=0.0) -> HoleStops:
     """Every stop of the screwing part in both orientations, seeded along ``xy``'s order;
-    ``first`` is the camera stop moved by a typical first precise correction."""
+    ``first`` is the camera stop moved by a typical first precise correction, ``near`` by a
+    typical drawing offset (``over_mm``: where the first precise move goes when the camera
+    already stood over the drawn hole for its photo, ``HoleStops.centred``)."""
     cam = {o: np.empty((len(xy), 6)) for o in (1, -1)}
     first = {o: np.empty((len(xy), 6)) for o in (1, -1)}
+    near = {o: np.empty((len(xy), 6)) for o in (1, -1)}
     photo = {o: np.empty((len(photo_centres), 6)) for o in (1, -1)}
     feeder = {}
     d = np.array([1.0, 1.0]) * correction_mm / math.sqrt(2.0)
@@ -153,13 +165,16 @@ def hole_stops(solver, xy, sizes, photo_centres, q_seed, correction_mm=0.0, feed
             q = camera_stop(solver, p, o, q)
             cam[o][i] = q
             first[o][i] = camera_stop(solver, np.asarray(p, float) + d, o, q) if correction_mm else q
+            near[o][i] = camera_stop(solver, np.asarray(p, float) + d * over_mm / correction_mm, o, q) if (
+                over_mm and correction_mm) else q
         q = q_seed
         for k, c in enumerate(photo_centres):
             q = camera_stop(solver, c, o, q)
             photo[o][k] = q
         if feeders_mm:
             feeder[o] = {s: flip_j6(camera_stop(solver, p, o, q_seed)) for s, p in feeders_mm.items()}
-    return HoleStops(photo, first, cam, list(sizes), feeder)
+    return HoleStops(photo, first, cam, list(sizes), feeder, np.asarray(xy, float), np.asarray(photo_centres, float).reshape(-1, 2),
+                     near)
 
 
 def batch_size(cell: CellTiming, stops: HoleStops) -> int:
@@ -202,14 +217,19 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
     for batch in batches(order, K):
         kept = []
         for i in batch:
+            fresh = photo_of[i] not in taken if loose is None else photo_of[i] not in taken
             if loose is None:
                 q = _photo_on_first_need(clock, stops, photo_of, taken, i, o, q)
             else:
-                if photo_of[i] not in taken:       # a new visit: the photo again
+                if fresh:                          # a new visit: the photo again
                     taken = {photo_of[i]}
                     q = _photo(clock, stops.photo[o][photo_of[i]], q)
-                if i in loose.rephoto:
-                    q = _rephoto(clock, q, stops.cam[o][i])
+            # the camera already over the hole, unmoved since its photo (a photo centred on it,
+            # a loose board's re-photo): the first precise photo sees only the residual scatter
+            over = fresh and stops.centred(i, photo_of[i])
+            if loose is not None and i in loose.rephoto:
+                q = _rephoto(clock, q, stops.cam[o][i])
+                over = True
             if fates.get(i) == "not_found":     # one re-centred photo over the drawn hole, then failed
                 n += 1
                 q = _recentre(clock, q, stops.cam[o][i])
@@ -220,12 +240,13 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
                 qf = None
             skip = cell.skips(n + 1)
             n += 1
+            q1 = (stops.near[o][i] if stops.near is not None else stops.cam[o][i]) if over else stops.first[o][i]
             if K == 1:
                 q = _expected(clock, skip, lambda m: precise_and_screw(clock, q, stops.cam[o][i], stops.sizes[i], m,
-                                                                       stops.first[o][i], skip, qf, fates.get(i)))
+                                                                       q1, skip and m > 0, qf, fates.get(i)), over)
                 o = -o
                 continue
-            q, q_cam = _expected(clock, skip, lambda m: precise_part(clock, q, stops.cam[o][i], m, stops.first[o][i], skip))
+            q, q_cam = _expected(clock, skip, lambda m: precise_part(clock, q, stops.cam[o][i], m, q1, skip and m > 0), over)
             kept.append((i, q_cam))
         if K > 1 and kept:              # one half turn, then the driver legs back along the batch
             i, q_cam = kept[-1]
@@ -289,9 +310,12 @@ def _rephoto(clock, q, q_cam):
     return np.asarray(q_cam, float)
 
 
-def _expected(clock: Clock, skip, run):
-    """``run(m)`` for each number m of precise corrections, its books weighted by P(m)."""
-    probs = {1: 1.0} if skip else clock.c.corrections()
+def _expected(clock: Clock, skip, run, over=False):
+    """``run(m)`` for each number m of precise corrections, its books weighted by P(m)
+    (``over``: the camera already over the hole, ``CellTiming.corrections``)."""
+    probs = clock.c.corrections(over)
+    if skip:           # the one correction goes straight into the offset move
+        probs = {m: p for m, p in probs.items() if m == 0} | {1: 1.0 - probs.get(0, 0.0)}
     t0, exp0 = clock.t, clock.last_exposure
     base = {p: dict(v) for p, v in clock.phases.items()}
     books, ts, exps, out = [], [], [], None

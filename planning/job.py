@@ -189,7 +189,8 @@ def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, c
     sizes = [h.size for h in panel.holes]
 
     def model(photos):
-        hs = hole_stops(solver, panel.xy(), sizes, [p.center_mm for p in photos], stops.home, cycle.approx_error_mm, feeders)
+        hs = hole_stops(solver, panel.xy(), sizes, [p.center_mm for p in photos], stops.home, cycle.approx_error_mm, feeders,
+                        cycle.drawing_offset_mm)
         return hs, hole_photo(photos, "hole_index")
 
     g_stops, g_photo_of = model(grid.photos)

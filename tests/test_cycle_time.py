@@ -281,3 +281,22 @@ def test_precise_frames_are_timed_on_their_read_out_window():
     r0 = int(max(0.0, math.floor(((cfg.image_rows - 1) / 2.0 - half) / 32.0)) * 32)
     assert t.precise_pixels == (cfg.image_rows - 2 * r0) * (cfg.image_cols - 2 * c0) < t.image_pixels
     assert 1.0 <= t.holes_per_photo_view <= t.holes_per_hole_frame
+
+
+def test_a_camera_already_over_the_hole_needs_no_correction_most_times():
+    """The camera stood over the drawn hole for its photo (a photo centred on it): the first
+    precise photo sees the residual scatter, P(0 corrections) = 1 - exp(-tol^2 / (2 sigma^2))
+    (sigma 0.00689 mm, see test_corrections_follow_repeatability)."""
+    from planning.cycle_time import predict_holes
+
+    cell = _cell(PAPER)
+    sigma = math.hypot(0.02 / 3, 0.00175)
+    p_over = math.exp(-0.02 ** 2 / (2 * sigma ** 2))
+    probs = cell.corrections(over=True)
+    assert probs[0] == pytest.approx(1.0 - p_over) and sum(probs.values()) == pytest.approx(1.0)
+    stops, q0 = _stops(2)
+    stops.xy, stops.photo_xy = np.array([[0.0, 0.0], [40.0, 0.0]]), np.array([[0.0, 0.0]])
+    phases, _ = predict_holes(cell, q0, stops, [0, 1], {0: 0, 1: 0})
+    # hole 0 (at the photo's centre): 1 + P(>= 1) + P(2) precise photos; hole 1: 2 + p_over
+    n_photos = (1 + probs[1] + 2 * probs[2]) + (2 + p_over)
+    assert phases["precise"]["photo"] == pytest.approx(0.02 * n_photos, abs=1e-9)
