@@ -83,6 +83,11 @@ def hole_fates(scenario, panel) -> dict:
     return fates
 
 
+# A move that ends "in position" only (the fast process's sub-area photo): the tracking error is
+# inside IN_POSITION_RAD 0.04 s after the trajectory ends. Chosen on `default` (process fast,
+# seed 1, whole run): its 15 photo moves settled 0.79 s in all, 0.053 s each with the tick
+# rounding (0.04 + ~0.01); reported on `unfixtured` (30 photo moves, docs/cycle-time.md).
+ARM_IN_POSITION_S = 0.04
 # A batch's driver leg whose slide lands after the arm is still (cell.steps.screwing: the seat
 # check): the arm settles from the slide's stop in 0.18 s (simulated timeline, `fast` scenario,
 # 4 holes, process fast: 0.36 s more settling over the two legs where the slide landed late; the
@@ -128,7 +133,7 @@ def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
         repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
         seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, approx_error_mm=APPROX_ERROR_MM,
-        drawing_offset_mm=DRAWING_OFFSET_MM, fixed_phases=fixed_phases or {}, process=_cell_process(config))
+        drawing_offset_mm=DRAWING_OFFSET_MM, in_position_s=ARM_IN_POSITION_S, fixed_phases=fixed_phases or {}, process=_cell_process(config))
 
 
 def _cell_process(config):

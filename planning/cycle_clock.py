@@ -43,6 +43,7 @@ class CellTiming:
     verify_audit_every: int = 0      # ... and every n-th hole verified anyway
     verify_quantile: float = 0.95    # ... when this quantile of the residual is within accept_mm
     still_s: tuple = ()              # ((move s, s to in position and still after it), ...), interpolated
+    in_position_s: float = 0.0       # s after a trajectory to in position only (a move that need not be still)
     approx_error_mm: float = 0.35    # mean approximate-stage error: the first precise correction's length
     drawing_offset_mm: float = 0.0   # mean offset of a hole from its drawn place (framed {F}): the first precise
                                      # move's length when the camera already stood over the drawn hole
@@ -163,7 +164,7 @@ class Clock:
             d = self._ticks(settle_s)
             self._book("settle", d)
             return d
-        extra = max(settle_s, self.c.still_after(T) + still_extra_s if still else 0.0)
+        extra = max(settle_s, self.c.still_after(T) + still_extra_s if still else self.c.in_position_s)
         total = self._ticks(T + extra)
         self._book("move", T)
         self._book("settle", total - T)

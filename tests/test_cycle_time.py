@@ -300,3 +300,13 @@ def test_a_camera_already_over_the_hole_needs_no_correction_most_times():
     # hole 0 (at the photo's centre): 1 + P(>= 1) + P(2) precise photos; hole 1: 2 + p_over
     n_photos = (1 + probs[1] + 2 * probs[2]) + (2 + p_over)
     assert phases["precise"]["photo"] == pytest.approx(0.02 * n_photos, abs=1e-9)
+
+
+def test_a_move_that_need_not_be_still_ends_in_position():
+    """``still=False`` (the fast process's sub-area photo): the move ends ``in_position_s``
+    after the trajectory, on a tick: J6's half turn 1.3950 s + 0.04 -> 1.44 s."""
+    from dataclasses import replace
+
+    c = Clock(replace(_cell(FAST), in_position_s=0.04))
+    q = np.zeros(6)
+    assert c.move(q, flip_j6(q), still=False) == pytest.approx(1.44, abs=1e-9)
