@@ -114,6 +114,25 @@ APPROX_ERROR_MM = 0.09
 DRAWING_OFFSET_MM = 0.74
 
 
+def arm_error_scale(scenario) -> float:
+    """The arm's kinematic errors against the `default` cell's (RMS of the ratios of its DH
+    length, twist, encoder and tool sigmas to the defaults; 0 for a perfect arm). The
+    approximate stage's error and a hole's drawing offset come from the arm's absolute
+    accuracy between two stops, linear in small kinematic errors, so they scale with it."""
+    from .scenario import ArmErrors
+
+    a, d = scenario.arm_errors, ArmErrors()
+    keys = ("sigma_length_mm", "sigma_twist_deg", "sigma_encoder_deg", "sigma_tool_mm")
+    return float(np.sqrt(np.mean([(getattr(a, k) / getattr(d, k)) ** 2 for k in keys])))
+
+
+def scale_to_arm(timing: CellTiming, scenario) -> CellTiming:
+    """``APPROX_ERROR_MM`` and ``DRAWING_OFFSET_MM`` (measured on the default arm) for this arm."""
+    s = arm_error_scale(scenario)
+    timing.approx_error_mm, timing.drawing_offset_mm = APPROX_ERROR_MM * s, DRAWING_OFFSET_MM * s
+    return timing
+
+
 def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
     from models.end_effector import SLIDE_STROKE
 
@@ -270,7 +289,7 @@ def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None, fixed=Non
     ids: the run's ``anchoring`` record; else the one ``cell.steps.drift.screw_order`` makes
     from the plan), its photo at every visit and its re-photos (``loose_board``)."""
     phases, cell = fixed or fixed_phases(scenario, config, panel, X_WF_nominal)
-    timing = cell_timing(config, panel, phases)
+    timing = scale_to_arm(cell_timing(config, panel, phases), scenario)
     timing.hole_fates = hole_fates(scenario, panel)
     view_counts(timing, config, panel, plan.photos)
     order, photo_of, stops = _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes)

@@ -80,13 +80,13 @@ def context_from_scenario(spec: str, panel, text: str | None = None, max_holes: 
         feeder = Feeder("presenter", {f.size.upper(): tuple(float(v) for v in f.position_mm) for f in sd.feeders})
     else:
         feeder = Feeder("blow")
-    from .cycle_inputs import cell_timing, fixed_phases, predict, view_counts
+    from .cycle_inputs import cell_timing, fixed_phases, predict, scale_to_arm, view_counts
     from .diagram import controller_config
 
     X = nominal_plate_pose(sc)
     cfg = controller_config(sc)
     fixed = fixed_phases(sc, cfg, panel, X)        # framing and calibration: in the plan's cycle too
-    cycle = cell_timing(cfg, panel, fixed[0])
+    cycle = scale_to_arm(cell_timing(cfg, panel, fixed[0]), sc)
     view_counts(cycle, cfg, panel, [])
     return sc, PlanContext(label=f"scenario {spec}", X_WF=X, fov_mm=fov, margin_mm=sc.fov_margin_mm, feeder=feeder,
                            sequence=sc.sequence, photos_on_holes=cfg.proc.photos_on_holes, cycle=cycle, predict=lambda plan: predict(sc, cfg, panel, plan, X, fixed=fixed))

@@ -127,10 +127,13 @@ class CellTiming:
         already stood over the hole for the photo that found it (no move since), so the first
         precise photo sees that same scatter and needs no correction with P(k = 0)."""
         sigma = self.residual_sigma_mm()
-        p_over = math.exp(-self.servo_tolerance_mm ** 2 / (2 * sigma ** 2))
-        if over:
-            return {0: 1.0 - p_over, 1: p_over * (1.0 - p_over), 2: p_over * p_over}
-        return {1: 1.0 - p_over, 2: p_over}
+        tol2 = self.servo_tolerance_mm ** 2
+        p_over = math.exp(-tol2 / (2 * sigma ** 2))
+        # the first photo's error: the residual, and unless the camera stood over the hole the
+        # approximate stage's error (Rayleigh with mean approx_error_mm)
+        s_first = sigma if over else math.hypot(sigma, self.approx_error_mm / math.sqrt(math.pi / 2.0))
+        p0 = 1.0 - math.exp(-tol2 / (2 * s_first ** 2))
+        return {0: p0, 1: (1.0 - p0) * (1.0 - p_over), 2: (1.0 - p0) * p_over}
 
 
 # ---------------------------------------------------------------------------- the clock

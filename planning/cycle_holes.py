@@ -158,15 +158,14 @@ def hole_stops(solver, xy, sizes, photo_centres, q_seed, correction_mm=0.0, feed
     near = {o: np.empty((len(xy), 6)) for o in (1, -1)}
     photo = {o: np.empty((len(photo_centres), 6)) for o in (1, -1)}
     feeder = {}
-    d = np.array([1.0, 1.0]) * correction_mm / math.sqrt(2.0)
+    u = np.array([1.0, 1.0]) / math.sqrt(2.0)
     for o in (1, -1):
         q = q_seed
         for i, p in enumerate(xy):
             q = camera_stop(solver, p, o, q)
             cam[o][i] = q
-            first[o][i] = camera_stop(solver, np.asarray(p, float) + d, o, q) if correction_mm else q
-            near[o][i] = camera_stop(solver, np.asarray(p, float) + d * over_mm / correction_mm, o, q) if (
-                over_mm and correction_mm) else q
+            first[o][i] = camera_stop(solver, np.asarray(p, float) + u * correction_mm, o, q) if correction_mm else q
+            near[o][i] = camera_stop(solver, np.asarray(p, float) + u * over_mm, o, q) if over_mm else q
         q = q_seed
         for k, c in enumerate(photo_centres):
             q = camera_stop(solver, c, o, q)

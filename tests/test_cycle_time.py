@@ -60,7 +60,14 @@ def test_corrections_follow_repeatability():
     assert sum(probs.values()) == pytest.approx(1.0)
     # sigma = hypot(0.02 / 3, 0.1 * 0.0175) = 0.00689 mm; P(e > 0.02) = exp(-0.02^2 / (2 sigma^2))
     sigma = math.hypot(0.02 / 3, 0.00175)
-    assert probs[2] == pytest.approx(math.exp(-0.02 ** 2 / (2 * sigma ** 2)), rel=1e-9)
+    p_over = math.exp(-0.02 ** 2 / (2 * sigma ** 2))
+    # the first photo: the approximate error too (Rayleigh, mean 0.35 mm: sigma 0.35 / sqrt(pi / 2))
+    p0 = 1.0 - math.exp(-0.02 ** 2 / (2 * (sigma ** 2 + 0.35 ** 2 / (math.pi / 2))))
+    assert probs[0] == pytest.approx(p0, rel=1e-9) and probs[2] == pytest.approx((1 - p0) * p_over, rel=1e-9)
+    # a perfect arm (no approximate error, the `ideal` cell): as if the camera stood over the hole
+    from dataclasses import replace
+
+    assert replace(_cell(PAPER), approx_error_mm=0.0).corrections() == pytest.approx(_cell(PAPER).corrections(over=True))
 
 
 def test_process_and_sequence_switches():
@@ -297,8 +304,10 @@ def test_a_camera_already_over_the_hole_needs_no_correction_most_times():
     stops, q0 = _stops(2)
     stops.xy, stops.photo_xy = np.array([[0.0, 0.0], [40.0, 0.0]]), np.array([[0.0, 0.0]])
     phases, _ = predict_holes(cell, q0, stops, [0, 1], {0: 0, 1: 0})
-    # hole 0 (at the photo's centre): 1 + P(>= 1) + P(2) precise photos; hole 1: 2 + p_over
-    n_photos = (1 + probs[1] + 2 * probs[2]) + (2 + p_over)
+    # hole 0 (at the photo's centre): 1 + P(1) + 2 P(2) precise photos; hole 1 likewise with its
+    # own P(k) (the approximate error on the first photo, test_corrections_follow_repeatability)
+    far = cell.corrections()
+    n_photos = (1 + probs[1] + 2 * probs[2]) + (1 + far[1] + 2 * far[2])
     assert phases["precise"]["photo"] == pytest.approx(0.02 * n_photos, abs=1e-9)
 
 
@@ -310,3 +319,15 @@ def test_a_move_that_need_not_be_still_ends_in_position():
     c = Clock(replace(_cell(FAST), in_position_s=0.04))
     q = np.zeros(6)
     assert c.move(q, flip_j6(q), still=False) == pytest.approx(1.44, abs=1e-9)
+
+
+def test_the_approximate_error_scales_with_the_arms_kinematic_errors():
+    from cell.cycle_inputs import APPROX_ERROR_MM, arm_error_scale
+    from cell.scenario import load_scenario
+
+    assert arm_error_scale(load_scenario("default")) == pytest.approx(1.0)
+    assert arm_error_scale(load_scenario("ideal")) == 0.0
+    # every sigma doubled: twice the error (first order in small kinematic errors)
+    s = load_scenario("default", text="arm_errors: {sigma_length_mm: 1.0, sigma_twist_deg: 0.2, sigma_encoder_deg: 0.2, "
+                                      "sigma_tool_mm: 0.2}")
+    assert arm_error_scale(s) * APPROX_ERROR_MM == pytest.approx(2 * APPROX_ERROR_MM)
