@@ -31,7 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import Tee, bench_out, checkout_line, load_line  # noqa: E402  (puts this checkout first)
 
 CONFIGS = {"paper-row": "process: paper\nsequence: row", "paper": "process: paper\nsequence: optimised",
-           "fast_single": "process: fast_single\nsequence: optimised", "fast": "process: fast\nsequence: optimised"}
+           "fast_single": "process: fast_single\nsequence: optimised", "fast": "process: fast\nsequence: optimised",
+           "fast-row": "process: fast\nsequence: row"}
 
 
 def settle_probe(scenario="fast"):
@@ -185,7 +186,7 @@ def table(rows, out):
 
 
 def predict_only(scenarios, out):
-    from cell.cycle_inputs import cell_timing, predict, view_counts
+    from cell.cycle_inputs import cell_timing, predict, scale_to_arm, view_counts
     from cell.diagram import controller_config
     from cell.scenario import load_scenario, panel_path
     from cell.station import nominal_plate_pose
@@ -199,7 +200,7 @@ def predict_only(scenarios, out):
             cfg = controller_config(sc)
             panel = load_panel(panel_path(sc))
             X = nominal_plate_pose(sc)
-            cyc = cell_timing(cfg, panel)
+            cyc = scale_to_arm(cell_timing(cfg, panel), sc)
             view_counts(cyc, cfg, panel, [])
             plan = plan_job(panel, X_WF=X, fov_mm=cfg.fov_mm, margin_mm=cfg.fov_margin_mm, sequence=cfg.sequence,
                             photos_on_holes=cfg.proc.photos_on_holes, cycle=cyc)

@@ -200,24 +200,33 @@ def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, c
         photos, order, photo_q, lay = grid.photos, list(base.holes), grid_q, grid
         pred = predict_run(cycle, stops.home, g_stops, order, g_photo_of)
     else:
-        hs, photo_of = model(layout.photos)
-        hop, via, sh, sv = travel_costs(cycle, hs, photo_of, stops.home)
+        # two candidate photo sets: the layout (fewest photos) and the grid (the paper's: a
+        # photo centred on each hole, after which the first precise photo needs no correction
+        # most times, planning.cycle_clock.CellTiming.corrections); each with its order on the
+        # model, the one with the shorter predicted run kept
         n = len(seq.holes)
         budget = iterations if iterations is not None else min(20000, 60 * n * n)
-        k = batch_size(cycle, hs)
-        cost_fn = None
-        if k > 1:       # batches: camera path out, driver legs back (cycle_order.batch_order_cost)
-            tables = batch_costs(cycle, hs, photo_of)
+        best = None
+        for photos_c, photo_q_c, lay_c, start in ((layout.photos, stops.photo, layout, seq.holes),
+                                                   (grid.photos, grid_q, grid, base.holes)):
+            hs, photo_of_c = (model(photos_c) if lay_c is layout else (g_stops, g_photo_of))
+            hop, via, sh, sv = travel_costs(cycle, hs, photo_of_c, stops.home)
+            k = batch_size(cycle, hs)
+            cost_fn, tables = None, None
+            if k > 1:       # batches: camera path out, driver legs back (cycle_order.batch_order_cost)
+                tables = batch_costs(cycle, hs, photo_of_c)
 
-            def cost_fn(o):
-                return batch_order_cost(hop, via, photo_of, o, sh, sv, tables, k)
-        order, _ = optimise_order(hop, via, photo_of, list(seq.holes), sh, sv, iterations=budget, seed=seed,
-                                  cost_fn=cost_fn)
-        photos, photo_q, lay = layout.photos, stops.photo, layout
-        pred = predict_run(cycle, stops.home, hs, order, photo_of)
+                def cost_fn(o, hop=hop, via=via, photo_of_c=photo_of_c, sh=sh, sv=sv, tables=tables, k=k):
+                    return batch_order_cost(hop, via, photo_of_c, o, sh, sv, tables, k)
+            order_c, _ = optimise_order(hop, via, photo_of_c, list(start), sh, sv, iterations=budget, seed=seed,
+                                        cost_fn=cost_fn)
+            pred_c = predict_run(cycle, stops.home, hs, order_c, photo_of_c)
+            if best is None or pred_c.total_s < best[1].total_s - 1e-9:
+                best = (order_c, pred_c, photos_c, photo_q_c, lay_c, photo_of_c,
+                        {"hop": hop, "via": via, "start_hop": sh, "start_via": sv, "photo_of": photo_of_c, "batch": k,
+                         "batch_tables": tables})
+        order, pred, photos, photo_q, lay, photo_of, order_tables = best
         g_photo_of = photo_of
-        order_tables = {"hop": hop, "via": via, "start_hop": sh, "start_via": sv, "photo_of": photo_of, "batch": k,
-                        "batch_tables": tables if k > 1 else None}
     first_need = []
     for i in order:
         k = g_photo_of[i] if sequence == "row" else photo_of[i]
@@ -229,6 +238,6 @@ def _cycle_plan(panel, solver, stops, layout, grid, grid_q, seq, base, ids, t, c
         hole_camera_q={ids[i]: stops.camera[i] for i in range(len(ids))},
         hole_driver_q={ids[i]: stops.driver[i] for i in range(len(ids))}, home_q=stops.home,
         cycle_time_s=pred.total_s, baseline_cycle_time_s=paper.total_s, photos_lower_bound=layout.lower_bound,
-        optimal=layout.optimal if sequence != "row" else False, layout=lay, baseline_layout=grid,
+        optimal=layout.optimal if (sequence != "row" and lay is layout) else False, layout=lay, baseline_layout=grid,
         baseline_sequence=[ids[i] for i in base.holes], timing_s=t, predicted={"plan": pred, "paper": paper},
         order_tables=order_tables)
