@@ -216,7 +216,7 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
     for batch in batches(order, K):
         kept = []
         for i in batch:
-            fresh = photo_of[i] not in taken if loose is None else photo_of[i] not in taken
+            fresh = photo_of[i] not in taken      # its photo is taken now, just before it
             if loose is None:
                 q = _photo_on_first_need(clock, stops, photo_of, taken, i, o, q)
             else:
