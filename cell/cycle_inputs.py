@@ -83,6 +83,11 @@ def hole_fates(scenario, panel) -> dict:
     return fates
 
 
+# A move that ends "in position" only (the fast process's sub-area photo): the tracking error is
+# inside IN_POSITION_RAD 0.04 s after the trajectory ends. Chosen on `default` (process fast,
+# seed 1, whole run): its 15 photo moves settled 0.79 s in all, 0.053 s each with the tick
+# rounding (0.04 + ~0.01); reported on `unfixtured` (30 photo moves, docs/cycle-time.md).
+ARM_IN_POSITION_S = 0.04
 # A batch's driver leg whose slide lands after the arm is still (cell.steps.screwing: the seat
 # check): the arm settles from the slide's stop in 0.18 s (simulated timeline, `fast` scenario,
 # 4 holes, process fast: 0.36 s more settling over the two legs where the slide landed late; the
@@ -97,6 +102,35 @@ LEG_STILL_S = 0.08
 # spread spindle time (default, fast_single, 30 holes: 0.795 s a tightening against the model's
 # 0.74 s of spindle ticks, 2.75 ticks more, rounded to 3; with 1 the whole run came 1.0 s short).
 VERDICT_TICKS = 3
+# The approximate stage's error, the length of the first precise correction: mean of the first
+# precise photo's measured error over the 30 holes of `fast` (seed 1, process paper, whole run:
+# 0.090 mm). Reported on the others (docs/cycle-time.md): default 0.076, unfixtured_fast 0.073,
+# dense40 (8 holes) 0.114 mm. (0.35 mm before: every correction move 20-30 ms too long.)
+APPROX_ERROR_MM = 0.09
+# Where the approximate stage finds a hole against its drawn place in the framed {F} (the log's
+# ``approx_error_mm``): mean 0.738 mm over the 30 holes of the same `fast` run; default (fast
+# process) 0.524, default paper row order 0.693, unfixtured_fast 0.721 mm. The first precise move
+# is this long when the camera already stood over the drawn hole (a photo centred on it).
+DRAWING_OFFSET_MM = 0.74
+
+
+def arm_error_scale(scenario) -> float:
+    """The arm's kinematic errors against the `default` cell's (RMS of the ratios of its DH
+    length, twist, encoder and tool sigmas to the defaults; 0 for a perfect arm). The
+    approximate stage's error and a hole's drawing offset come from the arm's absolute
+    accuracy between two stops, linear in small kinematic errors, so they scale with it."""
+    from .scenario import ArmErrors
+
+    a, d = scenario.arm_errors, ArmErrors()
+    keys = ("sigma_length_mm", "sigma_twist_deg", "sigma_encoder_deg", "sigma_tool_mm")
+    return float(np.sqrt(np.mean([(getattr(a, k) / getattr(d, k)) ** 2 for k in keys])))
+
+
+def scale_to_arm(timing: CellTiming, scenario) -> CellTiming:
+    """``APPROX_ERROR_MM`` and ``DRAWING_OFFSET_MM`` (measured on the default arm) for this arm."""
+    s = arm_error_scale(scenario)
+    timing.approx_error_mm, timing.drawing_offset_mm = APPROX_ERROR_MM * s, DRAWING_OFFSET_MM * s
+    return timing
 
 
 def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
@@ -117,7 +151,8 @@ def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
         servo_accept_mm=config.servo_accept_mm, servo_target_iterations=config.servo_target_iterations,
         repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
-        seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, fixed_phases=fixed_phases or {}, process=_cell_process(config))
+        seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, approx_error_mm=APPROX_ERROR_MM,
+        drawing_offset_mm=DRAWING_OFFSET_MM, in_position_s=ARM_IN_POSITION_S, fixed_phases=fixed_phases or {}, process=_cell_process(config))
 
 
 def _cell_process(config):
@@ -247,30 +282,68 @@ def fixed_phases(scenario, config, panel, X_WF_nominal) -> dict:
     return phases, cell
 
 
-def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None, fixed=None) -> Prediction:
+def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None, fixed=None, loose_order=None) -> Prediction:
     """The whole run of ``scenario`` with ``plan``: fixed phases, then the holes in plan order
     (the first ``n_holes`` of them, as ``--max-holes`` runs). ``fixed``: the result of
-    ``fixed_phases`` if already computed."""
+    ``fixed_phases`` if already computed. A loose board runs its own order (``loose_order``,
+    ids: the run's ``anchoring`` record; else the one ``cell.steps.drift.screw_order`` makes
+    from the plan), its photo at every visit and its re-photos (``loose_board``)."""
     phases, cell = fixed or fixed_phases(scenario, config, panel, X_WF_nominal)
-    timing = cell_timing(config, panel, phases)
+    timing = scale_to_arm(cell_timing(config, panel, phases), scenario)
     timing.hole_fates = hole_fates(scenario, panel)
     view_counts(timing, config, panel, plan.photos)
     order, photo_of, stops = _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes)
-    return predict_run(timing, cell.q, stops, order, photo_of)
+    loose = None
+    if getattr(config, "board", None) is not None and not config.board.fixtured:
+        order, loose = loose_board(config, panel, plan, order, timing.hole_fates, loose_order)
+    return predict_run(timing, cell.q, stops, order, photo_of, loose=loose)
+
+
+def loose_board(config, panel, plan, order, fates, loose_order=None):
+    """The loose board's order (indices) and its ``LooseBoard`` (the holes re-photographed):
+    what ``cell.steps.drift.loose_board_holes`` does when every tightening goes as planned."""
+    from types import SimpleNamespace
+
+    from planning.cycle_time import LooseBoard
+
+    from .steps.drift import expected_rephotos, screw_order
+
+    ids = [h.id for h in panel.holes]
+    b = SimpleNamespace(cfg=config, panel=panel)
+    todo = [ids[i] for i in order]
+    if loose_order is None:
+        loose_order, _ = screw_order(b, plan, todo)
+    keep = set(todo)
+    loose_order = [h for h in loose_order if h in keep]
+    index = {h: i for i, h in enumerate(ids)}
+    fate_ids = {ids[i]: ("not_found" if f == "not_found" else "rejected") for i, f in fates.items()}
+    rephoto = expected_rephotos(b, loose_order, fate_ids)
+    return [index[h] for h in loose_order], LooseBoard(rephoto=frozenset(index[h] for h in rephoto))
 
 
 def view_counts(timing, config, panel, photos):
-    """Detections per precise and per sub-area frame (the latency model's per-hole part)."""
+    """Detections per precise and per sub-area frame (the latency model's per-hole part), and
+    the precise frame's pixels: it is read out in the program's window (``centred_roi``)."""
+    from types import SimpleNamespace
+
+    from .steps.base import ProgramBase
+
     P = panel.xy()
     fw, fh = config.fov_mm
 
-    def in_view(c):
-        return int(np.sum((np.abs(P[:, 0] - c[0]) < fw / 2) & (np.abs(P[:, 1] - c[1]) < fh / 2)))
+    def in_view(c, w=fw, h=fh):
+        return int(np.sum((np.abs(P[:, 0] - c[0]) < w / 2) & (np.abs(P[:, 1] - c[1]) < h / 2)))
 
-    timing.holes_per_photo_view = float(np.mean([in_view(p) for p in P])) if len(P) else 0.0
+    cam = SimpleNamespace(rows=config.image_rows, cols=config.image_cols, mm_per_px_nominal=config.mm_per_px)
+    roi = ProgramBase.centred_roi(cam, config.precise_roi_mm)
+    rows, cols = (config.image_rows, config.image_cols) if roi is None else roi[2:]
+    timing.precise_pixels = int(rows * cols)
+    pw, ph = cols * config.mm_per_px, rows * config.mm_per_px
     # before the layout is known (the planner's own model): a frame centred on a hole
-    timing.holes_per_subarea_view = (float(np.mean([in_view(p.center_mm) for p in photos])) if photos
-                                     else timing.holes_per_photo_view)
+    full = float(np.mean([in_view(p) for p in P])) if len(P) else 0.0
+    timing.holes_per_photo_view = float(np.mean([in_view(p, pw, ph) for p in P])) if len(P) else 0.0
+    timing.holes_per_hole_frame = full
+    timing.holes_per_subarea_view = (float(np.mean([in_view(p.center_mm) for p in photos])) if photos else full)
 
 
 def _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes=None):
@@ -278,15 +351,16 @@ def _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes=None):
     photo, and every stop of the screwing part (``planning.cycle_time.hole_stops``)."""
     from planning.cycle_time import hole_stops
     from planning.ik import _solver_for
+    from planning.job import hole_photo
 
     index = {h.id: i for i, h in enumerate(panel.holes)}
     chosen = [h for h in plan.sequence if not config.holes or h in set(config.holes)]
     limit = n_holes or config.max_holes or len(chosen)
     order = [index[h] for h in chosen[:limit]]
-    photo_of = {index[h]: k for k, p in enumerate(plan.photos) for h in p.hole_ids}
+    photo_of = {index[h]: k for h, k in hole_photo(plan.photos).items()}
     solver = _solver_for(X_WF_nominal, (panel.width_mm * 1e-3, panel.height_mm * 1e-3, panel.thickness_mm * 1e-3))
     feeders = {f.size: tuple(f.position_mm) for f in config.feeders} if config.feed == "presenter" else None
     stops = hole_stops(solver, panel.xy(), [h.size for h in panel.holes], [p.center_mm for p in plan.photos],
-                       plan.home_q, timing.approx_error_mm, feeders)
+                       plan.home_q, timing.approx_error_mm, feeders, timing.drawing_offset_mm)
     return order, photo_of, stops
 

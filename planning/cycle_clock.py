@@ -35,13 +35,18 @@ class CellTiming:
     repeatability_mm: float = 0.02   # 3-sigma scatter radius of repeated approaches
     mm_per_px: float = 0.0175
     subpixel_px: float = 0.1         # 1-sigma of a rim-centre detection
-    holes_per_photo_view: float = 1.0   # detections in a precise frame (neighbours included)
+    holes_per_photo_view: float = 1.0   # detections in a precise frame (neighbours included, its read-out window)
+    precise_pixels: int = 0          # pixels of a precise frame's read-out window (0: the whole frame)
+    holes_per_hole_frame: float = 0.0   # ... in a whole frame centred on a hole (re-centred photo, re-photo; 0: as precise)
     holes_per_subarea_view: float = 3.0  # ... in a sub-area photo
     verify_warmup: int = 0           # skip_verification: holes verified first (0: never skip) ...
     verify_audit_every: int = 0      # ... and every n-th hole verified anyway
     verify_quantile: float = 0.95    # ... when this quantile of the residual is within accept_mm
     still_s: tuple = ()              # ((move s, s to in position and still after it), ...), interpolated
+    in_position_s: float = 0.0       # s after a trajectory to in position only (a move that need not be still)
     approx_error_mm: float = 0.35    # mean approximate-stage error: the first precise correction's length
+    drawing_offset_mm: float = 0.0   # mean offset of a hole from its drawn place (framed {F}): the first precise
+                                     # move's length when the camera already stood over the drawn hole
     seat_still_s: float = 0.0        # a driver leg whose slide lands after the arm is still: its settling from the stop
     leg_still_s: float = 0.0         # a driver leg's stillness beyond ``still_s`` (the slide moves as it ends)
     # faults the scenario injects (hole index -> fate): "not_found" (one re-centred photo, no
@@ -114,14 +119,21 @@ class CellTiming:
             return False
         return self.residual_sigma_mm() * math.sqrt(-2.0 * math.log(1.0 - self.verify_quantile)) <= self.servo_accept_mm
 
-    def corrections(self):
+    def corrections(self, over=False):
         """P(k precise corrections), k = 1, 2: the first precise photo finds the approximate
         error (tenths of a mm, always above the tolerance); after a correction the error is
         the repeatability scatter plus detection noise (Rayleigh), accepted below the
-        tolerance, and after ``servo_target_iterations`` below ``accept``."""
+        tolerance, and after ``servo_target_iterations`` below ``accept``. ``over``: the camera
+        already stood over the hole for the photo that found it (no move since), so the first
+        precise photo sees that same scatter and needs no correction with P(k = 0)."""
         sigma = self.residual_sigma_mm()
-        p_over = math.exp(-self.servo_tolerance_mm ** 2 / (2 * sigma ** 2))
-        return {1: 1.0 - p_over, 2: p_over}
+        tol2 = self.servo_tolerance_mm ** 2
+        p_over = math.exp(-tol2 / (2 * sigma ** 2))
+        # the first photo's error: the residual, and unless the camera stood over the hole the
+        # approximate stage's error (Rayleigh with mean approx_error_mm)
+        s_first = sigma if over else math.hypot(sigma, self.approx_error_mm / math.sqrt(math.pi / 2.0))
+        p0 = 1.0 - math.exp(-tol2 / (2 * s_first ** 2))
+        return {0: p0, 1: (1.0 - p0) * (1.0 - p_over), 2: (1.0 - p0) * p_over}
 
 
 # ---------------------------------------------------------------------------- the clock
@@ -155,7 +167,7 @@ class Clock:
             d = self._ticks(settle_s)
             self._book("settle", d)
             return d
-        extra = max(settle_s, self.c.still_after(T) + still_extra_s if still else 0.0)
+        extra = max(settle_s, self.c.still_after(T) + still_extra_s if still else self.c.in_position_s)
         total = self._ticks(T + extra)
         self._book("move", T)
         self._book("settle", total - T)

@@ -57,7 +57,7 @@ def precise_part(clock: Clock, q_from, q_cam, corrections: int, q_corr=None, ski
     """The precise positioning (see ``precise_and_screw``). Returns (the pose the arm is in,
     the corrected camera stop the offset move starts from)."""
     c = clock.c
-    look = c.detect_s(c.image_pixels, c.holes_per_photo_view) + c.register_s
+    look = c.detect_s(c.precise_pixels or c.image_pixels, c.holes_per_photo_view) + c.register_s
     clock.phase = "precise"
     q_first = np.asarray(q_cam if q_corr is None else q_corr, float)
     q_on = np.asarray(q_cam, float)
@@ -84,10 +84,15 @@ def screw_part(clock: Clock, q_now, q_d, size, leg=False, reject_s=None):
     if p.slide_overlap:
         T = float(move_duration(q_now, q_d))
         slide_end = clock._ticks(c.leg_slide_at_s(T) if leg else c.slide_lead_s(T)) + c.slide_full_s()
+        # a driver leg: the slide lands after the arm is still (then the seat check settles the
+        # arm from the slide's stop), or during its settling, which the landing draws out
+        # (``leg_still_s``); which one follows from the arm's own stillness time
+        arm_still = clock._ticks(T + max(c.settle("offset"), c.still_after(T) if p.offset_still else 0.0))
+        late = leg and slide_end > arm_still
         done = clock.move(q_now, q_d, c.settle("offset"), still=p.offset_still,
-                          still_extra_s=c.leg_still_s if leg else 0.0)
+                          still_extra_s=c.leg_still_s if leg and not late else 0.0)
         clock.slide_rest(slide_end - done)
-        if leg and slide_end > done:   # the arm settles from the slide's stop (the seat check)
+        if late:                       # the arm settles from the slide's stop (the seat check)
             clock._book("settle", clock._ticks(c.seat_still_s))
     else:
         if leg:                        # the slide up first (the paper's order)
@@ -132,29 +137,43 @@ class HoleStops:
     cam: dict
     sizes: list
     feeder: dict = field(default_factory=dict)
+    xy: object = None                # hole positions (mm, {F}) and ...
+    photo_xy: object = None          # ... photo centres: a hole at its photo's centre (``centred``)
+    near: dict = None                # near[o][i]: camera stop a typical drawing offset off hole i
+
+    def centred(self, i, k, tol_mm=0.05) -> bool:
+        """Hole i at photo k's centre: the camera stands over it when the photo is taken."""
+        if self.xy is None or self.photo_xy is None:
+            return False
+        return bool(np.hypot(*(np.asarray(self.xy[i], float) - np.asarray(self.photo_xy[k], float))) <= tol_mm)
 
 
-def hole_stops(solver, xy, sizes, photo_centres, q_seed, correction_mm=0.0, feeders_mm=None) -> HoleStops:
+def hole_stops(solver, xy, sizes, photo_centres, q_seed, correction_mm=0.0, feeders_mm=None, over_mm=0.0) -> HoleStops:
     """Every stop of the screwing part in both orientations, seeded along ``xy``'s order;
-    ``first`` is the camera stop moved by a typical first precise correction."""
+    ``first`` is the camera stop moved by a typical first precise correction, ``near`` by a
+    typical drawing offset (``over_mm``: where the first precise move goes when the camera
+    already stood over the drawn hole for its photo, ``HoleStops.centred``)."""
     cam = {o: np.empty((len(xy), 6)) for o in (1, -1)}
     first = {o: np.empty((len(xy), 6)) for o in (1, -1)}
+    near = {o: np.empty((len(xy), 6)) for o in (1, -1)}
     photo = {o: np.empty((len(photo_centres), 6)) for o in (1, -1)}
     feeder = {}
-    d = np.array([1.0, 1.0]) * correction_mm / math.sqrt(2.0)
+    u = np.array([1.0, 1.0]) / math.sqrt(2.0)
     for o in (1, -1):
         q = q_seed
         for i, p in enumerate(xy):
             q = camera_stop(solver, p, o, q)
             cam[o][i] = q
-            first[o][i] = camera_stop(solver, np.asarray(p, float) + d, o, q) if correction_mm else q
+            first[o][i] = camera_stop(solver, np.asarray(p, float) + u * correction_mm, o, q) if correction_mm else q
+            near[o][i] = camera_stop(solver, np.asarray(p, float) + u * over_mm, o, q) if over_mm else q
         q = q_seed
         for k, c in enumerate(photo_centres):
             q = camera_stop(solver, c, o, q)
             photo[o][k] = q
         if feeders_mm:
             feeder[o] = {s: flip_j6(camera_stop(solver, p, o, q_seed)) for s, p in feeders_mm.items()}
-    return HoleStops(photo, first, cam, list(sizes), feeder)
+    return HoleStops(photo, first, cam, list(sizes), feeder, np.asarray(xy, float), np.asarray(photo_centres, float).reshape(-1, 2),
+                     near)
 
 
 def batch_size(cell: CellTiming, stops: HoleStops) -> int:
@@ -168,9 +187,21 @@ def batches(order, k):
     return [order[i:i + k] for i in range(0, len(order), k)]
 
 
-def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, phases=None):
+@dataclass(frozen=True)
+class LooseBoard:
+    """How a loose board's program (``cell.steps.drift``) runs the holes, for the model: a
+    sub-area photo at every visit of a photo (the board may have moved since the last one),
+    and ``rephoto`` -- the holes re-photographed (camera over the hole, still, photo,
+    detection and registration) before they are positioned, because the controller's own
+    board model says the tightening before may have moved the board. Both follow from the
+    order and the board model, not from the run (``cell.steps.drift.expected_rephotos``)."""
+    rephoto: frozenset = frozenset()
+
+
+def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, phases=None, loose: LooseBoard | None = None):
     """Predicted timeline of the screwing part for holes in ``order`` (indices); each hole's
-    sub-area photo (``photo_of[i]``) is taken before its first hole. Orientation alternates
+    sub-area photo (``photo_of[i]``) is taken before its first hole (``loose``: at every visit,
+    and the ``loose.rephoto`` holes re-photographed, ``LooseBoard``). Orientation alternates
     after every half turn, as the cell's offset move leaves it: after every screw, or with a
     batch (``Process.batch_holes``) after every batch, whose holes are positioned in order and
     screwed in reverse order. Feeding (presenter) is the trip after the precise positioning
@@ -185,7 +216,19 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
     for batch in batches(order, K):
         kept = []
         for i in batch:
-            q = _photo_on_first_need(clock, stops, photo_of, taken, i, o, q)
+            fresh = photo_of[i] not in taken      # its photo is taken now, just before it
+            if loose is None:
+                q = _photo_on_first_need(clock, stops, photo_of, taken, i, o, q)
+            else:
+                if fresh:                          # a new visit: the photo again
+                    taken = {photo_of[i]}
+                    q = _photo(clock, stops.photo[o][photo_of[i]], q)
+            # the camera already over the hole, unmoved since its photo (a photo centred on it,
+            # a loose board's re-photo): the first precise photo sees only the residual scatter
+            over = fresh and stops.centred(i, photo_of[i])
+            if loose is not None and i in loose.rephoto:
+                q = _rephoto(clock, q, stops.cam[o][i])
+                over = True
             if fates.get(i) == "not_found":     # one re-centred photo over the drawn hole, then failed
                 n += 1
                 q = _recentre(clock, q, stops.cam[o][i])
@@ -196,12 +239,13 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
                 qf = None
             skip = cell.skips(n + 1)
             n += 1
+            q1 = (stops.near[o][i] if stops.near is not None else stops.cam[o][i]) if over else stops.first[o][i]
             if K == 1:
                 q = _expected(clock, skip, lambda m: precise_and_screw(clock, q, stops.cam[o][i], stops.sizes[i], m,
-                                                                       stops.first[o][i], skip, qf, fates.get(i)))
+                                                                       q1, skip and m > 0, qf, fates.get(i)), over)
                 o = -o
                 continue
-            q, q_cam = _expected(clock, skip, lambda m: precise_part(clock, q, stops.cam[o][i], m, stops.first[o][i], skip))
+            q, q_cam = _expected(clock, skip, lambda m: precise_part(clock, q, stops.cam[o][i], m, q1, skip and m > 0), over)
             kept.append((i, q_cam))
         if K > 1 and kept:              # one half turn, then the driver legs back along the batch
             i, q_cam = kept[-1]
@@ -230,18 +274,22 @@ def _recentre(clock, q, q_cam):
     clock.compute(c.ik_s)
     clock.move(q, q_cam, c.settle("photo"))
     clock.photo()
-    clock.compute(c.detect_s(c.image_pixels, c.holes_per_subarea_view) + c.register_s)
+    clock.compute(c.detect_s(c.image_pixels, c.holes_per_hole_frame or c.holes_per_subarea_view) + c.register_s)
     return np.asarray(q_cam, float)
 
 
 def _photo_on_first_need(clock, stops, photo_of, taken, i, o, q):
-    c = clock.c
     k = photo_of[i]
     if k in taken:
         return q
     taken.add(k)
+    return _photo(clock, stops.photo[o][k], q)
+
+
+def _photo(clock, qp, q):
+    """The sub-area photo from stop ``qp`` (the arm in position, not still, in the fast process)."""
+    c = clock.c
     clock.phase = "photo"
-    qp = stops.photo[o][k]
     clock.compute(c.ik_s)
     clock.move(q, qp, c.settle("photo"), still=c.process.photo_still)
     clock.photo()
@@ -249,9 +297,24 @@ def _photo_on_first_need(clock, stops, photo_of, taken, i, o, q):
     return qp
 
 
-def _expected(clock: Clock, skip, run):
-    """``run(m)`` for each number m of precise corrections, its books weighted by P(m)."""
-    probs = {1: 1.0} if skip else clock.c.corrections()
+def _rephoto(clock, q, q_cam):
+    """A loose board's re-photo over a hole before it is positioned: the arm still (it is a
+    measurement of the board, not only a search), a photo centred on the hole."""
+    c = clock.c
+    clock.phase = "rephoto"
+    clock.compute(c.ik_s)
+    clock.move(q, q_cam, c.settle("photo"))
+    clock.photo()
+    clock.compute(c.detect_s(c.image_pixels, c.holes_per_hole_frame or c.holes_per_photo_view) + c.register_s)
+    return np.asarray(q_cam, float)
+
+
+def _expected(clock: Clock, skip, run, over=False):
+    """``run(m)`` for each number m of precise corrections, its books weighted by P(m)
+    (``over``: the camera already over the hole, ``CellTiming.corrections``)."""
+    probs = clock.c.corrections(over)
+    if skip:           # the one correction goes straight into the offset move
+        probs = {m: p for m, p in probs.items() if m == 0} | {1: 1.0 - probs.get(0, 0.0)}
     t0, exp0 = clock.t, clock.last_exposure
     base = {p: dict(v) for p, v in clock.phases.items()}
     books, ts, exps, out = [], [], [], None
@@ -278,10 +341,10 @@ def _weighted(books):
     return out
 
 
-def predict_run(cell: CellTiming, q_start, stops: HoleStops, order, photo_of) -> Prediction:
+def predict_run(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, loose: LooseBoard | None = None) -> Prediction:
     """The whole run: the cell's fixed phases (framing, calibration, plan) and the holes."""
     phases = {p: dict(k) for p, k in cell.fixed_phases.items()}
-    hole_phases, n = predict_holes(cell, q_start, stops, order, photo_of)
+    hole_phases, n = predict_holes(cell, q_start, stops, order, photo_of, loose=loose)
     for p, ks in hole_phases.items():
         d = phases.setdefault(p, {})
         for k, v in ks.items():

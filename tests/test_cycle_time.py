@@ -60,7 +60,14 @@ def test_corrections_follow_repeatability():
     assert sum(probs.values()) == pytest.approx(1.0)
     # sigma = hypot(0.02 / 3, 0.1 * 0.0175) = 0.00689 mm; P(e > 0.02) = exp(-0.02^2 / (2 sigma^2))
     sigma = math.hypot(0.02 / 3, 0.00175)
-    assert probs[2] == pytest.approx(math.exp(-0.02 ** 2 / (2 * sigma ** 2)), rel=1e-9)
+    p_over = math.exp(-0.02 ** 2 / (2 * sigma ** 2))
+    # the first photo: the approximate error too (Rayleigh, mean 0.35 mm: sigma 0.35 / sqrt(pi / 2))
+    p0 = 1.0 - math.exp(-0.02 ** 2 / (2 * (sigma ** 2 + 0.35 ** 2 / (math.pi / 2))))
+    assert probs[0] == pytest.approx(p0, rel=1e-9) and probs[2] == pytest.approx((1 - p0) * p_over, rel=1e-9)
+    # a perfect arm (no approximate error, the `ideal` cell): as if the camera stood over the hole
+    from dataclasses import replace
+
+    assert replace(_cell(PAPER), approx_error_mm=0.0).corrections() == pytest.approx(_cell(PAPER).corrections(over=True))
 
 
 def test_process_and_sequence_switches():
@@ -187,3 +194,140 @@ def test_fates_of_injected_faults_by_hand():
     assert phases["screw"]["tighten"] == pytest.approx(0.76 + 1.02, abs=1e-9)
     assert phases["screw"]["slide"] == pytest.approx(0.06 + 0.08 + 0.06 + 0.36, abs=1e-9)   # see test_screw_phase_by_hand
     assert phases["approximate"]["photo"] == pytest.approx(0.02)
+
+
+def test_loose_board_photographs_every_visit_and_rephotographs_by_hand():
+    """A loose board (``LooseBoard``): the photo again at every visit (holes 0, 1, 2 in photos
+    0, 1, 0: three photos, not two), and a re-photo over hole 2 before it is positioned."""
+    from planning.cycle_time import LooseBoard, predict_holes
+
+    stops, q0 = _stops(3)
+    stops.photo = {o: stops.cam[o][[0, 1]].copy() for o in (1, -1)}
+    photo_of = {0: 0, 1: 1, 2: 0}
+    fixed, _ = predict_holes(_cell(FAST_SINGLE), q0, stops, [0, 1, 2], photo_of)
+    loose, _ = predict_holes(_cell(FAST_SINGLE), q0, stops, [0, 1, 2], photo_of, loose=LooseBoard(frozenset({2})))
+    # each photo: one 20 ms frame, ik 0.005 -> 0.02 and detection + registration 0.035 -> 0.04
+    assert fixed["photo"]["photo"] == pytest.approx(2 * 0.02) and loose["photo"]["photo"] == pytest.approx(3 * 0.02)
+    assert loose["photo"]["compute"] == pytest.approx(3 * 0.06)
+    # re-photo: from photo 0's stop (hole 0's) to hole 2's, J1 0.1 rad: T = 4 (0.1 / 120)^(1/3)
+    # = 0.3764 s (jerk-limited, a and v below their limits) -> 0.38; + ik 0.02, frame 0.02, look 0.04
+    T = 4.0 * (0.1 / 120.0) ** (1.0 / 3.0)
+    assert loose["rephoto"]["move"] == pytest.approx(T, abs=1e-6)
+    assert sum(loose["rephoto"].values()) == pytest.approx(0.02 + 0.38 + 0.02 + 0.04, abs=1e-6)
+    assert "rephoto" not in fixed
+
+
+def test_expected_rephotos_follow_the_controllers_board_model():
+    """The holes the loose program re-photographs: the one after each screw at or above
+    SUSPECT_RATIO of its holding couple (``planning.anchoring.slip_ratios``, every earlier
+    screw tight), and the one after a reversed screw."""
+    from types import SimpleNamespace
+
+    from cell.board import Board, CarrierFriction, anchor_model
+    from cell.steps.drift import SUSPECT_RATIO, expected_rephotos
+    from models import PANELS_DIR
+    from models.panel import load_panel
+    from planning.anchoring import slip_ratios
+
+    panel = load_panel(PANELS_DIR / "paper_plate.yaml")
+    board = Board(fixtured=False, friction=CarrierFriction(0.05, 0.04))
+    b = SimpleNamespace(cfg=SimpleNamespace(board=board), panel=panel)
+    order = ["P205", "P305", "P105", "P206", "P309", "P207", "P209", "P106"]
+    ids = [h.id for h in panel.holes]
+    r = slip_ratios(anchor_model(panel, board), panel.xy() * 1e-3, [h.size for h in panel.holes], [ids.index(h) for h in order])
+    want = [order[k + 1] for k in range(len(order) - 1) if r[k] >= SUSPECT_RATIO]
+    assert want and expected_rephotos(b, order) == want
+    # P305 reversed: P105 is re-photographed whatever its ratio; a hole not found is no tightening
+    assert "P105" in expected_rephotos(b, order, {"P305": "rejected"})
+    assert expected_rephotos(b, ["P205", "P305"], {"P205": "not_found"}) == []
+
+
+def test_a_driver_leg_is_drawn_out_by_the_landing_only_when_the_slide_lands_first():
+    """The arm is still 0.17 s after a trajectory (a flat ``still_s`` table). A short leg (J1
+    0.05 rad, T = 0.2988 s: still at 0.48 s) is done before the slide lands (0.30 + 0.350 =
+    0.650 s): it waits for it, then the seat check (0.18 s), with no landing extra. A long one
+    (J1 0.5 rad) has its slide timed to land 2 mm before its end, during its settling, which the
+    landing draws out (``leg_still_s`` 0.08 s), and no seat check."""
+    from dataclasses import replace
+
+    from planning.cycle_time import screw_part, turn_j6
+    from planning.moves import move_duration
+
+    cell = replace(_cell(FAST), seat_still_s=0.18, leg_still_s=0.08, still_s=((0.0, 0.17), (2.0, 0.17)))
+    q = np.array([0.1, -1.2, 1.0, -1.4, -1.57, 0.2])
+    short, long_ = q + [0.05, 0, 0, 0, 0, 0], q + [0.5, 0, 0, 0, 0, 0]
+    c = Clock(cell)
+    screw_part(c, turn_j6(q, 1), turn_j6(short, 1), "M3", leg=True)
+    T = 4.0 * (0.05 / 120.0) ** (1.0 / 3.0)
+    assert c.phases["screw"]["settle"] == pytest.approx(0.48 - T + 0.18, abs=1e-9)
+    assert c.phases["screw"]["slide"] == pytest.approx(0.18 + 0.08, abs=1e-9)     # 0.650 - 0.48 -> 0.18, retract 0.08
+    T = float(move_duration(turn_j6(q, 1), turn_j6(long_, 1)))
+    c = Clock(cell)
+    screw_part(c, turn_j6(q, 1), turn_j6(long_, 1), "M3", leg=True)
+    assert c.phases["screw"]["move"] + c.phases["screw"]["settle"] == pytest.approx(
+        math.ceil((T + 0.17 + 0.08) / 0.02 - 1e-9) * 0.02, abs=1e-9)
+    assert c.phases["screw"]["slide"] == pytest.approx(0.08, abs=1e-9)             # landed already: retract only
+
+
+def test_precise_frames_are_timed_on_their_read_out_window():
+    """The precise photo reads out a window (``centred_roi``): its detection latency counts the
+    window's pixels and the holes in it. The 10 MP default: 3664 x 2748 px at the nominal
+    scale; a 12 mm half window is 2 * floor((1831.5 - 12 / mm_per_px) / 32) * 32 px narrower."""
+    from cell.cycle_inputs import cell_timing, view_counts
+    from cell.diagram import controller_config
+    from cell.scenario import load_scenario, panel_path
+    from models.panel import load_panel
+
+    sc = load_scenario("default")
+    cfg = controller_config(sc)
+    panel = load_panel(panel_path(sc))
+    t = cell_timing(cfg, panel)
+    view_counts(t, cfg, panel, [])
+    half = 12.0 / cfg.mm_per_px
+    c0 = int(max(0.0, math.floor(((cfg.image_cols - 1) / 2.0 - half) / 32.0)) * 32)
+    r0 = int(max(0.0, math.floor(((cfg.image_rows - 1) / 2.0 - half) / 32.0)) * 32)
+    assert t.precise_pixels == (cfg.image_rows - 2 * r0) * (cfg.image_cols - 2 * c0) < t.image_pixels
+    assert 1.0 <= t.holes_per_photo_view <= t.holes_per_hole_frame
+
+
+def test_a_camera_already_over_the_hole_needs_no_correction_most_times():
+    """The camera stood over the drawn hole for its photo (a photo centred on it): the first
+    precise photo sees the residual scatter, P(0 corrections) = 1 - exp(-tol^2 / (2 sigma^2))
+    (sigma 0.00689 mm, see test_corrections_follow_repeatability)."""
+    from planning.cycle_time import predict_holes
+
+    cell = _cell(PAPER)
+    sigma = math.hypot(0.02 / 3, 0.00175)
+    p_over = math.exp(-0.02 ** 2 / (2 * sigma ** 2))
+    probs = cell.corrections(over=True)
+    assert probs[0] == pytest.approx(1.0 - p_over) and sum(probs.values()) == pytest.approx(1.0)
+    stops, q0 = _stops(2)
+    stops.xy, stops.photo_xy = np.array([[0.0, 0.0], [40.0, 0.0]]), np.array([[0.0, 0.0]])
+    phases, _ = predict_holes(cell, q0, stops, [0, 1], {0: 0, 1: 0})
+    # hole 0 (at the photo's centre): 1 + P(1) + 2 P(2) precise photos; hole 1 likewise with its
+    # own P(k) (the approximate error on the first photo, test_corrections_follow_repeatability)
+    far = cell.corrections()
+    n_photos = (1 + probs[1] + 2 * probs[2]) + (1 + far[1] + 2 * far[2])
+    assert phases["precise"]["photo"] == pytest.approx(0.02 * n_photos, abs=1e-9)
+
+
+def test_a_move_that_need_not_be_still_ends_in_position():
+    """``still=False`` (the fast process's sub-area photo): the move ends ``in_position_s``
+    after the trajectory, on a tick: J6's half turn 1.3950 s + 0.04 -> 1.44 s."""
+    from dataclasses import replace
+
+    c = Clock(replace(_cell(FAST), in_position_s=0.04))
+    q = np.zeros(6)
+    assert c.move(q, flip_j6(q), still=False) == pytest.approx(1.44, abs=1e-9)
+
+
+def test_the_approximate_error_scales_with_the_arms_kinematic_errors():
+    from cell.cycle_inputs import APPROX_ERROR_MM, arm_error_scale
+    from cell.scenario import load_scenario
+
+    assert arm_error_scale(load_scenario("default")) == pytest.approx(1.0)
+    assert arm_error_scale(load_scenario("ideal")) == 0.0
+    # every sigma doubled: twice the error (first order in small kinematic errors)
+    s = load_scenario("default", text="arm_errors: {sigma_length_mm: 1.0, sigma_twist_deg: 0.2, sigma_encoder_deg: 0.2, "
+                                      "sigma_tool_mm: 0.2}")
+    assert arm_error_scale(s) * APPROX_ERROR_MM == pytest.approx(2 * APPROX_ERROR_MM)
