@@ -10,8 +10,13 @@ the true ray through its servo pixel meets the true hole. What is left is the of
 - ``pixel``: the pixel the coupon's marks are seen on after a pure half turn, the hole servoed
   onto it, then the pure half turn.
 
-Used by tests/test_servo_driver_pixel.py and for the figures in docs/sweep.md ("The offset
-transfer"): ``python tests/servo_truth.py SEED [FRAMING_REPORT_JSON]``.
+The working distance (docs/sweep.md, "The working distance: no sensor for it yet"): the
+driver pixel scaled by the true height ratio (``--height``) or depth ratio, and by what the
+cell's laser would give (``laser_study``, ``--laser``: its true reading along its true beam).
+
+Used by tests/test_servo_driver_pixel.py, tests/test_servo_working_distance.py and for the
+figures in docs/sweep.md ("The offset transfer"): ``python tests/servo_truth.py SEED
+[FRAMING_REPORT_JSON] [--height | --laser]``.
 """
 from __future__ import annotations
 
@@ -26,6 +31,7 @@ from cell.scenario import load_scenario
 from cell.station import camera_intrinsics, coupon_layout_F, sample_truth
 from cell.steps.base import Kinematics, flip_j6
 from models.arm import fk_flange
+from models.end_effector import CAMERA_OFFSET, LASER_OFFSET
 from models.end_effector import WORKING_DISTANCE as WD
 from models.end_effector import tool_frame_offsets
 
@@ -58,6 +64,7 @@ class TrueCell:
         self.X_TC = (off["camera_optical"] @ tr.X_PB_camera.GetAsMatrix4()
                      @ color.core().sensor_pose_in_camera_body().GetAsMatrix4())
         self.X_TD = off["driver_axis"]
+        self.X_TL = off["laser_beam"]
         intr = camera_intrinsics(sc)
         cx, cy = intr.center_x() - 0.5, intr.center_y() - 0.5
         srow, scol = (sc.camera.height - 1) / 2.0, (sc.camera.width - 1) / 2.0
@@ -160,6 +167,101 @@ def pixel_at_true_height(c: TrueCell, hid, orient, ray) -> np.ndarray:
     return c.land(c.servo(p, orient, r), np.zeros(2)) - p
 
 
+LASER_TO_CAMERA_M = CAMERA_OFFSET[2] - LASER_OFFSET[2]   # the camera's optical centre lies 10 mm nearer the work
+
+
+def laser_range(c: TrueCell, q):
+    """The true laser reading at joint angles q (m along the true beam to the true face plane; the
+    coupon's face lies in it: the fixture puts it at the plate's height) and the spot (true {F}, mm)."""
+    T = c.X_FW @ fk_flange(c.truth.dh_true, q) @ c.X_TL
+    o, d = T[:3, 3], T[:3, 2]
+    t = -o[2] / d[2]
+    return float(t), (o + t * d)[:2] * 1e3
+
+
+def on_face(c: TrueCell, spot, margin_mm=2.5) -> bool:
+    """The spot lies on the plate's face (inside its edges, clear of every countersink by
+    ``margin_mm``) or on the coupon's face: a reading that ranges on the working plane."""
+    lay = coupon_layout_F(c.panel)
+    x, y = spot
+    cp = c.coupon_press("centre")
+    if max(abs(x - cp[0]), abs(y - cp[1])) < lay["half"] - margin_mm:
+        return True
+    if not (margin_mm < x < c.panel.width_mm - margin_mm and margin_mm < y < c.panel.height_mm - margin_mm):
+        return False
+    return all(np.hypot(x - h.x_mm, y - h.y_mm) > 0.5 * h.countersink_mm + margin_mm for h in c.panel.holes)
+
+
+def scaled_ray(centre_ray, ray, ratio):
+    """The driver pixel moved for a working distance ``ratio`` = D_coupon / D_here (pinhole: a
+    point d mm off the optical axis at depth D is seen f d / D px from the principal point; the
+    bit lands the same d mm off, so its pixel offset scales by D_coupon / D_here)."""
+    return np.asarray(centre_ray, float) + (np.asarray(ray, float) - centre_ray) * ratio
+
+
+def camera_depth(c: TrueCell, q, p):
+    """The true depth of plate point p along the camera's axis at q (m)."""
+    pC = np.linalg.inv(c._camera_F(q)) @ np.r_[np.asarray(p) * 1e-3, 0.0, 1.0]
+    return float(pC[2])
+
+
+def pixel_with_laser(c: TrueCell, hid, orient, ray, L_coupon):
+    """The driver pixel scaled by the laser's ratio: D = L - 10 mm (the camera 10 mm nearer the
+    work than the beam's origin, both axes along the flange's Z) at the coupon's stop and at the
+    hole's precise stop. Returns (bit error, laser reading usable at the hole)."""
+    p = c.hole(hid)
+    q = c.servo(p, orient, ray)
+    L_h, spot = laser_range(c, q)
+    r = ray
+    if L_coupon is not None and on_face(c, spot):
+        r = scaled_ray(c.centre_ray, ray, (L_coupon - LASER_TO_CAMERA_M) / (L_h - LASER_TO_CAMERA_M))
+    return c.land(c.servo(p, orient, r), np.zeros(2)) - p, on_face(c, spot)
+
+
+def pixel_at_true_depth(c: TrueCell, hid, orient, ray) -> np.ndarray:
+    """As ``pixel_at_true_height`` but with the ratio of the true depths along the camera's axis of
+    the point the bit lands on (the mark at the coupon, the hole over the plate): the pinhole's
+    own quantity, which a tilted camera makes differ from its height by (offset) x tan(tilt)."""
+    qc = c.servo(c.coupon_press(), orient)
+    D_c = camera_depth(c, qc, c.land(qc, np.zeros(2)))
+    p, r = c.hole(hid), np.array(ray, float)
+    for _ in range(3):
+        D_h = camera_depth(c, c.servo(p, orient, r), p)
+        r = scaled_ray(c.centre_ray, ray, D_c / D_h)
+    return c.land(c.servo(p, orient, r), np.zeros(2)) - p
+
+
+def laser_study(c: TrueCell) -> dict:
+    """Over every hole and both orientations: the bit error with the driver pixel as learnt
+    (``pixel``), scaled by the true height ratio (``true height``), by the laser's ratio with the
+    coupon reading taken at the coupon's own stop of that orientation (``laser``; no correction
+    where a spot is off the face), and the laser's height error against the camera's true
+    height change (mm), with the tool's tilt off the plate normal (deg)."""
+    out = {"pixel": [], "true height": [], "true depth": [], "laser": [], "laser height error": [], "tilt": [], "spot off face": 0,
+           "coupon spot on face": {}}
+    for o in (1, -1):
+        ray = c.driver_ray(o)
+        qc = c.servo(c.coupon_press(), o)
+        Hc = c._camera_F(qc)[2, 3]
+        Lc, spot_c = laser_range(c, qc)
+        out["coupon spot on face"][o] = bool(on_face(c, spot_c))
+        Lc_use = Lc if on_face(c, spot_c) else None
+        for h in c.panel.holes:
+            p = c.hole(h.id)
+            out["pixel"].append(float(np.hypot(*c.bit_error(h.id, o, "pixel", ray))))
+            out["true height"].append(float(np.hypot(*pixel_at_true_height(c, h.id, o, ray))))
+            out["true depth"].append(float(np.hypot(*pixel_at_true_depth(c, h.id, o, ray))))
+            e, ok = pixel_with_laser(c, h.id, o, ray, Lc_use)
+            out["laser"].append(float(np.hypot(*e)))
+            out["spot off face"] += int(not ok)
+            q = c.servo(p, o, ray)
+            Hh = c._camera_F(q)[2, 3]
+            out["laser height error"].append(float(((laser_range(c, q)[0] - Lc) - (Hh - Hc)) * 1e3))
+            Tf = c.X_FW @ fk_flange(c.truth.dh_true, q)
+            out["tilt"].append(float(np.degrees(np.arccos(min(1.0, -Tf[2, 2])))))
+    return out
+
+
 def framing_estimate(report_json) -> RigidTransform:
     return RigidTransform(np.array(json.load(open(report_json))["framing"]["X_WF"]))
 
@@ -206,7 +308,7 @@ def plate_errors(c: TrueCell) -> dict:
 
 
 if __name__ == "__main__":
-    # python tests/servo_truth.py SEED [REPORT_JSON] [--height]: without a report the cell is
+    # python tests/servo_truth.py SEED [REPORT_JSON] [--height | --laser]: without a report the cell is
     # framed first (a framing-only run into out/servo_truth/cellSEED)
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     seed = int(args[0])
@@ -216,5 +318,14 @@ if __name__ == "__main__":
     if "--height" in sys.argv:
         e["pixel at the true height"] = [float(np.hypot(*pixel_at_true_height(c, h.id, o, c.driver_ray(o))))
                                          for o in (1, -1) for h in c.panel.holes]
+    if "--laser" in sys.argv:
+        s = laser_study(c)
+        print(f"seed {seed} ({c.arm_mm:.2f} mm): " + "  ".join(f"{m} max {max(s[m]):.3f} mean {np.mean(s[m]):.3f}"
+                                                              for m in ("pixel", "true height", "true depth", "laser")) + " mm")
+        he = np.abs(s["laser height error"])
+        print(f"  laser height change error vs the camera's: max {he.max():.3f} mean {he.mean():.3f} mm; tool tilt "
+              f"{min(s['tilt']):.2f}-{max(s['tilt']):.2f} deg; hole spots off the face {s['spot off face']} of "
+              f"{len(s['tilt'])}; coupon spot on a face: {s['coupon spot on face']}")
+        sys.exit(0)
     print(f"seed {seed} ({c.arm_mm:.2f} mm): " + "  ".join(f"{m} max {max(v):.3f} mean {np.mean(v):.3f}"
                                                           for m, v in e.items()) + " mm")
