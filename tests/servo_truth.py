@@ -238,7 +238,11 @@ def laser_study(c: TrueCell) -> dict:
     where a spot is off the face), and the laser's height error against the camera's true
     height change (mm), with the tool's tilt off the plate normal (deg)."""
     out = {"pixel": [], "true height": [], "true depth": [], "laser": [], "laser height error": [], "tilt": [], "spot off face": 0,
-           "coupon spot on face": {}}
+           "coupon spot on face": {}, "pair height error": []}
+
+    def pair(q):      # the mean of the readings at q and half a turn of J6 later (the J6 axis' foot)
+        return 0.5 * (laser_range(c, q)[0] + laser_range(c, flip_j6(q))[0])
+
     for o in (1, -1):
         ray = c.driver_ray(o)
         qc = c.servo(c.coupon_press(), o)
@@ -246,6 +250,7 @@ def laser_study(c: TrueCell) -> dict:
         Lc, spot_c = laser_range(c, qc)
         out["coupon spot on face"][o] = bool(on_face(c, spot_c))
         Lc_use = Lc if on_face(c, spot_c) else None
+        Pc = pair(qc)
         for h in c.panel.holes:
             p = c.hole(h.id)
             out["pixel"].append(float(np.hypot(*c.bit_error(h.id, o, "pixel", ray))))
@@ -257,6 +262,7 @@ def laser_study(c: TrueCell) -> dict:
             q = c.servo(p, o, ray)
             Hh = c._camera_F(q)[2, 3]
             out["laser height error"].append(float(((laser_range(c, q)[0] - Lc) - (Hh - Hc)) * 1e3))
+            out["pair height error"].append(float(((pair(q) - Pc) - (Hh - Hc)) * 1e3))
             Tf = c.X_FW @ fk_flange(c.truth.dh_true, q)
             out["tilt"].append(float(np.degrees(np.arccos(min(1.0, -Tf[2, 2])))))
     return out
@@ -322,8 +328,9 @@ if __name__ == "__main__":
         s = laser_study(c)
         print(f"seed {seed} ({c.arm_mm:.2f} mm): " + "  ".join(f"{m} max {max(s[m]):.3f} mean {np.mean(s[m]):.3f}"
                                                               for m in ("pixel", "true height", "true depth", "laser")) + " mm")
-        he = np.abs(s["laser height error"])
-        print(f"  laser height change error vs the camera's: max {he.max():.3f} mean {he.mean():.3f} mm; tool tilt "
+        he, pe = np.abs(s["laser height error"]), np.abs(s["pair height error"])
+        print(f"  laser height change error vs the camera's: max {he.max():.3f} mean {he.mean():.3f} mm (pair of "
+              f"readings half a turn apart: max {pe.max():.3f} mean {pe.mean():.3f} mm); tool tilt "
               f"{min(s['tilt']):.2f}-{max(s['tilt']):.2f} deg; hole spots off the face {s['spot off face']} of "
               f"{len(s['tilt'])}; coupon spot on a face: {s['coupon spot on face']}")
         sys.exit(0)
