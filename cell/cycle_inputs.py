@@ -97,11 +97,18 @@ SEAT_STILL_S = 0.18
 # its motion keeps the arm from being still 0.08 s longer (fast, 4 holes, no seat check: 0.24 s
 # more settling than the table over its 3 legs). Reported on `default` (docs/cycle-time.md).
 LEG_STILL_S = 0.08
-# The tightening action lasts the spindle's time plus VERDICT_TICKS controller ticks: the done
-# flag read on the next tick, the observer's verdict after it, and the tick rounding of a
-# spread spindle time (default, fast_single, 30 holes: 0.795 s a tightening against the model's
-# 0.74 s of spindle ticks, 2.75 ticks more, rounded to 3; with 1 the whole run came 1.0 s short).
-VERDICT_TICKS = 3
+# The tightening action lasts the spindle's time plus VERDICT_TICKS controller ticks. The spindle's
+# time to the done flag read on a tick is the recorded curve's length (curves/*.csv, 2 ms samples
+# up to the tick the controller read the flag on); the action ends one tick after it, when the
+# observer's verdict arrives: action - curve = 0.0200 s a screw exactly on default (30 screws),
+# dense40 (40) and dense_panel (160), ff96d8f seed 1. The curves' mean, 0.741 s over the 160
+# screws of dense_panel (0.738 on dense40), is ``expected_tighten_s`` (0.728 s) plus the tick
+# rounding of a spread time (half a tick): there is no size dependence (the process model scales
+# the joint to the target torque) and the engaged turns' spread (+-25 %, 0.096 s sigma a screw)
+# makes 30 screws' mean uncertain by 0.018 s. 3 ticks before: chosen on default's 30 screws
+# (0.795 s a tightening, seed 1; they happened to run 2 sigma long), 0.04 s too long a screw on
+# the 200 screws of the dense panels (dense_panel +6.2 s).
+VERDICT_TICKS = 1
 # The approximate stage's error, the length of the first precise correction: mean of the first
 # precise photo's measured error over the 30 holes of `fast` (seed 1, process paper, whole run:
 # 0.090 mm). Reported on the others (docs/cycle-time.md): default 0.076, unfixtured_fast 0.073,
@@ -152,7 +159,16 @@ def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
         repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
         seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, approx_error_mm=APPROX_ERROR_MM,
-        drawing_offset_mm=DRAWING_OFFSET_MM, in_position_s=ARM_IN_POSITION_S, fixed_phases=fixed_phases or {}, process=_cell_process(config))
+        drawing_offset_mm=DRAWING_OFFSET_MM, in_position_s=ARM_IN_POSITION_S, fixed_phases=fixed_phases or {}, process=_cell_process(config),
+        offset_shift=offset_shifts(config))
+
+
+def offset_shifts(config) -> bool:
+    """Whether the offset move carries an in-plane correction the program solves an IK for
+    (``ProgramBase.offset_for`` non-zero: ``offset: procedure`` or ``map``); with the driver
+    pixel (``pixel``, the default) or the drawing's offset (``nominal``) it is the pure J6 half
+    turn and no compute is booked in the ``screw`` phase."""
+    return getattr(config, "offset", "pixel") in ("procedure", "map")
 
 
 def _cell_process(config):

@@ -49,6 +49,8 @@ class CellTiming:
                                      # move's length when the camera already stood over the drawn hole
     seat_still_s: float = 0.0        # a driver leg whose slide lands after the arm is still: its settling from the stop
     leg_still_s: float = 0.0         # a driver leg's stillness beyond ``still_s`` (the slide moves as it ends)
+    offset_shift: bool = True        # the offset move carries an in-plane correction (one IK, ``shift_q``);
+                                     # False with the driver pixel or the nominal offset (a pure J6 half turn)
     # faults the scenario injects (hole index -> fate): "not_found" (one re-centred photo, no
     # screw), or a rejected tightening's spindle time (s; then reversed out and fully retracted)
     hole_fates: dict = field(default_factory=dict)

@@ -80,7 +80,8 @@ def screw_part(clock: Clock, q_now, q_d, size, leg=False, reject_s=None):
     c = clock.c
     p = c.process
     clock.phase = "screw"
-    clock.compute(c.ik_s)              # the offset correction (shift_q)
+    if c.offset_shift:                 # the offset correction (shift_q); none with the driver pixel
+        clock.compute(c.ik_s)
     if p.slide_overlap:
         T = float(move_duration(q_now, q_d))
         slide_end = clock._ticks(c.leg_slide_at_s(T) if leg else c.slide_lead_s(T)) + c.slide_full_s()

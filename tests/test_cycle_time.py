@@ -331,3 +331,41 @@ def test_the_approximate_error_scales_with_the_arms_kinematic_errors():
     s = load_scenario("default", text="arm_errors: {sigma_length_mm: 1.0, sigma_twist_deg: 0.2, sigma_encoder_deg: 0.2, "
                                       "sigma_tool_mm: 0.2}")
     assert arm_error_scale(s) * APPROX_ERROR_MM == pytest.approx(2 * APPROX_ERROR_MM)
+
+
+def test_pure_half_turn_books_no_offset_ik():
+    """With the driver pixel (``offset: pixel``) the offset move is the pure J6 half turn: the
+    ``screw`` phase books no IK (the simulation's ``ProgramBase.offset_for`` is zero, so
+    ``shift_q`` is never called); with the procedure's offset it books one (ik 0.005 -> 0.02)."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from cell.cycle_inputs import offset_shifts
+
+    q = np.array([0.1, -1.2, 1.0, -1.4, -1.57, 0.2])
+    out = {}
+    for shift in (True, False):
+        c = Clock(replace(_cell(PAPER), offset_shift=shift))
+        precise_and_screw(c, q, q, "M3", corrections=0)
+        out[shift] = c.phases["screw"]
+    assert out[True]["compute"] == pytest.approx(0.02, abs=1e-9)
+    assert "compute" not in out[False]
+    assert sum(out[True].values()) - sum(out[False].values()) == pytest.approx(0.02, abs=1e-9)
+    assert [offset_shifts(SimpleNamespace(offset=o)) for o in ("pixel", "nominal", "procedure", "map")] == \
+        [False, False, True, True]
+
+
+def test_tightening_is_spindle_ticks_plus_one_verdict_tick():
+    """The cell's tightening action: the spindle's expected time on the tick grid (0.72778 s ->
+    0.74) plus one tick for the observer's verdict (measured: action - curve = 0.02 s a screw
+    on 230 screws, cell.cycle_inputs.VERDICT_TICKS) = 0.76 s."""
+    from cell.cycle_inputs import VERDICT_TICKS, expected_tighten_s
+
+    assert VERDICT_TICKS == 1
+    cell = _cell(PAPER)
+    cell.tighten_s = {"M3": expected_tighten_s()}
+    cell.verdict_ticks = VERDICT_TICKS
+    c = Clock(cell)
+    c.tighten("M3")
+    assert c.phases["start"]["tighten"] == pytest.approx(math.ceil(0.72778 / 0.02) * 0.02 + 0.02, abs=1e-9)
+    assert c.phases["start"]["tighten"] == pytest.approx(0.76, abs=1e-9)
