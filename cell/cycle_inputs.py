@@ -114,6 +114,22 @@ VERDICT_TICKS = 1
 # 0.090 mm). Reported on the others (docs/cycle-time.md): default 0.076, unfixtured_fast 0.073,
 # dense40 (8 holes) 0.114 mm. (0.35 mm before: every correction move 20-30 ms too long.)
 APPROX_ERROR_MM = 0.09
+# The same error per mm of the hole's distance from its sub-area photo's centre (the nominal
+# kinematics' error of the move from the photo stop to the hole stop is linear in its length; the
+# planner now centres photos on holes, so the distance varies from 0 to ~30 mm a hole). Chosen on
+# the same `fast` run (all 30 holes 25.0 mm off their photo's centre: 0.090 / 25.0). Reported as
+# sum(first error) / sum(distance) on the others: default paper 0.0035, default fast 0.0030,
+# unfixtured 0.0032, dense40 (ff96d8f, 40 holes, 0.4-29 mm) 0.0038, dense_panel (ff96d8f, 160
+# holes) 0.0023 -- below linear under 20 mm (0.014-0.023 mm at 5-20 mm, 0.065 at 20-30 mm), not
+# explained here (docs/cycle-time.md).
+APPROX_ERROR_PER_MM = 0.0036
+# A sub-area photo taken with the arm in position but not still (process fast,
+# ``photo_still`` False) sees the hole off by the arm's tracking error at the exposure: the first
+# precise photo over a hole the photo was centred on found 0.052 mm (mean; std/mean 0.24, a
+# near-constant length, not a Rayleigh) on default (fast, ff96d8f, seed 1, 30 holes, chosen
+# there); reported on default fast row order (branch cycle4, 30 holes): 0.053 mm. With the arm
+# still (process paper) the same first photo finds 0.012 mm (fast scenario, 30 holes), the residual scatter.
+PHOTO_IN_POSITION_MM = 0.052
 # Where the approximate stage finds a hole against its drawn place in the framed {F} (the log's
 # ``approx_error_mm``): mean 0.738 mm over the 30 holes of the same `fast` run; default (fast
 # process) 0.524, default paper row order 0.693, unfixtured_fast 0.721 mm. The first precise move
@@ -134,9 +150,11 @@ def arm_error_scale(scenario) -> float:
 
 
 def scale_to_arm(timing: CellTiming, scenario) -> CellTiming:
-    """``APPROX_ERROR_MM`` and ``DRAWING_OFFSET_MM`` (measured on the default arm) for this arm."""
+    """``APPROX_ERROR_MM``, ``APPROX_ERROR_PER_MM`` and ``DRAWING_OFFSET_MM`` (measured on the
+    default arm) for this arm."""
     s = arm_error_scale(scenario)
     timing.approx_error_mm, timing.drawing_offset_mm = APPROX_ERROR_MM * s, DRAWING_OFFSET_MM * s
+    timing.approx_error_per_mm = APPROX_ERROR_PER_MM * s
     return timing
 
 
@@ -159,7 +177,8 @@ def cell_timing(config, panel, fixed_phases=None) -> CellTiming:
         repeatability_mm=config.repeatability_mm, mm_per_px=config.mm_per_px, still_s=ARM_STILL_S,
         verify_warmup=VERIFY_WARMUP, verify_audit_every=VERIFY_AUDIT_EVERY, verify_quantile=VERIFY_QUANTILE,
         seat_still_s=SEAT_STILL_S, leg_still_s=LEG_STILL_S, verdict_ticks=VERDICT_TICKS, approx_error_mm=APPROX_ERROR_MM,
-        drawing_offset_mm=DRAWING_OFFSET_MM, in_position_s=ARM_IN_POSITION_S, fixed_phases=fixed_phases or {}, process=_cell_process(config),
+        drawing_offset_mm=DRAWING_OFFSET_MM, approx_error_per_mm=APPROX_ERROR_PER_MM,
+        photo_in_position_mm=PHOTO_IN_POSITION_MM, in_position_s=ARM_IN_POSITION_S, fixed_phases=fixed_phases or {}, process=_cell_process(config),
         offset_shift=offset_shifts(config))
 
 

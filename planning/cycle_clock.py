@@ -45,6 +45,8 @@ class CellTiming:
     still_s: tuple = ()              # ((move s, s to in position and still after it), ...), interpolated
     in_position_s: float = 0.0       # s after a trajectory to in position only (a move that need not be still)
     approx_error_mm: float = 0.35    # mean approximate-stage error: the first precise correction's length
+    approx_error_per_mm: float = 0.0  # ... per mm of the hole's distance from its photo's centre (0: the constant)
+    photo_in_position_mm: float = 0.0  # the camera's tracking error at a sub-area photo taken in position, not still
     drawing_offset_mm: float = 0.0   # mean offset of a hole from its drawn place (framed {F}): the first precise
                                      # move's length when the camera already stood over the drawn hole
     seat_still_s: float = 0.0        # a driver leg whose slide lands after the arm is still: its settling from the stop
@@ -121,21 +123,51 @@ class CellTiming:
             return False
         return self.residual_sigma_mm() * math.sqrt(-2.0 * math.log(1.0 - self.verify_quantile)) <= self.servo_accept_mm
 
-    def corrections(self, over=False):
+    def corrections(self, over=False, approx_mm=None):
         """P(k precise corrections), k = 1, 2: the first precise photo finds the approximate
         error (tenths of a mm, always above the tolerance); after a correction the error is
         the repeatability scatter plus detection noise (Rayleigh), accepted below the
         tolerance, and after ``servo_target_iterations`` below ``accept``. ``over``: the camera
         already stood over the hole for the photo that found it (no move since), so the first
-        precise photo sees that same scatter and needs no correction with P(k = 0)."""
+        precise photo sees that same scatter and needs no correction with P(k = 0).
+        ``approx_mm``: this hole's mean approximate error (default ``approx_error_mm``). A
+        sub-area photo taken in position but not still (``process.photo_still`` False) saw the
+        hole off by the arm's tracking error then, a near-constant length
+        (``photo_in_position_mm``) in any direction: the first error is that offset plus the
+        Gaussian scatter (Rice), not a Rayleigh."""
         sigma = self.residual_sigma_mm()
-        tol2 = self.servo_tolerance_mm ** 2
-        p_over = math.exp(-tol2 / (2 * sigma ** 2))
+        tol = self.servo_tolerance_mm
+        p_over = math.exp(-tol ** 2 / (2 * sigma ** 2))
         # the first photo's error: the residual, and unless the camera stood over the hole the
-        # approximate stage's error (Rayleigh with mean approx_error_mm)
-        s_first = sigma if over else math.hypot(sigma, self.approx_error_mm / math.sqrt(math.pi / 2.0))
-        p0 = 1.0 - math.exp(-tol2 / (2 * s_first ** 2))
+        # approximate stage's error (Rayleigh with mean approx_mm)
+        a = self.approx_error_mm if approx_mm is None else approx_mm
+        s_first = sigma if over else math.hypot(sigma, a / math.sqrt(math.pi / 2.0))
+        nu = 0.0 if self.process.photo_still else self.photo_in_position_mm
+        p0 = p_within(tol, nu, s_first)
         return {0: p0, 1: (1.0 - p0) * (1.0 - p_over), 2: (1.0 - p0) * p_over}
+
+
+def p_within(r_mm, nu_mm, sigma_mm, n=400) -> float:
+    """P(|v + e| <= r): v a fixed offset of length ``nu_mm`` (any direction), e 2-D Gaussian with
+    ``sigma_mm`` per axis: the Rice CDF (the Rayleigh's 1 - exp(-r^2 / 2 sigma^2) at nu 0),
+    integrated on ``n`` (even) intervals by Simpson's rule with the scaled Bessel function (no overflow)."""
+    if nu_mm <= 0.0:
+        return 1.0 - math.exp(-r_mm ** 2 / (2 * sigma_mm ** 2))
+    x = np.linspace(0.0, r_mm, n + 1)
+    s2 = sigma_mm ** 2
+    f = x / s2 * np.exp(-(x - nu_mm) ** 2 / (2 * s2)) * _i0e(x * nu_mm / s2)
+    w = np.ones(n + 1)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0                  # Simpson's rule (n even)
+    return float(min(1.0, (x[1] - x[0]) / 3.0 * np.dot(w, f)))
+
+
+def _i0e(x):
+    """exp(-x) I0(x): numpy's I0 below 500, the asymptotic series above (no overflow)."""
+    x = np.asarray(x, float)
+    small = np.minimum(x, 500.0)
+    big = np.maximum(x, 500.0)
+    asym = (1.0 + 1.0 / (8.0 * big) + 9.0 / (128.0 * big ** 2)) / np.sqrt(2.0 * np.pi * big)
+    return np.where(x < 500.0, np.i0(small) * np.exp(-small), asym)
 
 
 # ---------------------------------------------------------------------------- the clock

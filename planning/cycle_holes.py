@@ -142,6 +142,14 @@ class HoleStops:
     photo_xy: object = None          # ... photo centres: a hole at its photo's centre (``centred``)
     near: dict = None                # near[o][i]: camera stop a typical drawing offset off hole i
 
+    def approx_mm(self, cell: CellTiming, i, k):
+        """Hole i's mean approximate error: ``cell.approx_error_per_mm`` times its distance
+        from photo k's centre (the nominal kinematics' error of the move between the two
+        stops grows with its length); None (the constant ``approx_error_mm``) without it."""
+        if not cell.approx_error_per_mm or self.xy is None or self.photo_xy is None:
+            return None
+        return cell.approx_error_per_mm * float(np.hypot(*(np.asarray(self.xy[i], float) - np.asarray(self.photo_xy[k], float))))
+
     def centred(self, i, k, tol_mm=0.05) -> bool:
         """Hole i at photo k's centre: the camera stands over it when the photo is taken."""
         if self.xy is None or self.photo_xy is None:
@@ -241,12 +249,13 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
             skip = cell.skips(n + 1)
             n += 1
             q1 = (stops.near[o][i] if stops.near is not None else stops.cam[o][i]) if over else stops.first[o][i]
+            a = stops.approx_mm(c, i, photo_of[i])
             if K == 1:
                 q = _expected(clock, skip, lambda m: precise_and_screw(clock, q, stops.cam[o][i], stops.sizes[i], m,
-                                                                       q1, skip and m > 0, qf, fates.get(i)), over)
+                                                                       q1, skip and m > 0, qf, fates.get(i)), over, a)
                 o = -o
                 continue
-            q, q_cam = _expected(clock, skip, lambda m: precise_part(clock, q, stops.cam[o][i], m, q1, skip and m > 0), over)
+            q, q_cam = _expected(clock, skip, lambda m: precise_part(clock, q, stops.cam[o][i], m, q1, skip and m > 0), over, a)
             kept.append((i, q_cam))
         if K > 1 and kept:              # one half turn, then the driver legs back along the batch
             i, q_cam = kept[-1]
@@ -310,10 +319,11 @@ def _rephoto(clock, q, q_cam):
     return np.asarray(q_cam, float)
 
 
-def _expected(clock: Clock, skip, run, over=False):
+def _expected(clock: Clock, skip, run, over=False, approx_mm=None):
     """``run(m)`` for each number m of precise corrections, its books weighted by P(m)
-    (``over``: the camera already over the hole, ``CellTiming.corrections``)."""
-    probs = clock.c.corrections(over)
+    (``over``: the camera already over the hole; ``approx_mm`` its approximate error,
+    ``CellTiming.corrections``)."""
+    probs = clock.c.corrections(over, approx_mm)
     if skip:           # the one correction goes straight into the offset move
         probs = {m: p for m, p in probs.items() if m == 0} | {1: 1.0 - probs.get(0, 0.0)}
     t0, exp0 = clock.t, clock.last_exposure

@@ -369,3 +369,47 @@ def test_tightening_is_spindle_ticks_plus_one_verdict_tick():
     c.tighten("M3")
     assert c.phases["start"]["tighten"] == pytest.approx(math.ceil(0.72778 / 0.02) * 0.02 + 0.02, abs=1e-9)
     assert c.phases["start"]["tighten"] == pytest.approx(0.76, abs=1e-9)
+
+
+def test_rice_probability_by_hand():
+    """P(|v + e| <= r) for a fixed offset v and 2-D Gaussian e: at v 0 the Rayleigh's closed
+    form; far inside (v + 5 sigma < r) 1; far outside (v - 5 sigma > r) 0; and against a Monte
+    Carlo of the same sum (independent of the quadrature)."""
+    from planning.cycle_clock import p_within
+
+    assert p_within(0.02, 0.0, 0.01) == pytest.approx(1.0 - math.exp(-0.5 * 4.0), rel=1e-12)
+    assert p_within(0.02, 1e-9, 0.01) == pytest.approx(1.0 - math.exp(-2.0), abs=1e-5)
+    assert p_within(0.10, 0.02, 0.01) == pytest.approx(1.0, abs=1e-6)
+    assert p_within(0.02, 0.08, 0.01) == pytest.approx(0.0, abs=1e-6)
+    rng = np.random.default_rng(3)
+    e = rng.normal(0.0, 0.0073, (400_000, 2)) + [0.03, 0.0]
+    mc = float(np.mean(np.hypot(e[:, 0], e[:, 1]) <= 0.025))
+    assert p_within(0.025, 0.03, 0.0073) == pytest.approx(mc, abs=0.004)
+
+
+def test_first_error_from_photo_distance_and_in_position_photo():
+    """A hole 25 mm from its photo's centre at 0.0036 mm/mm has the 0.09 mm mean approximate
+    error (the constant it replaces); at 0 mm only the scatter. The fast process's sub-area
+    photo (in position, not still) leaves the camera 0.052 mm off even over the hole: with the
+    0.025 mm tolerance nearly every hole needs a correction, where the paper's still photo
+    needs one with P 1 - P0 (P0 from the Rayleigh of the scatter alone)."""
+    from dataclasses import replace
+
+    from planning.cycle_holes import HoleStops
+
+    st = HoleStops(photo={}, first={}, cam={}, sizes=["M3", "M3"], xy=np.array([[25.0, 0.0], [0.0, 0.0]]),
+                   photo_xy=np.array([[0.0, 0.0]]))
+    cell = replace(_cell(PAPER), approx_error_per_mm=0.0036, photo_in_position_mm=0.052, servo_tolerance_mm=0.025)
+    assert st.approx_mm(cell, 0, 0) == pytest.approx(0.09, abs=1e-12)
+    assert st.approx_mm(cell, 1, 0) == 0.0
+    assert st.approx_mm(replace(cell, approx_error_per_mm=0.0), 0, 0) is None
+    sigma = cell.residual_sigma_mm()          # hypot(0.02 / 3, 0.1 * 0.0175) = 0.00689
+    assert sigma == pytest.approx(math.hypot(0.02 / 3.0, 0.00175), rel=1e-12)
+    p0_still = cell.corrections(over=True)[0]
+    assert p0_still == pytest.approx(1.0 - math.exp(-0.025 ** 2 / (2 * sigma ** 2)), rel=1e-12)   # 0.9986
+    p0_fast = replace(cell, process=FAST).corrections(over=True)[0]
+    assert p0_fast < 0.001                      # 0.052 - 0.025 = 3.9 sigma outside
+    far = cell.corrections(over=False, approx_mm=0.09)
+    s1 = math.hypot(sigma, 0.09 / math.sqrt(math.pi / 2.0))
+    assert far[0] == pytest.approx(1.0 - math.exp(-0.025 ** 2 / (2 * s1 ** 2)), rel=1e-12)
+    assert sum(far.values()) == pytest.approx(1.0)
