@@ -76,7 +76,14 @@ def draw_params(cls: str, size: str, rng: np.random.Generator) -> dict:
 
 def simulate_forming(cls: str, size: str, rng: np.random.Generator, sign: int = -1) -> Curve:
     """One run of a two-stage program, time-sampled; exported with the station's sign."""
-    p = draw_params(cls, size, rng)
+    c = run_program(cls, draw_params(cls, size, rng), rng, sign)
+    c.source, c.meta["size"] = f"forming:{size}:{cls}", size
+    return c
+
+
+def run_program(cls: str, p: dict, rng: np.random.Generator, sign: int) -> Curve:
+    """The two-stage program on given parameters (``late_faults`` runs it on a softened boss):
+    fast rundown to the snug torque, then slow to target, the motor on its torque-speed line."""
     tgt = p["target"]
     a, stage, switch = 0.0, 1, None
     A, T = [0.0], [0.0]
@@ -102,7 +109,7 @@ def simulate_forming(cls: str, size: str, rng: np.random.Generator, sign: int = 
     A = np.concatenate([A, np.full(5, A[-1])])
     T = np.concatenate([T, T[-1] * np.linspace(0.8, 0.1, 5)])
     tm = np.arange(A.size) * p["dt"]
-    return Curve(sign * A, sign * T, tm, label=cls, source=f"forming:{size}:{cls}", meta={"size": size})
+    return Curve(sign * A, sign * T, tm, label=cls, source="", meta={})
 
 
 def forming_curves(size: str, per_class: int, rng: np.random.Generator, sign: int = -1) -> list[Curve]:

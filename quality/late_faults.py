@@ -1,8 +1,8 @@
 """Late-angle fault classes for both synthetic families: faults that still reach the target torque,
 or stop at the angle limit, *later* than a good run of the same screw.
 
-Why a module of its own: ``process_model.py`` and ``alt_process.py`` stay byte-for-byte as they are,
-so every existing class keeps its curves for every seed (the cached bench cases and figures stay
+Why a module of its own: ``process_model.py`` and ``alt_process.py`` keep their classes' curves
+sample for sample, so every existing class keeps its curves for every seed (the bench figures stay
 comparable); these classes are drawn from their own random stream, after nothing else.
 
 Classes (a real line sees each of them; none was in the families the judgement was chosen on):
@@ -143,34 +143,7 @@ def simulate_forming_late(cls: str, size: str, rng: np.random.Generator, severit
     return c
 
 
-def run_forming_program(cls: str, p: dict, rng: np.random.Generator, sign: int) -> Curve:
-    """``alt_process.simulate_forming``'s program loop on given parameters (kept there unchanged
-    so its curves, and the cached cases keyed on its code, stay as they are)."""
-    tgt = p["target"]
-    a, stage, switch = 0.0, 1, None
-    A, T = [0.0], [0.0]
-    for _ in range(400000):
-        M = alt_process._joint(cls, a, p)
-        rpm = (p["rpm1"] if stage == 1 else p["rpm2"]) * max(0.05, 1.0 - M / p["stall"])
-        a += rpm * 6.0 * p["dt"]
-        M = alt_process._joint(cls, a, p)
-        m = M + rng.normal(0.0, p["noise"] * tgt)
-        m = round(m / (0.002 * tgt)) * 0.002 * tgt
-        A.append(a)
-        T.append(m)
-        if stage == 1 and M >= p["snug"] * tgt:
-            stage, switch = 2, a
-        if M >= tgt:
-            break
-        if stage == 1 and a > p["angle_limit"]:
-            break
-        if stage == 2 and a - switch > p["final_limit"]:
-            break
-    A, T = np.array(A), np.array(T)
-    A = np.concatenate([A, np.full(5, A[-1])])
-    T = np.concatenate([T, T[-1] * np.linspace(0.8, 0.1, 5)])
-    tm = np.arange(A.size) * p["dt"]
-    return Curve(sign * A, sign * T, tm, label=cls, source="", meta={})
+run_forming_program = alt_process.run_program   # the forming family's one program loop
 
 
 def forming_late_curves(size: str, per_class: int, rng: np.random.Generator, sign: int = -1) -> list[Curve]:
