@@ -11,11 +11,14 @@ ROOT = Path(__file__).resolve().parents[1]
 ROWS, COLS, FOCAL = 687, 916, 2142.857          # the `fast` camera
 
 
-def drive(gen):
-    """Run a step generator whose actions need no answer (Compute only); its return value."""
+def drive(gen, actions: list | None = None):
+    """Run a step generator whose actions need no answer (Compute only); its return value.
+    ``actions``: a list that receives every action yielded, in order."""
     try:
         while True:
-            gen.send(None)
+            a = gen.send(None)
+            if actions is not None:
+                actions.append(a)
     except StopIteration as e:
         return e.value
 

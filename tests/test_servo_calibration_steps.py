@@ -215,14 +215,7 @@ def test_offset_is_the_fixed_point_of_the_corrected_presses_and_verified(b, monk
     E = np.array([[0.012, -0.004], [0.006, 0.010]])          # ~1.3 % error of a commanded shift
     fake_presses(b, monkeypatch, r0, E, 0.002, np.random.default_rng(5))
     events = []
-    gen = offset.offset_calibration(b)
-    try:
-        a = gen.send(None)
-        while True:
-            events.append(a)
-            a = gen.send(None)
-    except StopIteration:
-        pass
+    drive(offset.offset_calibration(b), events)
     want = np.linalg.solve(np.eye(2) + E, r0)                # lands on the servo pixel (by hand)
     assert np.hypot(*(b.k.offset_mm - want)) < 0.005
     # the old estimate (the mean of all four, the uncorrected one included) is off by ~E r0 / 4

@@ -66,14 +66,7 @@ def test_driver_pixel_is_the_mean_of_pure_presses_and_the_hole_is_aimed_onto_it(
     calls = fake_pure_presses(b, monkeypatch, u, 0.1, rng)
     events = []
     b.cfg.offset = "pixel"
-    gen = offset.offset_calibration(b)
-    try:
-        a = gen.send(None)
-        while True:
-            events.append(a)
-            a = gen.send(None)
-    except StopIteration:
-        pass
+    drive(offset.offset_calibration(b), events)
     assert len(calls) == 2 * offset.OFFSET_PRESSES          # verified at the fourth press of each orientation
     for o in (1, -1):
         assert np.hypot(*(np.asarray(b.k.driver_px[o]) - u)) < 0.15      # the mean of 4 presses, 0.1 px scatter
