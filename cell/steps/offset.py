@@ -118,6 +118,16 @@ def coarse_mark(b: ProgramBase, spot):
     return rc
 
 
+def press_and_look(b: ProgramBase, aim, correction, expect_px):
+    """A press from ``aim`` corrected by ``correction``, then the look: the mark is searched within
+    OFFSET_FINE_SEARCH_MM of the pixel it is expected on. Returns its pixel (row, col)."""
+    yield from press_mark(b, aim, correction)
+    img = yield from b.photo("offset")
+    half = OFFSET_FINE_SEARCH_MM / b.mm_per_px_nominal
+    rc = yield from b.find_dot(img, MARK_DISC_MM, "offset calibration", search=(expect_px[0], expect_px[1], half))
+    return np.asarray(rc, float)
+
+
 def offset_calibration(b: ProgramBase):
     """Mark-and-look, in both camera orientations (the offset move is a J6 half turn from
     either): press a mark, turn back, measure it. The first press of an orientation is uncorrected
@@ -137,25 +147,16 @@ def offset_calibration(b: ProgramBase):
         return (yield from driver_pixel_calibration(b))
     p = b.coupon_F("press")
     checks, extra, coarse_mm, shift_err_mm = [], 0, [], []
-    refused = ProgramError("offset calibration: no free spot for the first press")
     marks = []                      # where the marks pressed so far were measured (mm, {F})
     for orient in (1, -1):
         b.orient = orient
         # spots and marks are kept as the calibrated camera measures them (the coupon's own
         # frame); the half-turned camera sees them the half-turn residual apart (``to_orient``)
-        rc = None
-        for spot in (p + np.asarray(COARSE_SPOT_MM[orient]), p + np.asarray(COARSE_RETRY_SPOT_MM)):
-            if marks and min(np.hypot(*(spot - m)) for m in marks) < MARK_CLEARANCE_MM:
-                continue
-            try:
-                rc = yield from coarse_mark(b, to_orient(b, spot, 1, orient))
-                break
-            except ProgramError as e:    # landed off the white coupon (or on the marker): once more,
-                refused = e              # from the coupon's middle -- a new press, never a guess
-                b.log(f"{e}: pressing again from the coupon's middle")
-        if rc is None:
+        try:
+            spot, rc = yield from first_mark(b, p, marks)
+        except ProgramError:
             b.orient = 1
-            raise refused
+            raise
         coarse = b.eq10(rc)
         marks.append(spot + coarse)
         coarse_mm.append(float(np.hypot(*coarse)))
@@ -166,10 +167,7 @@ def offset_calibration(b: ProgramBase):
                 b.orient = 1
                 raise ProgramError("offset calibration: no free spot left on the coupon")
             correction = np.mean(fine, axis=0) if fine else coarse
-            yield from press_mark(b, to_orient(b, free[0], 1, orient), correction)
-            img = yield from b.photo("offset")
-            half = OFFSET_FINE_SEARCH_MM / b.mm_per_px_nominal
-            rc = yield from b.find_dot(img, MARK_DISC_MM, "offset calibration", search=(b.centre[0], b.centre[1], half))
+            rc = yield from press_and_look(b, to_orient(b, free[0], 1, orient), correction, b.centre)
             miss = b.eq10(rc)
             marks.append(free[0] + miss)
             if not fine:                  # corrected by the coarse mark: the commanded shift's own error
@@ -304,11 +302,7 @@ def driver_pixel_calibration(b: ProgramBase):
                 b.orient = 1
                 raise ProgramError("offset calibration: no free spot left on the coupon")
             aim = free[0] - r                # the camera's aim, so that the mark lands on the free spot
-            q_c = yield from press_mark(b, to_orient(b, aim, 1, orient), np.zeros(2))
-            img = yield from b.photo("offset")
-            half = OFFSET_FINE_SEARCH_MM / b.mm_per_px_nominal
-            rc = yield from b.find_dot(img, MARK_DISC_MM, "offset calibration", search=(u[0], u[1], half))
-            rc = np.asarray(rc, float)
+            rc = yield from press_and_look(b, to_orient(b, aim, 1, orient), np.zeros(2), u)
             marks.append(aim + b.eq10(rc))
             tol = check_tolerance_mm(b, len(pixels))
             miss_last = float(np.hypot(*(b.A()[:, :2] @ (rc - u))))   # mm on the plate
