@@ -279,13 +279,7 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
 
 def _recentre(clock, q, q_cam):
     """A hole the sub-area photo does not give: a photo re-centred over it (``approximate``)."""
-    c = clock.c
-    clock.phase = "approximate"
-    clock.compute(c.ik_s)
-    clock.move(q, q_cam, c.settle("photo"))
-    clock.photo()
-    clock.compute(c.detect_s(c.image_pixels, c.holes_per_hole_frame or c.holes_per_subarea_view) + c.register_s)
-    return np.asarray(q_cam, float)
+    return _centred_photo(clock, q, q_cam, "approximate", clock.c.holes_per_subarea_view)
 
 
 def _photo_on_first_need(clock, stops, photo_of, taken, i, o, q):
@@ -310,12 +304,18 @@ def _photo(clock, qp, q):
 def _rephoto(clock, q, q_cam):
     """A loose board's re-photo over a hole before it is positioned: the arm still (it is a
     measurement of the board, not only a search), a photo centred on the hole."""
+    return _centred_photo(clock, q, q_cam, "rephoto", clock.c.holes_per_photo_view)
+
+
+def _centred_photo(clock, q, q_cam, phase: str, holes_in_view):
+    """A still photo centred on one hole, booked to ``phase``: IK, the move, the exposure, and
+    the detection over the hole frame's holes (``holes_in_view`` when no hole frame is set)."""
     c = clock.c
-    clock.phase = "rephoto"
+    clock.phase = phase
     clock.compute(c.ik_s)
     clock.move(q, q_cam, c.settle("photo"))
     clock.photo()
-    clock.compute(c.detect_s(c.image_pixels, c.holes_per_hole_frame or c.holes_per_photo_view) + c.register_s)
+    clock.compute(c.detect_s(c.image_pixels, c.holes_per_hole_frame or holes_in_view) + c.register_s)
     return np.asarray(q_cam, float)
 
 
