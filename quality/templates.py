@@ -22,6 +22,7 @@ from models.errors import InputError
 from .conformal import COMBINE, COMBINES, DEFAULT_ALPHA, angle_threshold, calibrate, features, orient
 from .curve import Curve
 from .edges import FAILURE_EDGES
+from .json_strict import first_non_finite, read_strict_json
 from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
 from .polyfit import MAX_DEGREE, _fit, _fit_free, _fit_monotone, _vander, choose_degree  # noqa: F401
 
@@ -137,7 +138,7 @@ class TemplateSet:
     def from_json(d: dict, source: str = "templates") -> "TemplateSet":
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise InputError(source, "format", f"not a screwcell templates file (expected format {FORMAT!r})")
-        bad = _first_non_finite(d)
+        bad = first_non_finite(d)
         if bad is not None:
             raise InputError(source, bad, "not a finite number (NaN or infinite): the templates file is damaged")
         comb = (d.get("acceptance") or {}).get("combine", "bonferroni") if isinstance(d.get("acceptance"), dict) else None
@@ -170,21 +171,7 @@ class TemplateSet:
     @staticmethod
     def load(path) -> "TemplateSet":
         path = Path(path)
-        try:
-            raw = path.read_bytes()
-        except OSError as e:
-            raise InputError(str(path), "file", f"cannot read: {e}") from None
-        try:
-            text = raw.decode("utf-8")
-        except UnicodeDecodeError as e:
-            raise InputError(str(path), "encoding", f"not UTF-8 text (byte 0x{raw[e.start]:02x} at offset "
-                                                    f"{e.start}); a templates file is written by 'quality fit'") from None
-        try:
-            d = json.loads(text, parse_constant=_refuse_constant)
-        except json.JSONDecodeError as e:
-            raise InputError(str(path), "json", f"invalid JSON ({e.msg} at line {e.lineno})") from None
-        except _NonFinite as e:
-            raise InputError(str(path), "json", f"non-finite number {e} in a templates file") from None
+        d = read_strict_json(path, "a templates file is written by 'quality fit'", "in a templates file")
         return TemplateSet.from_json(d, str(path))
 
     def distances(self, curve: Curve) -> dict[str, float]:
@@ -222,35 +209,6 @@ class TemplateSet:
         along its own direction (``conformal.orient``)."""
         X = self.normaliser.transform(orient(curve)[0])
         return len(X), [phase_frechet(X, t.phases) for t in self.templates]
-
-
-class _NonFinite(ValueError):
-    pass
-
-
-def _refuse_constant(name: str):
-    raise _NonFinite(name)
-
-
-def _first_non_finite(v, where: str = "value"):
-    """Dotted path of the first NaN/inf number in parsed JSON (huge literals such as 1e999
-    parse to inf), else None."""
-    if isinstance(v, float):
-        return None if np.isfinite(v) else where
-    if isinstance(v, list):
-        if v and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-            bad = np.nonzero(~np.isfinite(np.asarray(v, dtype=float)))[0]
-            return f"{where}[{int(bad[0])}]" if bad.size else None
-        pairs = [(f"{where}[{i}]", x) for i, x in enumerate(v)]
-    elif isinstance(v, dict):
-        pairs = [(f"{k}" if where == "value" else f"{where}.{k}", x) for k, x in v.items()]
-    else:
-        return None
-    for key, x in pairs:
-        r = _first_non_finite(x, key)
-        if r is not None:
-            return r
-    return None
 
 
 def cluster_references(X: list[list[np.ndarray]], k: int) -> list[list[int]]:
