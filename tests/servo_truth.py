@@ -16,7 +16,7 @@ cell's laser would give (``laser_study``, ``--laser``: its true reading along it
 
 Used by tests/test_servo_driver_pixel.py, tests/test_servo_working_distance.py and for the
 figures in docs/sweep.md ("The offset transfer"): ``python tests/servo_truth.py SEED
-[FRAMING_REPORT_JSON] [--height | --laser]``.
+[FRAMING_REPORT_JSON] [--height | --laser | --attitude]``.
 """
 from __future__ import annotations
 
@@ -313,8 +313,90 @@ def plate_errors(c: TrueCell) -> dict:
     return err
 
 
+# ------------------------------------------------------------------ tilt and height (the oracle)
+
+def _rotvec(R):
+    return np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2.0
+
+
+def _nominal_move(c: TrueCell, q, T_target):
+    """Joint angles that put the nominal camera frame at T_target (Gauss-Newton on the nominal
+    model's numeric Jacobian, from q): a small commanded tilt or lift, as the controller would."""
+    qq = np.array(q, float)
+    for _ in range(8):
+        T = c.kin.tool_pose_W("camera_optical", qq)
+        err = np.r_[T_target[:3, 3] - T[:3, 3], _rotvec(T_target[:3, :3] @ T[:3, :3].T)]
+        if np.abs(err).max() < 1e-12:
+            break
+        J = np.zeros((6, 6))
+        for i in range(6):
+            d = np.zeros(6)
+            d[i] = 1e-7
+            T2 = c.kin.tool_pose_W("camera_optical", qq + d)
+            J[:, i] = np.r_[T2[:3, 3] - T[:3, 3], _rotvec(T2[:3, :3] @ T[:3, :3].T)] / 1e-7
+        qq = qq + np.linalg.solve(J, err)
+    return qq
+
+
+def camera_attitude(c: TrueCell, q) -> np.ndarray:
+    """The camera's true attitude to the plate: its axis' tilt off the normal (x, y, rad) and its
+    height (in units of the 150 mm working distance)."""
+    T = c._camera_F(q)
+    z = T[:3, 2]
+    return np.r_[z[:2] / abs(z[2]), T[2, 3] * 1e3 / (WD * 1e3)]
+
+
+def attitude_gain(c: TrueCell, q_c, ray_c, tilt_rad=np.radians(0.5), lift_m=0.002) -> np.ndarray:
+    """K (2 x 3): the driver ray's change per change of the camera's attitude, identified at the
+    coupon stop q_c as the controller could: presses from the stop tilted +-tilt_rad about the
+    camera's x and y axes and lifted +-lift_m along its axis (nominal moves), each mark looked at."""
+    T0 = c.kin.tool_pose_W("camera_optical", q_c)
+    a_c = camera_attitude(c, q_c)
+    dA, dR = [], []
+    for k in range(3):
+        for s in (1.0, -1.0):
+            T = T0.copy()
+            if k < 2:
+                a = s * tilt_rad
+                ca, sa = np.cos(a), np.sin(a)
+                Rk = (np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]]) if k == 0 else
+                      np.array([[ca, 0, sa], [0, 1, 0], [-sa, 0, ca]]))
+                T[:3, :3] = T0[:3, :3] @ Rk
+            else:
+                T[:3, 3] = T0[:3, 3] + T0[:3, 2] * s * lift_m
+            q2 = _nominal_move(c, q_c, T)
+            dR.append(c.ray_to(q2, c.land(q2, np.zeros(2)))[:2] - ray_c[:2])
+            dA.append(camera_attitude(c, q2) - a_c)
+    return np.linalg.lstsq(np.array(dA), np.array(dR), rcond=None)[0].T
+
+
+def attitude_oracle(c: TrueCell) -> dict:
+    """Bit error (mm) at every hole, both orientations: the driver pixel as learnt (``pixel``)
+    and moved by K (attitude at the hole - attitude at the coupon) with the *true* attitudes
+    (``attitude-corrected``: what a sensor of the tool's tilt and height per hole would give),
+    with the attitude changes themselves (deg, mm)."""
+    out = {"pixel": [], "attitude-corrected": [], "tilt change deg": [], "height change mm": []}
+    for o in (1, -1):
+        q_c = c.servo(c.coupon_press(), o)
+        ray_c = c.ray_to(q_c, c.land(q_c, np.zeros(2)))
+        a_c = camera_attitude(c, q_c)
+        K = attitude_gain(c, q_c, ray_c)
+        for h in c.panel.holes:
+            p = c.hole(h.id)
+            out["pixel"].append(float(np.hypot(*c.bit_error(h.id, o, "pixel", ray_c))))
+            r, a = ray_c.copy(), a_c
+            for _ in range(4):
+                a = camera_attitude(c, c.servo(p, o, r))
+                r = ray_c.copy()
+                r[:2] = ray_c[:2] + K @ (a - a_c)
+            out["attitude-corrected"].append(float(np.hypot(*(c.land(c.servo(p, o, r), np.zeros(2)) - p))))
+            out["tilt change deg"].append(float(np.degrees(np.hypot(*(a - a_c)[:2]))))
+            out["height change mm"].append(float(abs(a[2] - a_c[2]) * WD * 1e3))
+    return out
+
+
 if __name__ == "__main__":
-    # python tests/servo_truth.py SEED [REPORT_JSON] [--height | --laser]: without a report the cell is
+    # python tests/servo_truth.py SEED [REPORT_JSON] [--height | --laser | --attitude]: without a report the cell is
     # framed first (a framing-only run into out/servo_truth/cellSEED)
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     seed = int(args[0])
@@ -324,6 +406,11 @@ if __name__ == "__main__":
     if "--height" in sys.argv:
         e["pixel at the true height"] = [float(np.hypot(*pixel_at_true_height(c, h.id, o, c.driver_ray(o))))
                                          for o in (1, -1) for h in c.panel.holes]
+    if "--attitude" in sys.argv:
+        s = attitude_oracle(c)
+        print(f"seed {seed} ({c.arm_mm:.2f} mm): " + "  ".join(f"{m} max {max(v):.3f} mean {np.mean(v):.3f}"
+                                                              for m, v in s.items()))
+        sys.exit(0)
     if "--laser" in sys.argv:
         s = laser_study(c)
         print(f"seed {seed} ({c.arm_mm:.2f} mm): " + "  ".join(f"{m} max {max(s[m]):.3f} mean {np.mean(s[m]):.3f}"
