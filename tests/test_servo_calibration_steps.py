@@ -295,3 +295,18 @@ def test_population_cell_33_is_framed_within_its_arm_error_on_the_station():
     events = list(port.Eval(ctx))
     fe = calibration_figures(cell.truth, scenario, events)["frame_error"]
     assert fe["hole_position_error_max_mm"] <= measured + 1.0, (measured, fe)
+
+
+def test_an_edge_far_inside_is_found_on_a_dense_panel_with_no_hole_free_point_inwards(monkeypatch):
+    """dense40's x = 0 probe line at y = 35 mm has no point 14-42 mm in that is clear of every
+    countersink by the laser's margin (population cell 5003 of dense40 stopped there: the edge
+    10.4 mm inside the drawing's, past the first inside probe). Inwards it now also reads points
+    outside every drawn countersink, and the edge is found where it is."""
+    b = fast_program("dense40")
+    p0 = np.array([0.0, 35.0])
+    pts = np.array([[s, 35.0] for s in np.arange(14.0, 42.01, 7.0)])
+    assert not framing.clear_mask(b, pts).any()           # the premise: no fully clear point inwards
+    probes = fake_laser(monkeypatch, line_world(10.4))
+    edge_W, _ = drive(framing.find_edge(b, RigidTransform(), p0, 0, None))
+    assert edge_W[0] * 1e3 == pytest.approx(10.4, abs=framing.EDGE_RESOLUTION_MM)
+    assert probes[:2] == [7.0, 14.0]     # the first inside probe, then the first point outside every countersink

@@ -209,14 +209,16 @@ def find_edge(b: ProgramBase, X_WF, p0, axis, q, inner_mm=EDGE_BRACKET_MM, face_
         faces.append((float(s), hit))
         return hit
 
-    # inwards from the drawing's edge (as far as the probe line is clear of holes) until the face
-    # answers, then outwards in bracket steps until it does not
-    deeper = []
-    for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_WALK_MAX_MM + 0.01, EDGE_BRACKET_MM):
-        p = p0.copy()
-        p[axis] = s
-        if clear_mask(b, p)[0]:
-            deeper.append(float(s))
+    # inwards from the drawing's edge until the face answers (first the points clear of holes by
+    # the laser's margin; on a dense panel none may be, so then those merely outside every
+    # drawn countersink: only the face's answer is used there, and a hole taken for the edge is
+    # refused below), then outwards in bracket steps until it does not
+    steps = [float(s) for s in np.arange(inner_mm + EDGE_BRACKET_MM, EDGE_WALK_MAX_MM + 0.01, EDGE_BRACKET_MM)]
+    pts = np.array([p0] * len(steps), float).reshape(-1, 2)
+    pts[:, axis] = steps
+    clear, outside_cs = clear_mask(b, pts), clear_mask(b, pts, 0.0)
+    deeper = ([s for s, c in zip(steps, clear) if c]
+              + [s for s, c, o in zip(steps, clear, outside_cs) if o and not c])
     inside = inner_mm
     hit_in = yield from probe(inside)
     while hit_in is None and deeper:
