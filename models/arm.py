@@ -77,9 +77,19 @@ def perturb_dh(dh, rng: np.random.Generator, sigma_length_m: float, sigma_angle_
     return tuple(out)
 
 
+_EYE4 = np.eye(4)
+
+
 def _rz(t):
+    """Rz(t) as a 4x4 (filled into a copy of the identity: the same numbers as building it
+    from nested lists, in a third of the time)."""
     c, s = math.cos(t), math.sin(t)
-    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+    R = _EYE4.copy()
+    R[0, 0] = c
+    R[0, 1] = -s
+    R[1, 0] = s
+    R[1, 1] = c
+    return R
 
 
 def _rx(t):
@@ -101,11 +111,36 @@ def dh_fixed_part(row: DhRow) -> np.ndarray:
     return _trans(row.a, 0.0, row.d) @ _rx(row.alpha)
 
 
+_FIXED: dict = {}      # id(dh table) -> (the table, its rows' fixed parts, theta offsets)
+
+
+def fixed_parts(dh) -> tuple:
+    """(Tz(d) Tx(a) Rx(alpha) per row, theta_offset per row) of a DH table: constant per table,
+    so computed once per table (a tuple of frozen rows; a list is recomputed every call, as it
+    could change). The arrays are read-only: they are shared."""
+    hit = _FIXED.get(id(dh))
+    if hit is not None and hit[0] is dh:
+        return hit[1], hit[2]
+    parts = tuple(dh_fixed_part(row) for row in dh)
+    for P in parts:
+        P.setflags(write=False)
+    offsets = tuple(row.theta_offset for row in dh)
+    if isinstance(dh, tuple):
+        if len(_FIXED) > 256:
+            _FIXED.clear()
+        _FIXED[id(dh)] = (dh, parts, offsets)
+    return parts, offsets
+
+
 def fk_flange(dh, q) -> np.ndarray:
-    """4x4 pose of the flange in the arm base frame, by plain numpy DH products."""
+    """4x4 pose of the flange in the arm base frame, by plain numpy DH products:
+    T = prod_i Rz(q_i + offset_i) F_i, multiplied left to right exactly as written (the fixed
+    parts F_i are cached per table, ``fixed_parts``; the products and their order are the
+    direct formula's, so the result is bit for bit the same)."""
+    parts, offsets = fixed_parts(dh)
     T = np.eye(4)
-    for row, qi in zip(dh, q):
-        T = T @ _rz(qi + row.theta_offset) @ dh_fixed_part(row)
+    for F, off, qi in zip(parts, offsets, q):
+        T = T @ _rz(qi + off) @ F
     return T
 
 

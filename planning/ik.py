@@ -16,6 +16,7 @@ DH forward kinematics (``models.arm.fk_flange``) and the joint limits; failures 
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +29,7 @@ ANGLE_TOL_RAD = 1e-5        # FK acceptance: tool axes within 10 urad of the tar
 MIN_CLEARANCE_M = 0.005     # robot geometry to table / fixture / plate
 BRANCH_JUMP_RAD = 0.6       # joints 1-5 moving more than this between neighbouring stops = branch change
 ORIENTATION_SLACK_RAD = 0.01  # the solver sees a loose cone; the Newton polish makes it exact
+MEMO_SIZE = 50000           # stops remembered per solver (StopIk.solve), then forgotten at once
 
 # R_F_tool: tool X = X_F, tool Z = -Z_F (a rotation by pi about X_F).
 R_F_TOOL = np.diag([1.0, -1.0, -1.0])
@@ -98,6 +100,7 @@ class StopIk:
         self.slide_idx = plant.GetJointByName("slide").position_start()
         self.nq = plant.num_positions()
         self._programs = {}
+        self._memo = {}                 # solve(): (frame, x, y, height, seed bytes) -> IkResult
         self._robot_geoms, self._env_geoms = self._split_geometries()
         self.offsets = tool_frame_offsets()
         # Reference branch: the canonical camera pose over the plate centre. Later canonical
@@ -236,28 +239,35 @@ class StopIk:
             return self.default_seeds(target_F_m)[1], False
         return best_q, True
 
-    def _pose_residual(self, frame_name, q, target_F_m):
-        T_tool = fk_flange(self.dh, q) @ self.offsets[frame_name]
+    def _goal(self, frame_name, target_F_m):
+        """(p_goal, R_goal) in world of a stop: computed as the residual always did, once per
+        polish instead of once per residual (the same numbers)."""
         X_WF = self.X_WF.GetAsMatrix4()
         p_goal = X_WF[:3, :3] @ target_F_m + X_WF[:3, 3]
         R_goal = X_WF[:3, :3] @ STOP_ORIENTATION[frame_name]
+        return p_goal, R_goal
+
+    def _pose_residual(self, frame_name, q, target_F_m, goal=None):
+        T_tool = fk_flange(self.dh, q) @ self.offsets[frame_name]
+        p_goal, R_goal = self._goal(frame_name, target_F_m) if goal is None else goal
         R_err = R_goal @ T_tool[:3, :3].T          # small rotation taking the tool to the goal
         w = 0.5 * np.array([R_err[2, 1] - R_err[1, 2], R_err[0, 2] - R_err[2, 0], R_err[1, 0] - R_err[0, 1]])
-        return np.r_[p_goal - T_tool[:3, 3], w]
+        return np.concatenate((p_goal - T_tool[:3, 3], w))
 
     def _newton_polish(self, frame_name, q, target_F_m, iters=6):
         """Gauss-Newton on the 6-D pose error with a finite-difference Jacobian of the DH FK."""
         q = np.array(q, float)
         h = 1e-7
+        goal = self._goal(frame_name, target_F_m)
         for _ in range(iters):
-            r = self._pose_residual(frame_name, q, target_F_m)
+            r = self._pose_residual(frame_name, q, target_F_m, goal)
             if np.linalg.norm(r[:3]) < 1e-10 and np.linalg.norm(r[3:]) < 1e-10:
                 break
             J = np.empty((6, 6))
             for k in range(6):
                 dq = np.zeros(6)
                 dq[k] = h
-                J[:, k] = -(self._pose_residual(frame_name, q + dq, target_F_m) - r) / h
+                J[:, k] = -(self._pose_residual(frame_name, q + dq, target_F_m, goal) - r) / h
             step = np.linalg.lstsq(J, r, rcond=1e-8)[0]
             if np.linalg.norm(step) > 0.05:      # not a polish any more: leave it to the solver
                 break
@@ -265,8 +275,29 @@ class StopIk:
         return q
 
     def solve(self, frame_name, point_F_mm, height_m, q_seed=None) -> IkResult:
-        """Tool frame ``frame_name`` at (x, y, height) in {F}, axes R_F_TOOL; seeded."""
+        """Tool frame ``frame_name`` at (x, y, height) in {F}, axes R_F_TOOL; seeded.
+
+        A stop is a pure function of (frame, point, height, seed) on this solver (its plant,
+        plate pose and reference branch are fixed at construction; every Solve starts from
+        the seed), so a repeated stop -- the planner's two hole chains, the cycle-time model's
+        and the program's identical stops -- is answered from a memo: the same numbers as a
+        fresh solve (tests/test_ik_memo.py), without the solver. Failures are not kept."""
         target = np.array([point_F_mm[0] * 1e-3, point_F_mm[1] * 1e-3, height_m])
+        seed = None if q_seed is None else np.asarray(q_seed, float)
+        key = (frame_name, target.dtype.str, target.tobytes(), None if seed is None else seed.tobytes())
+        hit = self._memo.get(key)
+        if hit is not None:
+            return IkResult(hit.q.copy(), hit.clearance_m, hit.position_error_m, hit.angle_error_rad,
+                            hit.used_collision_constraint)
+        res = self._solve_stop(frame_name, target, None if seed is None else seed.copy(), point_F_mm)
+        if len(self._memo) >= MEMO_SIZE:
+            self._memo.clear()
+        self._memo[key] = IkResult(res.q.copy(), res.clearance_m, res.position_error_m, res.angle_error_rad,
+                                   res.used_collision_constraint)
+        return res
+
+    def _solve_stop(self, frame_name, target, q_seed, point_F_mm) -> IkResult:
+        """``solve`` without the memo (``point_F_mm`` only names the stop in an error)."""
         ok = False
         if q_seed is not None:
             q_seed = np.asarray(q_seed, float)
@@ -308,6 +339,28 @@ class StopIk:
 
 
 _CACHE: dict = {}
+_SHARED: "OrderedDict" = OrderedDict()
+SHARED_SOLVERS = 16          # solvers kept by shared_stop_ik (each holds a plant): the most recent
+
+
+def shared_stop_ik(X_WF, plate_size_m) -> StopIk:
+    """The one ``StopIk`` of an exact plate pose and size in this process, so the planner, the
+    program's kinematics and the report's replay of the program share one solver and its memo
+    (a solver built from the same pose bit for bit gives the same stops: construction is
+    deterministic). Keyed on the exact bytes, never rounded; the most recent
+    ``SHARED_SOLVERS`` are kept."""
+    M = None if X_WF is None else np.asarray(_as_matrix(X_WF), float)
+    key = (type(X_WF).__name__, None if M is None else M.tobytes(),
+           None if plate_size_m is None else tuple(float(v) for v in plate_size_m))
+    solver = _SHARED.get(key)
+    if solver is None:
+        solver = StopIk(X_WF=X_WF, plate_size_m=plate_size_m)
+        _SHARED[key] = solver
+        while len(_SHARED) > SHARED_SOLVERS:
+            _SHARED.popitem(last=False)
+    else:
+        _SHARED.move_to_end(key)
+    return solver
 
 
 def _solver_for(X_WF, plate_size_m, plant=None, diagram=None) -> StopIk:
@@ -319,7 +372,7 @@ def _solver_for(X_WF, plate_size_m, plant=None, diagram=None) -> StopIk:
     M = None if X_WF is None else np.round(np.asarray(_as_matrix(X_WF)), 12).tobytes()
     key = (M, tuple(np.round(plate_size_m, 9)))
     if key not in _CACHE:
-        _CACHE[key] = StopIk(X_WF=X_WF, plate_size_m=plate_size_m)
+        _CACHE[key] = shared_stop_ik(X_WF, plate_size_m)
     return _CACHE[key]
 
 

@@ -120,11 +120,11 @@ class Kinematics:
         self._solvers = {}
 
     def solver(self, X_WF):
-        from planning.ik import StopIk
+        from planning.ik import shared_stop_ik
 
         key = np.round(X_WF.GetAsMatrix4(), 12).tobytes()
-        if key not in self._solvers:
-            self._solvers[key] = StopIk(X_WF=X_WF, plate_size_m=self.size_m)
+        if key not in self._solvers:    # one solver (and IK memo) per exact pose in the process
+            self._solvers[key] = shared_stop_ik(X_WF, self.size_m)
         return self._solvers[key]
 
     def tool_pose_W(self, frame, q) -> np.ndarray:

@@ -1,0 +1,111 @@
+"""#16 speed-ups that must not change a single number: each optimised function against the
+direct computation it replaced, compared bit for bit (np.array_equal, not allclose)."""
+import math
+
+import numpy as np
+import pytest
+
+from models.arm import UR5E_DH, dh_fixed_part, fixed_parts, fk_flange, perturb_dh
+from models.end_effector import WORKING_DISTANCE
+
+
+def _rz_direct(t):
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+
+
+def _fk_direct(dh, q):
+    """models.arm.fk_flange as it was: every fixed part rebuilt, Rz from nested lists."""
+    T = np.eye(4)
+    for row, qi in zip(dh, q):
+        T = T @ _rz_direct(qi + row.theta_offset) @ dh_fixed_part(row)
+    return T
+
+
+@pytest.mark.parametrize("perturbed", [False, True])
+def test_cached_fk_is_the_direct_formula_bit_for_bit(perturbed):
+    rng = np.random.default_rng(7)
+    dh = perturb_dh(UR5E_DH, rng, 1e-4, 1e-3) if perturbed else UR5E_DH
+    for _ in range(300):
+        q = rng.uniform(-2 * np.pi, 2 * np.pi, 6)
+        assert np.array_equal(fk_flange(dh, q), _fk_direct(dh, q))
+    # a list of rows (not cached: it could change) gives the same too
+    q = rng.uniform(-3, 3, 6)
+    assert np.array_equal(fk_flange(list(dh), q), _fk_direct(dh, q))
+
+
+def test_fixed_parts_are_shared_and_read_only():
+    parts, offsets = fixed_parts(UR5E_DH)
+    assert fixed_parts(UR5E_DH)[0] is parts          # computed once per table
+    assert offsets == tuple(r.theta_offset for r in UR5E_DH)
+    for P, row in zip(parts, UR5E_DH):
+        assert np.array_equal(P, dh_fixed_part(row))
+        with pytest.raises(ValueError):
+            P[0, 0] = 1.0
+
+
+@pytest.fixture(scope="module")
+def solver():
+    from planning.ik import StopIk
+
+    return StopIk(plate_size_m=(0.5, 0.2, 0.005))
+
+
+def _residual_direct(s, frame, q, target):
+    """StopIk._pose_residual as it was (goal recomputed, np.r_)."""
+    from planning.ik import STOP_ORIENTATION
+
+    T_tool = _fk_direct(s.dh, q) @ s.offsets[frame]
+    X_WF = s.X_WF.GetAsMatrix4()
+    p_goal = X_WF[:3, :3] @ target + X_WF[:3, 3]
+    R_goal = X_WF[:3, :3] @ STOP_ORIENTATION[frame]
+    R_err = R_goal @ T_tool[:3, :3].T
+    w = 0.5 * np.array([R_err[2, 1] - R_err[1, 2], R_err[0, 2] - R_err[2, 0], R_err[1, 0] - R_err[0, 1]])
+    return np.r_[p_goal - T_tool[:3, 3], w]
+
+
+def test_pose_residual_with_the_goal_once_is_the_old_residual(solver):
+    rng = np.random.default_rng(3)
+    for frame in ("camera_optical", "driver_axis"):
+        target = np.array([0.2, 0.1, 0.15])
+        goal = solver._goal(frame, target)
+        for _ in range(50):
+            q = rng.uniform(-3, 3, 6)
+            old = _residual_direct(solver, frame, q, target)
+            assert np.array_equal(solver._pose_residual(frame, q, target, goal), old)
+            assert np.array_equal(solver._pose_residual(frame, q, target), old)
+
+
+def test_memoised_stop_equals_a_fresh_solve(solver):
+    from planning.ik import StopIk
+
+    fresh = StopIk(plate_size_m=(0.5, 0.2, 0.005))      # its own, empty memo
+    seed = solver.camera((250.0, 100.0)).q
+    for point in ((120.0, 60.0), (300.5, 150.25)):
+        a = solver.camera(point, seed)
+        b = solver.camera(point, seed)                   # from the memo
+        c = fresh._solve_stop("camera_optical", np.array([point[0] * 1e-3, point[1] * 1e-3, WORKING_DISTANCE]), seed.copy(), point)
+        for r in (b, c):
+            assert np.array_equal(a.q, r.q)
+            assert (a.clearance_m, a.position_error_m, a.angle_error_rad, a.used_collision_constraint) == \
+                   (r.clearance_m, r.position_error_m, r.angle_error_rad, r.used_collision_constraint)
+        b.q[:] = 0.0                                     # a caller's change never reaches the memo
+        assert np.array_equal(solver.camera(point, seed).q, a.q)
+    # a different seed is a different problem, not a memo hit
+    other = solver.camera((120.0, 60.0), seed + 1e-3)
+    assert np.array_equal(other.q, fresh._solve_stop("camera_optical", np.array([0.12, 0.06, WORKING_DISTANCE]), seed + 1e-3,
+                                                     (120.0, 60.0)).q)
+
+
+def test_shared_solver_is_one_per_exact_pose():
+    from pydrake.math import RigidTransform
+
+    from planning.ik import _solver_for, shared_stop_ik
+    from models.robot import default_plate_pose
+
+    X = default_plate_pose(0.5, 0.2, 0.005)
+    a = shared_stop_ik(X, (0.5, 0.2, 0.005))
+    assert shared_stop_ik(RigidTransform(X.GetAsMatrix4()), (0.5, 0.2, 0.005)) is a
+    assert _solver_for(X, (0.5, 0.2, 0.005)) is a
+    moved = RigidTransform(X.rotation(), X.translation() + [1e-13, 0.0, 0.0])
+    assert shared_stop_ik(moved, (0.5, 0.2, 0.005)) is not a          # exact bytes, never rounded
