@@ -41,7 +41,9 @@ class _Slot:
         self.hole_id = hole_id
 
     def __deepcopy__(self, memo):
-        return _Slot(self.proc, self.hole_id)
+        # the copy shared the live process already; a slot is never changed once it is in a
+        # context (``_update`` fills a new one), so it is its own copy: no new object per copy
+        return self
 
 
 class ScrewdriverProcess(LeafSystem):

@@ -47,10 +47,10 @@ class _Rec:
     verdict: ObserverVerdict = ObserverVerdict()
 
     def __deepcopy__(self, memo):
-        # Drake copies abstract state on every update; every field is immutable (tuples and a
-        # frozen verdict), so a shallow copy is a true copy -- and it does not copy the last
-        # verdict's curve 500 times a second
-        return _Rec(self.running, self.angle, self.torque, self.step, self.verdict)
+        # Drake copies abstract state twice on every update (500 Hz). A _Rec is never changed
+        # once made (every field is a tuple or a frozen verdict, and ``_advance`` always builds
+        # a new one), so the record itself is its own deep copy: no new object, no memo entry
+        return self
 
 
 class TorqueCurveObserver(LeafSystem):
@@ -108,10 +108,12 @@ def _advance(rec: _Rec, cmd: float, context, torque_port, angle_port, step_port,
 
 
 class _Bank(dict):
-    """{size: _Rec}; each _Rec is immutable, so a shallow copy is a true copy."""
+    """{size: _Rec}. A bank is filled when it is made (``SizedTorqueObservers._update`` builds a
+    new one) and never changed once it is in a context; its records are immutable, so it is
+    its own deep copy (Drake copies it twice every 2 ms tick)."""
 
     def __deepcopy__(self, memo):
-        return _Bank(self)
+        return self
 
 
 class SizedTorqueObservers(LeafSystem):

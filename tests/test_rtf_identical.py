@@ -109,3 +109,30 @@ def test_shared_solver_is_one_per_exact_pose():
     assert _solver_for(X, (0.5, 0.2, 0.005)) is a
     moved = RigidTransform(X.rotation(), X.translation() + [1e-13, 0.0, 0.0])
     assert shared_stop_ik(moved, (0.5, 0.2, 0.005)) is not a          # exact bytes, never rounded
+
+
+# ---------------------------------------------------------------- 500 Hz tool states: their own copy
+def test_tool_states_are_their_own_deep_copy_and_runs_match_fresh_copies(monkeypatch):
+    """A _Rec, a _Bank and a _Slot are never changed once they are in a context, so each is its
+    own deep copy (Drake copies them twice every 2 ms). The same screw through process and
+    observer with the old copies (a new object per copy) gives the identical curve and verdict."""
+    import copy
+
+    from cell import screwdriver_process as sp, torque_observer as to
+    from quality.templates import default_synthetic_templates
+
+    rec, bank, slot = to._Rec(), to._Bank({"M3": to._Rec()}), sp._Slot()
+    assert copy.deepcopy(rec) is rec and copy.deepcopy(bank) is bank and copy.deepcopy(slot) is slot
+    templates = default_synthetic_templates(("M3",), seed=1, cache=False)
+    from test_quality_leafsystems import _run
+
+    st_new, v_new = _run(templates, None, 0.0)
+    monkeypatch.setattr(to._Rec, "__deepcopy__", lambda s, m: to._Rec(s.running, s.angle, s.torque, s.step, s.verdict))
+    monkeypatch.setattr(to._Bank, "__deepcopy__", lambda s, m: to._Bank(s))
+    monkeypatch.setattr(sp._Slot, "__deepcopy__", lambda s, m: sp._Slot(s.proc, s.hole_id))
+    assert copy.deepcopy(rec) is not rec
+    st_old, v_old = _run(templates, None, 0.0)
+    assert st_new == st_old
+    assert (v_new.label, v_new.sequence, v_new.p_value, v_new.reason) == (v_old.label, v_old.sequence, v_old.p_value, v_old.reason)
+    assert np.array_equal(v_new.curve.angle_deg, v_old.curve.angle_deg)
+    assert np.array_equal(v_new.curve.torque_Nm, v_old.curve.torque_Nm)
