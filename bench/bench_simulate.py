@@ -7,9 +7,10 @@ run on another checkout (``--old DIR``, e.g. the code before the speed-ups), in 
 The machine is shared, so each run is reported by CPU time too (``time.process_time``; a
 child's from ``resource.getrusage``): ``RTF cpu`` = simulated / CPU seconds, and the ratios
 between runs are what carries over to another machine. A per-phase profile (cProfile, CPU
-timer) of the first scenario says where the CPU goes: rendering, the image model, the
-controller's perception and planning, the 500 Hz tool systems, and the rest (the plant's
-discrete step and the systems framework, in C++).
+timer, a fresh child process) of the first scenario says where the CPU goes: rendering, the
+image model, perception, the plan, the rest of the controller's program, the report, the
+500 Hz tool systems, the arm hardware and the rest (the plant's discrete step and the systems
+framework, in C++); with ``--old`` the old checkout's profile is printed beside it.
 
 ``--step``: the station's CPU per 2 ms plant step with the arm holding still (no renders, no
 controller: the plant, its SceneGraph and the 500 Hz systems), beside ``--old``'s, each in a
@@ -21,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import cProfile
 import io
 import json
 import os
@@ -40,82 +40,60 @@ from cell.simulate import LOG, read_log, run_simulation  # noqa: E402
 SCENARIOS = ("default", "fast")
 FULL_FRAME = "servo: {roi_half_mm: 0.0}\n"      # the same scenario, every photo read out whole
 
-# functions whose cumulative CPU time is one phase (file suffix, function name)
+# functions whose cumulative CPU time is one phase (file suffix, function name). Phases that
+# run inside the controller's update (renders, perception, the plan) are taken out of its
+# bucket, so no CPU second is counted twice.
 PHASES = (
     ("render (RenderEngineVtk)", (("camera.py", "_clean"),)),
     ("image model (gain, noise, decals)", (("camera.py", "_calc"),)),
     ("perception (detect, register, markers)", (("holes.py", "detect_holes"), ("registration.py", "register_constellation"),
                                                 ("marker.py", "find_marker_center"), ("marker.py", "find_dot_center"))),
-    ("planning (plan, IK, moves)", (("job.py", "plan_job"), ("ik.py", "solve"), ("moves.py", "plan_move"))),
+    ("planning (plan_job: layout, IK, order)", (("job.py", "plan_job"),)),
+    ("controller (program: its IK stops, moves)", (("controller.py", "_update"),)),
+    ("report (cycle-time model replay)", (("report.py", "build_report"),)),
     ("tool systems (process, observers, truth)", (("screwdriver_process.py", "_update"), ("torque_observer.py", "_update"),
                                                   ("truth.py", "_update"))),
     ("arm hardware (repeatability, slide)", (("arm_systems.py", "_calc"), ("arm_systems.py", "_update"))),
 )
+INSIDE_CONTROLLER = PHASES[0][0], PHASES[1][0], PHASES[2][0], PHASES[3][0]
+
+PROFILE_CODE = """
+import cProfile, contextlib, io, sys, time
+from cell.simulate import run_simulation
+prof = cProfile.Profile(time.process_time)
+sink = io.StringIO()
+with contextlib.redirect_stdout(sink):
+    prof.enable()
+    run_simulation(sys.argv[1], sys.argv[2], playback=False, plots=False, progress=False, max_holes=int(sys.argv[3]), stream=sink)
+    prof.disable()
+prof.dump_stats(sys.argv[4])
+"""
 
 
-def scenario_file(out: Path, name: str, full_frame: bool) -> str:
-    if not full_frame:
-        return name
-    p = out / f"{name}_full_frame.yaml"
-    p.write_text(f"base: {name}\n{FULL_FRAME}")
-    return str(p)
-
-
-def summarise(report: dict, out: Path, wall: float, cpu: float) -> dict:
-    s = report["summary"]
-    holes = [r for r in read_log(out / LOG, warn=lambda m: None) if r.get("type") == "hole"]
-    errs = [r.get("final_error_mm") for r in holes if r.get("final_error_mm") is not None]
-    return {"holes": len(holes), "ok": s["ok"], "sim_s": s["sim_time_s"], "wall_s": wall, "cpu_s": cpu,
-            "rtf": s["sim_time_s"] / wall, "rtf_cpu": s["sim_time_s"] / cpu, "max_error_mm": max(errs) if errs else None,
-            "wrong": s.get("wrong_hole"), "error": s.get("error")}
-
-
-def timed_run(spec: str, max_holes: int | None, out: Path) -> dict:
-    """One run without playback or plots (what the bench measures is the cell simulation)."""
-    sink = io.StringIO()
-    w0, c0 = time.perf_counter(), time.process_time()
-    with contextlib.redirect_stdout(sink):
-        report = run_simulation(spec, out, playback=False, plots=False, progress=False, max_holes=max_holes, stream=sink)
-    return summarise(report, out, time.perf_counter() - w0, time.process_time() - c0)
-
-
-def old_run(checkout: Path, spec: str, max_holes: int | None, out: Path) -> dict:
-    """The same run on another checkout, in a child process (its CPU from getrusage)."""
-    code = ("import sys, io, contextlib, json; from cell.simulate import run_simulation; sink = io.StringIO()\n"
-            "with contextlib.redirect_stdout(sink):\n"
-            f"    r = run_simulation({spec!r}, {str(out)!r}, playback=False, plots=False, progress=False, max_holes={max_holes!r}, stream=sink)\n"
-            "print(json.dumps(r['summary'], default=str))")
+def phase_profile(spec: str, max_holes: int, out: Path, checkout: Path | None = None) -> tuple[list, float]:
+    """CPU seconds per phase (cumulative time of the phase's functions, the nested ones taken
+    out) and the total, of one run of ``checkout`` (default this one) in a fresh child process:
+    nothing is warm from an earlier run in this process (solvers, memo, imports)."""
+    checkout = checkout or Path(__file__).resolve().parents[1]
+    stats_file = out.parent / f"{out.name}.pstats"
     env = dict(os.environ, PYTHONPATH=str(checkout), DRAKE_ALLOW_NETWORK="meshcat")
-    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    w0 = time.perf_counter()
-    res = subprocess.run([sys.executable, "-c", code], cwd=str(checkout), env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - w0
-    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    res = subprocess.run([sys.executable, "-c", PROFILE_CODE, spec, str(out), str(max_holes), str(stats_file)],
+                         cwd=str(checkout), env=env, capture_output=True, text=True)
     if res.returncode != 0:
-        raise RuntimeError(f"old checkout run failed: {res.stderr.strip().splitlines()[-1:]}")
-    report = {"summary": json.loads(res.stdout.strip().splitlines()[-1])}
-    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-    return summarise(report, out, wall, cpu)
-
-
-def phase_profile(spec: str, max_holes: int, out: Path) -> tuple[list, float]:
-    """CPU seconds per phase (cumulative time of the phase's functions) and the total."""
-    prof = cProfile.Profile(time.process_time)
-    sink = io.StringIO()
-    with contextlib.redirect_stdout(sink):
-        prof.enable()
-        run_simulation(spec, out, playback=False, plots=False, progress=False, max_holes=max_holes, stream=sink)
-        prof.disable()
-    st = pstats.Stats(prof)
+        raise RuntimeError(f"profile run failed: {res.stderr.strip().splitlines()[-1:]}")
+    st = pstats.Stats(str(stats_file))
     total = max(v[3] for v in st.stats.values())
     sums = {}
     for (fname, _line, func), (_cc, _nc, _tt, ct, _callers) in st.stats.items():
         for label, keys in PHASES:
             if any(fname.endswith(f) and func == fn for f, fn in keys):
                 sums[label] = sums.get(label, 0.0) + ct
-    # the image model's cumulative time contains the render it asks for
+    # the image model's cumulative time contains the render it asks for; the controller's
+    # update contains the photos it reads, the perception and the plan it runs
     render = sums.get(PHASES[0][0], 0.0)
     sums[PHASES[1][0]] = max(0.0, sums.get(PHASES[1][0], 0.0) - render)
+    ctrl = PHASES[4][0]
+    sums[ctrl] = max(0.0, sums.get(ctrl, 0.0) - sum(sums.get(k, 0.0) for k in INSIDE_CONTROLLER))
     rows = [(label, sums.get(label, 0.0)) for label, _ in PHASES]
     rows.append(("the rest (plant step, framework, run loop)", max(0.0, total - sum(v for _, v in rows))))
     return rows, total
@@ -256,9 +234,15 @@ def main(argv=None) -> int:
         scen = args.scenarios.split(",")[0]
         n = max_holes or 2
         phases, total = phase_profile(scen, n, tmp / "profile")
-        print(f"\nWhere the CPU goes: {scen}, {n} holes, ROI read-out (cProfile with a CPU timer, {total:.1f} s)")
-        for label, v in phases:
-            print(f"  {label:<46} {v:>7.1f} s  {100 * v / total:>5.1f} %")
+        old = phase_profile(scen, n, tmp / "profile-old", Path(args.old).resolve()) if args.old else None
+        print(f"\nWhere the CPU goes: {scen}, {n} holes, ROI read-out (cProfile with a CPU timer, each in a fresh "
+              f"process; this checkout {total:.1f} s" + (f", old {old[1]:.1f} s)" if old else ")"))
+        for k, (label, v) in enumerate(phases):
+            line = f"  {label:<46} {v:>7.1f} s  {100 * v / total:>5.1f} %"
+            if old:
+                ov = old[0][k][1]
+                line += f"    old {ov:>7.1f} s  {100 * ov / old[1]:>5.1f} %   x {ov / v if v > 0 else float('nan'):.2f}"
+            print(line)
     return 0 if all(r["holes"] for r in rows) else 1
 
 

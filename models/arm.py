@@ -144,6 +144,31 @@ def fk_flange(dh, q) -> np.ndarray:
     return T
 
 
+def fk_prefixes(dh, q) -> list:
+    """The partial products of ``fk_flange``: element k is the product over the first k joints
+    (element 0 the identity, the last the flange pose), each exactly the intermediate value
+    ``fk_flange`` forms on its way (the same products in the same order)."""
+    parts, offsets = fixed_parts(dh)
+    T = np.eye(4)
+    out = [T]
+    for F, off, qi in zip(parts, offsets, q):
+        T = T @ _rz(qi + off) @ F
+        out.append(T)
+    return out
+
+
+def fk_flange_from(dh, q, k, T_k) -> np.ndarray:
+    """``fk_flange(dh, q)`` given the product over the first k joints ``T_k`` (from
+    ``fk_prefixes`` of a q equal to this one in joints 0..k-1): joints k.. multiplied on as
+    ``fk_flange`` does, so the result is bit for bit ``fk_flange(dh, q)``. A finite-difference
+    Jacobian column k re-multiplies only the joints from k on."""
+    parts, offsets = fixed_parts(dh)
+    T = T_k
+    for i in range(k, min(len(parts), len(q))):
+        T = T @ _rz(q[i] + offsets[i]) @ parts[i]
+    return T
+
+
 def _rpy_from_matrix(R) -> tuple[float, float, float]:
     """URDF rpy (fixed-axis X-Y-Z) of a rotation matrix."""
     pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))

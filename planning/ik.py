@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.arm import JOINT_NAMES, UR5E_DH, UR5E_LIMITS, fk_flange
+from models.arm import JOINT_NAMES, UR5E_DH, UR5E_LIMITS, fk_flange, fk_flange_from, fk_prefixes
 from models.end_effector import WORKING_DISTANCE, tool_frame_offsets
 
 POSITION_TOL_M = 1e-6       # FK acceptance: tool point within 1 um of the target
@@ -247,8 +247,10 @@ class StopIk:
         R_goal = X_WF[:3, :3] @ STOP_ORIENTATION[frame_name]
         return p_goal, R_goal
 
-    def _pose_residual(self, frame_name, q, target_F_m, goal=None):
-        T_tool = fk_flange(self.dh, q) @ self.offsets[frame_name]
+    def _pose_residual(self, frame_name, q, target_F_m, goal=None, T_flange=None):
+        """6-D pose error (position, small rotation) of the tool frame at q against the stop;
+        ``T_flange``: fk_flange(dh, q) if already known."""
+        T_tool = (fk_flange(self.dh, q) if T_flange is None else T_flange) @ self.offsets[frame_name]
         p_goal, R_goal = self._goal(frame_name, target_F_m) if goal is None else goal
         R_err = R_goal @ T_tool[:3, :3].T          # small rotation taking the tool to the goal
         w = 0.5 * np.array([R_err[2, 1] - R_err[1, 2], R_err[0, 2] - R_err[2, 0], R_err[1, 0] - R_err[0, 1]])
@@ -260,14 +262,19 @@ class StopIk:
         h = 1e-7
         goal = self._goal(frame_name, target_F_m)
         for _ in range(iters):
-            r = self._pose_residual(frame_name, q, target_F_m, goal)
+            # column k's perturbed FK shares the first k joints' product with q's (bit for bit
+            # the same numbers as a full FK: models.arm.fk_flange_from)
+            pre = fk_prefixes(self.dh, q)
+            r = self._pose_residual(frame_name, q, target_F_m, goal, pre[-1])
             if np.linalg.norm(r[:3]) < 1e-10 and np.linalg.norm(r[3:]) < 1e-10:
                 break
             J = np.empty((6, 6))
             for k in range(6):
                 dq = np.zeros(6)
                 dq[k] = h
-                J[:, k] = -(self._pose_residual(frame_name, q + dq, target_F_m, goal) - r) / h
+                qk = q + dq
+                T = fk_flange_from(self.dh, qk, k, pre[k])
+                J[:, k] = -(self._pose_residual(frame_name, qk, target_F_m, goal, T) - r) / h
             step = np.linalg.lstsq(J, r, rcond=1e-8)[0]
             if np.linalg.norm(step) > 0.05:      # not a polish any more: leave it to the solver
                 break

@@ -136,3 +136,50 @@ def test_tool_states_are_their_own_deep_copy_and_runs_match_fresh_copies(monkeyp
     assert (v_new.label, v_new.sequence, v_new.p_value, v_new.reason) == (v_old.label, v_old.sequence, v_old.p_value, v_old.reason)
     assert np.array_equal(v_new.curve.angle_deg, v_old.curve.angle_deg)
     assert np.array_equal(v_new.curve.torque_Nm, v_old.curve.torque_Nm)
+
+
+def test_fk_from_a_shared_prefix_is_the_full_fk():
+    from models.arm import fk_flange_from, fk_prefixes
+
+    rng = np.random.default_rng(11)
+    dh = perturb_dh(UR5E_DH, rng, 1e-4, 1e-3)
+    for _ in range(100):
+        q = rng.uniform(-3, 3, 6)
+        pre = fk_prefixes(dh, q)
+        assert np.array_equal(pre[-1], _fk_direct(dh, q)) and np.array_equal(pre[0], np.eye(4))
+        for k in range(6):
+            qk = q.copy()
+            qk[k] += 1e-7                  # a finite-difference column: joints before k unchanged
+            assert np.array_equal(fk_flange_from(dh, qk, k, pre[k]), _fk_direct(dh, qk))
+
+
+def _polish_direct(s, frame, q, target, iters=6):
+    """StopIk._newton_polish as it was: a full direct FK per residual."""
+    q = np.array(q, float)
+    h = 1e-7
+    for _ in range(iters):
+        r = _residual_direct(s, frame, q, target)
+        if np.linalg.norm(r[:3]) < 1e-10 and np.linalg.norm(r[3:]) < 1e-10:
+            break
+        J = np.empty((6, 6))
+        for k in range(6):
+            dq = np.zeros(6)
+            dq[k] = h
+            J[:, k] = -(_residual_direct(s, frame, q + dq, target) - r) / h
+        step = np.linalg.lstsq(J, r, rcond=1e-8)[0]
+        if np.linalg.norm(step) > 0.05:
+            break
+        q = q + step
+    return q
+
+
+def test_newton_polish_is_the_old_polish_bit_for_bit(solver):
+    rng = np.random.default_rng(5)
+    for frame, z in (("camera_optical", WORKING_DISTANCE), ("driver_axis", 0.0)):
+        for _ in range(4):
+            p = (rng.uniform(50, 450), rng.uniform(20, 180))
+            target = np.array([p[0] * 1e-3, p[1] * 1e-3, z])
+            q = solver.solve(frame, p, z).q + rng.normal(0.0, 2e-3, 6)   # near the stop, as the solver leaves it
+            polished = solver._newton_polish(frame, q, target)
+            assert np.array_equal(polished, _polish_direct(solver, frame, q, target))
+            assert np.linalg.norm(_residual_direct(solver, frame, polished, target)) < 1e-9   # it did converge
