@@ -57,6 +57,51 @@ PHASES = (
 )
 INSIDE_CONTROLLER = PHASES[0][0], PHASES[1][0], PHASES[2][0], PHASES[3][0]
 
+def scenario_file(out: Path, name: str, full_frame: bool) -> str:
+    if not full_frame:
+        return name
+    p = out / f"{name}_full_frame.yaml"
+    p.write_text(f"base: {name}\n{FULL_FRAME}")
+    return str(p)
+
+
+def summarise(report: dict, out: Path, wall: float, cpu: float) -> dict:
+    s = report["summary"]
+    holes = [r for r in read_log(out / LOG, warn=lambda m: None) if r.get("type") == "hole"]
+    errs = [r.get("final_error_mm") for r in holes if r.get("final_error_mm") is not None]
+    return {"holes": len(holes), "ok": s["ok"], "sim_s": s["sim_time_s"], "wall_s": wall, "cpu_s": cpu,
+            "rtf": s["sim_time_s"] / wall, "rtf_cpu": s["sim_time_s"] / cpu, "max_error_mm": max(errs) if errs else None,
+            "wrong": s.get("wrong_hole"), "error": s.get("error")}
+
+
+def timed_run(spec: str, max_holes: int | None, out: Path) -> dict:
+    """One run without playback or plots (what the bench measures is the cell simulation)."""
+    sink = io.StringIO()
+    w0, c0 = time.perf_counter(), time.process_time()
+    with contextlib.redirect_stdout(sink):
+        report = run_simulation(spec, out, playback=False, plots=False, progress=False, max_holes=max_holes, stream=sink)
+    return summarise(report, out, time.perf_counter() - w0, time.process_time() - c0)
+
+
+def old_run(checkout: Path, spec: str, max_holes: int | None, out: Path) -> dict:
+    """The same run on another checkout, in a child process (its CPU from getrusage)."""
+    code = ("import sys, io, contextlib, json; from cell.simulate import run_simulation; sink = io.StringIO()\n"
+            "with contextlib.redirect_stdout(sink):\n"
+            f"    r = run_simulation({spec!r}, {str(out)!r}, playback=False, plots=False, progress=False, max_holes={max_holes!r}, stream=sink)\n"
+            "print(json.dumps(r['summary'], default=str))")
+    env = dict(os.environ, PYTHONPATH=str(checkout), DRAKE_ALLOW_NETWORK="meshcat")
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    w0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-c", code], cwd=str(checkout), env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - w0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if res.returncode != 0:
+        raise RuntimeError(f"old checkout run failed: {res.stderr.strip().splitlines()[-1:]}")
+    report = {"summary": json.loads(res.stdout.strip().splitlines()[-1])}
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    return summarise(report, out, wall, cpu)
+
+
 PROFILE_CODE = """
 import cProfile, contextlib, io, sys, time
 from cell.simulate import run_simulation

@@ -109,7 +109,9 @@ class SlideCylinder(LeafSystem):
         self._extend = self.DeclareVectorInputPort("extend", 1)
         self._x = self.DeclareDiscreteState(2)           # position, velocity
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
-        self.DeclareVectorOutputPort("desired_state", 2, self._calc)
+        # a function of the state alone: cached between the updates that move the slide (the
+        # default prerequisites, every source, recomputed it in Python at every plant step)
+        self.DeclareVectorOutputPort("desired_state", 2, self._calc, {self.xd_ticket()})
 
     def _update(self, context, discrete_state):
         p, v = context.get_discrete_state(self._x).get_value()

@@ -183,3 +183,35 @@ def test_newton_polish_is_the_old_polish_bit_for_bit(solver):
             polished = solver._newton_polish(frame, q, target)
             assert np.array_equal(polished, _polish_direct(solver, frame, q, target))
             assert np.linalg.norm(_residual_direct(solver, frame, polished, target)) < 1e-9   # it did converge
+
+
+def test_slide_output_cached_on_its_state_follows_every_update():
+    """SlideCylinder's desired_state depends on its state only (cached between updates): read
+    through a simulation it is the state after every 2 ms update, checked against the
+    cylinder's law iterated by hand."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from cell.arm_systems import SlideCylinder
+
+    stroke, vmax, amax, dt = 0.02, 0.1, 1.5, 0.002
+    b = DiagramBuilder()
+    slide = b.AddSystem(SlideCylinder(stroke, vmax))
+    src = b.AddSystem(ConstantVectorSource([1.0]))
+    b.Connect(src.get_output_port(), slide.get_input_port())
+    sim = Simulator(b.Build())
+    ctx = slide.GetMyContextFromRoot(sim.get_mutable_context())
+    p = v = 0.0
+    for k in range(400):                         # updates at 0, dt, 2 dt, ...
+        sim.AdvanceTo(k * dt + 1e-4)
+        if not (p == stroke and v == 0.0):        # the law, as SlideCylinder._update states it
+            d = stroke - p
+            v_stop = np.sign(d) * min(vmax, np.sqrt(2 * amax * abs(d)))
+            v_new = v + np.clip(v_stop - v, -amax * dt, amax * dt)
+            p_new = p + 0.5 * (v + v_new) * dt
+            if abs(stroke - p_new) < 1e-7 and abs(v_new) < amax * dt:
+                p_new, v_new = stroke, 0.0
+            p, v = p_new, v_new
+        assert np.array_equal(slide.get_output_port().Eval(ctx), [p, v])
+    assert abs(p - stroke) < 1e-5 and abs(v) < 1e-3     # it arrived at the end stop
