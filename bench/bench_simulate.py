@@ -252,11 +252,16 @@ def main(argv=None) -> int:
             rows.append({"scenario": scen, "variant": label, **r})
             print(f"  ran {scen} ({label}): {r['holes']} holes, {r['cpu_s']:.0f} s CPU", flush=True)
         if args.old:
-            r = old_run(Path(args.old).resolve(), scen, max_holes, tmp / f"{scen}-old")
-            rows.append({"scenario": scen, "variant": "old checkout", **r})
-            print(f"  ran {scen} (old checkout {args.old}): {r['holes']} holes, {r['cpu_s']:.0f} s CPU", flush=True)
+            # like with like: this checkout in a child process too (interpreter start and every
+            # import counted, as the old checkout's are), the two alternated
+            here = Path(__file__).resolve().parents[1]
+            for label, where in (("this, child", here), ("old checkout", Path(args.old).resolve())):
+                r = old_run(where, scen, max_holes, tmp / f"{scen}-{'old' if where != here else 'child'}")
+                rows.append({"scenario": scen, "variant": label, **r})
+                print(f"  ran {scen} ({label} {where}): {r['holes']} holes, {r['cpu_s']:.0f} s CPU", flush=True)
     print(f"\nWhole-cell simulation speed ({max_holes or 'all'} holes per scenario; RTF = simulated / wall time, "
-          "RTF cpu = simulated / CPU time; x = CPU time of the row against the ROI read-out's)")
+          "RTF cpu = simulated / CPU time; x = CPU time of the row against the ROI read-out's; with --old the "
+          "fair ratio is old checkout against 'this, child', both child processes)")
     head = (f"{'scenario':<9} {'variant':<13} {'holes':>5} {'ok':>3} {'max mm':>7} {'sim s':>7} {'wall s':>7} {'CPU s':>7} "
             f"{'RTF':>6} {'RTF cpu':>7} {'x CPU':>6}")
     print(head)
