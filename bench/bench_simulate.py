@@ -7,9 +7,10 @@ run on another checkout (``--old DIR``, e.g. the code before the speed-ups), in 
 The machine is shared, so each run is reported by CPU time too (``time.process_time``; a
 child's from ``resource.getrusage``): ``RTF cpu`` = simulated / CPU seconds, and the ratios
 between runs are what carries over to another machine. A per-phase profile (cProfile, CPU
-timer) of the first scenario says where the CPU goes: rendering, the image model, the
-controller's perception and planning, the 500 Hz tool systems, and the rest (the plant's
-discrete step and the systems framework, in C++).
+timer, a fresh child process) of the first scenario says where the CPU goes: rendering, the
+image model, perception, the plan, the rest of the controller's program, the report, the
+500 Hz tool systems, the arm hardware and the rest (the plant's discrete step and the systems
+framework, in C++); with ``--old`` the old checkout's profile is printed beside it.
 
 ``--step``: the station's CPU per 2 ms plant step with the arm holding still (no renders, no
 controller: the plant, its SceneGraph and the 500 Hz systems), beside ``--old``'s, each in a
@@ -21,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import cProfile
 import io
 import json
 import os
@@ -40,18 +40,22 @@ from cell.simulate import LOG, read_log, run_simulation  # noqa: E402
 SCENARIOS = ("default", "fast")
 FULL_FRAME = "servo: {roi_half_mm: 0.0}\n"      # the same scenario, every photo read out whole
 
-# functions whose cumulative CPU time is one phase (file suffix, function name)
+# functions whose cumulative CPU time is one phase (file suffix, function name). Phases that
+# run inside the controller's update (renders, perception, the plan) are taken out of its
+# bucket, so no CPU second is counted twice.
 PHASES = (
     ("render (RenderEngineVtk)", (("camera.py", "_clean"),)),
     ("image model (gain, noise, decals)", (("camera.py", "_calc"),)),
     ("perception (detect, register, markers)", (("holes.py", "detect_holes"), ("registration.py", "register_constellation"),
                                                 ("marker.py", "find_marker_center"), ("marker.py", "find_dot_center"))),
-    ("planning (plan, IK, moves)", (("job.py", "plan_job"), ("ik.py", "solve"), ("moves.py", "plan_move"))),
+    ("planning (plan_job: layout, IK, order)", (("job.py", "plan_job"),)),
+    ("controller (program: its IK stops, moves)", (("controller.py", "_update"),)),
+    ("report (cycle-time model replay)", (("report.py", "build_report"),)),
     ("tool systems (process, observers, truth)", (("screwdriver_process.py", "_update"), ("torque_observer.py", "_update"),
                                                   ("truth.py", "_update"))),
     ("arm hardware (repeatability, slide)", (("arm_systems.py", "_calc"), ("arm_systems.py", "_update"))),
 )
-
+INSIDE_CONTROLLER = PHASES[0][0], PHASES[1][0], PHASES[2][0], PHASES[3][0]
 
 def scenario_file(out: Path, name: str, full_frame: bool) -> str:
     if not full_frame:
@@ -98,24 +102,43 @@ def old_run(checkout: Path, spec: str, max_holes: int | None, out: Path) -> dict
     return summarise(report, out, wall, cpu)
 
 
-def phase_profile(spec: str, max_holes: int, out: Path) -> tuple[list, float]:
-    """CPU seconds per phase (cumulative time of the phase's functions) and the total."""
-    prof = cProfile.Profile(time.process_time)
-    sink = io.StringIO()
-    with contextlib.redirect_stdout(sink):
-        prof.enable()
-        run_simulation(spec, out, playback=False, plots=False, progress=False, max_holes=max_holes, stream=sink)
-        prof.disable()
-    st = pstats.Stats(prof)
+PROFILE_CODE = """
+import cProfile, contextlib, io, sys, time
+from cell.simulate import run_simulation
+prof = cProfile.Profile(time.process_time)
+sink = io.StringIO()
+with contextlib.redirect_stdout(sink):
+    prof.enable()
+    run_simulation(sys.argv[1], sys.argv[2], playback=False, plots=False, progress=False, max_holes=int(sys.argv[3]), stream=sink)
+    prof.disable()
+prof.dump_stats(sys.argv[4])
+"""
+
+
+def phase_profile(spec: str, max_holes: int, out: Path, checkout: Path | None = None) -> tuple[list, float]:
+    """CPU seconds per phase (cumulative time of the phase's functions, the nested ones taken
+    out) and the total, of one run of ``checkout`` (default this one) in a fresh child process:
+    nothing is warm from an earlier run in this process (solvers, memo, imports)."""
+    checkout = checkout or Path(__file__).resolve().parents[1]
+    stats_file = out.parent / f"{out.name}.pstats"
+    env = dict(os.environ, PYTHONPATH=str(checkout), DRAKE_ALLOW_NETWORK="meshcat")
+    res = subprocess.run([sys.executable, "-c", PROFILE_CODE, spec, str(out), str(max_holes), str(stats_file)],
+                         cwd=str(checkout), env=env, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"profile run failed: {res.stderr.strip().splitlines()[-1:]}")
+    st = pstats.Stats(str(stats_file))
     total = max(v[3] for v in st.stats.values())
     sums = {}
     for (fname, _line, func), (_cc, _nc, _tt, ct, _callers) in st.stats.items():
         for label, keys in PHASES:
             if any(fname.endswith(f) and func == fn for f, fn in keys):
                 sums[label] = sums.get(label, 0.0) + ct
-    # the image model's cumulative time contains the render it asks for
+    # the image model's cumulative time contains the render it asks for; the controller's
+    # update contains the photos it reads, the perception and the plan it runs
     render = sums.get(PHASES[0][0], 0.0)
     sums[PHASES[1][0]] = max(0.0, sums.get(PHASES[1][0], 0.0) - render)
+    ctrl = PHASES[4][0]
+    sums[ctrl] = max(0.0, sums.get(ctrl, 0.0) - sum(sums.get(k, 0.0) for k in INSIDE_CONTROLLER))
     rows = [(label, sums.get(label, 0.0)) for label, _ in PHASES]
     rows.append(("the rest (plant step, framework, run loop)", max(0.0, total - sum(v for _, v in rows))))
     return rows, total
@@ -229,11 +252,16 @@ def main(argv=None) -> int:
             rows.append({"scenario": scen, "variant": label, **r})
             print(f"  ran {scen} ({label}): {r['holes']} holes, {r['cpu_s']:.0f} s CPU", flush=True)
         if args.old:
-            r = old_run(Path(args.old).resolve(), scen, max_holes, tmp / f"{scen}-old")
-            rows.append({"scenario": scen, "variant": "old checkout", **r})
-            print(f"  ran {scen} (old checkout {args.old}): {r['holes']} holes, {r['cpu_s']:.0f} s CPU", flush=True)
+            # like with like: this checkout in a child process too (interpreter start and every
+            # import counted, as the old checkout's are), the two alternated
+            here = Path(__file__).resolve().parents[1]
+            for label, where in (("this, child", here), ("old checkout", Path(args.old).resolve())):
+                r = old_run(where, scen, max_holes, tmp / f"{scen}-{'old' if where != here else 'child'}")
+                rows.append({"scenario": scen, "variant": label, **r})
+                print(f"  ran {scen} ({label} {where}): {r['holes']} holes, {r['cpu_s']:.0f} s CPU", flush=True)
     print(f"\nWhole-cell simulation speed ({max_holes or 'all'} holes per scenario; RTF = simulated / wall time, "
-          "RTF cpu = simulated / CPU time; x = CPU time of the row against the ROI read-out's)")
+          "RTF cpu = simulated / CPU time; x = CPU time of the row against the ROI read-out's; with --old the "
+          "fair ratio is old checkout against 'this, child', both child processes)")
     head = (f"{'scenario':<9} {'variant':<13} {'holes':>5} {'ok':>3} {'max mm':>7} {'sim s':>7} {'wall s':>7} {'CPU s':>7} "
             f"{'RTF':>6} {'RTF cpu':>7} {'x CPU':>6}")
     print(head)
@@ -256,9 +284,15 @@ def main(argv=None) -> int:
         scen = args.scenarios.split(",")[0]
         n = max_holes or 2
         phases, total = phase_profile(scen, n, tmp / "profile")
-        print(f"\nWhere the CPU goes: {scen}, {n} holes, ROI read-out (cProfile with a CPU timer, {total:.1f} s)")
-        for label, v in phases:
-            print(f"  {label:<46} {v:>7.1f} s  {100 * v / total:>5.1f} %")
+        old = phase_profile(scen, n, tmp / "profile-old", Path(args.old).resolve()) if args.old else None
+        print(f"\nWhere the CPU goes: {scen}, {n} holes, ROI read-out (cProfile with a CPU timer, each in a fresh "
+              f"process; this checkout {total:.1f} s" + (f", old {old[1]:.1f} s)" if old else ")"))
+        for k, (label, v) in enumerate(phases):
+            line = f"  {label:<46} {v:>7.1f} s  {100 * v / total:>5.1f} %"
+            if old:
+                ov = old[0][k][1]
+                line += f"    old {ov:>7.1f} s  {100 * ov / old[1]:>5.1f} %   x {ov / v if v > 0 else float('nan'):.2f}"
+            print(line)
     return 0 if all(r["holes"] for r in rows) else 1
 
 
