@@ -25,6 +25,12 @@ def first_non_finite(v, where: str = "value"):
     if isinstance(v, float):
         return None if np.isfinite(v) else where
     if isinstance(v, list):
+        if v:                 # fast path: a numeric (nested) array, all finite
+            try:
+                if np.isfinite(np.asarray(v, dtype=float)).all():
+                    return None
+            except (ValueError, TypeError):
+                pass          # ragged, or strings and objects inside: walk it
         if v and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
             bad = np.nonzero(~np.isfinite(np.asarray(v, dtype=float)))[0]
             return f"{where}[{int(bad[0])}]" if bad.size else None
