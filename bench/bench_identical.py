@@ -9,6 +9,10 @@ already made (e.g. by an earlier call with ``--keep``), without re-running the o
 
     python bench/bench_identical.py --old /path/to/old/checkout
     python bench/bench_identical.py --runs fast:2 --old-runs out/bench/identical/<stamp>/old
+    python bench/bench_identical.py [--quick]     # no other checkout: each run twice on this one
+
+Without ``--old`` / ``--old-runs`` (as ``make bench`` calls it) every run is made twice on this
+checkout: the same scenario and seed must give the same run whatever the machine's load.
 
 Exit status 0 only when every compared file is identical.
 """
@@ -94,9 +98,13 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", default=",".join(RUNS), help="scenario:holes,... (default: %(default)s)")
     ap.add_argument("--old", metavar="DIR", help="the other checkout (run in the same call)")
     ap.add_argument("--old-runs", metavar="DIR", help="compare against the run folders <DIR>/<scenario> made before")
+    ap.add_argument("--quick", action="store_true", help="fast:2 only")
     args = ap.parse_args(argv)
-    if not (args.old or args.old_runs):
-        ap.error("give --old DIR or --old-runs DIR")
+    if args.quick and args.runs == ",".join(RUNS):
+        args.runs = "fast:2"
+    twice = not (args.old or args.old_runs)
+    if twice:
+        print("no other checkout given: each run twice on this one (reproducibility)")
     tmp = bench_out("identical", fresh=True)
     print(checkout_line("cell"))
     print(f"runs in {tmp}")
@@ -108,12 +116,16 @@ def main(argv=None) -> int:
         cpu_old = None
         if args.old_runs:
             old = Path(args.old_runs) / scen
+        elif twice:
+            old = tmp / "again" / scen
+            cpu_old = run(REPO, scen, int(holes), old)
         else:
             old = tmp / "old" / scen
             cpu_old = run(Path(args.old).resolve(), scen, int(holes), old)
         probs = compare_runs(new, old)
         bad += bool(probs)
-        ratio = f", old / new CPU {cpu_old:.1f} / {cpu_new:.1f} s = {cpu_old / cpu_new:.2f}x" if cpu_old else f", CPU {cpu_new:.1f} s"
+        ratio = (f", CPU {cpu_new:.1f} / {cpu_old:.1f} s (first / second run)" if twice else
+                 f", old / new CPU {cpu_old:.1f} / {cpu_new:.1f} s = {cpu_old / cpu_new:.2f}x" if cpu_old else f", CPU {cpu_new:.1f} s")
         print(f"{scen} ({holes} holes): {'IDENTICAL' if not probs else f'{len(probs)}+ DIFFERENCES'}{ratio}", flush=True)
         for p in probs:
             print(f"    {p}")
