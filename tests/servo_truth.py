@@ -346,12 +346,14 @@ def camera_attitude(c: TrueCell, q) -> np.ndarray:
     return np.r_[z[:2] / abs(z[2]), T[2, 3] * 1e3 / (WD * 1e3)]
 
 
-def attitude_gain(c: TrueCell, q_c, ray_c, tilt_rad=np.radians(0.5), lift_m=0.002) -> np.ndarray:
+def attitude_gain(c: TrueCell, q_c, ray_c, tilt_rad=np.radians(0.5), lift_m=0.002, attitude=None) -> np.ndarray:
     """K (2 x 3): the driver ray's change per change of the camera's attitude, identified at the
     coupon stop q_c as the controller could: presses from the stop tilted +-tilt_rad about the
-    camera's x and y axes and lifted +-lift_m along its axis (nominal moves), each mark looked at."""
+    camera's x and y axes and lifted +-lift_m along its axis (nominal moves), each mark looked at.
+    ``attitude``: another parametrisation (c, q) -> 3-vector (tests/servo_attitude.py's)."""
+    camera_attitude_ = camera_attitude if attitude is None else attitude
     T0 = c.kin.tool_pose_W("camera_optical", q_c)
-    a_c = camera_attitude(c, q_c)
+    a_c = camera_attitude_(c, q_c)
     dA, dR = [], []
     for k in range(3):
         for s in (1.0, -1.0):
@@ -366,7 +368,7 @@ def attitude_gain(c: TrueCell, q_c, ray_c, tilt_rad=np.radians(0.5), lift_m=0.00
                 T[:3, 3] = T0[:3, 3] + T0[:3, 2] * s * lift_m
             q2 = _nominal_move(c, q_c, T)
             dR.append(c.ray_to(q2, c.land(q2, np.zeros(2)))[:2] - ray_c[:2])
-            dA.append(camera_attitude(c, q2) - a_c)
+            dA.append(camera_attitude_(c, q2) - a_c)
     return np.linalg.lstsq(np.array(dA), np.array(dR), rcond=None)[0].T
 
 
