@@ -25,7 +25,7 @@ laser, as the controller could read it, on the true kinematics without rendering
 - **field** (``field_errors``): the probe read at a grid of stops only, the attitude at each hole
   interpolated (tensor-product polynomial through the grid).
 
-``python tests/servo_attitude.py SEED [REPORT_JSON | --true-frame] [--field] [--cost]``.
+``python tests/servo_attitude.py SEED [REPORT_JSON | --true-frame] [--field] [--json OUT] [--coupon-angles]``.
 """
 from __future__ import annotations
 
@@ -194,6 +194,16 @@ def gain_K(c, q_c, ray_c):
 
 
 # ------------------------------------------------------------------ the study
+def landing_rule_gap(c: TrueCell, q) -> float:
+    """mm between where the simulation lands the bit (the extended tip's place in the plate,
+    ``cell.truth.BitTruth``) and where its axis meets the true face (a real bit's contact)."""
+    from models.arm import fk_flange
+
+    T = c.X_FW @ fk_flange(c.truth.dh_true, q) @ c.X_TD
+    o, d = T[:3, 3], T[:3, 2]
+    return float(np.hypot(*((o - (o[2] / d[2]) * d)[:2] - o[:2])) * 1e3)
+
+
 def land_on(c, p, o, r):
     return float(np.hypot(*(c.land(c.servo(p, o, r), np.zeros(2)) - p)))
 
@@ -210,7 +220,7 @@ def moved(ray_c, K, dA):
 
 
 METHODS = ("pixel", "true", "probe", "true+nominal", "probe+nominal", "true (shift)",
-           "sweep (shift)")
+           "sweep (shift)", "sweep+nominal (shift)")
 
 
 def study(c: TrueCell, seed: int, noise_seed=15, field_grids=(), angles=None, coupon_angles=PREFERRED[0]) -> dict:
@@ -225,10 +235,12 @@ def study(c: TrueCell, seed: int, noise_seed=15, field_grids=(), angles=None, co
     Also the probe's attitude-change errors (tilt deg, height mm), its plans and spots."""
     rng = np.random.default_rng([seed, noise_seed])
     out = {k: [] for k in METHODS + ("tilt error deg", "height error mm", "tilt change deg", "height change mm",
-                                     "plan", "spots on face", "sweep readings", "sweep spots on face")}
+                                     "plan", "spots on face", "sweep readings", "sweep spots on face",
+                                     "landing rule gap mm")}
     out["coupon"], out["K"] = {}, {}
     for g in field_grids:
         out[f"field {g[0]}x{g[1]}"] = []
+        out[f"field {g[0]}x{g[1]}+nominal"] = []
     for o in (1, -1):
         q_c, ray_c = coupon_stop(c, o)
         plan_c = plan_angles(c, q_c)
@@ -255,11 +267,14 @@ def study(c: TrueCell, seed: int, noise_seed=15, field_grids=(), angles=None, co
             out["sweep readings"].append(0 if sw is None else len(sw))
             if sw is None:
                 out["sweep (shift)"].append(None)
+                out["sweep+nominal (shift)"].append(None)
             else:
                 a_s, on = probe_attitude(c, q0, sw, rng)
                 out["sweep spots on face"].append(bool(on))
                 dK = K @ (a_s - a_cp)
                 out["sweep (shift)"].append(float(np.hypot(*(c.land(q0, shift_correction(c, q0, dK, a_s[2] * WD)) - p))))
+                dN = tip_ray(P_tip, ray_c, a_cp, a_s) - ray_c
+                out["sweep+nominal (shift)"].append(float(np.hypot(*(c.land(q0, shift_correction(c, q0, dN, a_s[2] * WD)) - p))))
             ang, how = (angles, "given") if angles else plan_angles(c, q0)
             out["plan"].append(how)
             if ang is None:
@@ -277,9 +292,13 @@ def study(c: TrueCell, seed: int, noise_seed=15, field_grids=(), angles=None, co
             for g, f in fields.items():
                 dA = f(p) - f(c.coupon_press()) if f is not None else np.zeros(3)
                 out[f"field {g[0]}x{g[1]}"].append(land_on(c, p, o, moved(ray_c, K, dA)))
+                r = ray_c if f is None else tip_ray(P_tip, ray_c, f(c.coupon_press()), f(p))
+                out[f"field {g[0]}x{g[1]}+nominal"].append(land_on(c, p, o, r))
+            out["landing rule gap mm"].append(landing_rule_gap(c, flip_j6(q0)))
     if (2, 2) in field_grids:      # the per-hole probe where it has a plan, else the field
-        for m in ("probe", "sweep (shift)"):
-            out[m + " | field 2x2"] = [f if v is None else v for v, f in zip(out[m], out["field 2x2"])]
+        for m, f in (("probe", "field 2x2"), ("sweep (shift)", "field 2x2"), ("probe+nominal", "field 2x2+nominal"),
+                     ("sweep+nominal (shift)", "field 2x2+nominal")):
+            out[m + " | " + f] = [b if v is None else v for v, b in zip(out[m], out[f])]
     return out
 
 
@@ -350,6 +369,19 @@ def probe_cost(angles_seq, tick_s=None):
     return t, rows
 
 
+def coupon_face_angles(c: TrueCell, step_deg=15.0):
+    """At the coupon's stop of each orientation: the J6 offsets (deg, -180..165) whose true spot
+    lands on a face (``on_face``), and those the drawing predicts clear by the plan's margin."""
+    out = {}
+    for o in (1, -1):
+        q_c, _ = coupon_stop(c, o)
+        A = np.arange(-180.0, 180.0, step_deg)
+        out[o] = {"true": [float(a) for a in A if on_face(c, true_reading(c, j6(q_c, a))[1])],
+                  "planned": [float(a) for a in A if on_face(c, predicted_spot(c, j6(q_c, a)),
+                                                             PLAN_MARGIN_MM + J6_RESIDUAL_MM * abs(np.sin(np.radians(a) / 2)))]}
+    return out
+
+
 def main(argv):
     args = [a for i, a in enumerate(argv) if not a.startswith("--") and (i == 0 or argv[i - 1] != "--json")]
     seed = int(args[0])
@@ -358,6 +390,9 @@ def main(argv):
     else:
         X = framing_estimate(args[1])
     c = TrueCell(seed, X)
+    if "--coupon-angles" in argv:
+        print(f"seed {seed}: J6 offsets at the coupon stop with the spot on a face {coupon_face_angles(c)}")
+        return
     grids = ((2, 2), (3, 2), (3, 3), (4, 3)) if "--field" in argv else ()
     s = study(c, seed, field_grids=grids)
 
@@ -368,8 +403,10 @@ def main(argv):
     plans = {k: s["plan"].count(k) for k in ("preferred", "grid", "none")}
     off = sum(1 for v in s["spots on face"] if v is False)
     sw = s["sweep readings"]
+    gap = s["landing rule gap mm"]
     sweep_note = (f"; sweep probe: {sum(1 for n in sw if n)} of {len(sw)} stops ({min(n for n in sw if n) if any(sw) else 0}-"
-                  f"{max(sw)} readings), a kept spot truly off a face at {sum(1 for v in s['sweep spots on face'] if not v)}")
+                  f"{max(sw)} readings), a kept spot truly off a face at {sum(1 for v in s['sweep spots on face'] if not v)}"
+                  f"; landing rule gap (the tip's place - its axis on the face) max {max(gap):.3f} mean {np.mean(gap):.3f} mm")
     print(f"seed {seed} ({c.arm_mm:.2f} mm){' true frame' if '--true-frame' in argv else ''} bit error max / mean mm: "
           + "  ".join(f"{k} {mm(s[k])}" for k in METHODS + tuple(k for k in s if "field" in k)))
     print("  per-hole probes where planned: probe " + str(sum(v is not None for v in s["probe"])) + ", sweep "
