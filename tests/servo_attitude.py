@@ -112,16 +112,21 @@ SWEEP_DEG = tuple(float(a) for a in np.arange(0.0, 181.0, 10.0))   # readings ev
 def plan_sweep(c: TrueCell, q, margin_mm=PLAN_MARGIN_MM, min_area_mm2=1500.0):
     """The readings of a sweep probe: the laser read during the offset move's J6 half turn
     itself (0 and 180 deg at rest, the others on the fly, each spot placed by the encoders at
-    its tick), those whose predicted spot lies on a face with the margin; None if fewer than 3
-    or their widest triangle is under ``min_area_mm2``."""
-    keep = [a for a in SWEEP_DEG
-            if on_face(c, predicted_spot(c, j6(q, a)), margin_mm + J6_RESIDUAL_MM * abs(np.sin(np.radians(a) / 2)))]
-    if len(keep) < 3:
-        return None
-    P = np.array([predicted_spot(c, j6(q, a)) for a in keep])
-    area = max(0.5 * abs((P[j] - P[i])[0] * (P[k] - P[i])[1] - (P[j] - P[i])[1] * (P[k] - P[i])[0])
-               for i in range(len(P)) for j in range(i + 1, len(P)) for k in range(j + 1, len(P)))
-    return tuple(keep) if area >= min_area_mm2 else None
+    its tick), those whose predicted spot lies on a face with the margin. The half turn may go
+    either way (+180 or -180 deg: the same pose): the way with more readings. None if fewer than
+    3 or their widest triangle is under ``min_area_mm2``."""
+    best = None
+    for sgn in (1.0, -1.0):
+        keep = [sgn * a for a in SWEEP_DEG
+                if on_face(c, predicted_spot(c, j6(q, sgn * a)), margin_mm + J6_RESIDUAL_MM * abs(np.sin(np.radians(a) / 2)))]
+        if len(keep) < 3:
+            continue
+        P = np.array([predicted_spot(c, j6(q, a)) for a in keep])
+        area = max(0.5 * abs((P[j] - P[i])[0] * (P[k] - P[i])[1] - (P[j] - P[i])[1] * (P[k] - P[i])[0])
+                   for i in range(len(P)) for j in range(i + 1, len(P)) for k in range(j + 1, len(P)))
+        if area >= min_area_mm2 and (best is None or len(keep) > len(best)):
+            best = tuple(keep)
+    return best
 
 
 def shift_correction(c: TrueCell, q, dray, depth_m):
@@ -369,6 +374,47 @@ def probe_cost(angles_seq, tick_s=None):
     return t, rows
 
 
+def axis_hit(c: TrueCell, q):
+    """Where the true driver axis meets the true face at q ({F} mm): a real bit's contact."""
+    from models.arm import fk_flange
+
+    T = c.X_FW @ fk_flange(c.truth.dh_true, q) @ c.X_TD
+    o, d = T[:3, 3], T[:3, 2]
+    return (o - (o[2] / d[2]) * d)[:2] * 1e3
+
+
+def line_ray(d, ray_c, a_c, a_h):
+    """The driver pixel over a plate of attitude a_h when the bit lands where a line of direction d
+    (camera frame) meets the face, the line through where ``ray_c`` meets the plane a_c."""
+    d = np.asarray(d, float) / d[2]
+    r = np.asarray(ray_c, float)
+    o = r * (a_c[2] * WD / (1.0 - a_c[:2] @ r[:2]))
+    s = (a_h[2] * WD + a_h[:2] @ o[:2] - o[2]) / (d[2] - a_h[:2] @ d[:2])
+    X = o + s * d
+    return X / X[2]
+
+
+def axis_study(c: TrueCell) -> dict:
+    """The same offset transfer if the bit landed where its axis meets the face (not at the tip's
+    place, the simulation's rule): the driver pixel learnt that way (``pixel``), and moved by the
+    nominal line (the flange's Z in the nominal camera frame) with the true attitudes (``true+nominal``)."""
+    q0 = np.zeros(6)
+    T_C = c.kin.tool_pose_W("camera_optical", q0)
+    d = np.linalg.solve(T_C[:3, :3], c.kin.tool_pose_W("driver_axis", flip_j6(q0))[:3, 2])
+    out = {"pixel": [], "true+nominal": []}
+    for o in (1, -1):
+        q_c = c.servo(c.coupon_press(), o)
+        ray_c = c.ray_to(q_c, axis_hit(c, flip_j6(q_c)))
+        a_c = true_attitude(c, q_c)
+        for h in c.panel.holes:
+            p = c.hole(h.id)
+            q = c.servo(p, o, ray_c)
+            out["pixel"].append(float(np.hypot(*(axis_hit(c, flip_j6(q)) - p))))
+            r = line_ray(d, ray_c, a_c, true_attitude(c, q))
+            out["true+nominal"].append(float(np.hypot(*(axis_hit(c, flip_j6(c.servo(p, o, r))) - p))))
+    return out
+
+
 def coupon_face_angles(c: TrueCell, step_deg=15.0):
     """At the coupon's stop of each orientation: the J6 offsets (deg, -180..165) whose true spot
     lands on a face (``on_face``), and those the drawing predicts clear by the plan's margin."""
@@ -390,6 +436,11 @@ def main(argv):
     else:
         X = framing_estimate(args[1])
     c = TrueCell(seed, X)
+    if "--axis" in argv:
+        a = axis_study(c)
+        print(f"seed {seed}: bit landing on its axis, bit error max / mean mm: "
+              + "  ".join(f"{k} {max(v):.3f} / {np.mean(v):.3f}" for k, v in a.items()))
+        return
     if "--coupon-angles" in argv:
         print(f"seed {seed}: J6 offsets at the coupon stop with the spot on a face {coupon_face_angles(c)}")
         return
