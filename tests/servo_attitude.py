@@ -397,21 +397,34 @@ def line_ray(d, ray_c, a_c, a_h):
 def axis_study(c: TrueCell) -> dict:
     """The same offset transfer if the bit landed where its axis meets the face (not at the tip's
     place, the simulation's rule): the driver pixel learnt that way (``pixel``), and moved by the
-    nominal line (the flange's Z in the nominal camera frame) with the true attitudes (``true+nominal``)."""
+    nominal line (the flange's Z in the nominal camera frame) with the true attitudes
+    (``true+nominal``) or by the line measured at the coupon by two presses lifted +-2 mm
+    (``true+measured line``)."""
     q0 = np.zeros(6)
     T_C = c.kin.tool_pose_W("camera_optical", q0)
     d = np.linalg.solve(T_C[:3, :3], c.kin.tool_pose_W("driver_axis", flip_j6(q0))[:3, 2])
-    out = {"pixel": [], "true+nominal": []}
+    from servo_truth import _nominal_move
+
+    out = {"pixel": [], "true+nominal": [], "true+measured line": []}
     for o in (1, -1):
         q_c = c.servo(c.coupon_press(), o)
         ray_c = c.ray_to(q_c, axis_hit(c, flip_j6(q_c)))
         a_c = true_attitude(c, q_c)
+        T0, X = c.kin.tool_pose_W("camera_optical", q_c), []
+        for sg in (1.0, -1.0):           # two presses from the stop lifted +-2 mm along the camera's axis
+            T = T0.copy()
+            T[:3, 3] += T0[:3, 2] * sg * 0.002
+            q2 = _nominal_move(c, q_c, T)
+            r = c.ray_to(q2, axis_hit(c, flip_j6(q2)))
+            X.append(r * ((a_c[2] * WD - sg * 0.002) / (1.0 - a_c[:2] @ r[:2])))
+        d_m = X[0] - X[1]
         for h in c.panel.holes:
             p = c.hole(h.id)
             q = c.servo(p, o, ray_c)
             out["pixel"].append(float(np.hypot(*(axis_hit(c, flip_j6(q)) - p))))
-            r = line_ray(d, ray_c, a_c, true_attitude(c, q))
-            out["true+nominal"].append(float(np.hypot(*(axis_hit(c, flip_j6(c.servo(p, o, r))) - p))))
+            for k, dd in (("true+nominal", d), ("true+measured line", d_m)):
+                r = line_ray(dd, ray_c, a_c, true_attitude(c, q))
+                out[k].append(float(np.hypot(*(axis_hit(c, flip_j6(c.servo(p, o, r))) - p))))
     return out
 
 
