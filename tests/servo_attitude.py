@@ -394,37 +394,62 @@ def line_ray(d, ray_c, a_c, a_h):
     return X / X[2]
 
 
-def axis_study(c: TrueCell) -> dict:
+def axis_study(c: TrueCell, seed: int = 0, noise_seed=15) -> dict:
     """The same offset transfer if the bit landed where its axis meets the face (not at the tip's
-    place, the simulation's rule): the driver pixel learnt that way (``pixel``), and moved by the
-    nominal line (the flange's Z in the nominal camera frame) with the true attitudes
-    (``true+nominal``) or by the line measured at the coupon by two presses lifted +-2 mm
-    (``true+measured line``)."""
+    place, the simulation's rule): the driver pixel learnt that way (``pixel``); moved with the
+    true attitudes by the nominal line (the flange's Z in the nominal camera frame,
+    ``true+nominal``) or by the line measured at the coupon by two presses lifted +-2 mm
+    (``true+measured line``); and with the measured line and the probe's attitudes, the rest
+    probe's (``probe+measured line``, the pixel moved; the coupon read at 0/120/240 as if it had
+    a face) or the sweep's (``sweep+measured line (shift)``, applied after the half turn; None
+    where it has no plan)."""
+    from servo_truth import _nominal_move
+
+    rng = np.random.default_rng([seed, noise_seed])
     q0 = np.zeros(6)
     T_C = c.kin.tool_pose_W("camera_optical", q0)
     d = np.linalg.solve(T_C[:3, :3], c.kin.tool_pose_W("driver_axis", flip_j6(q0))[:3, 2])
-    from servo_truth import _nominal_move
-
-    out = {"pixel": [], "true+nominal": [], "true+measured line": []}
+    out = {"pixel": [], "true+nominal": [], "true+measured line": [], "probe+measured line": [],
+           "sweep+measured line (shift)": []}
     for o in (1, -1):
         q_c = c.servo(c.coupon_press(), o)
         ray_c = c.ray_to(q_c, axis_hit(c, flip_j6(q_c)))
         a_c = true_attitude(c, q_c)
-        T0, X = c.kin.tool_pose_W("camera_optical", q_c), []
-        for sg in (1.0, -1.0):           # two presses from the stop lifted +-2 mm along the camera's axis
-            T = T0.copy()
-            T[:3, 3] += T0[:3, 2] * sg * 0.002
-            q2 = _nominal_move(c, q_c, T)
-            r = c.ray_to(q2, axis_hit(c, flip_j6(q2)))
-            X.append(r * ((a_c[2] * WD - sg * 0.002) / (1.0 - a_c[:2] @ r[:2])))
-        d_m = X[0] - X[1]
+        a_cp, _ = probe_attitude(c, q_c, PREFERRED[0], rng)
+
+        def line(a_ref):             # two presses from the stop lifted +-2 mm along the camera's axis
+            T0, X = c.kin.tool_pose_W("camera_optical", q_c), []
+            for sg in (1.0, -1.0):
+                T = T0.copy()
+                T[:3, 3] += T0[:3, 2] * sg * 0.002
+                q2 = _nominal_move(c, q_c, T)
+                r = c.ray_to(q2, axis_hit(c, flip_j6(q2)))
+                X.append(r * ((a_ref[2] * WD - sg * 0.002) / (1.0 - a_ref[:2] @ r[:2])))
+            return X[0] - X[1]
+
+        d_m, d_p = line(a_c), line(a_cp)
         for h in c.panel.holes:
             p = c.hole(h.id)
             q = c.servo(p, o, ray_c)
+            a_h = true_attitude(c, q)
             out["pixel"].append(float(np.hypot(*(axis_hit(c, flip_j6(q)) - p))))
             for k, dd in (("true+nominal", d), ("true+measured line", d_m)):
-                r = line_ray(dd, ray_c, a_c, true_attitude(c, q))
+                r = line_ray(dd, ray_c, a_c, a_h)
                 out[k].append(float(np.hypot(*(axis_hit(c, flip_j6(c.servo(p, o, r))) - p))))
+            ang, _ = plan_angles(c, q)
+            if ang is None:
+                out["probe+measured line"].append(None)
+            else:
+                r = line_ray(d_p, ray_c, a_cp, probe_attitude(c, q, ang, rng)[0])
+                out["probe+measured line"].append(float(np.hypot(*(axis_hit(c, flip_j6(c.servo(p, o, r))) - p))))
+            sw = plan_sweep(c, q)
+            if sw is None:
+                out["sweep+measured line (shift)"].append(None)
+            else:
+                a_s = probe_attitude(c, q, sw, rng)[0]
+                corr = shift_correction(c, q, line_ray(d_p, ray_c, a_cp, a_s) - ray_c, a_s[2] * WD)
+                qd = c.kin.shift_q(flip_j6(q), "driver_axis", -corr, c.X_WF_est)
+                out["sweep+measured line (shift)"].append(float(np.hypot(*(axis_hit(c, qd) - p))))
     return out
 
 
@@ -450,9 +475,10 @@ def main(argv):
         X = framing_estimate(args[1])
     c = TrueCell(seed, X)
     if "--axis" in argv:
-        a = axis_study(c)
+        a = axis_study(c, seed)
         print(f"seed {seed}: bit landing on its axis, bit error max / mean mm: "
-              + "  ".join(f"{k} {max(v):.3f} / {np.mean(v):.3f}" for k, v in a.items()))
+              + "  ".join(f"{k} {max(x for x in v if x is not None):.3f} / {np.mean([x for x in v if x is not None]):.3f}"
+                          f"{'' if None not in v else ' at %d/60' % sum(x is not None for x in v)}" for k, v in a.items()))
         return
     if "--coupon-angles" in argv:
         print(f"seed {seed}: J6 offsets at the coupon stop with the spot on a face {coupon_face_angles(c)}")
