@@ -10,8 +10,9 @@ laser, as the controller could read it, on the true kinematics without rendering
   each spot is placed in the *nominal* camera frame at q through the nominal kinematics of the
   J6 turn, and a plane z = h + g . (x, y) through the spots gives the attitude
   a = (g_x, g_y, h / WD) (the depth gradient and the depth on the optical axis, camera frame).
-  The constant errors (tool mounting, camera mount, the true J6 axis) cancel in the change
-  a(hole) - a(coupon), which is all the correction uses.
+  The constant errors (tool mounting, camera mount) cancel to first order in the change
+  a(hole) - a(coupon), which is all the correction uses; the true J6 axis (the last link's
+  twist) does not quite: the probe's error is 7-16 % of the change (docs/attitude.md).
 - **angles** (``plan_angles``): the J6 angles are chosen from the drawing: each spot predicted
   through the nominal kinematics and the frame estimate must fall on the plate or the coupon,
   clear of every countersink (``on_face``) by a margin; preferred sets first, else the widest
@@ -22,10 +23,13 @@ laser, as the controller could read it, on the true kinematics without rendering
   pixel; the simulation lands the bit at the tip's place in the plate; pinhole).
 - **sweep** (``plan_sweep``): the readings taken during the offset move's own half turn (on the
   fly), the correction then applied as the offset move's in-plane shift (``shift_correction``).
-- **field** (``field_errors``): the probe read at a grid of stops only, the attitude at each hole
-  interpolated (tensor-product polynomial through the grid).
+- **field** (``field_model``): the probe read at a grid of stops only, the attitude at each hole
+  and at the coupon interpolated (tensor-product polynomial through the grid).
+- **axis** (``axis_study``, ``landing_rule_gap``): the simulation lands the bit at the extended
+  tip's place in the plate; the same transfer with the bit landing where its axis meets the face
+  (a real bit), corrected by the line measured by two lifted presses (``line_ray``).
 
-``python tests/servo_attitude.py SEED [REPORT_JSON | --true-frame] [--field] [--json OUT] [--coupon-angles]``.
+``python tests/servo_attitude.py SEED [REPORT_JSON | --true-frame] [--field] [--json OUT] [--coupon-angles | --axis]``.
 """
 from __future__ import annotations
 
