@@ -35,12 +35,28 @@ CONFIGS = {"paper-row": "process: paper\nsequence: row", "paper": "process: pape
            "fast-row": "process: fast\nsequence: row"}
 
 
+def events_until_timeline(cell, t_max_s: float, step_s: float) -> list:
+    """Simulate ``cell`` in ``step_s`` steps until the controller emits its timeline (or
+    ``t_max_s``); the controller's events."""
+    from cell.diagram import start_simulator
+
+    sim = start_simulator(cell)
+    ctx = sim.get_mutable_context()
+    sim.Initialize()
+    port = cell.diagram.GetOutputPort("controller.events")
+    t = 0.0
+    while t < t_max_s and not any(e.get("type") == "timeline" for e in port.Eval(ctx)):
+        t += step_s
+        sim.AdvanceTo(t)
+    return port.Eval(ctx)
+
+
 def settle_probe(scenario="fast"):
     """Moves of several sizes with no fixed wait: the time to in position and still."""
     import numpy as np
 
     from cell.controller import Emit, Move, Phase
-    from cell.diagram import MakeCellDiagram, start_simulator
+    from cell.diagram import MakeCellDiagram
     from cell.scenario import load_scenario
 
     moves = [(5, np.pi), (5, -np.pi), (0, 0.002), (0, -0.002), (0, 0.05), (0, -0.05), (1, 0.1), (1, -0.1),
@@ -57,16 +73,8 @@ def settle_probe(scenario="fast"):
             q = q1
         yield Emit({"type": "done"})
 
-    cell = MakeCellDiagram(load_scenario(scenario), steps=steps)
-    sim = start_simulator(cell)
-    ctx = sim.get_mutable_context()
-    sim.Initialize()
-    port = cell.diagram.GetOutputPort("controller.events")
-    t = 0.0
-    while t < 60.0 and not any(e.get("type") == "timeline" for e in port.Eval(ctx)):
-        t += 1.0
-        sim.AdvanceTo(t)
-    tl = [e for e in port.Eval(ctx) if e.get("type") == "timeline"][-1]["phases"]
+    ev = events_until_timeline(MakeCellDiagram(load_scenario(scenario), steps=steps), 60.0, 1.0)
+    tl = [e for e in ev if e.get("type") == "timeline"][-1]["phases"]
     print(f"{'move':<18}{'trajectory s':>14}{'to still s':>12}")
     for p, k in tl.items():
         if p.startswith("J"):
@@ -77,7 +85,7 @@ def trace_actions(scenario, text, max_holes, out, phases=("photo", "rephoto", "a
     """Each action the program yields, with the simulated time it started and ended (an
     instantaneous Emit before and after it carries the controller's clock)."""
     from cell.controller import Emit, Move, Phase, Slide
-    from cell.diagram import MakeCellDiagram, start_simulator
+    from cell.diagram import MakeCellDiagram
     from cell.scenario import load_scenario
 
     def steps(prog):
@@ -104,16 +112,7 @@ def trace_actions(scenario, text, max_holes, out, phases=("photo", "rephoto", "a
             return
 
     sc = load_scenario(scenario, text=(text + "\n" if text else "") + f"max_holes: {int(max_holes)}")
-    cell = MakeCellDiagram(sc, steps=steps)
-    sim = start_simulator(cell)
-    ctx = sim.get_mutable_context()
-    sim.Initialize()
-    port = cell.diagram.GetOutputPort("controller.events")
-    t = 0.0
-    while t < 600.0 and not any(e.get("type") == "timeline" for e in port.Eval(ctx)):
-        t += 2.0
-        sim.AdvanceTo(t)
-    ev = port.Eval(ctx)
+    ev = events_until_timeline(MakeCellDiagram(sc, steps=steps), 600.0, 2.0)
     out(f"{'t0 s':>9}{'dt s':>8}  {'phase':<13}{'action':<12}{'label':<14}slide_at_s")
     cur = None
     for e in ev:
