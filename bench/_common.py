@@ -46,6 +46,24 @@ def checkout_line(module: str = "perception") -> str:
     return f"code: {where} at {rev}{' (modified)' if dirty else ''}{note}"
 
 
+def run_child(checkout: Path, args: list, what: str, **env_extra):
+    """``python args...`` in a child process on ``checkout`` (its tree first on the path): the
+    way a bench runs another checkout's code, or its own from a clean interpreter. Returns
+    (the completed process, wall s, CPU s of the child from ``getrusage``); a failing child is
+    a RuntimeError naming ``what`` with the child's last line."""
+    import resource
+
+    env = dict(os.environ, PYTHONPATH=str(checkout), DRAKE_ALLOW_NETWORK="meshcat", **env_extra)
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    w0 = time.perf_counter()
+    res = subprocess.run([sys.executable, *args], cwd=str(checkout), env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - w0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if res.returncode != 0:
+        raise RuntimeError(f"{what} failed: {res.stderr.strip().splitlines()[-1:]}")
+    return res, wall, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
 def load_line() -> str:
     """The machine's load when the bench ran: timings are only comparable as ratios."""
     try:

@@ -21,14 +21,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import resource
-import subprocess
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import REPO, bench_out, checkout_line  # noqa: E402
+from _common import REPO, bench_out, checkout_line, run_child  # noqa: E402
 
 RUNS = ("fast:2", "unfixtured_fast:2", "faults:3")
 # the only fields that depend on the machine's clock (cell.report.WALL_KEYS and the summary's)
@@ -41,14 +38,9 @@ CODE = ("import io, contextlib, sys; from cell.simulate import run_simulation; s
 
 def run(checkout: Path, scenario: str, holes: int, out: Path) -> float:
     """One run of ``checkout`` into ``out``; its CPU seconds."""
-    env = dict(os.environ, PYTHONPATH=str(checkout), DRAKE_ALLOW_NETWORK="meshcat", OPENBLAS_NUM_THREADS="1")
-    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    res = subprocess.run([sys.executable, "-c", CODE, scenario, str(out), str(holes)], cwd=str(checkout), env=env,
-                         capture_output=True, text=True)
-    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if res.returncode != 0:
-        raise RuntimeError(f"{checkout}: {scenario} failed: {res.stderr.strip().splitlines()[-1:]}")
-    return (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    _, _, cpu = run_child(checkout, ["-c", CODE, scenario, str(out), str(holes)], f"{checkout}: {scenario}",
+                          OPENBLAS_NUM_THREADS="1")
+    return cpu
 
 
 def diff(a, b, path="", out=None, limit=20):

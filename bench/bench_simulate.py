@@ -24,16 +24,13 @@ import argparse
 import contextlib
 import io
 import json
-import os
 import pstats
-import resource
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import bench_out, checkout_line, load_line  # noqa: E402  (puts this checkout first)
+from _common import bench_out, checkout_line, load_line, run_child  # noqa: E402  (puts this checkout first)
 
 from cell.simulate import LOG, read_log, run_simulation  # noqa: E402
 
@@ -89,16 +86,8 @@ def old_run(checkout: Path, spec: str, max_holes: int | None, out: Path) -> dict
             "with contextlib.redirect_stdout(sink):\n"
             f"    r = run_simulation({spec!r}, {str(out)!r}, playback=False, plots=False, progress=False, max_holes={max_holes!r}, stream=sink)\n"
             "print(json.dumps(r['summary'], default=str))")
-    env = dict(os.environ, PYTHONPATH=str(checkout), DRAKE_ALLOW_NETWORK="meshcat")
-    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    w0 = time.perf_counter()
-    res = subprocess.run([sys.executable, "-c", code], cwd=str(checkout), env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - w0
-    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if res.returncode != 0:
-        raise RuntimeError(f"old checkout run failed: {res.stderr.strip().splitlines()[-1:]}")
+    res, wall, cpu = run_child(checkout, ["-c", code], "old checkout run")
     report = {"summary": json.loads(res.stdout.strip().splitlines()[-1])}
-    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     return summarise(report, out, wall, cpu)
 
 
@@ -121,11 +110,7 @@ def phase_profile(spec: str, max_holes: int, out: Path, checkout: Path | None = 
     nothing is warm from an earlier run in this process (solvers, memo, imports)."""
     checkout = checkout or Path(__file__).resolve().parents[1]
     stats_file = out.parent / f"{out.name}.pstats"
-    env = dict(os.environ, PYTHONPATH=str(checkout), DRAKE_ALLOW_NETWORK="meshcat")
-    res = subprocess.run([sys.executable, "-c", PROFILE_CODE, spec, str(out), str(max_holes), str(stats_file)],
-                         cwd=str(checkout), env=env, capture_output=True, text=True)
-    if res.returncode != 0:
-        raise RuntimeError(f"profile run failed: {res.stderr.strip().splitlines()[-1:]}")
+    run_child(checkout, ["-c", PROFILE_CODE, spec, str(out), str(max_holes), str(stats_file)], "profile run")
     st = pstats.Stats(str(stats_file))
     total = max(v[3] for v in st.stats.values())
     sums = {}
@@ -205,11 +190,7 @@ print(json.dumps({"cpu_s": time.process_time() - c0, "steps": round(%r / sc.plan
 
 def step_cost(checkout: Path, scenario: str = "default", sim_s: float = 4.0) -> float:
     """CPU microseconds per plant step of the idle station of ``checkout`` (a child process)."""
-    env = dict(os.environ, PYTHONPATH=str(checkout), DRAKE_ALLOW_NETWORK="meshcat")
-    res = subprocess.run([sys.executable, "-c", STEP_CODE % (scenario, sim_s, sim_s)], cwd=str(checkout), env=env,
-                         capture_output=True, text=True)
-    if res.returncode != 0:
-        raise RuntimeError(f"step cost run failed: {res.stderr.strip().splitlines()[-1:]}")
+    res, _, _ = run_child(checkout, ["-c", STEP_CODE % (scenario, sim_s, sim_s)], "step cost run")
     r = json.loads(res.stdout.strip().splitlines()[-1])
     return 1e6 * r["cpu_s"] / r["steps"]
 
