@@ -137,11 +137,7 @@ def fk_flange(dh, q) -> np.ndarray:
     T = prod_i Rz(q_i + offset_i) F_i, multiplied left to right exactly as written (the fixed
     parts F_i are cached per table, ``fixed_parts``; the products and their order are the
     direct formula's, so the result is bit for bit the same)."""
-    parts, offsets = fixed_parts(dh)
-    T = np.eye(4)
-    for F, off, qi in zip(parts, offsets, q):
-        T = T @ _rz(qi + off) @ F
-    return T
+    return fk_flange_from(dh, q, 0, np.eye(4))
 
 
 def fk_prefixes(dh, q) -> list:

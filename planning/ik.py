@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -288,19 +288,17 @@ class StopIk:
         plate pose and reference branch are fixed at construction; every Solve starts from
         the seed), so a repeated stop -- the planner's two hole chains, the cycle-time model's
         and the program's identical stops -- is answered from a memo: the same numbers as a
-        fresh solve (tests/test_ik_memo.py), without the solver. Failures are not kept."""
+        fresh solve (tests/test_rtf_identical.py), without the solver. Failures are not kept."""
         target = np.array([point_F_mm[0] * 1e-3, point_F_mm[1] * 1e-3, height_m])
         seed = None if q_seed is None else np.asarray(q_seed, float)
         key = (frame_name, target.dtype.str, target.tobytes(), None if seed is None else seed.tobytes())
         hit = self._memo.get(key)
         if hit is not None:
-            return IkResult(hit.q.copy(), hit.clearance_m, hit.position_error_m, hit.angle_error_rad,
-                            hit.used_collision_constraint)
+            return replace(hit, q=hit.q.copy())        # the caller may change its q; the memo's stays
         res = self._solve_stop(frame_name, target, None if seed is None else seed.copy(), point_F_mm)
         if len(self._memo) >= MEMO_SIZE:
             self._memo.clear()
-        self._memo[key] = IkResult(res.q.copy(), res.clearance_m, res.position_error_m, res.angle_error_rad,
-                                   res.used_collision_constraint)
+        self._memo[key] = replace(res, q=res.q.copy())
         return res
 
     def _solve_stop(self, frame_name, target, q_seed, point_F_mm) -> IkResult:
