@@ -146,15 +146,19 @@ class HoleStops:
         """Hole i's mean approximate error: ``cell.approx_error_per_mm`` times its distance
         from photo k's centre (the nominal kinematics' error of the move between the two
         stops grows with its length); None (the constant ``approx_error_mm``) without it."""
-        if not cell.approx_error_per_mm or self.xy is None or self.photo_xy is None:
-            return None
-        return cell.approx_error_per_mm * float(np.hypot(*(np.asarray(self.xy[i], float) - np.asarray(self.photo_xy[k], float))))
+        d = self.photo_distance_mm(i, k)
+        return None if not cell.approx_error_per_mm or d is None else cell.approx_error_per_mm * d
 
     def centred(self, i, k, tol_mm=0.05) -> bool:
         """Hole i at photo k's centre: the camera stands over it when the photo is taken."""
+        d = self.photo_distance_mm(i, k)
+        return d is not None and d <= tol_mm
+
+    def photo_distance_mm(self, i, k):
+        """Hole i's distance from photo k's centre (mm; None without the positions)."""
         if self.xy is None or self.photo_xy is None:
-            return False
-        return bool(np.hypot(*(np.asarray(self.xy[i], float) - np.asarray(self.photo_xy[k], float))) <= tol_mm)
+            return None
+        return float(np.hypot(*(np.asarray(self.xy[i], float) - np.asarray(self.photo_xy[k], float))))
 
 
 def hole_stops(solver, xy, sizes, photo_centres, q_seed, correction_mm=0.0, feeders_mm=None, over_mm=0.0) -> HoleStops:
