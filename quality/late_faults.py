@@ -137,13 +137,10 @@ def simulate_forming_late(cls: str, size: str, rng: np.random.Generator, severit
     if severity is None:
         severity = float(rng.uniform(*SOFT_FACTOR_FORMING))
     p["soft_deg"] *= float(severity)
-    c = run_forming_program("ok", p, rng, sign)
+    c = alt_process.run_program("ok", p, rng, sign)
     c.label, c.source, c.meta["severity"] = cls, f"forming:{size}:{cls}", severity
     c.meta["size"] = size
     return c
-
-
-run_forming_program = alt_process.run_program   # the forming family's one program loop
 
 
 def forming_late_curves(size: str, per_class: int, rng: np.random.Generator, sign: int = -1) -> list[Curve]:

@@ -5,8 +5,7 @@ import pytest
 
 from quality import Curve, fit_templates
 from quality import alt_process
-from quality.late_faults import (LATE_CLASSES, LateFaultProcess, ok_twin, run_forming_program,
-                                 simulate_forming_late, simulate_late)
+from quality.late_faults import LATE_CLASSES, LateFaultProcess, ok_twin, simulate_forming_late, simulate_late
 from quality.process_model import ProcessParams, ScrewCase, random_params, simulate_tightening
 from quality.verdict import classify_curve
 from models.screw_sizes import screw_size
@@ -75,10 +74,10 @@ def test_forming_program_is_alt_process_unchanged_and_softer_boss_is_later():
     for seed in range(3):
         a = alt_process.simulate_forming("ok", "M3", np.random.default_rng(seed))
         r = np.random.default_rng(seed)
-        b = run_forming_program("ok", alt_process.draw_params("ok", "M3", r), r, -1)
+        b = alt_process.run_program("ok", alt_process.draw_params("ok", "M3", r), r, -1)
         assert np.array_equal(a.angle_deg, b.angle_deg) and np.array_equal(a.torque_Nm, b.torque_Nm)
         p = alt_process.draw_params("ok", "M3", np.random.default_rng(seed))
-        ok = run_forming_program("ok", p, np.random.default_rng([seed, 1]), -1)
+        ok = alt_process.run_program("ok", p, np.random.default_rng([seed, 1]), -1)
         soft = simulate_forming_late("soft_joint", "M3", np.random.default_rng([seed, 1]), 2.0, p=p)
         assert soft.angle_deg[-1] < ok.angle_deg[-1] < 0   # negative-signed station: later = more negative
     with pytest.raises(ValueError):
