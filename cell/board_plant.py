@@ -287,9 +287,8 @@ class BoardBitTruth(BitTruth):
         X = self._plate_pose.Eval(context)
         return tuple(X.translation()) + tuple(X.rotation().matrix()[:, 0])
 
-    def _nearest(self, context):
-        self._xy = self._holes_now(context)[:, :2].copy()
-        return super()._nearest(context)
+    def _holes_xyz(self, context) -> np.ndarray:
+        return self._holes_now(context)
 
     def _calc_bit_hole(self, context, out):
         super()._calc_bit_hole(context, out)

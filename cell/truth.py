@@ -53,6 +53,16 @@ class BitState:
         return BitState(list(self.marks), set(self.filled), self.pressing)
 
 
+def landing_point(X_W_axis: RigidTransform, z_face: float) -> np.ndarray:
+    """Where the bit's axis (the frame's Z through its origin) meets the horizontal face at
+    height z_face (world); the frame's own origin if the axis lies in the face."""
+    p = X_W_axis.translation()
+    a = X_W_axis.rotation().matrix()[:, 2]
+    if abs(a[2]) < 1e-9:
+        return np.array([p[0], p[1], z_face])
+    return p + a * ((z_face - p[2]) / a[2])
+
+
 class BitTruth(LeafSystem):
     """Input ``driver_pose``: the true driver-axis frame in world (``cell.station.BodyFramePose``
     on the tool body, so the plant's pose list is read once per plant step, not per query).
@@ -62,7 +72,7 @@ class BitTruth(LeafSystem):
                  period_s: float = 0.01, moving_plate: bool = False):
         super().__init__()
         self._ids = list(hole_xyz_W)
-        self._xy = np.array([hole_xyz_W[k] for k in self._ids]).reshape(-1, 3)[:, :2].copy()
+        self._xyz = np.array([hole_xyz_W[k] for k in self._ids], float).reshape(-1, 3).copy()
         self._sizes = hole_sizes
         self._faults = faults                             # hole id -> fault name
         self._coupon = coupon
@@ -86,17 +96,31 @@ class BitTruth(LeafSystem):
     def bit_axis_W(self, context) -> RigidTransform:
         return self._pose.Eval(context)
 
+    def _holes_xyz(self, context) -> np.ndarray:
+        """The holes' face points (world, N x 3): fixed here, moving with a loose board."""
+        return self._xyz
+
     def _nearest(self, context):
-        p = self.bit_axis_W(context).translation()
+        """The hole nearest to where the bit lands: where its axis meets the face at that hole
+        (a slide driving the bit until it touches), not the extended tip's x, y -- on a tool
+        tilted 3 deg standing 4 mm off its commanded height the two are 0.2 mm apart
+        (docs/attitude.md, "The landing rule")."""
+        X = self.bit_axis_W(context)
+        p = X.translation()
         if not len(self._ids):
             return None, np.inf, np.zeros(2)
-        key = (p[0], p[1]) + self._holes_key(context)
+        key = tuple(p) + tuple(X.rotation().matrix()[:, 2]) + self._holes_key(context)
         memo = getattr(self, "_memo", None)      # lateral error, screw case and bit hole ask for the same pose
         if memo is not None and memo[0] == key:
             return memo[1]
-        d = self._xy - p[:2]
+        H = self._holes_xyz(context)
+        k = int(np.argmin(np.einsum("ij,ij->i", H[:, :2] - p[:2], H[:, :2] - p[:2])))
+        q = landing_point(X, H[k, 2])
+        d = H[:, :2] - q[:2]
         k = int(np.argmin(np.einsum("ij,ij->i", d, d)))
-        out = (self._ids[k], float(np.hypot(*d[k])), -d[k])
+        q = landing_point(X, H[k, 2])
+        e = H[k, :2] - q[:2]
+        out = (self._ids[k], float(np.hypot(*e)), -e)
         self._memo = (key, out)
         return out
 
@@ -146,10 +170,11 @@ class BitTruth(LeafSystem):
         st = copy.deepcopy(st0)
         if pressing:
             # the mark is where the bit rests at the end of the press: follow it while pressed
-            tip = self.bit_axis_W(context).translation()
+            X = self.bit_axis_W(context)
+            tip = X.translation()
             c = self._coupon
             if c.on_face(tip):
-                mark = np.array([tip[0], tip[1], c.surface_z])
+                mark = landing_point(X, c.surface_z)
                 if st.pressing and st.marks:
                     st.marks[-1] = mark
                 else:
