@@ -189,13 +189,36 @@ def table(cases, classify=classify_curve, baselines=False, **kw):
     return rows
 
 
+def snug_arg(x: str):
+    return None if x.lower() == "none" else float(x)
+
+
+def set_clamp_snug(frac, tail=None) -> None:
+    """Judge with this clamp-angle snug fraction (-1: the default) and tail weight (None: the
+    default); the cached cases are recalibrated with them when loaded."""
+    cf = bf.conformal
+    if frac is None or frac >= 0:
+        cf.CLAMP_SNUG_FRAC = frac
+    if tail is not None:
+        for name in ("SMALL_N_TAIL", "SMALL_N_TAIL_LABELLED"):
+            w = list(getattr(cf, name))[:3]
+            setattr(cf, name, tuple(w + [w[-1]] * (3 - len(w)) + [float(tail)]))
+    print(f"clamp angle from {cf.CLAMP_SNUG_FRAC} x median shut-off torque; tails {cf.SMALL_N_TAIL} "
+          f"(good-only), {cf.SMALL_N_TAIL_LABELLED} (labelled)", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--build", action="store_true", help="fit and cache the cases not cached yet")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--family", action="append", help="only this family (repeatable)")
     ap.add_argument("--baselines", action="store_true", help="also a markdown table with the cached baselines")
+    ap.add_argument("--clamp-snug", type=snug_arg, default=-1.0, metavar="FRAC|none",
+                    help="the clamp angle's snug torque / median shut-off (default conformal.CLAMP_SNUG_FRAC)")
+    ap.add_argument("--clamp-tail", type=float, default=None, metavar="W",
+                    help="tail weight of the clamp-angle window (default: as the angle window's)")
     a = ap.parse_args(argv)
+    set_clamp_snug(a.clamp_snug, a.clamp_tail)
     names = a.family or ["cs351-json", "cs351-csv", "vdi2230", "forming"]
     if a.build:
         build(names, a.repeats)

@@ -197,7 +197,8 @@ def vname(v) -> str:
 
 def recalibrations(ts, tr):
     """The template set's acceptance recalibrated for every angle threshold of FRACS: same
-    leave-one-out shape distances, level features measured to the other threshold."""
+    leave-one-out shape distances, level features measured to the other threshold (and the clamp
+    angle from ``conformal.CLAMP_SNUG_FRAC``, read at call time: the benches set it to compare)."""
     from quality.conformal import orient
     acc0 = ts.acceptance
     cur = [orient(c)[0] for c in tr]
@@ -208,9 +209,10 @@ def recalibrations(ts, tr):
     out = {}
     for f in FRACS:
         thr = conformal.angle_threshold([c.torque_Nm.max() for c in ok], f)
-        F = np.array([conformal.features(c, thr) for c in ok])
-        fails = (d_f, [conformal.features(c, thr) for c in bad]) if bad else None
-        out[f] = conformal.calibrate(d_loo, F, acc0["alpha"], failures=fails, threshold_Nm=thr)
+        snug = conformal.snug_torque([c.torque_Nm.max() for c in ok]) if thr is not None else None
+        F = np.array([conformal.features(c, thr, snug) for c in ok])
+        fails = (d_f, [conformal.features(c, thr, snug) for c in bad]) if bad else None
+        out[f] = conformal.calibrate(d_loo, F, acc0["alpha"], failures=fails, threshold_Nm=thr, snug_Nm=snug)
     return out
 
 

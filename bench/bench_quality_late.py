@@ -116,7 +116,12 @@ def main(argv=None):
     ap.add_argument("--cs351", type=int, default=0, metavar="N",
                     help="only: N of CS351's good test runs per case softened (x1.5, 2, 3) and judged")
     ap.add_argument("--quick", action="store_true", help="5 runs per class, one repeat, no severity sweep")
+    ap.add_argument("--clamp-snug", type=bc.snug_arg, default=-1.0, metavar="FRAC|none",
+                    help="the clamp angle's snug torque / median shut-off (default conformal.CLAMP_SNUG_FRAC)")
+    ap.add_argument("--clamp-tail", type=float, default=None, metavar="W",
+                    help="tail weight of the clamp-angle window (default: as the angle window's)")
     a = ap.parse_args(argv)
+    bc.set_clamp_snug(a.clamp_snug, a.clamp_tail)
     if a.quick:
         a.n, a.repeats, a.no_sweep = min(a.n, 5), 1, True
     t0 = time.perf_counter()

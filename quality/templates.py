@@ -19,7 +19,7 @@ import numpy as np
 
 from models.errors import InputError
 
-from .conformal import COMBINE, COMBINES, DEFAULT_ALPHA, angle_threshold, calibrate, features, orient
+from .conformal import COMBINE, COMBINES, DEFAULT_ALPHA, angle_threshold, calibrate, features, orient, snug_torque
 from .curve import Curve
 from .edges import FAILURE_EDGES
 from .json_strict import first_non_finite, read_strict_json
@@ -326,10 +326,11 @@ def _ok_acceptance(curves, X, templates, members, ok_label, degree, shape, point
     fail = [i for i, c in enumerate(curves) if c.label != ok_label]
     d_f = [min((phase_frechet(X[i], templates[k].phases) for k in ok_t if templates[k].n_phases == len(X[i])),
                default=np.inf) for i in fail]
-    thr = angle_threshold([curves[i].torque_Nm.max() for i in ok_idx])
-    F_f = [features(curves[i], thr) for i in fail]
-    return calibrate(np.array(d_loo), np.array([features(curves[i], thr) for i in ok_idx]), alpha, use_peak,
-                     failures=(d_f, F_f), threshold_Nm=thr)
+    peaks = [curves[i].torque_Nm.max() for i in ok_idx]
+    thr, snug = angle_threshold(peaks), snug_torque(peaks)
+    F_f = [features(curves[i], thr, snug) for i in fail]
+    return calibrate(np.array(d_loo), np.array([features(curves[i], thr, snug) for i in ok_idx]), alpha, use_peak,
+                     failures=(d_f, F_f), threshold_Nm=thr, snug_Nm=snug)
 
 
 def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None = None,
@@ -347,7 +348,8 @@ def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None
                                                                f"this one is labelled {c.label!r}")
     a = float(ts.acceptance["alpha"] if alpha is None and ts.acceptance else (alpha or DEFAULT_ALPHA))
     oks = [t for t in ts.templates if t.label == ts.ok_label]
-    thr = angle_threshold([orient(c)[0].torque_Nm.max() for c in good])
+    peaks = [orient(c)[0].torque_Nm.max() for c in good]
+    thr, snug = angle_threshold(peaks), snug_torque(peaks)
 
     def d_and_f(curves):
         d, F = [], []
@@ -359,14 +361,14 @@ def calibrate_acceptance(ts: TemplateSet, good: list[Curve], alpha: float | None
                 if t.n_phases == len(X):
                     best = min(best, phase_frechet(X, t.phases, best))
             d.append(best)
-            F.append(features(oc, thr))
+            F.append(features(oc, thr, snug))
         return d, F
     d, F = d_and_f(good)
     fails = [c for c in (failures or []) if c.label != ts.ok_label]
     use_level = not ts.acceptance or ts.acceptance.get("scale_low", [0])[0] is not None
     ts.acceptance = calibrate(np.array(d), np.array(F), a, use_level, combine,
                               method=f"split conformal on {len(good)} separate good runs",
-                              failures=d_and_f(fails) if fails else None, threshold_Nm=thr)
+                              failures=d_and_f(fails) if fails else None, threshold_Nm=thr, snug_Nm=snug)
     return ts
 
 

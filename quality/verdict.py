@@ -107,10 +107,12 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
     k_all = min(every, key=lambda j: dt[j])
     rival = k_all if ts.templates[k_all].label != ts.ok_label and dt[k_all] < d_ok else None
     thr = acc.get("angle_threshold_Nm")
-    names = ["shape", "shut-off torque", "angle to shut-off"]     # stable keys ('failed', component_scores)
+    snug = acc.get("clamp_snug_Nm")
+    names = ["shape", "shut-off torque", "angle to shut-off", "clamp angle"]   # stable keys ('failed', component_scores)
     angle_what = "angle to shut-off" if thr is None else f"angle to {thr:.3g} Nm"
-    disp = names[:2] + [angle_what]
-    units = ["", "Nm", "deg"]
+    clamp_what = "clamp angle" if snug is None else f"clamp angle {snug:.3g}-{thr:.3g} Nm"
+    disp = names[:2] + [angle_what, clamp_what]
+    units = ["", "Nm", "deg", "deg"]
     wins = [conformal.feature_window(acc, j, radii[j + 1]) if j + 1 < len(radii) else (-np.inf, np.inf)
             for j in range(len(feats))]
     if placed is not None:
@@ -130,7 +132,9 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
                                       + (f", nearest taught run good ({e_ok:.3g})" if runs else "") +
                                       f"; p = {p:.3g} > alpha {a:g}; "
                                       f"shut-off {feats[0]:.3g} Nm in {wins[0][0]:.3g}-{wins[0][1]:.3g} Nm, "
-                                      f"{angle_what} {feats[1]:.4g} deg in {wins[1][0]:.4g}-{wins[1][1]:.4g} deg")
+                                      f"{angle_what} {feats[1]:.4g} deg in {wins[1][0]:.4g}-{wins[1][1]:.4g} deg"
+                                      + (f", {clamp_what} {feats[2]:.4g} deg in {wins[2][0]:.4g}-{wins[2][1]:.4g} deg"
+                                         if len(feats) > 2 else ""))
     else:
         if near.label == ts.ok_label or (runs and inside):
             failed = names[worst]
@@ -191,6 +195,9 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
              "angle_feature": angle_what, "angle_deg": float(feats[1]), "angle_threshold_Nm": thr,
              "taught_peak_window_Nm": [float(x) for x in wins[0]], "taught_angle_window_deg": [float(x) for x in wins[1]],
              "taught_shape_limit": float(shape_lim * acc["scale_shape"]), "n_phases": int(nph), "alpha": a}
+    if len(feats) > 2:
+        extra.update({"clamp_angle_deg": float(feats[2]), "clamp_snug_Nm": snug,
+                      "taught_clamp_window_deg": [float(x) for x in wins[2]]})
     if placed is not None:
         extra["edges"] = [[float(x) for x in e] for e in placed]
     return Verdict(label, distances, near.label, float(dt[k]), tok, reason, extra, float(p), direction,

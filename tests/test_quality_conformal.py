@@ -168,8 +168,8 @@ def test_fit_refuses_a_bad_alpha():
 
 def test_fit_calibrate_on_separate_good_runs(tmp_path, capsys):
     """Split conformal from the CLI: shapes from 8 good runs, accept region from 120 others; then
-    alpha 0.05 is attainable with three Bonferroni tests (needs 59; no small-n note) and every
-    fault class is still rejected."""
+    alpha 0.1 is attainable with four Bonferroni tests, each window edge on the runs of its side
+    (needs 39 a side; no small-n note) and every fault class is still rejected."""
     good, cal = tmp_path / "good", tmp_path / "cal"
     good.mkdir()
     cal.mkdir()
@@ -178,7 +178,7 @@ def test_fit_calibrate_on_separate_good_runs(tmp_path, capsys):
     for i, c in enumerate(_vdi("ok", 120, 51)):
         write_csv_curve(cal / f"c{i:03d}.csv", _plain(c))
     tj = tmp_path / "t.json"
-    assert main(["quality", "fit", str(good), "--good", "--calibrate", str(cal), "--alpha", "0.05", "-o", str(tj)]) == 0
+    assert main(["quality", "fit", str(good), "--good", "--calibrate", str(cal), "--alpha", "0.1", "-o", str(tj)]) == 0
     out = capsys.readouterr().out
     assert "split conformal on 120" in out and "too few" not in out
     rows = []

@@ -114,3 +114,70 @@ def test_good_runs_alone_reject_late_angle_faults_under_the_default_flags(good_v
     for _ in range(4):
         v = classify_curve(simulate_forming_late("soft_joint", "M4", r, 6.0), forming)
         assert v.label != "ok" and v.p_value is not None, v.reason
+
+
+@pytest.mark.parametrize("size", ["M2", "M3", "M5"])
+@pytest.mark.parametrize("seed", range(3))
+def test_clamp_angle_of_a_soft_joint_is_f_times_the_hard_ones(size, seed):
+    """Resiliences in series (VDI 2230): between the snug and the threshold torque, both on the
+    elastic clamping rise, a soft twin of the same draw turns f x the good run's angle."""
+    from quality.conformal import clamp_angle
+    f = 2.0
+    ok, bad = ok_twin(size, seed, "soft_joint", f)
+    tgt = screw_size(size).target_torque_Nm
+    snug, thr = 0.5 * tgt, 0.85 * tgt
+    c_ok, c_bad = clamp_angle(ok, snug, thr), clamp_angle(bad, snug, thr)
+    assert c_ok > 0
+    assert abs(c_bad / c_ok - f) <= 0.15 * f, (c_ok, c_bad)
+
+
+def test_clamp_angle_by_hand():
+    """A linear rise of 0.1 Nm/deg from 50 deg: 2 Nm at 70 deg, 4 Nm at 90 deg; a run that stops
+    at 3 Nm has turned 10 deg above 2 Nm; one that never reached 2 Nm, none."""
+    from quality.conformal import clamp_angle, features
+    a = np.linspace(0.0, 100.0, 1001)
+    c = Curve(a, np.clip((a - 50.0) * 0.1, 0.0, None))
+    assert clamp_angle(c, 2.0, 4.0) == pytest.approx(20.0, abs=1e-9)
+    assert list(features(c, 4.0, 2.0)) == pytest.approx([5.0, 90.0, 20.0])
+    assert list(features(c, 4.0)) == pytest.approx([5.0, 90.0])
+    short = Curve(a[:801], c.torque_Nm[:801])
+    assert clamp_angle(short, 2.0, 4.0) == pytest.approx(10.0, abs=1e-9)
+    assert clamp_angle(Curve(a[:651], c.torque_Nm[:651]), 2.0, 4.0) == 0.0
+
+
+def test_mild_soft_joints_and_yield_are_rejected_by_the_clamp_angle(good_vdi):
+    """One-class teaching (40 good runs, default flags): a soft joint of only 2 x resilience (a thin
+    extra washer's order) and a thread yielding at 0.75 x target -- hidden in the angle to the
+    threshold by the rundown's spread -- are not ok, and their clamp angle lies beyond the taught
+    window, which the verdict reports."""
+    acc = good_vdi.acceptance
+    assert acc["clamp_snug_Nm"] is not None and acc["components"][-1] == "clamp_angle_deg"
+    r = np.random.default_rng(31)
+    bad = [simulate_late("soft_joint", "M3", r, 2.0, random_params(r)) for _ in range(5)]
+    bad += [simulate_late("thread_yield", "M3", r, (0.75, 0.2), random_params(r)) for _ in range(5)]
+    beyond = 0
+    for c in bad:
+        v = classify_curve(Curve(c.angle_deg, c.torque_Nm, source=c.label), good_vdi)
+        assert v.label != "ok", (c.label, v.reason)
+        beyond += v.extra["clamp_angle_deg"] > v.extra["taught_clamp_window_deg"][1]
+    assert beyond >= 9
+
+
+def test_templates_without_the_clamp_window_are_judged_as_written(good_vdi):
+    """A templates file written before the clamp angle (no ``clamp_snug_Nm``) keeps its two level
+    features and its verdicts carry no clamp fields."""
+    import copy
+    from quality import conformal
+    old = copy.deepcopy(good_vdi)
+    for k in ("clamp_snug_Nm",):
+        old.acceptance.pop(k)
+    old.acceptance["component_scores"] = old.acceptance["component_scores"][:3]
+    old.acceptance["component_sides"] = old.acceptance["component_sides"][:3]
+    for k in ("feature_median", "scale_low", "scale_high"):
+        old.acceptance[k] = old.acceptance[k][:2]
+    r = np.random.default_rng(5)
+    c = simulate_tightening(ScrewCase("M3", None, "x"), 0.0, r, random_params(r))
+    assert len(conformal.acc_features(c, old.acceptance)) == 2
+    v = classify_curve(Curve(c.angle_deg, c.torque_Nm), old)
+    assert "clamp_angle_deg" not in v.extra and v.p_value is not None
+    assert "clamp_angle_deg" in classify_curve(Curve(c.angle_deg, c.torque_Nm), good_vdi).extra
