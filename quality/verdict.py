@@ -4,8 +4,8 @@
 stopped after as many phases as the curve compete; the nearest one names the class. ``ok`` needs
 more: its nearest taught run must be a good one (``NEAREST``), and its conformal p-value against
 the taught good runs (``quality.conformal``: the nearest-ok-template Fréchet distance, the
-shut-off torque and the angle to the threshold torque, each in units of the good runs' own
-scatter) must exceed ``alpha``. A curve unlike every template of its group is therefore never
+shut-off torque, the angle to the threshold torque and the clamp angle from the snug torque to
+it, each in units of the good runs' own scatter) must exceed ``alpha``. A curve unlike every template of its group is therefore never
 ok. Every verdict carries its p-value, the accept radius, the direction and a reason.
 
 ``classify_radius`` is the previous method (reject radius = 3 x the leave-one-out spread, and
