@@ -196,14 +196,15 @@ def snug_arg(x: str):
 def set_clamp_snug(frac, tail=None) -> None:
     """Judge with this clamp-angle snug fraction (-1: the default) and tail weight (None: the
     default); the cached cases are recalibrated with them when loaded."""
+    from quality import level_features
     cf = bf.conformal
     if frac is None or frac >= 0:
-        cf.CLAMP_SNUG_FRAC = frac
+        level_features.CLAMP_SNUG_FRAC = frac
     if tail is not None:
         for name in ("SMALL_N_TAIL", "SMALL_N_TAIL_LABELLED"):
             w = list(getattr(cf, name))[:3]
             setattr(cf, name, tuple(w + [w[-1]] * (3 - len(w)) + [float(tail)]))
-    print(f"clamp angle from {cf.CLAMP_SNUG_FRAC} x median shut-off torque; tails {cf.SMALL_N_TAIL} "
+    print(f"clamp angle from {level_features.CLAMP_SNUG_FRAC} x median shut-off torque; tails {cf.SMALL_N_TAIL} "
           f"(good-only), {cf.SMALL_N_TAIL_LABELLED} (labelled)", flush=True)
 
 
