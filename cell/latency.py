@@ -31,6 +31,8 @@ class Latency:
     marker_base_s: float = 0.005      # marker / pressed-mark centre in a frame
     marker_s_per_mpx: float = 0.0007
     register_s: float = 0.005         # constellation registration + target identity check
+    register_free_s: float = 0.0175   # ... with the scale and shear free (the recovery): 3.5 x the rigid one,
+                                      # measured on dense40 cell 5051's refused sub-area photos (64 / 18 ms)
     ik_s: float = 0.005               # one seeded inverse-kinematics stop
     fit_s: float = 0.001              # a frame or affine fit from a handful of points
     plan_base_s: float = 0.2          # plan_job (layout ILP, sequence, IK of every stop) ...

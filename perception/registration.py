@@ -4,8 +4,9 @@ The paper's Figure-1 failure: the arm lands a few mm off, the camera centre is n
 than hole 1, and hole 2 is taken for the target. Picking "the detection nearest to where the
 target should be" is exactly that failure, so identity is decided from the whole photo instead:
 the detected constellation is registered to the drawing's predicted constellation by one rigid
-2-D correction (translation + small rotation, scale fixed to 1), and the mapping is refused
-when another correction within the prior bound explains the photo (nearly) as well.
+2-D correction (translation + small rotation, scale fixed to 1; with ``max_scale`` also a bounded
+scale and shear, the recovery when the rigid model is refused), and the mapping is refused when
+another correction within the prior bound explains the photo (nearly) as well.
 
 Method:
 
@@ -38,10 +39,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from models.screw_sizes import SCREW_SIZES
+
+from .registration_fit import _apply, _distinct, _inside, _refine, _rot, _scale_of
 
 _NO_SIZE = -1
 
@@ -59,6 +61,8 @@ class Registration:
     reason: str
     rotation_rad: float = 0.0
     translation_px: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    scale: float = 1.0                      # image scale over the prediction's (1: fixed, ``max_scale`` 0)
+    deformation: np.ndarray | None = None   # 2 x 2 K, p' = R K (p - c) + c + t (None: K = scale x I)
     centre_px: np.ndarray = field(default_factory=lambda: np.zeros(2))
     residuals_px: np.ndarray = field(default_factory=lambda: np.zeros(0))   # per detection, NaN if unmatched
     rms_px: float = float("nan")
@@ -99,17 +103,19 @@ class Registration:
     def correct(self, predicted_px) -> np.ndarray:
         """Apply the correction to predicted pixel positions (N x 2, row/col)."""
         p = np.asarray(predicted_px, dtype=float).reshape(-1, 2)
-        return _apply(p, self.rotation_rad, self.translation_px, self.centre_px)
+        return _apply(p, self.rotation_rad, self.translation_px, self.centre_px,
+                      self.scale if self.deformation is None else self.deformation)
 
     def to_json(self) -> dict:
         f = lambda v: None if v is None or not np.isfinite(v) else round(float(v), 4)
         return {
             "refused": self.refused, "reason": self.reason, "mapping": list(self.mapping),
             "rotation_deg": f(math.degrees(self.rotation_rad)),
-            "translation_px": [f(v) for v in self.translation_px], "rms_px": f(self.rms_px),
+            "translation_px": [f(v) for v in self.translation_px], "scale": f(self.scale), "rms_px": f(self.rms_px),
             "score": f(self.score), "second_score": f(self.second_score), "margin": f(self.margin),
             "n_matched": self.n_matched, "n_matched_complete": self.n_matched_complete,
             "missing_ids": list(self.missing_ids), "size_conflicts": self.size_conflicts,
+            **({} if self.deformation is None else {"deformation": [[f(v) for v in row] for row in self.deformation]}),
         }
 
 
@@ -120,26 +126,6 @@ class TargetCheck:
     reason: str
     complete: bool = False
     offset_from_centre_px: np.ndarray | None = None   # target detection minus image centre (row, col)
-
-
-def _rot(theta):
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, -s], [s, c]])
-
-
-def _apply(p, theta, t, centre):
-    return (p - centre) @ _rot(theta).T + centre + t
-
-
-def _kabsch_2d(a, b, w):
-    """theta, t minimising sum w |R a + t - b|^2 (points already relative to the centre)."""
-    w = w / w.sum()
-    am, bm = w @ a, w @ b
-    a0, b0 = a - am, b - bm
-    cross = np.sum(w * (a0[:, 0] * b0[:, 1] - a0[:, 1] * b0[:, 0]))
-    dot = np.sum(w * np.sum(a0 * b0, axis=1))
-    theta = math.atan2(cross, dot) if len(a) >= 2 else 0.0
-    return theta, bm - _rot(theta) @ am
 
 
 def _size_codes(sizes, table):
@@ -165,7 +151,7 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
                            gate_mm: float = 0.35, margin: float = 2.0, min_matched: int = 1, min_score: float = 0.5,
                            spurious_penalty: float = 0.5, missing_penalty: float = 0.5,
                            size_conflict_penalty: float = 1.0, incomplete_weight: float = 0.3,
-                           max_size_conflicts: int = 0) -> Registration:
+                           max_size_conflicts: int = 0, max_scale: float = 0.0) -> Registration:
     """Map the holes detected in one photo to drawing holes with one rigid 2-D correction.
 
     detections: DetectedHole-likes (row_px, col_px, size, complete; countersink_row_px/col_px
@@ -185,6 +171,16 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
         worth, so that up to three undetected holes (``missing_penalty`` each) cannot make a
         shifted lattice win.
     min_score: the net evidence (matches minus penalties) the accepted mapping needs.
+    max_scale: bound on the prediction's linear error (0: fixed, the rigid model, the default).
+        The prediction's pixel<->mm affine was measured at the nine-point stop through the
+        nominal kinematics; at 6-8 mm of arm error it is off by 1-4 % of scale and 1-2 % of
+        shear, and a camera standing a few mm higher or lower elsewhere sees the constellation
+        1-3 % larger or smaller: the holes at the frame's edge then lie beyond the gate. With a
+        bound the scale is a third grid of hypotheses; the refinement fits scale and rotation
+        from three matched holes and the full linear map K (p' = R K (p - c) + c + t, each
+        entry of K - I within the bound) from four (``Registration.scale``, ``.deformation``).
+        Then at least three complete holes must match: two holes fit any scale exactly, which
+        leaves them no evidence to check the mapping by (docs/registration.md, "Scale error").
     """
     H, W = int(image_shape[0]), int(image_shape[1])
     centre = np.array([(H - 1) / 2.0, (W - 1) / 2.0])
@@ -223,7 +219,8 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
 
     # Drawing holes that can reach the frame under the bound.
     r_from_c = np.hypot(*(M - centre).T)
-    reach = bound + tmax * r_from_c + m_rad + 3 * gate
+    smax = max(0.0, float(max_scale))
+    reach = bound + (tmax + smax) * r_from_c + m_rad + 3 * gate
     keep = ((M[:, 0] >= -reach) & (M[:, 0] <= H - 1 + reach) & (M[:, 1] >= -reach) & (M[:, 1] <= W - 1 + reach))
     kidx = np.flatnonzero(keep)
     if len(kidx) == 0:
@@ -241,16 +238,19 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
     n_theta = 1 if tmax == 0 else max(3, 2 * int(math.ceil(tmax / (2 * gate / extent))) + 1)
     thetas = np.linspace(-tmax, tmax, n_theta) if n_theta > 1 else np.zeros(1)
     step = thetas[1] - thetas[0] if n_theta > 1 else 0.0
-    cgate = g + 0.5 * step * extent + 0.5 * gate          # lenient gate of the coarse stage
+    n_scale = 1 if smax == 0 else max(3, 2 * int(math.ceil(smax / (2 * gate / extent))) + 1)
+    scales = np.linspace(1.0 - smax, 1.0 + smax, n_scale) if n_scale > 1 else np.ones(1)
+    s_step = scales[1] - scales[0] if n_scale > 1 else 0.0
+    cgate = g + 0.5 * (step + s_step) * extent + 0.5 * gate   # lenient gate of the coarse stage
     Mrel = Mk - centre
     ci = np.flatnonzero(complete)
     pi, pj = np.nonzero(compat[ci])
     pi = ci[pi]
     K = min(3, m)          # countersinks never overlap, so a gate holds one hole; 3 is ample
     g_max = float(cgate.max())
-    HT, HTt, coarse, nearest = [], [], [], []
-    for th in thetas:
-        Mth = Mrel @ _rot(th).T + centre
+    HT, HTt, HS, coarse, nearest = [], [], [], [], []
+    for th, sc_ in ((th, sc_) for sc_ in scales for th in thetas):
+        Mth = sc_ * Mrel @ _rot(th).T + centre
         t = D[pi] - Mth[pj]
         ok = np.hypot(t[:, 0], t[:, 1]) <= bound + gate
         if not ok.any():
@@ -270,20 +270,21 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
         inside_c = _inside(Mth[None] + T[:, None], mrk + 2 * gate, H, W)   # optimistic: stricter "inside"
         sc = (np.where(hit_det, w, 0.0) - np.where(~hit_det & complete, spurious_penalty * w, 0.0)).sum(1)
         sc -= missing_penalty * (inside_c & ~hole_hit[:, :m]).sum(1)
-        HT.append(np.full(nk, th)); HTt.append(T); coarse.append(sc); nearest.append(near_j)
+        HT.append(np.full(nk, th)); HTt.append(T); HS.append(np.full(nk, sc_)); coarse.append(sc)
+        nearest.append(near_j)
     if not HT:
         empty.reason = "no drawing hole of a detected size within the prior bound"
         return empty
-    HT, HTt, coarse, nearest = map(np.concatenate, (HT, HTt, coarse, nearest))
+    HT, HTt, HS, coarse, nearest = map(np.concatenate, (HT, HTt, HS, coarse, nearest))
     nh = len(HT)
     # Group by implied mapping (complete detections only); keep the best of each group.
-    order = np.lexsort((np.abs(HT), -coarse))
+    order = np.lexsort((np.abs(HS - 1.0), np.abs(HT), -coarse))
     groups: dict = {}
     for h in order:
         key = nearest[h, complete].tobytes()
         if key not in groups:
             groups[key] = h
-    reps = sorted(groups.values(), key=lambda h: (-coarse[h], abs(HT[h])))
+    reps = sorted(groups.values(), key=lambda h: (-coarse[h], abs(HT[h]), abs(HS[h] - 1.0)))
 
     # ---- 2./3. refine and score, branch and bound -----------------------------------------
     ctx = (D, Mk, msk, mrk, compat, complete, w, g, centre, H, W, gate,
@@ -293,7 +294,7 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
     for h in reps:
         if coarse[h] < best_fine - margin - 1e-9:
             break
-        r = _refine(HT[h], HTt[h], ctx, bound, tmax)
+        r = _refine(HT[h], HTt[h], ctx, bound, tmax, scale=HS[h], smax=smax)
         if r is None:
             continue
         refined.append(r)
@@ -302,7 +303,7 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
         empty.reason = "no consistent correction within the prior bound"
         empty.n_hypotheses = nh
         return empty
-    refined.sort(key=lambda r: (-r["score"], abs(r["theta"])))
+    refined.sort(key=lambda r: (-r["score"], abs(r["theta"]), abs(_scale_of(r["scale"]) - 1.0)))
     best = refined[0]
     second = None
     for r in refined[1:]:
@@ -314,7 +315,9 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
     mapping = [ids[kidx[j]] if j >= 0 else None for j in assign]
     res = Registration(
         mapping=mapping, refused=False, reason="ok", rotation_rad=float(best["theta"]),
-        translation_px=best["t"].copy(), centre_px=centre, residuals_px=best["resid"],
+        translation_px=best["t"].copy(), scale=_scale_of(best["scale"]),
+        deformation=None if np.ndim(best["scale"]) == 0 else np.asarray(best["scale"], float).copy(),
+        centre_px=centre, residuals_px=best["resid"],
         rms_px=float(np.sqrt(np.nanmean(best["resid"][complete & (assign >= 0)] ** 2)))
         if np.any(complete & (assign >= 0)) else float("nan"),
         score=float(best["score"]), second_score=float(second["score"]) if second else float("-inf"),
@@ -325,8 +328,9 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
         second_translation_px=second["t"].copy() if second else None,
         second_rotation_rad=float(second["theta"]) if second else None, proposed_mapping=list(mapping))
     reason = None
-    if res.n_matched_complete < min_matched:
-        reason = f"too few matched holes ({res.n_matched_complete} complete < {min_matched})"
+    need = max(min_matched, 3) if smax > 0 else min_matched
+    if res.n_matched_complete < need:
+        reason = f"too few matched holes ({res.n_matched_complete} complete < {need})"
     elif res.score < min_score:
         reason = (f"weak evidence: score {res.score:.2f} < {min_score} ({res.n_matched_complete} matched, "
                   f"{len(res.missing_ids)} missing, {len(res.unmatched_detections)} unmatched)")
@@ -340,94 +344,6 @@ def register_constellation(detections, drawing, predicted_px, mm_per_px, image_s
         res.refused, res.reason = True, reason
         res.mapping = [None] * n
     return res
-
-
-def _inside(P, rad, H, W):
-    """Whole circle inside the frame (pixel centres 0..H-1, edges at -0.5 and H-0.5)."""
-    return ((P[..., 0] - rad >= -0.5) & (P[..., 0] + rad <= H - 0.5)
-            & (P[..., 1] - rad >= -0.5) & (P[..., 1] + rad <= W - 0.5))
-
-
-def _assign(theta, t, ctx, gates):
-    D, Mk, msk, mrk, compat, complete, w, g, centre = ctx[:9]
-    P = _apply(Mk, theta, t, centre)
-    dist = np.hypot(D[:, None, 0] - P[None, :, 0], D[:, None, 1] - P[None, :, 1])
-    gi = gates[:, None]
-    ok = compat & (dist <= gi)
-    n, m = dist.shape
-    big = 1e6
-    cost = np.full((n, m + n), big)
-    cost[:, :m] = np.where(ok, (dist / gi) ** 2, big)
-    cost[np.arange(n), m + np.arange(n)] = 1.0
-    r, c = linear_sum_assignment(cost)
-    assign = np.full(n, -1)
-    sel = c < m
-    sel &= cost[r, c] < 1.0
-    assign[r[sel]] = c[sel]
-    return assign, P, dist
-
-
-def _refine(theta, t, ctx, bound, tmax, iters=4):
-    D, Mk, msk, mrk, compat, complete, w, g, centre, H, W, gate, sp, mp, cp, cgate = ctx
-    t = np.asarray(t, float)
-    for k in range(iters):
-        # the first pass uses the coarse gate: the grid hypothesis is off by up to that much
-        assign, P, dist = _assign(theta, t, ctx, cgate if k == 0 else g)
-        sel = np.flatnonzero(assign >= 0)
-        if len(sel) == 0:
-            return None
-        if complete[sel].any():     # border-cut centres vote for a mapping but do not steer the fit
-            sel = sel[complete[sel]]
-        ww = w[sel]
-        a = Mk[assign[sel]] - centre
-        b = D[sel] - centre
-        if len(sel) >= 2:
-            theta_new, t_new = _kabsch_2d(a, b, ww)
-        else:
-            theta_new, t_new = theta, (b - a @ _rot(theta).T)[0]
-        if abs(theta_new) > 1.2 * tmax + 1e-12:
-            # rotation is poorly determined (e.g. collinear or close holes): keep the prior's bound
-            theta_new = float(np.clip(theta_new, -tmax, tmax))
-            t_new = ww @ (b - a @ _rot(theta_new).T) / ww.sum()
-        theta, t = theta_new, t_new
-    if np.hypot(*t) > bound:       # the bound is hard: the caller's promise
-        return None
-    assign, P, dist = _assign(theta, t, ctx, g)
-    n = len(D)
-    matched = assign >= 0
-    resid = np.full(n, np.nan)
-    resid[matched] = dist[np.flatnonzero(matched), assign[matched]]
-    rho = np.zeros(n)
-    rho[matched] = 1.0 - (resid[matched] / g[matched]) ** 2
-    score = 0.0
-    # complete detections: reward by fit, penalise when on no hole or on a hole of another size
-    c_m = complete & matched
-    score += np.sum(w[c_m] * ((1.0 + sp) * rho[c_m] - sp))
-    c_u = complete & ~matched
-    other_size = ((dist <= g[:, None]) & ~compat).any(axis=1)
-    conflicts = int(np.sum(c_u & other_size))
-    score -= cp * conflicts
-    score -= sp * np.sum(w[c_u & ~other_size])
-    # border-cut detections: support only
-    i_m = ~complete & matched
-    score += np.sum(w[i_m] * rho[i_m])
-    # drawing holes wholly in the frame with no detection at all
-    hit = np.zeros(len(Mk), bool)
-    hit[assign[matched]] = True
-    near_any = (dist <= g[:, None]).any(axis=0)
-    inside = _inside(P, mrk + gate, H, W)
-    missing = np.flatnonzero(inside & ~hit & ~near_any)
-    score -= mp * len(missing)
-    return dict(theta=float(theta), t=t, assign=assign, resid=resid, score=float(score),
-                conflicts=conflicts, missing=missing)
-
-
-def _distinct(a, b, complete):
-    """Two mappings are distinct when they map some detection to different holes, or share none."""
-    both = (a >= 0) & (b >= 0)
-    if np.any(both & (a != b)):
-        return True
-    return not np.any(both & (a == b) & complete)
 
 
 def target_identity_check(result: Registration, target_id, detections, image_centre_px,

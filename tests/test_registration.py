@@ -49,11 +49,14 @@ class Trial:
 
 
 def make_trial(rng, holes, cam_mm, offset_mm, theta, noise_px, missing=0, spurious=0,
-               target_absent=False, scale=1.0):
-    """Detections as the detector would report them for a camera really at cam_mm + offset."""
+               target_absent=False, scale=1.0, deform=None):
+    """Detections as the detector would report them for a camera really at cam_mm + offset
+    (``deform``: a 2 x 2 linear error of the prediction's pixel<->mm map, about the centre)."""
     xy = np.array([[h.x_mm, h.y_mm] for h in holes])
     pred = plate_to_px(xy, cam_mm)
     true_px = plate_to_px(xy, cam_mm + offset_mm, theta, scale)
+    if deform is not None:
+        true_px = (true_px - CENTRE) @ np.asarray(deform, float).T + CENTRE
     H, W = SHAPE
     target = int(np.argmin(np.hypot(*(pred - CENTRE).T)))
     dets, truth = [], []
@@ -101,9 +104,9 @@ def make_trial(rng, holes, cam_mm, offset_mm, theta, noise_px, missing=0, spurio
                  holes[target].id, target_absent or target in drop)
 
 
-def register(trial: Trial) -> Registration:
+def register(trial: Trial, max_scale: float = 0.0) -> Registration:
     return register_constellation(trial.detections, trial.holes, trial.predicted, S, SHAPE,
-                                  max_offset_mm=BOUND_MM, max_rotation_deg=ROT_DEG)
+                                  max_offset_mm=BOUND_MM, max_rotation_deg=ROT_DEG, max_scale=max_scale)
 
 
 def wrong(trial: Trial, res: Registration) -> int:
@@ -170,7 +173,7 @@ def layout_pool(kind):
     return _POOL[kind]
 
 
-def random_trial(rng, kind):
+def random_trial(rng, kind, scale_error=0.002):
     if kind == "dense_panel":
         holes = DENSE
     elif kind == "paper_plate":
@@ -188,7 +191,7 @@ def random_trial(rng, kind):
     noise = rng.uniform(0.1, 0.5)
     u = rng.random()
     return make_trial(rng, holes, cam, offset, theta, noise, missing=int(u < 0.3), spurious=int(0.2 < u < 0.5),
-                      target_absent=0.4 < u < 0.6, scale=1.0 + rng.uniform(-0.002, 0.002))
+                      target_absent=0.4 < u < 0.6, scale=1.0 + rng.uniform(-scale_error, scale_error))
 
 
 # ---- tests ------------------------------------------------------------------------------
@@ -443,3 +446,75 @@ def test_rigid_model_tolerates_scale_error_up_to_the_derived_bound(fraction, acc
         assert res.rms_px * S == pytest.approx(eps * 25.0, rel=0.02)       # eps d / 2, in mm
     else:
         assert res.refused and res.reason.startswith("weak evidence"), res.reason
+
+
+@pytest.mark.parametrize("eps", [0.02, -0.03, 0.045])
+def test_scale_free_registration_maps_a_photo_taken_off_the_working_distance(eps):
+    """A dense-panel photo seen 2-4.5 % larger or smaller (the camera 3-7 mm off its 150 mm working
+    distance): the rigid model refuses it (the edge holes lie beyond the gate), the model with the
+    scale free within 5 % maps every hole right and measures the scale to 0.3 %."""
+    rng = np.random.default_rng(11)
+    xy = np.array([[h.x_mm, h.y_mm] for h in DENSE])
+    cam = xy[len(xy) // 2] + [3.0, -2.0]
+    tr = make_trial(rng, DENSE, cam, np.array([2.5, -1.0]), math.radians(0.8), 0.3, scale=1.0 + eps)
+    rigid = register(tr)
+    assert rigid.refused and wrong(tr, rigid) == 0
+    res = register(tr, max_scale=0.05)
+    assert not res.refused, res.reason
+    assert wrong(tr, res) == 0 and spurious_named(tr, res) == 0
+    assert sum(t is not None and res.mapping[i] == t for i, t in enumerate(tr.truth)) >= 8
+    assert res.scale == pytest.approx(1.0 + eps, abs=0.003)
+    assert res.to_json()["scale"] == pytest.approx(res.scale, abs=1e-4)
+
+
+def test_scale_free_random_trials_never_wrong():
+    """The random trials of every layout kind with the image scale off by up to 4 % and the scale
+    free within 5 %: no detection is ever given another hole's id, and refusals stay rare where a
+    photo holds three holes or more (the paper plate's photos hold one or two: refused)."""
+    rng = np.random.default_rng(77)
+    for kind in KINDS:
+        n_ref = n_reg = 0
+        for _ in range(60):
+            tr = random_trial(rng, kind, scale_error=0.04)
+            res = register(tr, max_scale=0.05)
+            assert wrong(tr, res) == 0, kind
+            registrable = any(d.complete and t is not None for d, t in zip(tr.detections, tr.truth))
+            n_reg += registrable
+            n_ref += registrable and res.refused
+        if kind == "paper_plate":
+            assert n_ref == n_reg
+        else:
+            assert n_ref <= 0.1 * n_reg + 1, (kind, n_ref, n_reg)
+
+
+def test_scale_free_needs_three_matched_holes():
+    """Two holes fit any scale: the paper plate's two-hole sub-area photo, seen 1.5 % larger (beyond
+    the rigid model's 0.99 %), is refused with the scale free too -- too few holes to check a
+    scaled mapping by -- rather than accepted on no evidence."""
+    rng = np.random.default_rng(3)
+    tr = make_trial(rng, PAPER, np.array([350.0, 40.0]), np.array([2.0, -1.5]), 0.0, 0.0, scale=1.015)
+    assert sorted(t for t in tr.truth) == ["P106", "P107"]
+    assert register(tr).refused
+    res = register(tr, max_scale=0.05)
+    assert res.refused and res.reason.startswith("too few matched holes") and wrong(tr, res) == 0
+
+
+def test_scale_free_registration_takes_an_anisotropic_calibration_error():
+    """A nine-point affine off by 3.8 % along the rows, -0.5 % along the columns and 2 % of shear
+    (measured on dense40 cell 5051 at 6.2 mm of arm error: its sub-area photos were refused): with
+    the prediction's linear map free within 5 % per entry the photo is mapped, every hole right."""
+    rng = np.random.default_rng(12)
+    xy = np.array([[h.x_mm, h.y_mm] for h in DENSE])
+    cam = xy[len(xy) // 3] + [1.0, 2.0]
+    K = np.array([[1.038, -0.004], [0.022, 0.995]])
+    tr = make_trial(rng, DENSE, cam, np.array([-2.0, 1.5]), math.radians(0.5), 0.3, deform=K)
+    assert register(tr).refused
+    res = register(tr, max_scale=0.05)
+    assert not res.refused, res.reason
+    assert wrong(tr, res) == 0 and spurious_named(tr, res) == 0
+    c, s_ = math.cos(math.radians(0.5)), math.sin(math.radians(0.5))
+    L_true = K @ np.array([[c, -s_], [s_, c]])           # the deform acts after the photo's rotation
+    cr, sr = math.cos(res.rotation_rad), math.sin(res.rotation_rad)
+    L = np.array([[cr, -sr], [sr, cr]]) @ res.deformation
+    assert res.deformation is not None and np.abs(L - L_true).max() < 0.004
+    assert "deformation" in res.to_json()

@@ -33,6 +33,10 @@ PRECISE_BOUND_MM = 2.0       # least bound of a precise photo, after the drawing
 BOUND_FACTOR = 2.0           # a bound covers this many times the largest error of its kind seen so far
 WIDEN_FACTOR = 2.0           # a refused registration is retried within a bound this much wider ...
 MAX_WIDENINGS = 2            # ... at most this many times
+SCALE_FREE_MAX = 0.05        # then once more with the prediction's scale and shear free within this share
+                             # (per entry): the nine-point affine off by 1-4 % at 6-8 mm of arm error, a
+                             # camera up to 7.5 mm (the sub-area floor, in depth) off its 150 mm working
+                             # distance (docs/registration.md, "Scale error"; dense40 cells 5005-5156)
 
 
 @dataclass
@@ -85,9 +89,28 @@ def widen(b: ProgramBase, dets, reg, camera_F_mm, bound_mm, limit_mm, correction
         n += 1
         b.notes.append(f"{what}registration refused ({first}); retried within {bound_mm:.2f} mm: "
                        + ("accepted" if not reg.refused else f"refused ({reg.reason})"))
+    if _scale_free_worth(reg):
+        holes = b.in_view(camera_F_mm, bound_mm * (1.0 + SCALE_FREE_MAX))
+        shift = np.zeros(2) if correction is None else np.asarray(correction, float)
+        pred = b.predicted_px(np.asarray(camera_F_mm) - shift, holes) - origin[None, :]
+        first = reg.reason
+        reg = register_constellation(dets_w, holes, pred, b.mm_per_px_nominal, shape, max_offset_mm=bound_mm,
+                                     max_scale=SCALE_FREE_MAX)
+        yield from b.compute("register", b.lat.register_free_s)
+        n += 1
+        b.notes.append(f"{what}registration refused ({first}); retried with the image scale and shear free "
+                       f"within {100 * SCALE_FREE_MAX:.0f} %: " + (f"accepted, scale {100 * (reg.scale - 1):+.2f} %"
+                                                            if not reg.refused else f"refused ({reg.reason})"))
     if n:
         servo_errors(b).widened += 1
     return reg, bound_mm
+
+
+def _scale_free_worth(reg) -> bool:
+    """A refusal a wrong image scale or shear can explain: holes matched, but too many drawing
+    holes in view undetected and detections on no hole (the edge of a constellation seen larger,
+    smaller or sheared); never an ambiguity or a size conflict, which more freedom cannot settle."""
+    return reg.refused and (reg.reason.startswith("weak evidence") or reg.reason.startswith("no consistent"))
 
 
 @dataclass
