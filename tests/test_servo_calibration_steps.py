@@ -310,3 +310,31 @@ def test_an_edge_far_inside_is_found_on_a_dense_panel_with_no_hole_free_point_in
     edge_W, _ = drive(framing.find_edge(b, RigidTransform(), p0, 0, None))
     assert edge_W[0] * 1e3 == pytest.approx(10.4, abs=framing.EDGE_RESOLUTION_MM)
     assert probes[:2] == [7.0, 14.0]     # the first inside probe, then the first point outside every countersink
+
+
+def test_first_press_finds_another_spot_when_earlier_marks_take_both(b):
+    """Dense40 cell 5091 (6.8 mm of arm error, frame off by 2.2 deg) stopped with "no free spot for
+    the first press": the other orientation's marks, pressed several mm from where they were aimed,
+    took both the designated spot and the middle. Then the free grid spots at least COARSE_EDGE_MM
+    inside the coupon's edges come next, nearest the designated spot, clear of the marker and of
+    every mark; with both free the order is as before."""
+    from cell.station import coupon_layout_F
+
+    b.k.X_WF = b.X_WF_prior
+    b.orient = -1
+    lay = coupon_layout_F(b.panel)
+    p, c, marker = b.coupon_F("press"), b.coupon_F("centre"), b.coupon_F("marker")
+    designated = p + np.asarray(offset.COARSE_SPOT_MM[-1])
+    middle = p + np.asarray(offset.COARSE_RETRY_SPOT_MM)
+    first_two = list(offset.first_spots(b, p, []))[:2]
+    assert np.allclose(first_two[0], designated) and np.allclose(first_two[1], middle)
+    marks = [designated + [1.0, 0.5], middle + [-0.5, 1.5]]
+    spots = list(offset.first_spots(b, p, marks))
+    assert spots, "no fallback spot"
+    for s in spots:
+        assert np.all(np.abs(s - c) <= lay["half"] - offset.COARSE_EDGE_MM + 1e-9)
+        assert np.hypot(*(s - marker)) >= lay["marker_radius"] + offset.MARK_CLEARANCE_MM
+        assert min(np.hypot(*(s - m)) for m in marks) >= offset.MARK_CLEARANCE_MM
+    d = [np.hypot(*(s - designated)) for s in spots]
+    assert d == sorted(d)
+    b.orient = 1

@@ -45,6 +45,8 @@ COARSE_SPOT_MM = {1: (8.0, 3.0), -1: (-8.0, 3.0)}   # first press of each orient
                              # mark (several mm off at large arm errors) still lands on the white coupon
 COARSE_RETRY_SPOT_MM = (0.0, 4.0)   # ... and where it is pressed again if its mark is not seen (the middle:
                              # 18 mm from the sides, 13 mm from the bottom, 11 mm from the marker's edge)
+COARSE_EDGE_MM = 8.0         # if both are taken by earlier marks: the free grid spot nearest them at least
+                             # this far inside the coupon's edges (and clear of the marker and every mark)
 SPOT_GRID_MM = 4.0           # later presses on this grid ...
 SPOT_EDGE_MM = 3.0           # ... this far inside the coupon's edges ...
 MARK_CLEARANCE_MM = 4.0      # ... and this far from every mark already there (and the printed marker's edge)
@@ -243,21 +245,42 @@ def far_offset_calibration(b: ProgramBase):
                 "change_mm": [change[1].tolist(), change[-1].tolist()]})
 
 
+def first_spots(b: ProgramBase, p, marks):
+    """Where an uncorrected first press may go, in order: the COARSE_SPOT_MM spot of this
+    orientation, the coupon's middle, then (when earlier marks -- the other orientation's, pressed
+    several mm from where they were aimed -- take both) the free grid spots at least
+    COARSE_EDGE_MM inside the coupon's edges, nearest the designated spot first."""
+    from ..station import coupon_layout_F
+
+    designated = p + np.asarray(COARSE_SPOT_MM[b.orient])
+    clear = lambda s: not marks or min(np.hypot(*(s - m)) for m in marks) >= MARK_CLEARANCE_MM
+    for spot in (designated, p + np.asarray(COARSE_RETRY_SPOT_MM)):
+        if clear(spot):
+            yield spot
+    c = b.coupon_F("centre")
+    inner = coupon_layout_F(b.panel)["half"] - COARSE_EDGE_MM
+    for spot in free_spots(b, marks, designated):
+        if np.max(np.abs(spot - c)) <= inner + 1e-9:
+            yield spot
+
+
 def first_mark(b: ProgramBase, p, marks):
-    """The first, uncorrected press of the current orientation (``coarse_mark``), from the
-    COARSE_SPOT_MM spot and, if its mark is not seen, once more from the coupon's middle.
-    Returns (spot, pixel) or raises the refusal."""
+    """The first, uncorrected press of the current orientation (``coarse_mark``), from the first
+    of ``first_spots`` and, if its mark is not seen, once more from the next. Returns (spot,
+    pixel) or raises the refusal."""
     orient = b.orient
     refused = ProgramError("offset calibration: no free spot for the first press")
-    for spot in (p + np.asarray(COARSE_SPOT_MM[orient]), p + np.asarray(COARSE_RETRY_SPOT_MM)):
-        if marks and min(np.hypot(*(spot - m)) for m in marks) < MARK_CLEARANCE_MM:
-            continue
+    tried = 0
+    for spot in first_spots(b, p, marks):
+        if tried == 2:
+            break
+        tried += 1
         try:
             rc = yield from coarse_mark(b, to_orient(b, spot, 1, orient))
             return spot, rc
         except ProgramError as e:    # landed off the white coupon (or on the marker): once more,
             refused = e              # from the coupon's middle -- a new press, never a guess
-            b.log(f"{e}: pressing again from the coupon's middle")
+            b.log(f"{e}: pressing again from another free spot")
     raise refused
 
 
