@@ -116,3 +116,24 @@ def test_hard_corner_seed21_at_6mm_every_hole_located_none_wrong(tmp_path):
     assert res["wrong_hole"] == 0
     assert (res["ok"], res["planned"]) == (2, 2), res["failure_reasons"]
     assert res["camera_error_mm"]["max"] <= 0.03      # the servo's accept tolerance, true
+
+
+DENSE40_FAST = ("camera: {name: camera, width: 916, height: 687, focal: !FocalLength {x: 2142.857, y: 2142.857}, "
+                "renderer_name: vtk}\nservo: {tolerance_mm: 0.025, accept_mm: 0.04}")
+
+
+def test_dense40_cell_5051_at_6mm_registers_its_sheared_photos_none_wrong(tmp_path):
+    """The dense40 capability study's cell 5051 (6.2 mm of arm error; `fast` camera), 2 holes:
+    before the scale-and-shear recovery every sub-area photo was refused for weak evidence (its
+    nine-point affine 1.8 % off in scale) and no hole was screwed (docs/sweep.md)."""
+    from cell import sweep
+    from cell.scenario import load_scenario
+
+    base = load_scenario("dense40", text=DENSE40_FAST)
+    cfg = sweep.population_configs(1, 5051, 8.0, (5.0, 2.0))[0]
+    res = sweep.run_config(base, cfg, tmp_path / cfg["name"], sweep.working_poses(base), sweep.base_arm_errors(base), 2)
+    assert res["error"] is None
+    assert res["wrong_hole"] == 0
+    assert (res["ok"], res["planned"]) == (2, 2), res["failure_reasons"]
+    log = (tmp_path / cfg["name"] / "log.jsonl").read_text()
+    assert "scale and shear free" in log and "accepted, scale" in log
