@@ -89,7 +89,7 @@ def widen(b: ProgramBase, dets, reg, camera_F_mm, bound_mm, limit_mm, correction
         n += 1
         b.notes.append(f"{what}registration refused ({first}); retried within {bound_mm:.2f} mm: "
                        + ("accepted" if not reg.refused else f"refused ({reg.reason})"))
-    if _scale_free_worth(reg):
+    if _scale_free_worth(reg, dets_w):
         holes = b.in_view(camera_F_mm, bound_mm * (1.0 + SCALE_FREE_MAX))
         shift = np.zeros(2) if correction is None else np.asarray(correction, float)
         pred = b.predicted_px(np.asarray(camera_F_mm) - shift, holes) - origin[None, :]
@@ -106,11 +106,13 @@ def widen(b: ProgramBase, dets, reg, camera_F_mm, bound_mm, limit_mm, correction
     return reg, bound_mm
 
 
-def _scale_free_worth(reg) -> bool:
+def _scale_free_worth(reg, dets) -> bool:
     """A refusal a wrong image scale or shear can explain: holes matched, but too many drawing
     holes in view undetected and detections on no hole (the edge of a constellation seen larger,
-    smaller or sheared); never an ambiguity or a size conflict, which more freedom cannot settle."""
-    return reg.refused and (reg.reason.startswith("weak evidence") or reg.reason.startswith("no consistent"))
+    smaller or sheared); never an ambiguity or a size conflict, which more freedom cannot settle,
+    nor a photo with fewer than three complete holes, which it cannot check (the sparse plate's)."""
+    return (reg.refused and (reg.reason.startswith("weak evidence") or reg.reason.startswith("no consistent"))
+            and sum(1 for d in dets if d.complete) >= 3)
 
 
 @dataclass
