@@ -31,16 +31,14 @@ CLAMP_SNUG_FRAC: float | None = 0.5
 
 def threshold_angle(curve: Curve, threshold_Nm: float) -> float:
     """Angle turned from the first sample to the last upward crossing of ``threshold_Nm`` before
-    the peak (interpolated between samples); the angle to the peak when the run never reached
-    the threshold (its shut-off torque is then outside the window anyway)."""
-    a, t = curve.angle_deg, curve.torque_Nm
+    the peak (``crossing``); the angle to the peak when the run never reached the threshold (its
+    shut-off torque is then outside the window anyway), 0 when it started above it."""
+    t = curve.torque_Nm
     k = int(np.argmax(t))
-    below = np.nonzero(t[: k + 1] < threshold_Nm)[0]
-    if t[k] < threshold_Nm or below.size == 0:
-        return float(a[k] - a[0]) if below.size else 0.0
-    i = int(below[-1])
-    f = (threshold_Nm - t[i]) / (t[i + 1] - t[i])
-    return float(a[i] + f * (a[i + 1] - a[i]) - a[0])
+    c = crossing(curve, threshold_Nm, k)
+    if c is not None:
+        return c[0]
+    return float(curve.angle_deg[k] - curve.angle_deg[0]) if t[k] < threshold_Nm else 0.0
 
 
 def crossing(curve: Curve, level_Nm: float, last: int) -> tuple[float, int] | None:

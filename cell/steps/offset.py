@@ -25,6 +25,8 @@ the precise step servoes the hole onto that pixel, and the offset move is the pu
 """
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from perception.marker import MarkerNotFoundError, find_new_dot
@@ -270,11 +272,7 @@ def first_mark(b: ProgramBase, p, marks):
     pixel) or raises the refusal."""
     orient = b.orient
     refused = ProgramError("offset calibration: no free spot for the first press")
-    tried = 0
-    for spot in first_spots(b, p, marks):
-        if tried == 2:
-            break
-        tried += 1
+    for spot in itertools.islice(first_spots(b, p, marks), 2):
         try:
             rc = yield from coarse_mark(b, to_orient(b, spot, 1, orient))
             return spot, rc

@@ -78,21 +78,23 @@ def widen(b: ProgramBase, dets, reg, camera_F_mm, bound_mm, limit_mm, correction
     origin = np.zeros(2) if window is None else np.asarray(window[:2], float)
     shape = (b.rows, b.cols) if window is None else tuple(window[2:])
     dets_w = dets if window is None else [_shifted(d, -origin) for d in dets]
+    shift = np.zeros(2) if correction is None else np.asarray(correction, float)
+
+    def drawing(reach_mm):       # the holes that may be in view and where the drawing puts them
+        holes = b.in_view(camera_F_mm, reach_mm)
+        return holes, b.predicted_px(np.asarray(camera_F_mm) - shift, holes) - origin[None, :]
+
     while _retry(reg, bound_mm) and n < MAX_WIDENINGS and bound_mm < limit_mm:
         first = reg.reason
         bound_mm = min(limit_mm, bound_mm * WIDEN_FACTOR)
-        holes = b.in_view(camera_F_mm, bound_mm)
-        shift = np.zeros(2) if correction is None else np.asarray(correction, float)
-        pred = b.predicted_px(np.asarray(camera_F_mm) - shift, holes) - origin[None, :]
+        holes, pred = drawing(bound_mm)
         reg = register_constellation(dets_w, holes, pred, b.mm_per_px_nominal, shape, max_offset_mm=bound_mm)
         yield from b.compute("register", b.lat.register_s)
         n += 1
         b.notes.append(f"{what}registration refused ({first}); retried within {bound_mm:.2f} mm: "
                        + ("accepted" if not reg.refused else f"refused ({reg.reason})"))
     if _scale_free_worth(reg, dets_w):
-        holes = b.in_view(camera_F_mm, bound_mm * (1.0 + SCALE_FREE_MAX))
-        shift = np.zeros(2) if correction is None else np.asarray(correction, float)
-        pred = b.predicted_px(np.asarray(camera_F_mm) - shift, holes) - origin[None, :]
+        holes, pred = drawing(bound_mm * (1.0 + SCALE_FREE_MAX))
         first = reg.reason
         reg = register_constellation(dets_w, holes, pred, b.mm_per_px_nominal, shape, max_offset_mm=bound_mm,
                                      max_scale=SCALE_FREE_MAX)
