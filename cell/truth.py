@@ -22,6 +22,7 @@ MARK_RADIUS_M = 0.4e-3       # a pressed bit leaves a 0.8 mm dark dot on the cou
 PROCESS_FAULTS = ("missing_screw", "already_filled", "worn_thread")
 CROSS_THREAD_OFFSET_PITCHES = 1.2   # injected cross-threading: the screw tip lands this far off
 PRESS_DEPTH_M = 0.5e-3       # slide within this of full stroke counts as pressing
+FACE_REACH_M = 3e-3          # an extended tip this far above a coupon's face still marks it
 
 
 @dataclass
@@ -35,9 +36,15 @@ class Coupon:
     surface_z: float
     far_centre_W: np.ndarray | None = None     # the plain far coupon (offset map), same size and height
 
-    def on_face(self, tip) -> bool:
-        """The bit tip rests on either coupon's face (a press there leaves a mark)."""
-        if abs(tip[2] - self.surface_z) >= 3e-3:
+    def on_face(self, tip, stroke_m: float = 0.030) -> bool:
+        """The bit tip rests on either coupon's face (a press there leaves a mark). ``tip`` is the
+        extended tip where the slide would put it with nothing in the way: up to FACE_REACH_M above
+        the face it still reaches it (as before), and *below* the face by up to the slide's stroke
+        the face stopped the bit on its way down -- it touched, harder. (Before, a tip more than
+        3 mm below counted as no contact: population cell 1125, whose frame estimate put the
+        coupon 3.5 mm low, pressed twice, left no mark and stopped: docs/sweep.md.)"""
+        dz = tip[2] - self.surface_z
+        if dz >= FACE_REACH_M or dz <= -stroke_m:
             return False
         centres = [self.centre_W] + ([] if self.far_centre_W is None else [self.far_centre_W])
         return any(np.all(np.abs(tip[:2] - c[:2]) <= self.half_size_m) for c in centres)
@@ -173,7 +180,7 @@ class BitTruth(LeafSystem):
             X = self.bit_axis_W(context)
             tip = X.translation()
             c = self._coupon
-            if c.on_face(tip):
+            if c.on_face(tip, self._stroke):
                 mark = landing_point(X, c.surface_z)
                 if st.pressing and st.marks:
                     st.marks[-1] = mark

@@ -44,3 +44,27 @@ def test_the_bit_truth_measures_the_error_where_the_axis_meets_the_face():
     # upright, the two rules agree
     bt.GetInputPort("driver_pose").FixValue(ctx, axis_pose(0.0, [0.02e-3, 0.0, 4e-3]))
     assert bt.GetOutputPort("lateral_error_mm").Eval(ctx)[0] == pytest.approx(0.02, rel=1e-9)
+
+
+@pytest.mark.parametrize("h_mm, marks", [(-3.5, True), (-12.0, True), (2.0, True), (3.5, False), (-31.0, False)])
+def test_a_coupon_press_marks_where_the_face_stops_the_bit(h_mm, marks):
+    """A press whose extended tip would stand h below the coupon's face met the face on its way
+    down (within the 30 mm stroke): a mark, where the axis meets the face (tilted 2 deg: h tan 2 deg
+    sideways). Above the face by more than the 3 mm reach: no contact, no mark (population cell 1125
+    pressed 3.5 mm low and was refused for want of a mark)."""
+    from pydrake.systems.analysis import Simulator
+
+    coupon = Coupon(np.array([1.0, 1.0, 0.0]), 0.018, np.array([1.01, 1.01, 0.0]), 0.003, 0.0)
+    bt = BitTruth({}, {}, {}, coupon, 0.03)
+    sim = Simulator(bt)
+    ctx = sim.get_mutable_context()
+    X = axis_pose(2.0, [1.0, 1.0, h_mm * 1e-3])
+    bt.GetInputPort("driver_pose").FixValue(ctx, X)
+    bt.GetInputPort("slide_position").FixValue(ctx, [0.03])
+    bt.GetInputPort("process_status").FixValue(ctx, object())
+    sim.AdvanceTo(0.025)
+    got = bt.GetOutputPort("marks").Eval(ctx)
+    assert len(got) == (1 if marks else 0)
+    if marks:
+        np.testing.assert_allclose(got[0], landing_point(X, 0.0), atol=1e-12)
+        assert np.hypot(got[0][0] - 1.0, got[0][1] - 1.0) == pytest.approx(abs(h_mm) * 1e-3 * math.tan(math.radians(2.0)), rel=1e-9)
