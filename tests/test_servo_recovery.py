@@ -137,3 +137,20 @@ def test_dense40_cell_5051_at_6mm_registers_its_sheared_photos_none_wrong(tmp_pa
     assert (res["ok"], res["planned"]) == (2, 2), res["failure_reasons"]
     log = (tmp_path / cfg["name"] / "log.jsonl").read_text()
     assert "scale and shear free" in log and "accepted, scale" in log
+
+
+def test_population_cell_1125_presses_its_coupon_below_the_expected_face(tmp_path):
+    """Population cell 1125 (6.3 mm of arm error, frame estimate 14.5 mm / 1.5 deg off; `fast`):
+    the frame estimate puts the coupon 3.5 mm low, so the extended tip would stand 3.5 mm below its
+    face; the simulated truth counted that as no contact, left no mark and the run stopped at the
+    offset calibration (docs/sweep.md). A face the bit meets on its way down is pressed: 1 hole."""
+    from cell import sweep
+    from cell.scenario import load_scenario
+
+    base = load_scenario("fast")
+    cfg = sweep.population_configs(1, 1125, 8.0, (5.0, 2.0))[0]
+    res = sweep.run_config(base, cfg, tmp_path / cfg["name"], sweep.working_poses(base), sweep.base_arm_errors(base), 1)
+    assert res["error"] is None, res["error"]
+    assert res["wrong_hole"] == 0
+    assert (res["ok"], res["planned"]) == (1, 1), res["failure_reasons"]
+    assert res["final_error_mm"]["max"] <= 0.05
