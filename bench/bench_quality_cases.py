@@ -216,6 +216,8 @@ def main(argv=None):
     ap.add_argument("--baselines", action="store_true", help="also a markdown table with the cached baselines")
     ap.add_argument("--clamp-snug", type=snug_arg, default=-1.0, metavar="FRAC|none",
                     help="the clamp angle's snug torque / median shut-off (default conformal.CLAMP_SNUG_FRAC)")
+    ap.add_argument("--expected", action="store_true",
+                    help="also the leave-one-out expected false-reject rate of each case beside the measured one")
     ap.add_argument("--clamp-tail", type=float, default=None, metavar="W",
                     help="tail weight of the clamp-angle window (default: as the angle window's)")
     a = ap.parse_args(argv)
@@ -223,7 +225,28 @@ def main(argv=None):
     names = a.family or ["cs351-json", "cs351-csv", "vdi2230", "forming"]
     if a.build:
         build(names, a.repeats)
-    table(load(names, a.repeats), baselines=a.baselines)
+    cases = load(names, a.repeats)
+    table(cases, baselines=a.baselines)
+    if a.expected:
+        expected_table(cases)
+
+
+def expected_table(cases):
+    """quality/expected_rejects.py's estimate at teaching time against the false rejects measured
+    on each case's fresh good test runs (mean over the cases of a family and protocol)."""
+    from quality.expected_rejects import expected_false_reject
+
+    rows = {}
+    for c in cases:
+        fr, k, n = expected_false_reject(c["ts"].acceptance)
+        r, _ = judge(c)
+        rows.setdefault((c["fam"], c["good_only"]), []).append((fr, r["false_reject"], c["ts"].acceptance["n"]))
+    print("\n| family | teaching | good runs taught | expected false rejects (leave-one-out) | measured on fresh good runs |"
+          "\n|---|---|---|---|---|")
+    for (fam, g), v in rows.items():
+        e = sum(x[0] for x in v) / len(v)
+        m = sum(x[1] for x in v) / len(v)
+        print(f"| {fam} | {'good-only' if g else 'labelled'} | {v[0][2]} | {100 * e:.1f} % | {100 * m:.1f} % |")
 
 
 if __name__ == "__main__":

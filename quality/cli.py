@@ -13,6 +13,7 @@ from models.errors import InputError
 
 from .conformal import DEFAULT_ALPHA, n_tests
 from .edges import side_exact
+from .expected_rejects import sentence
 from .readers import load_curves
 from .templates import TemplateSet, calibrate_acceptance, fit_templates
 from .verdict import classify_curve, evaluate, teaching_label
@@ -119,6 +120,7 @@ def _fit(args) -> int:
         print(f"note: {n} good runs are too few for alpha {args.alpha:g} with {m} test(s) "
               f"(need {need}{' on each side of every window' if per_side else ''}); "
               f"the limits are the largest taught deviations and their fitted tail")
+    print(sentence(ts.acceptance))
     return 0
 
 
