@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
+from planning import layout_large as LL  # noqa: E402
 from planning.job import DEFAULT_FOV_MM  # noqa: E402
 from planning.panel_generators import clustered_panel, radar_panel, uniform_panel  # noqa: E402
 from planning.sequence import row_by_row  # noqa: E402
@@ -65,23 +66,36 @@ def bench_layout(n, kinds, seeds, rows):
     print(f"\nPhoto layout, {n} holes, FOV {DEFAULT_FOV_MM[0]:.1f} x {DEFAULT_FOV_MM[1]:.1f} mm, margin 1 mm "
           f"(CPU s = this process, all threads; wall s on the shared machine)")
     print(f"{'panel':>10} {'seed':>4} {'plate mm':>11} {'photos':>6} {'bound':>5} {'gap %':>6} {'CPU s':>6} {'wall s':>6} "
-          f"{'grid':>5} {'greedy':>6} {'ILP/grid':>8} {'ILP/greedy':>10}  groups")
+          f"{'grid':>5} {'greedy':>6} {'ILP/grid':>8} {'ILP/greedy':>10} {'before':>6} {'gap %':>6} {'CPU s':>7}  groups "
+          f"(before: the last release's tiles, every candidate)")
     for kind in kinds:
         for seed in seeds:
             p = layout_panel(kind, n, seed)
             t = _clock()
             lay = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "ilp")
             cpu, wall = _since(t)
+            # the baseline in the same run: the last release's large-group path (every candidate in
+            # the tile ILPs, tiles of 800 then 1500 holes)
+            keep = LL.RESTRICT_TO_LP_SUPPORT, LL.TILE_PORTFOLIO
+            LL.RESTRICT_TO_LP_SUPPORT, LL.TILE_PORTFOLIO = False, (1500,)
+            try:
+                t = _clock()
+                old = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "ilp")
+                cpu_old, _ = _since(t)
+            finally:
+                LL.RESTRICT_TO_LP_SUPPORT, LL.TILE_PORTFOLIO = keep
             grid = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "grid")
             greedy = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "greedy")
             row = {"panel": kind, "seed": seed, "holes": len(p.holes), "plate_mm": [p.width_mm, p.height_mm],
                    "photos": lay.n_photos, "lower_bound": lay.lower_bound, "gap": lay.gap, "cpu_s": cpu,
                    "wall_s": wall, "grid_photos": grid.n_photos, "greedy_photos": greedy.n_photos,
-                   "solver": lay.info.get("solver", "")}
+                   "solver": lay.info.get("solver", ""), "previous_photos": old.n_photos, "previous_gap": old.gap,
+                   "previous_cpu_s": cpu_old}
             rows.append(row)
             print(f"{kind:>10} {seed:>4} {p.width_mm:>5.0f}x{p.height_mm:<5.0f} {lay.n_photos:>6} {lay.lower_bound:>5} "
                   f"{100 * lay.gap:>6.2f} {cpu:>6.2f} {wall:>6.2f} {grid.n_photos:>5} {greedy.n_photos:>6} "
-                  f"{lay.n_photos / grid.n_photos:>8.3f} {lay.n_photos / greedy.n_photos:>10.3f}  {row['solver']}",
+                  f"{lay.n_photos / grid.n_photos:>8.3f} {lay.n_photos / greedy.n_photos:>10.3f} "
+                  f"{old.n_photos:>6} {100 * old.gap:>6.2f} {cpu_old:>7.2f}  {row['solver']}",
                   flush=True)
 
 
@@ -260,7 +274,9 @@ def main(argv=None):
             bench_memory({"layout": (500, 2000), "tour": (1000, 4000)}, result["memory"])
     else:
         if "layout" in parts:
-            bench_layout(5000, ("radar",), (0, 1, 2, 3, 4), result["layout"])   # 3, 4: held out (choices made on 0-2)
+            # tile sizes chosen on seeds 0-2; 3, 4 held out before the LP-support restriction (and looked
+            # at while it was built); 5-14 held out from it (8, 9 looked at for the portfolio's length)
+            bench_layout(5000, ("radar",), tuple(range(15)), result["layout"])
             bench_layout(2000, ("clustered", "uniform"), (0,), result["layout"])
         if "tour" in parts:
             bench_tour(10000, (0,), lkh_mode, result["tour"])

@@ -16,8 +16,19 @@ LNS_PASSES = 2               # re-optimisation sweeps over a large group (two ti
 TILE_NODE_LIMIT = 100        # nodes per tile ILP (no optimality is claimed for a large group)
 TILE_REL_GAP = 0.01          # a tile ILP stops within 1 % of its own bound
 TILE_MAX_NONZEROS = 40_000   # a tile ILP above this many matrix entries is halved (radar tiles: <= 25,047)
-TILE_PORTFOLIO = (1500,)     # further tile sizes tried while the gap is above TARGET_GAP
+SUPPORT_MAX_NONZEROS = 8_000  # ... the same for tiles restricted to the LP support, which are harder per entry:
+                             # the smallest cap that lost no photo on radar seeds 0-2 (4,000 / 6,000 lost 2 / 1;
+                             # on the clustered 2,000-hole panel 40,000 took 39 CPU s, 8,000 44 s, 4,000 2.7 s)
+TILE_PORTFOLIO = (1000,)     # further tile sizes tried while the gap is above TARGET_GAP
 TARGET_GAP = 0.01            # stop trying tile sizes at this gap (photos - bound) / photos
+RESTRICT_TO_LP_SUPPORT = True   # tiles choose among the candidates the LP relaxation uses
+SUPPORT_X = 1e-6             # ... those with x above this
+# TILE_HOLES 800 and the portfolio's order were chosen on radar seeds 0-2 with the LP-support
+# restriction (each size alone, gap %: 800 0.91/0.00/0.29, 1000 1.21/0.27/0.00, 1500 2.10/0.27/0.00,
+# 1200 2.10/1.34/0.00: ordered by the mean); its length on the clustered and uniform 2,000-hole
+# panels, whose weak LP bound is never within 1 %, so every size runs: four sizes cost 231 / 387
+# CPU s there (two: see docs/planning.md), and 1500-hole tiles 42 s on one radar plate. Reported
+# on radar seeds 3-14 in docs/planning.md. Before: (1500,) without the restriction.
 
 
 def _lp(A):
@@ -49,7 +60,19 @@ def _tiles(pts, holes_per_tile, offset=0.0):
     return ij[:, 1] * ncol + col
 
 
-def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_gap=None):
+def lp_support(Ar, x):
+    """Rows (candidates) the LP relaxation uses (x > 0), plus every candidate of a hole no used
+    one covers (none, with an exact LP: every hole has sum x >= 1)."""
+    keep = x > SUPPORT_X
+    Ac = Ar.tocsc()
+    covered = np.zeros(Ar.shape[1], dtype=bool)
+    covered[Ar[np.flatnonzero(keep)].indices] = True
+    for j in np.flatnonzero(~covered):
+        keep[Ac.indices[Ac.indptr[j]:Ac.indptr[j + 1]]] = True
+    return np.flatnonzero(keep)
+
+
+def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_gap=None, restrict=None):
     """Cover a group too large for one ILP; returns (chosen rows of A, certified LP bound).
 
     1. LP relaxation: its certified bound, and every candidate at x = 1 is taken.
@@ -61,23 +84,33 @@ def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_ga
     best cover is kept) until the gap to the bound is at most ``target_gap`` (``TARGET_GAP``):
     where tile borders fall changes the cover by a few per cent, and a second tiling is cheap
     beside the first. The stop reads the gap, never the clock. All steps are deterministic work;
-    no optimality claim beyond the bound."""
+    no optimality claim beyond the bound.
+
+    ``restrict`` (default ``RESTRICT_TO_LP_SUPPORT``): steps 2-3 choose only among the candidates
+    the LP uses (``lp_support``): on the radar plates the LP is nearly integral (seed 1: the whole
+    ILP's optimum equals the LP bound), and its support is a third to a half of the candidates, so
+    each tile ILP is smaller and steered where the optimum lies (measured in docs/planning.md)."""
     m, n = A.shape
-    Ar, Ac = A.tocsr(), A.tocsc()
+    Ar = A.tocsr()
     lb, x = _lp(Ar)
+    rows = lp_support(Ar, x) if (RESTRICT_TO_LP_SUPPORT if restrict is None else restrict) else np.arange(m)
+    Ar_s = Ar[rows].tocsr()
+    Ac_s = Ar_s.tocsc()
+    cen_s = np.asarray(centres, float)[rows]
     sizes = [int(window)] + [int(t) for t in (TILE_PORTFOLIO if tile_sizes is None else tile_sizes) if int(t) != int(window)]
     target = TARGET_GAP if target_gap is None else float(target_gap)
     best = None
     for size in sizes:
-        out = _tile_and_reoptimise(Ar, Ac, centres, xy, x, size, nodes)
+        out = _tile_and_reoptimise(Ar_s, Ac_s, cen_s, xy, x[rows], size, nodes,
+                                   SUPPORT_MAX_NONZEROS if len(rows) < m else TILE_MAX_NONZEROS)
         if best is None or len(out) < len(best):
             best = out
         if (len(best) - lb) <= target * len(best):
             break
-    return best, min(lb, len(best))
+    return rows[best], min(lb, len(best))
 
 
-def _tile_and_reoptimise(Ar, Ac, centres, xy, x, window, nodes):
+def _tile_and_reoptimise(Ar, Ac, centres, xy, x, window, nodes, max_nonzeros=None):
     """Steps 2-3 of ``_large_group_cover`` for one tile size, from the LP's x = 1 candidates."""
     m, n = Ar.shape
     count = np.zeros(n, dtype=np.int64)
@@ -91,7 +124,7 @@ def _tile_and_reoptimise(Ar, Ac, centres, xy, x, window, nodes):
     def solve(holes):
         sub = Ac[:, holes].tocsr()
         cand = np.flatnonzero(np.diff(sub.indptr) > 0)
-        if sub.nnz > TILE_MAX_NONZEROS and len(holes) > 1:
+        if sub.nnz > (TILE_MAX_NONZEROS if max_nonzeros is None else max_nonzeros) and len(holes) > 1:
             # bounded work: HiGHS's root (LP, cuts, heuristics) is not bounded by the node budget
             # nor by its simplex iteration limit, so a tile too dense for it is halved in space
             # (the longer side at its median hole) and the halves are solved one after the other

@@ -32,6 +32,7 @@ def test_dense_tiles_are_halved_below_the_nonzero_cap(monkeypatch):
     cap = max(200, A.nnz // 12)             # far below one tile of the whole group
     monkeypatch.setattr(LL, "_ilp_group", spy)
     monkeypatch.setattr(LL, "TILE_MAX_NONZEROS", cap)
+    monkeypatch.setattr(LL, "SUPPORT_MAX_NONZEROS", cap)      # the cap of tiles restricted to the LP's support
     chosen, lb = LL._large_group_cover(A, cen, xy, 200, 50, tile_sizes=())
     assert seen and max(seen) <= cap         # every ILP handed to HiGHS is within the cap ...
     assert _covers_all(A, chosen)            # ... and the halves still cover every hole
@@ -45,3 +46,20 @@ def test_portfolio_is_never_worse_than_its_first_tiling():
     many, lb2 = LL._large_group_cover(A, cen, xy, 300, 50, tile_sizes=(150, 500), target_gap=0.0)
     assert lb1 == lb2 <= len(many) <= len(one)
     assert _covers_all(A, one) and _covers_all(A, many)
+
+
+def test_lp_support_covers_every_hole_and_the_restricted_cover_is_valid():
+    xy, cen, A = _instance(radar_panel(700, seed=5))
+    lb, x = LL._lp(A)
+    rows = LL.lp_support(A, x)
+    assert _covers_all(A, rows) and len(rows) < A.shape[0]       # a subset, still a cover
+    # a hole whose candidates the LP left at 0 (an inexact solve) gets all its candidates back
+    j = 0
+    cand_j = A.tocsc()[:, j].nonzero()[0]
+    x2 = x.copy()
+    x2[cand_j] = 0.0
+    rows2 = LL.lp_support(A, x2)
+    assert set(cand_j) <= set(rows2) and _covers_all(A, rows2)
+    chosen, lb2 = LL._large_group_cover(A, cen, xy, 300, 50)
+    assert lb2 == lb <= len(chosen) and _covers_all(A, chosen)
+    assert set(chosen) <= set(rows)                                # chosen among the LP's candidates
