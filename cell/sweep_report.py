@@ -170,7 +170,7 @@ def format_table(agg: dict) -> str:
                      f"{r['wrong_hole']:>5} {fr['mean'] if fr.get('n') else float('nan'):>8.3f} {r['sim_time_s']:>6.0f} {r['wall_time_s']:>6.0f}  {why}")
     t = agg["totals"]
     ci = t.get("success_ci95")
-    ci = f" (95% CI {100 * ci[0]:.0f}-{100 * ci[1]:.0f}%)" if ci else ""
+    ci = f" (95% CI {100 * ci[0]:.1f}-{100 * ci[1]:.1f}%)" if ci else ""      # one decimal: 99.5 is not 100
     lines.append(f"total: {t['ok']}/{t['planned']} holes ok{ci} over {t['configs']} configs, "
                  f"{t['wrong_hole']} screws into a wrong hole, {t['configs_stopped_early']} runs stopped early")
     pop = agg.get("population")
