@@ -226,21 +226,24 @@ def main(argv=None):
     if a.build:
         build(names, a.repeats)
     cases = load(names, a.repeats)
-    table(cases, baselines=a.baselines)
+    scored = table(cases, baselines=a.baselines)
     if a.expected:
-        expected_table(cases)
+        expected_table(cases, scored)
 
 
-def expected_table(cases):
+def expected_table(cases, scored):
     """quality/expected_rejects.py's estimate at teaching time against the false rejects measured
-    on each case's fresh good test runs (mean over the cases of a family and protocol)."""
+    on each case's fresh good test runs (mean over the cases of a family and protocol); ``scored``:
+    ``table``'s verdict scores, per (family, protocol) in case order."""
     from quality.expected_rejects import expected_false_reject
 
-    rows = {}
+    rows, seen = {}, {}
     for c in cases:
+        key = (c["fam"], c["good_only"])
+        r = scored[key][seen.setdefault(key, 0)]
+        seen[key] += 1
         fr, k, n = expected_false_reject(c["ts"].acceptance)
-        r, _ = judge(c)
-        rows.setdefault((c["fam"], c["good_only"]), []).append((fr, r["false_reject"], c["ts"].acceptance["n"]))
+        rows.setdefault(key, []).append((fr, r["false_reject"], c["ts"].acceptance["n"]))
     print("\n| family | teaching | good runs taught | expected false rejects (leave-one-out) | measured on fresh good runs |"
           "\n|---|---|---|---|---|")
     for (fam, g), v in rows.items():

@@ -16,6 +16,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import EventStatus, LeafSystem
 
+from models.end_effector import SLIDE_STROKE
 from quality.process_model import ScrewCase
 
 MARK_RADIUS_M = 0.4e-3       # a pressed bit leaves a 0.8 mm dark dot on the coupon
@@ -36,7 +37,7 @@ class Coupon:
     surface_z: float
     far_centre_W: np.ndarray | None = None     # the plain far coupon (offset map), same size and height
 
-    def on_face(self, tip, stroke_m: float = 0.030) -> bool:
+    def on_face(self, tip, stroke_m: float = SLIDE_STROKE) -> bool:
         """The bit tip rests on either coupon's face (a press there leaves a mark). ``tip`` is the
         extended tip where the slide would put it with nothing in the way: up to FACE_REACH_M above
         the face it still reaches it (as before), and *below* the face by up to the slide's stroke

@@ -72,7 +72,7 @@ def lp_support(Ar, x):
     return np.flatnonzero(keep)
 
 
-def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_gap=None, restrict=None):
+def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_gap=None):
     """Cover a group too large for one ILP; returns (chosen rows of A, certified LP bound).
 
     1. LP relaxation: its certified bound, and every candidate at x = 1 is taken.
@@ -86,14 +86,14 @@ def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_ga
     beside the first. The stop reads the gap, never the clock. All steps are deterministic work;
     no optimality claim beyond the bound.
 
-    ``restrict`` (default ``RESTRICT_TO_LP_SUPPORT``): steps 2-3 choose only among the candidates
+    With ``RESTRICT_TO_LP_SUPPORT``, steps 2-3 choose only among the candidates
     the LP uses (``lp_support``): on the radar plates the LP is nearly integral (seed 1: the whole
     ILP's optimum equals the LP bound), and its support is a third to a half of the candidates, so
     each tile ILP is smaller and steered where the optimum lies (measured in docs/planning.md)."""
     m, n = A.shape
     Ar = A.tocsr()
     lb, x = _lp(Ar)
-    rows = lp_support(Ar, x) if (RESTRICT_TO_LP_SUPPORT if restrict is None else restrict) else np.arange(m)
+    rows = lp_support(Ar, x) if RESTRICT_TO_LP_SUPPORT else np.arange(m)
     Ar_s = Ar[rows].tocsr()
     Ac_s = Ar_s.tocsc()
     cen_s = np.asarray(centres, float)[rows]

@@ -21,6 +21,8 @@ import math
 
 import numpy as np
 
+from models.intervals import wilson_interval
+
 from . import conformal, edges
 
 # at most this many runs are left out in turn (evenly spread over the taught ones): each is a fresh
@@ -77,23 +79,12 @@ def expected_false_reject(acc: dict, alpha: float | None = None) -> tuple[float,
     return k / len(left_out), k, len(left_out)
 
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson 95 % interval of a rate k / n."""
-    if n <= 0:
-        return math.nan, math.nan
-    p = k / n
-    den = 1.0 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return max(0.0, mid - half), min(1.0, mid + half)
-
-
 def sentence(acc: dict) -> str:
     """What ``quality fit`` prints about it."""
     fr, k, n = expected_false_reject(acc)
     if not math.isfinite(fr):
         return "expected false rejects: too few good runs to estimate"
-    lo, hi = wilson(k, n)
+    lo, hi = wilson_interval(k, n)
     m = int(acc["n"])
     return (f"expected false rejects of good runs: {100 * fr:.1f} % ({k} of {n} taught good runs left out in turn fall "
             f"outside the region their {m - 1} companions give; 95 % interval {100 * lo:.1f}-{100 * hi:.1f} %)")

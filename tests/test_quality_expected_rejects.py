@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from quality import conformal
-from quality.expected_rejects import expected_false_reject, outside, sentence, wilson
+from models.intervals import wilson_interval as wilson
+from quality.expected_rejects import expected_false_reject, outside, sentence
 
 
 def taught(rng, n):
