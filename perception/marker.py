@@ -95,6 +95,34 @@ def find_dot_center(image, radius_px: float, search=None):
     return cr + r0, cc_ + c0
 
 
+def old_dot_near(before, rc, radius_px: float, within_px: float, min_contrast: float = 0.3) -> float | None:
+    """Distance (px) from ``rc`` to the nearest dark dot already in ``before`` within ``within_px``,
+    or None. Why: a new mark pressed next to an old one is found by the difference of the two
+    frames, but its sub-pixel centre is measured on the after frame, where the old dot is just as
+    dark: the centroid's window then holds both, or locks onto the old one (cell 1021: 0.53 mm).
+    Such a measurement is a locator, not a reading. Same darkening measure as ``find_new_dot``."""
+    import cv2
+
+    b = to_grey(before).astype(np.float32)
+    k = max(3, int(2 * radius_px) | 1)
+    bg = np.maximum(cv2.blur(b, (4 * k + 1, 4 * k + 1)), 1e-3)
+    dark = cv2.blur((bg - b) / bg, (k, k))
+    rr, cc = np.ogrid[0:dark.shape[0], 0:dark.shape[1]]
+    d = np.hypot(rr - float(rc[0]), cc - float(rc[1]))
+    near = (d <= within_px) & (dark >= min_contrast)
+    return float(d[near].min()) if near.any() else None
+
+
+def new_dot_center(before, after, radius_px: float, search):
+    """Sub-pixel centre of the dot that is new in ``after``, measured on after / before, where
+    every dot already there cancels (bright), so an old dot beside it cannot take the centroid.
+    Where the two overlap the new dot's coverage is lost too, so it is still a locator there."""
+    a = to_grey(after).astype(np.float32)
+    b = np.maximum(to_grey(before).astype(np.float32), 1.0)
+    ratio = np.clip(a / b, 0.0, 1.0) * 255.0
+    return find_dot_center(ratio, radius_px, search)
+
+
 def find_new_dot(before, after, radius_px: float, min_contrast: float = 0.3, margin_px: float = 0.0):
     """(row, col) of the one dark dot of about ``radius_px`` that is in ``after`` but not in
     ``before`` (two frames from the same camera pose, before and after a press): the marks

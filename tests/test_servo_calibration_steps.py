@@ -21,7 +21,7 @@ from pydrake.math import RigidTransform
 
 from cell.steps import framing, offset
 from cell.steps.base import ProgramError
-from perception.marker import MarkerNotFoundError, find_dot_center, find_new_dot
+from perception.marker import MarkerNotFoundError, find_dot_center, find_new_dot, new_dot_center, old_dot_near
 from step_helpers import COLS, ROWS, drive, fast_program
 
 
@@ -175,6 +175,30 @@ def test_a_mark_far_off_centre_is_the_one_new_dot_and_never_an_old_one():
         find_new_dot(before, _frame(old + [new, (100.0, 700.0)], rng), r)          # two new
 
 
+def test_a_first_mark_beside_an_old_one_is_flagged_and_measured_on_the_new_darkening():
+    """Cell 1021 (population, fast camera): the half-turned first press landed 0.53 mm from the
+    other orientation's mark; the centroid on the after frame took the old mark, and the driver
+    pixel came out 0.14 mm off. Expectation: the true centres drawn into the frames."""
+    rng = np.random.default_rng(5)
+    r = 5.7
+    centre = ((ROWS - 1) / 2, (COLS - 1) / 2)
+    old = [(centre[0] + 1.5, centre[1] + 7.4), (centre[0] - 114.0, centre[1])]      # 0.53 mm, 8 mm
+    new = centre
+    before, after = _frame(old, rng), _frame(old + [new], rng, shift=(0.05, -0.05))
+    rc0 = find_new_dot(before, after, r)
+    half = 3 * r + 6
+    naive = find_dot_center(after, r, (rc0[0], rc0[1], half))
+    assert np.hypot(naive[0] - new[0], naive[1] - new[1]) > 2.0          # the old way: off by pixels
+    d = old_dot_near(before, rc0, r, np.sqrt(2) * half + 2.6 * r + 3)
+    assert d is not None and d < 12.0                                     # flagged: the old one is there
+    rc = new_dot_center(before, after, r, (rc0[0], rc0[1], half))
+    assert np.hypot(rc[0] - new[0], rc[1] - new[1]) < np.hypot(naive[0] - new[0], naive[1] - new[1])
+    # marks at the designed clearance (4 mm = 57 px) are not flagged, and a lone dot is measured as before
+    far = [(centre[0], centre[1] - 57.0 - 2.6 * r - 3 - np.sqrt(2) * half - 1), (centre[0] + 114.0, centre[1])]
+    b2, a2 = _frame(far, rng), _frame(far + [new], rng)
+    assert old_dot_near(b2, find_new_dot(b2, a2, r), r, np.sqrt(2) * half + 2.6 * r + 3) is None
+
+
 # ---------------------------------------------------------------------------- offset check
 def fake_presses(b, monkeypatch, r0, E, sigma, rng):
     """The driver lands at r0 - (I + E) c (+ scatter) from the servo pixel for a commanded
@@ -186,7 +210,7 @@ def fake_presses(b, monkeypatch, r0, E, sigma, rng):
 
     def coarse_mark(b, spot):
         last["miss"] = land(np.zeros(2))
-        return last["miss"]
+        return last["miss"], False
         yield
 
     def press_mark(b, spot, correction):

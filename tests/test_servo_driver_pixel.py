@@ -39,7 +39,7 @@ def fake_pure_presses(b, monkeypatch, u_px, sigma_px, rng):
 
     def coarse_mark(b, spot):
         yield from press(b, spot, np.zeros(2))
-        return last["px"]
+        return last["px"], False
 
     def photo(label="", roi=None):
         return None

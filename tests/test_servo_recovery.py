@@ -154,3 +154,25 @@ def test_population_cell_1125_presses_its_coupon_below_the_expected_face(tmp_pat
     assert res["wrong_hole"] == 0
     assert (res["ok"], res["planned"]) == (1, 1), res["failure_reasons"]
     assert res["final_error_mm"]["max"] <= 0.05
+
+
+def test_population_cell_1021_first_half_turned_mark_beside_an_old_one_is_only_a_seed(tmp_path):
+    """Population cell 1021 (7.0 mm of arm error; `fast`): the half-turned first press landed
+    0.3-0.5 mm from a mark of the other orientation; its centroid took the old mark, the driver
+    pixel came out 2 px (0.14 mm) off, and the half-turned hole P305 was screwed 0.100 mm off
+    (docs/sweep.md). The mark is now flagged and only places the next press: 2 holes."""
+    import json
+
+    from cell import sweep
+    from cell.scenario import load_scenario
+
+    base = load_scenario("fast")
+    cfg = sweep.population_configs(1, 1021, 8.0, (5.0, 2.0))[0]
+    out = tmp_path / cfg["name"]
+    res = sweep.run_config(base, cfg, out, sweep.working_poses(base), sweep.base_arm_errors(base), 2)
+    assert res["error"] is None, res["error"]
+    assert res["wrong_hole"] == 0 and (res["ok"], res["planned"]) == (2, 2), res["failure_reasons"]
+    ver = json.loads((out / "report.json").read_text())["calibration"]["offset"]["verification"]
+    assert ver["coarse_seed_only"] == [False, True]
+    assert ver["check_mm"] < 0.05                     # 0.171 mm with the old mark in the mean
+    assert res["final_error_mm"]["max"] <= 0.05       # P305: 0.100 mm before

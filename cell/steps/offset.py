@@ -29,7 +29,7 @@ import itertools
 
 import numpy as np
 
-from perception.marker import MarkerNotFoundError, find_new_dot
+from perception.marker import MarkerNotFoundError, find_new_dot, new_dot_center, old_dot_near
 from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
@@ -107,7 +107,10 @@ def coarse_mark(b: ProgramBase, spot):
     """The first press of an orientation, uncorrected: its mark lands within the tool's build
     tolerance and the J6 half-turn residual, several mm at large arm errors, so it is looked for in
     the whole frame as the one dark dot that was not there before the press (``find_new_dot``:
-    earlier marks cancel, two new dots are refused). Returns its pixel."""
+    earlier marks cancel, two new dots are refused). Returns (pixel, seed_only): ``seed_only``
+    when an old mark lies within reach of the centroid's window (``old_dot_near``), where the
+    pixel is measured on after / before and serves only to place the next press (cell 1021: the
+    other orientation's mark 0.5 mm away took the centroid, and the driver pixel was 0.14 mm off)."""
     q_c = yield from b.camera_q(spot)
     yield Move(q_c, label="offset")
     before = yield from b.photo("offset (before the press)")
@@ -118,8 +121,19 @@ def coarse_mark(b: ProgramBase, spot):
         rc0 = find_new_dot(before, after, r)
     except MarkerNotFoundError as e:
         raise ProgramError(f"offset calibration: no dark {MARK_DISC_MM} mm disc found in the frame ({e})") from None
-    rc = yield from b.find_dot(after, MARK_DISC_MM, "offset calibration", search=(rc0[0], rc0[1], 3.0 * r + 6.0))
-    return rc
+    half = 3.0 * r + 6.0
+    near = old_dot_near(before, rc0, r, np.sqrt(2.0) * half + 2.6 * r + 3.0)
+    if near is None:
+        rc = yield from b.find_dot(after, MARK_DISC_MM, "offset calibration", search=(rc0[0], rc0[1], half))
+        return rc, False
+    try:
+        rc = new_dot_center(before, after, r, (rc0[0], rc0[1], half))
+    except MarkerNotFoundError:
+        rc = rc0
+    yield from b.compute("marker", b.lat.marker(b.rows * b.cols))
+    b.log(f"offset calibration: the first mark lies {near * b.mm_per_px_nominal:.2f} mm from an old one: "
+          "it only places the next press")
+    return rc, True
 
 
 def press_and_look(b: ProgramBase, aim, correction, expect_px):
@@ -157,7 +171,7 @@ def offset_calibration(b: ProgramBase):
         # spots and marks are kept as the calibrated camera measures them (the coupon's own
         # frame); the half-turned camera sees them the half-turn residual apart (``to_orient``)
         try:
-            spot, rc = yield from first_mark(b, p, marks)
+            spot, rc, _ = yield from first_mark(b, p, marks)      # the coarse mark only seeds here anyway
         except ProgramError:
             b.orient = 1
             raise
@@ -269,13 +283,13 @@ def first_spots(b: ProgramBase, p, marks):
 def first_mark(b: ProgramBase, p, marks):
     """The first, uncorrected press of the current orientation (``coarse_mark``), from the first
     of ``first_spots`` and, if its mark is not seen, once more from the next. Returns (spot,
-    pixel) or raises the refusal."""
+    pixel, seed_only) or raises the refusal."""
     orient = b.orient
     refused = ProgramError("offset calibration: no free spot for the first press")
     for spot in itertools.islice(first_spots(b, p, marks), 2):
         try:
-            rc = yield from coarse_mark(b, to_orient(b, spot, 1, orient))
-            return spot, rc
+            rc, seed_only = yield from coarse_mark(b, to_orient(b, spot, 1, orient))
+            return spot, rc, seed_only
         except ProgramError as e:    # landed off the white coupon (or on the marker): once more,
             refused = e              # from the coupon's middle -- a new press, never a guess
             b.log(f"{e}: pressing again from another free spot")
@@ -292,8 +306,9 @@ def driver_pixel_calibration(b: ProgramBase):
     step then servoes the hole onto this pixel (``driver_aim_mm``) and the offset move is the
     pure half turn.
 
-    Every press is alike (none is corrected), so the pixel is the mean of all of them; the first
-    is looked for in the whole frame (``coarse_mark``), the later ones within
+    Every press is alike (none is corrected), so the pixel is the mean of all of them -- but the
+    first when it is ``seed_only`` (an old mark beside it: its pixel only places the next press);
+    the first is looked for in the whole frame (``coarse_mark``), the later ones within
     OFFSET_FINE_SEARCH_MM of the estimate so far, each pressed where its mark lands on a free
     coupon spot. Verified as the correction is: after OFFSET_PRESSES presses the last one must
     land within ``check_tolerance_mm`` of the mean of the earlier ones, else more presses up to
@@ -301,22 +316,24 @@ def driver_pixel_calibration(b: ProgramBase):
     (row, col)}, ``offset_mm`` / ``offset_flipped_mm`` (the pixel as the equivalent correction, for
     the report) and ``offset_check_mm``."""
     p = b.coupon_F("press")
-    marks, checks, extra, coarse_mm, tol = [], [], 0, [], None
+    marks, checks, extra, coarse_mm, tol, seeds_only = [], [], 0, [], None, []
     b.k.driver_px = {}
     for orient in (1, -1):
         b.orient = orient
         try:
-            spot, rc = yield from first_mark(b, p, marks)
+            spot, rc, seed_only = yield from first_mark(b, p, marks)
         except ProgramError:
             b.orient = 1
             raise
-        pixels = [np.asarray(rc, float)]
+        seed = np.asarray(rc, float)
+        pixels = [] if seed_only else [seed]
+        seeds_only.append(bool(seed_only))
         r = b.eq10(rc)                       # the mark's {F} position from the camera's aim point
         marks.append(spot + r)
         coarse_mm.append(float(np.hypot(*r)))
         miss_last = None
         for k in range(1, OFFSET_MAX_PRESSES):
-            u = np.mean(pixels, axis=0)
+            u = np.mean(pixels, axis=0) if pixels else seed
             r = b.eq10(u)
             free = free_spots(b, marks, spot + r)
             if not len(free):
@@ -348,5 +365,6 @@ def driver_pixel_calibration(b: ProgramBase):
     if extra:
         b.log(f"offset calibration: {extra} more press(es) to verify the driver pixel within {tol:.3f} mm")
     yield Emit({"type": "offset_check", "check_mm": b.k.offset_check_mm, "tolerance_mm": tol, "extra_presses": extra,
-                "coarse_mm": coarse_mm, "driver_px": {str(o): list(v) for o, v in b.k.driver_px.items()}})
+                "coarse_mm": coarse_mm, "coarse_seed_only": seeds_only,
+                "driver_px": {str(o): list(v) for o, v in b.k.driver_px.items()}})
 
