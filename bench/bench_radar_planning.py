@@ -67,23 +67,23 @@ def bench_layout(n, kinds, seeds, rows):
           f"(CPU s = this process, all threads; wall s on the shared machine)")
     print(f"{'panel':>10} {'seed':>4} {'plate mm':>11} {'photos':>6} {'bound':>5} {'gap %':>6} {'CPU s':>6} {'wall s':>6} "
           f"{'grid':>5} {'greedy':>6} {'ILP/grid':>8} {'ILP/greedy':>10} {'before':>6} {'gap %':>6} {'CPU s':>7}  groups "
-          f"(before: the last release's tiles, every candidate)")
+          f"(before: the last release, without the photo neighbourhoods)")
     for kind in kinds:
         for seed in seeds:
             p = layout_panel(kind, n, seed)
             t = _clock()
             lay = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "ilp")
             cpu, wall = _since(t)
-            # the baseline in the same run: the last release's large-group path (every candidate in
-            # the tile ILPs, tiles of 800 then 1500 holes)
-            keep = LL.RESTRICT_TO_LP_SUPPORT, LL.TILE_PORTFOLIO
-            LL.RESTRICT_TO_LP_SUPPORT, LL.TILE_PORTFOLIO = False, (1500,)
+            # the baseline in the same run: the last release's large-group path (tiles among the LP's
+            # candidates, 800 then 1000 holes, without the photo neighbourhoods)
+            keep = LL.NEIGHBOUR_REOPTIMISE
+            LL.NEIGHBOUR_REOPTIMISE = False
             try:
                 t = _clock()
                 old = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "ilp")
                 cpu_old, _ = _since(t)
             finally:
-                LL.RESTRICT_TO_LP_SUPPORT, LL.TILE_PORTFOLIO = keep
+                LL.NEIGHBOUR_REOPTIMISE = keep
             grid = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "grid")
             greedy = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "greedy")
             row = {"panel": kind, "seed": seed, "holes": len(p.holes), "plate_mm": [p.width_mm, p.height_mm],
@@ -275,8 +275,9 @@ def main(argv=None):
     else:
         if "layout" in parts:
             # tile sizes chosen on seeds 0-2; 3, 4 held out before the LP-support restriction (and looked
-            # at while it was built); 5-14 held out from it (8, 9 looked at for the portfolio's length)
-            bench_layout(5000, ("radar",), tuple(range(15)), result["layout"])
+            # at while it was built); 5-14 held out from it (8, 9 looked at for the portfolio's length);
+            # the photo neighbourhoods chosen on 0-14; 15-29 never looked at before they were reported
+            bench_layout(5000, ("radar",), tuple(range(30)), result["layout"])
             bench_layout(2000, ("clustered", "uniform"), (0,), result["layout"])
         if "tour" in parts:
             bench_tour(10000, (0,), lkh_mode, result["tour"])

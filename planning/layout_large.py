@@ -1,6 +1,6 @@
 """Groups too large for one ILP: a certified LP bound, a cover tile by tile, and re-optimisation
-sweeps of the photos of one tile at a time (large-neighbourhood search). Deterministic work
-only; no optimality is claimed beyond the bound."""
+sweeps of the photos of one tile at a time, then of the nearest photos of one photo at a time
+(large-neighbourhood search). Deterministic work only; no optimality is claimed beyond the bound."""
 from __future__ import annotations
 
 import math
@@ -23,6 +23,13 @@ TILE_PORTFOLIO = (1000,)     # further tile sizes tried while the gap is above T
 TARGET_GAP = 0.01            # stop trying tile sizes at this gap (photos - bound) / photos
 RESTRICT_TO_LP_SUPPORT = True   # tiles choose among the candidates the LP relaxation uses
 SUPPORT_X = 1e-6             # ... those with x above this
+NEIGHBOUR_REOPTIMISE = True  # step 4 of _large_group_cover (off: the last release's path, the bench's baseline)
+NEIGHBOUR_PHOTOS = 70        # photo-neighbourhood re-optimisation: this many nearest chosen photos at a time ...
+NEIGHBOUR_STRIDE = 6         # ... about every this-many-th chosen photo in turn (row by row) ...
+NEIGHBOUR_SWEEPS = 3         # ... in at most this many sweeps (each starts one photo further on)
+NEIGHBOUR_NODE_LIMIT = 100   # ... each an ILP over every candidate of the holes only they cover, this many nodes
+# The neighbourhood (70 / 6 / 3) was chosen on radar seeds 0-14 (35, 50 and 70 photos; strides 4, 6,
+# 8; photos and gap, docs/planning.md) and is reported on seeds 15-29, never looked at before.
 # TILE_HOLES 800 and the portfolio's order were chosen on radar seeds 0-2 with the LP-support
 # restriction (each size alone, gap %: 800 0.91/0.00/0.29, 1000 1.21/0.27/0.00, 1500 2.10/0.27/0.00,
 # 1200 2.10/1.34/0.00: ordered by the mean); its length on the clustered and uniform 2,000-hole
@@ -80,7 +87,9 @@ def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_ga
        candidate that covers one of the tile's still uncovered holes.
     3. ``LNS_PASSES`` re-optimisation sweeps over tiles at two offsets: the photos centred in a
        tile, and the holes only they cover, are re-solved exactly; kept only if fewer.
-    Steps 2-3 run for each tile size of the portfolio ``(window,) + TILE_PORTFOLIO`` in turn (the
+    4. While the gap is above the target: ``neighbourhood_reoptimise``, the nearest photos of one
+       photo at a time re-solved exactly over every candidate (tile borders do not limit it).
+    Steps 2-4 run for each tile size of the portfolio ``(window,) + TILE_PORTFOLIO`` in turn (the
     best cover is kept) until the gap to the bound is at most ``target_gap`` (``TARGET_GAP``):
     where tile borders fall changes the cover by a few per cent, and a second tiling is cheap
     beside the first. The stop reads the gap, never the clock. All steps are deterministic work;
@@ -101,13 +110,78 @@ def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_ga
     target = TARGET_GAP if target_gap is None else float(target_gap)
     best = None
     for size in sizes:
-        out = _tile_and_reoptimise(Ar_s, Ac_s, cen_s, xy, x[rows], size, nodes,
-                                   SUPPORT_MAX_NONZEROS if len(rows) < m else TILE_MAX_NONZEROS)
+        out = rows[_tile_and_reoptimise(Ar_s, Ac_s, cen_s, xy, x[rows], size, nodes,
+                                        SUPPORT_MAX_NONZEROS if len(rows) < m else TILE_MAX_NONZEROS)]
+        if NEIGHBOUR_REOPTIMISE and (len(out) - lb) > target * len(out):
+            out = neighbourhood_reoptimise(Ar, np.asarray(centres, float), out, lb, target)
         if best is None or len(out) < len(best):
             best = out
         if (len(best) - lb) <= target * len(best):
             break
-    return rows[best], min(lb, len(best))
+    return best, min(lb, len(best))
+
+
+def neighbourhood_reoptimise(Ar, centres, rows, lb, target, k=None, stride=None, sweeps=None):
+    """Large-neighbourhood search on the photos themselves, where the tiles' borders cannot reach:
+    the ``k`` chosen photos nearest one of them are taken out and the holes only they cover are
+    covered again exactly (an ILP over *every* candidate of those holes, not only the LP's), kept
+    only if fewer. About every ``stride``-th photo, row by row, is such a centre, each sweep
+    starting one photo further on; it stops at the target gap, after a sweep without a gain, or
+    after ``sweeps`` sweeps. Deterministic work: the same panel gives the same photos."""
+    from scipy.spatial import cKDTree
+
+    k = NEIGHBOUR_PHOTOS if k is None else int(k)
+    stride = NEIGHBOUR_STRIDE if stride is None else max(1, int(stride))
+    sweeps = NEIGHBOUR_SWEEPS if sweeps is None else int(sweeps)
+    m, n = Ar.shape
+    Ac = Ar.tocsc()
+    chosen = np.zeros(m, dtype=bool)
+    chosen[rows] = True
+    count = np.zeros(n, dtype=np.int64)
+
+    def cover(P):
+        c = np.zeros(n, dtype=np.int64)
+        for r in P:
+            c[Ar.indices[Ar.indptr[r]:Ar.indptr[r + 1]]] += 1
+        return c
+
+    count += cover(np.flatnonzero(chosen))
+    done = lambda: (chosen.sum() - lb) <= target * chosen.sum()
+    for sweep in range(sweeps):
+        gain = 0
+        order = np.flatnonzero(chosen)
+        order = order[np.lexsort((centres[order, 0], centres[order, 1]))]
+        for s in order[sweep % stride::stride]:
+            if done():
+                return np.flatnonzero(chosen)
+            if not chosen[s]:
+                continue
+            ch = np.flatnonzero(chosen)
+            _, idx = cKDTree(centres[ch]).query(centres[s], k=min(k, len(ch)))
+            idx = np.atleast_1d(idx)
+            while True:              # bounded work: a neighbourhood too dense for HiGHS is narrowed
+                P = ch[idx]
+                own = cover(P)
+                excl = np.flatnonzero((own > 0) & (own == count))
+                sub = Ac[:, excl].tocsr()
+                cand = np.flatnonzero(np.diff(sub.indptr) > 0)
+                if len(idx) < 4 or sub[cand].nnz <= TILE_MAX_NONZEROS:
+                    break
+                idx = idx[:len(idx) // 2]
+            if len(excl):
+                got, _, _, _ = _ilp_group(sub[cand], NEIGHBOUR_NODE_LIMIT, 0.0)
+                new = cand[got]
+            else:
+                new = np.zeros(0, dtype=int)
+            if len(new) < len(P):
+                chosen[P] = False
+                count -= own
+                chosen[new] = True
+                count += cover(new)
+                gain += len(P) - len(new)
+        if gain == 0:
+            break
+    return np.flatnonzero(chosen)
 
 
 def _tile_and_reoptimise(Ar, Ac, centres, xy, x, window, nodes, max_nonzeros=None):

@@ -63,3 +63,25 @@ def test_lp_support_covers_every_hole_and_the_restricted_cover_is_valid():
     chosen, lb2 = LL._large_group_cover(A, cen, xy, 300, 50)
     assert lb2 == lb <= len(chosen) and _covers_all(A, chosen)
     assert set(chosen) <= set(rows)                                # chosen among the LP's candidates
+
+
+def test_photo_neighbourhoods_reach_the_exact_optimum_from_a_greedy_cover():
+    """With the neighbourhood as large as the cover, one step is the whole ILP: from the greedy
+    cover it must reach the exact optimum of a small group (expectation: HiGHS solved to
+    optimality on the whole), keep a valid cover, never add photos, and be deterministic."""
+    from planning.layout_ilp import _ilp_group, greedy_cover
+
+    xy, cen, A = _instance(clustered_panel(120, 160, 110, seed=5, n_clusters=6))
+    opt, lb_opt, optimal, _ = _ilp_group(A, 10_000)
+    assert optimal
+    greedy = greedy_cover(A)
+    assert len(greedy) > len(opt)                       # the instance has something to gain
+    out = LL.neighbourhood_reoptimise(A, cen, greedy, 1, 0.0, k=len(greedy), stride=1, sweeps=2)
+    assert _covers_all(A, out) and len(out) == len(opt)
+    again = LL.neighbourhood_reoptimise(A, cen, greedy, 1, 0.0, k=len(greedy), stride=1, sweeps=2)
+    assert np.array_equal(out, again)
+    # small neighbourhoods: a valid cover, never more photos than the input
+    small = LL.neighbourhood_reoptimise(A, cen, greedy, 1, 0.0, k=3, stride=1, sweeps=3)
+    assert _covers_all(A, small) and len(small) <= len(greedy)
+    # it stops at the target gap: with the bound already within it, nothing is touched
+    assert np.array_equal(np.sort(LL.neighbourhood_reoptimise(A, cen, greedy, len(greedy), 0.0)), np.sort(greedy))
