@@ -76,14 +76,14 @@ def bench_layout(n, kinds, seeds, rows):
             cpu, wall = _since(t)
             # the baseline in the same run: the last release's large-group path (tiles among the LP's
             # candidates, 800 then 1000 holes, without the photo neighbourhoods)
-            keep = LL.NEIGHBOUR_REOPTIMISE
-            LL.NEIGHBOUR_REOPTIMISE = False
+            keep = LL.NEIGHBOUR_REOPTIMISE, LL.TILE_PORTFOLIO
+            LL.NEIGHBOUR_REOPTIMISE, LL.TILE_PORTFOLIO = False, (1000,)
             try:
                 t = _clock()
                 old = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "ilp")
                 cpu_old, _ = _since(t)
             finally:
-                LL.NEIGHBOUR_REOPTIMISE = keep
+                LL.NEIGHBOUR_REOPTIMISE, LL.TILE_PORTFOLIO = keep
             grid = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "grid")
             greedy = subarea_layout(p, DEFAULT_FOV_MM, 1.0, "greedy")
             row = {"panel": kind, "seed": seed, "holes": len(p.holes), "plate_mm": [p.width_mm, p.height_mm],
@@ -276,8 +276,8 @@ def main(argv=None):
         if "layout" in parts:
             # tile sizes chosen on seeds 0-2; 3, 4 held out before the LP-support restriction (and looked
             # at while it was built); 5-14 held out from it (8, 9 looked at for the portfolio's length);
-            # the photo neighbourhoods chosen on 0-14; 15-29 never looked at before they were reported
-            bench_layout(5000, ("radar",), tuple(range(30)), result["layout"])
+            # the photo neighbourhoods chosen on 0-14; 15-29 looked at once (with the portfolio); 30-44 never
+            bench_layout(5000, ("radar",), tuple(range(45)), result["layout"])
             bench_layout(2000, ("clustered", "uniform"), (0,), result["layout"])
         if "tour" in parts:
             bench_tour(10000, (0,), lkh_mode, result["tour"])

@@ -19,7 +19,8 @@ TILE_MAX_NONZEROS = 40_000   # a tile ILP above this many matrix entries is halv
 SUPPORT_MAX_NONZEROS = 8_000  # ... the same for tiles restricted to the LP support, which are harder per entry:
                              # the smallest cap that lost no photo on radar seeds 0-2 (4,000 / 6,000 lost 2 / 1;
                              # on the clustered 2,000-hole panel 40,000 took 39 CPU s, 8,000 44 s, 4,000 2.7 s)
-TILE_PORTFOLIO = (1000,)     # further tile sizes tried while the gap is above TARGET_GAP
+TILE_PORTFOLIO = ()          # further tile sizes tried while the gap is above TARGET_GAP (the last release: (1000,);
+                             # the photo neighbourhoods below gain more for the CPU, measured in docs/planning.md)
 TARGET_GAP = 0.01            # stop trying tile sizes at this gap (photos - bound) / photos
 RESTRICT_TO_LP_SUPPORT = True   # tiles choose among the candidates the LP relaxation uses
 SUPPORT_X = 1e-6             # ... those with x above this
@@ -27,9 +28,13 @@ NEIGHBOUR_REOPTIMISE = True  # step 4 of _large_group_cover (off: the last relea
 NEIGHBOUR_PHOTOS = 70        # photo-neighbourhood re-optimisation: this many nearest chosen photos at a time ...
 NEIGHBOUR_STRIDE = 6         # ... about every this-many-th chosen photo in turn (row by row) ...
 NEIGHBOUR_SWEEPS = 3         # ... in at most this many sweeps (each starts one photo further on)
-NEIGHBOUR_NODE_LIMIT = 100   # ... each an ILP over every candidate of the holes only they cover, this many nodes
-# The neighbourhood (70 / 6 / 3) was chosen on radar seeds 0-14 (35, 50 and 70 photos; strides 4, 6,
-# 8; photos and gap, docs/planning.md) and is reported on seeds 15-29, never looked at before.
+NEIGHBOUR_NODE_LIMIT = 100   # ... each an ILP over the candidates of the holes only they cover, this many nodes
+NEIGHBOUR_CANDIDATES = "all"  # ... every candidate of those holes ("all") or the LP's ("support", plus all of a hole it misses)
+NEIGHBOUR_MAX_NONZEROS = TILE_MAX_NONZEROS   # ... a neighbourhood above this many matrix entries is narrowed
+NEIGHBOUR_SOLVES = 60        # ... and at most this many neighbourhood ILPs a call (radar seeds 0-14 needed <= 53)
+# The neighbourhood (70 / 6 / 3, every candidate, no second tiling, 60 ILPs) was chosen on radar seeds 0-14
+# (35, 50 and 70 photos; strides 4, 6, 8; the LP's candidates only; with and without the portfolio:
+# docs/planning.md); seeds 15-29 were looked at once with the portfolio on; reported on 30-44, never seen.
 # TILE_HOLES 800 and the portfolio's order were chosen on radar seeds 0-2 with the LP-support
 # restriction (each size alone, gap %: 800 0.91/0.00/0.29, 1000 1.21/0.27/0.00, 1500 2.10/0.27/0.00,
 # 1200 2.10/1.34/0.00: ordered by the mean); its length on the clustered and uniform 2,000-hole
@@ -113,7 +118,11 @@ def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_ga
         out = rows[_tile_and_reoptimise(Ar_s, Ac_s, cen_s, xy, x[rows], size, nodes,
                                         SUPPORT_MAX_NONZEROS if len(rows) < m else TILE_MAX_NONZEROS)]
         if NEIGHBOUR_REOPTIMISE and (len(out) - lb) > target * len(out):
-            out = neighbourhood_reoptimise(Ar, np.asarray(centres, float), out, lb, target)
+            allowed = None
+            if NEIGHBOUR_CANDIDATES == "support":
+                allowed = np.zeros(m, dtype=bool)
+                allowed[rows] = True
+            out = neighbourhood_reoptimise(Ar, np.asarray(centres, float), out, lb, target, allowed=allowed)
         if best is None or len(out) < len(best):
             best = out
         if (len(best) - lb) <= target * len(best):
@@ -121,7 +130,8 @@ def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_ga
     return best, min(lb, len(best))
 
 
-def neighbourhood_reoptimise(Ar, centres, rows, lb, target, k=None, stride=None, sweeps=None):
+def neighbourhood_reoptimise(Ar, centres, rows, lb, target, k=None, stride=None, sweeps=None, allowed=None,
+                            solves=None):
     """Large-neighbourhood search on the photos themselves, where the tiles' borders cannot reach:
     the ``k`` chosen photos nearest one of them are taken out and the holes only they cover are
     covered again exactly (an ILP over *every* candidate of those holes, not only the LP's), kept
@@ -133,7 +143,9 @@ def neighbourhood_reoptimise(Ar, centres, rows, lb, target, k=None, stride=None,
     k = NEIGHBOUR_PHOTOS if k is None else int(k)
     stride = NEIGHBOUR_STRIDE if stride is None else max(1, int(stride))
     sweeps = NEIGHBOUR_SWEEPS if sweeps is None else int(sweeps)
+    solves = NEIGHBOUR_SOLVES if solves is None else int(solves)
     m, n = Ar.shape
+    n_solved = 0
     Ac = Ar.tocsc()
     chosen = np.zeros(m, dtype=bool)
     chosen[rows] = True
@@ -165,10 +177,19 @@ def neighbourhood_reoptimise(Ar, centres, rows, lb, target, k=None, stride=None,
                 excl = np.flatnonzero((own > 0) & (own == count))
                 sub = Ac[:, excl].tocsr()
                 cand = np.flatnonzero(np.diff(sub.indptr) > 0)
-                if len(idx) < 4 or sub[cand].nnz <= TILE_MAX_NONZEROS:
+                if allowed is not None and len(cand):
+                    keep = allowed[cand]
+                    miss = np.asarray(sub[cand[keep]].sum(axis=0)).ravel() == 0
+                    if miss.any():           # a hole the allowed ones miss gets all its candidates back
+                        keep |= np.asarray(sub[cand][:, np.flatnonzero(miss)].sum(axis=1)).ravel() > 0
+                    cand = cand[keep]
+                if len(idx) < 4 or sub[cand].nnz <= NEIGHBOUR_MAX_NONZEROS:
                     break
                 idx = idx[:len(idx) // 2]
             if len(excl):
+                if solves is not None and n_solved >= solves:
+                    return np.flatnonzero(chosen)
+                n_solved += 1
                 got, _, _, _ = _ilp_group(sub[cand], NEIGHBOUR_NODE_LIMIT, 0.0)
                 new = cand[got]
             else:
