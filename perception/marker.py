@@ -53,6 +53,30 @@ def find_marker_center(image, mm_per_px=None, disc_mm: float = MARKER_DISC_MM):
     return float(best.row), float(best.col)
 
 
+def _box_px(radius_px: float) -> int:
+    """Odd box-filter width matched to a dot of ``radius_px``."""
+    return max(3, int(2 * radius_px) | 1)
+
+
+def _ring_outer_px(radius_px: float) -> float:
+    """Outer radius of the background ring ``find_dot_center`` fits about a dot's centre."""
+    return 2.6 * radius_px + 3
+
+
+def centroid_reach_px(radius_px: float, half: float) -> float:
+    """How far from the middle of a ``find_dot_center`` search window of half size ``half`` its
+    centroid can read pixels: the window's corner plus the background ring about a dot there."""
+    return np.sqrt(2.0) * half + 2.6 * radius_px + 3.0       # = corner + _ring_outer_px, in the order the step used
+
+
+def _background(grey, k: int):
+    """Local background of a grey float32 frame (a box four dots wide), against which darkening
+    is measured relative: a ring light's fall-off scales dot and background alike."""
+    import cv2
+
+    return np.maximum(cv2.blur(grey, (4 * k + 1, 4 * k + 1)), 1e-3)
+
+
 def find_dot_center(image, radius_px: float, search=None):
     """(row, col) sub-pixel centre of a small dark dot (a mark pressed by the bit) of about
     ``radius_px`` on a bright background; ``search`` = (row, col, half_size) limits the search
@@ -69,14 +93,14 @@ def find_dot_center(image, radius_px: float, search=None):
         sr, sc, half = search
         r0, c0 = max(int(sr - half), 0), max(int(sc - half), 0)
         grey = grey[r0:int(sr + half) + 1, c0:int(sc + half) + 1]
-    k = max(3, int(2 * radius_px) | 1)
+    k = _box_px(radius_px)
     smooth = cv2.blur(grey, (k, k))
     cr, cc_ = np.unravel_index(int(np.argmin(smooth)), smooth.shape)
     cr, cc_ = float(cr), float(cc_)
     rr, cc = np.mgrid[0:grey.shape[0], 0:grey.shape[1]].astype(np.float64)
     for _ in range(3):
         d = np.hypot(rr - cr, cc - cc_)
-        ring = (d > 1.6 * radius_px + 1) & (d < 2.6 * radius_px + 3)
+        ring = (d > 1.6 * radius_px + 1) & (d < _ring_outer_px(radius_px))
         inner = d <= 1.4 * radius_px
         if ring.sum() < 12 or inner.sum() < 4:
             raise MarkerNotFoundError("dot too close to the frame border")
@@ -104,9 +128,9 @@ def old_dot_near(before, rc, radius_px: float, within_px: float, min_contrast: f
     import cv2
 
     b = to_grey(before).astype(np.float32)
-    k = max(3, int(2 * radius_px) | 1)
-    bg = np.maximum(cv2.blur(b, (4 * k + 1, 4 * k + 1)), 1e-3)
-    dark = cv2.blur((bg - b) / bg, (k, k))
+    k = _box_px(radius_px)
+    bg = _background(b, k)
+    dark = cv2.blur((bg - b) / bg, (k, k))            # darker than the frame's own background
     rr, cc = np.ogrid[0:dark.shape[0], 0:dark.shape[1]]
     d = np.hypot(rr - float(rc[0]), cc - float(rc[1]))
     near = (d <= within_px) & (dark >= min_contrast)
@@ -137,10 +161,10 @@ def find_new_dot(before, after, radius_px: float, min_contrast: float = 0.3, mar
     b = to_grey(before).astype(np.float32)
     if a.shape != b.shape:
         raise ValueError("before and after frames differ in size")
-    k = max(3, int(2 * radius_px) | 1)
-    bg = np.maximum(cv2.blur(b, (4 * k + 1, 4 * k + 1)), 1e-3)
+    k = _box_px(radius_px)
+    bg = _background(b, k)
     drop = cv2.blur((b - a) / bg, (k, k))          # > 0 where the frame got darker, relative
-    m = int(max(margin_px, 2.6 * radius_px + 3))
+    m = int(max(margin_px, _ring_outer_px(radius_px)))
     if m:
         drop[:m], drop[-m:], drop[:, :m], drop[:, -m:] = 0, 0, 0, 0
     r, c = np.unravel_index(int(np.argmax(drop)), drop.shape)

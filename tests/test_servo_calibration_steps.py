@@ -21,7 +21,8 @@ from pydrake.math import RigidTransform
 
 from cell.steps import framing, offset
 from cell.steps.base import ProgramError
-from perception.marker import MarkerNotFoundError, find_dot_center, find_new_dot, new_dot_center, old_dot_near
+from perception.marker import (MarkerNotFoundError, centroid_reach_px, find_dot_center, find_new_dot, new_dot_center,
+                               old_dot_near)
 from step_helpers import COLS, ROWS, drive, fast_program
 
 
@@ -189,14 +190,14 @@ def test_a_first_mark_beside_an_old_one_is_flagged_and_measured_on_the_new_darke
     half = 3 * r + 6
     naive = find_dot_center(after, r, (rc0[0], rc0[1], half))
     assert np.hypot(naive[0] - new[0], naive[1] - new[1]) > 2.0          # the old way: off by pixels
-    d = old_dot_near(before, rc0, r, np.sqrt(2) * half + 2.6 * r + 3)
+    d = old_dot_near(before, rc0, r, centroid_reach_px(r, half))
     assert d is not None and d < 12.0                                     # flagged: the old one is there
     rc = new_dot_center(before, after, r, (rc0[0], rc0[1], half))
     assert np.hypot(rc[0] - new[0], rc[1] - new[1]) < np.hypot(naive[0] - new[0], naive[1] - new[1])
     # marks at the designed clearance (4 mm = 57 px) are not flagged, and a lone dot is measured as before
     far = [(centre[0], centre[1] - 57.0 - 2.6 * r - 3 - np.sqrt(2) * half - 1), (centre[0] + 114.0, centre[1])]
     b2, a2 = _frame(far, rng), _frame(far + [new], rng)
-    assert old_dot_near(b2, find_new_dot(b2, a2, r), r, np.sqrt(2) * half + 2.6 * r + 3) is None
+    assert old_dot_near(b2, find_new_dot(b2, a2, r), r, centroid_reach_px(r, half)) is None
 
 
 # ---------------------------------------------------------------------------- offset check

@@ -29,7 +29,7 @@ import itertools
 
 import numpy as np
 
-from perception.marker import MarkerNotFoundError, find_new_dot, new_dot_center, old_dot_near
+from perception.marker import MarkerNotFoundError, centroid_reach_px, find_new_dot, new_dot_center, old_dot_near
 from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
@@ -122,7 +122,7 @@ def coarse_mark(b: ProgramBase, spot):
     except MarkerNotFoundError as e:
         raise ProgramError(f"offset calibration: no dark {MARK_DISC_MM} mm disc found in the frame ({e})") from None
     half = 3.0 * r + 6.0
-    near = old_dot_near(before, rc0, r, np.sqrt(2.0) * half + 2.6 * r + 3.0)
+    near = old_dot_near(before, rc0, r, centroid_reach_px(r, half))
     if near is None:
         rc = yield from b.find_dot(after, MARK_DISC_MM, "offset calibration", search=(rc0[0], rc0[1], half))
         return rc, False
