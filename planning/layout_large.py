@@ -29,7 +29,6 @@ NEIGHBOUR_PHOTOS = 70        # photo-neighbourhood re-optimisation: this many ne
 NEIGHBOUR_STRIDE = 6         # ... about every this-many-th chosen photo in turn (row by row) ...
 NEIGHBOUR_SWEEPS = 3         # ... in at most this many sweeps (each starts one photo further on)
 NEIGHBOUR_NODE_LIMIT = 100   # ... each an ILP over the candidates of the holes only they cover, this many nodes
-NEIGHBOUR_CANDIDATES = "all"  # ... every candidate of those holes ("all") or the LP's ("support", plus all of a hole it misses)
 NEIGHBOUR_MAX_NONZEROS = TILE_MAX_NONZEROS   # ... a neighbourhood above this many matrix entries is narrowed
 NEIGHBOUR_SOLVES = 60        # ... and at most this many neighbourhood ILPs a call (radar seeds 0-14 needed <= 53)
 # The neighbourhood (70 / 6 / 3, every candidate, no second tiling, 60 ILPs) was chosen on radar seeds 0-14
@@ -118,11 +117,7 @@ def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_ga
         out = rows[_tile_and_reoptimise(Ar_s, Ac_s, cen_s, xy, x[rows], size, nodes,
                                         SUPPORT_MAX_NONZEROS if len(rows) < m else TILE_MAX_NONZEROS)]
         if NEIGHBOUR_REOPTIMISE and (len(out) - lb) > target * len(out):
-            allowed = None
-            if NEIGHBOUR_CANDIDATES == "support":
-                allowed = np.zeros(m, dtype=bool)
-                allowed[rows] = True
-            out = neighbourhood_reoptimise(Ar, np.asarray(centres, float), out, lb, target, allowed=allowed)
+            out = neighbourhood_reoptimise(Ar, np.asarray(centres, float), out, lb, target)
         if best is None or len(out) < len(best):
             best = out
         if (len(best) - lb) <= target * len(best):
@@ -130,8 +125,13 @@ def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_ga
     return best, min(lb, len(best))
 
 
-def neighbourhood_reoptimise(Ar, centres, rows, lb, target, k=None, stride=None, sweeps=None, allowed=None,
-                            solves=None):
+def hole_counts(Ar, rows, n: int) -> np.ndarray:
+    """How many of the candidates ``rows`` (rows of the CSR matrix ``Ar``) cover each of its ``n`` holes."""
+    rows = np.asarray(rows, dtype=np.int64)
+    return np.bincount(Ar[rows].indices, minlength=n).astype(np.int64) if len(rows) else np.zeros(n, np.int64)
+
+
+def neighbourhood_reoptimise(Ar, centres, rows, lb, target, k=None, stride=None, sweeps=None, solves=None):
     """Large-neighbourhood search on the photos themselves, where the tiles' borders cannot reach:
     the ``k`` chosen photos nearest one of them are taken out and the holes only they cover are
     covered again exactly (an ILP over *every* candidate of those holes, not only the LP's), kept
@@ -149,15 +149,7 @@ def neighbourhood_reoptimise(Ar, centres, rows, lb, target, k=None, stride=None,
     Ac = Ar.tocsc()
     chosen = np.zeros(m, dtype=bool)
     chosen[rows] = True
-    count = np.zeros(n, dtype=np.int64)
-
-    def cover(P):
-        c = np.zeros(n, dtype=np.int64)
-        for r in P:
-            c[Ar.indices[Ar.indptr[r]:Ar.indptr[r + 1]]] += 1
-        return c
-
-    count += cover(np.flatnonzero(chosen))
+    count = hole_counts(Ar, np.flatnonzero(chosen), n)
     done = lambda: (chosen.sum() - lb) <= target * chosen.sum()
     for sweep in range(sweeps):
         gain = 0
@@ -173,16 +165,10 @@ def neighbourhood_reoptimise(Ar, centres, rows, lb, target, k=None, stride=None,
             idx = np.atleast_1d(idx)
             while True:              # bounded work: a neighbourhood too dense for HiGHS is narrowed
                 P = ch[idx]
-                own = cover(P)
+                own = hole_counts(Ar, P, n)
                 excl = np.flatnonzero((own > 0) & (own == count))
                 sub = Ac[:, excl].tocsr()
                 cand = np.flatnonzero(np.diff(sub.indptr) > 0)
-                if allowed is not None and len(cand):
-                    keep = allowed[cand]
-                    miss = np.asarray(sub[cand[keep]].sum(axis=0)).ravel() == 0
-                    if miss.any():           # a hole the allowed ones miss gets all its candidates back
-                        keep |= np.asarray(sub[cand][:, np.flatnonzero(miss)].sum(axis=1)).ravel() > 0
-                    cand = cand[keep]
                 if len(idx) < 4 or sub[cand].nnz <= NEIGHBOUR_MAX_NONZEROS:
                     break
                 idx = idx[:len(idx) // 2]
@@ -198,7 +184,7 @@ def neighbourhood_reoptimise(Ar, centres, rows, lb, target, k=None, stride=None,
                 chosen[P] = False
                 count -= own
                 chosen[new] = True
-                count += cover(new)
+                count += hole_counts(Ar, new, n)
                 gain += len(P) - len(new)
         if gain == 0:
             break
@@ -212,9 +198,8 @@ def _tile_and_reoptimise(Ar, Ac, centres, xy, x, window, nodes, max_nonzeros=Non
     chosen = np.zeros(m, dtype=bool)
 
     def take(rows, sign=1):
-        for k in rows:
-            chosen[k] = sign > 0
-            count[Ar.indices[Ar.indptr[k]:Ar.indptr[k + 1]]] += sign
+        chosen[np.asarray(rows, dtype=np.int64)] = sign > 0
+        count[:] += sign * hole_counts(Ar, rows, n)
 
     def solve(holes):
         sub = Ac[:, holes].tocsr()
