@@ -95,8 +95,8 @@ def _large_group_cover(A, centres, xy, window, nodes, tile_sizes=None, target_ga
        photo at a time re-solved exactly over every candidate (tile borders do not limit it).
     Steps 2-4 run for each tile size of the portfolio ``(window,) + TILE_PORTFOLIO`` in turn (the
     best cover is kept) until the gap to the bound is at most ``target_gap`` (``TARGET_GAP``):
-    where tile borders fall changes the cover by a few per cent, and a second tiling is cheap
-    beside the first. The stop reads the gap, never the clock. All steps are deterministic work;
+    where tile borders fall changes the cover by a few per cent (the default portfolio is empty
+    now: step 4 gains more for the CPU). The stop reads the gap, never the clock. All steps are deterministic work;
     no optimality claim beyond the bound.
 
     With ``RESTRICT_TO_LP_SUPPORT``, steps 2-3 choose only among the candidates
