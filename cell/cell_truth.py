@@ -33,6 +33,7 @@ class CellTruth:
     tool_errors_m: dict       # true tool frame mounting errors (camera, laser, driver)
     faults: dict              # hole id -> injected hole fault
     X_PB_camera: RigidTransform = None   # the camera body in camera.X_PB.base_frame (drawn if stochastic)
+    reference_ledge: bool = False        # the coupon stand's reference ledge (``servo.attitude: probe``)
 
     def hole_in_F_true(self, hole_id):
         return self.X_WF_true.inverse() @ self.hole_xyz_W[hole_id]
@@ -71,7 +72,8 @@ def sample_truth(scenario: Scenario, panel: Panel | None = None) -> CellTruth:
 
         raise InputError("scenario", "faults.hole_id", f"no hole {unknown[0]!r} on panel {panel.name!r}")
     return CellTruth(panel, UR5E_DH, dh_true, X_WF_nom, X_WF_true, holes, drilled, frozenset(occluded),
-                     tool_errors, hole_faults, sample_camera_mount(scenario))
+                     tool_errors, hole_faults, sample_camera_mount(scenario),
+                     reference_ledge=getattr(scenario.servo, "attitude", "none") == "probe")
 
 
 def sample_camera_mount(scenario: Scenario) -> RigidTransform:
@@ -94,6 +96,10 @@ COUPON_HALF_MM = 18.0
 MARKER_OFFSET_MM = (0.0, 9.0)    # printed 6 mm disc for the nine-point calibration
 MARKER_RADIUS_MM = 3.0
 PRESS_OFFSET_MM = (0.0, -9.0)    # where the offset calibration presses its marks
+LEDGE_F_MM = (-200.0, -35.0, -130.0, 130.0)   # the coupon stand's reference ledge in {F}: x0, x1, and y0, y1 about
+                                 # the coupon's y; a flat face LEDGE_DROP_MM under the coupon's, machined with it
+                                 # (``servo.attitude: probe``): where the laser reads the coupon's attitude
+LEDGE_DROP_MM = 5.0
 FAR_COUPON_GAP_MM = 45.0         # a second, plain coupon this far beyond the plate's far edge (x = width + gap):
                                  # marks pressed there map the offset residual over the plate (cell.steps.offset)
 
@@ -105,6 +111,7 @@ def coupon_layout_F(panel: Panel) -> dict:
     return {"centre": np.array([cx, cy]), "marker": np.array([cx + MARKER_OFFSET_MM[0], cy + MARKER_OFFSET_MM[1]]),
             "press": np.array([cx + PRESS_OFFSET_MM[0], cy + PRESS_OFFSET_MM[1]]), "half": COUPON_HALF_MM,
             "marker_radius": MARKER_RADIUS_MM,
+            "ledge": np.array([LEDGE_F_MM[0], LEDGE_F_MM[1], cy + LEDGE_F_MM[2], cy + LEDGE_F_MM[3]]), "ledge_drop": LEDGE_DROP_MM,
             "far_centre": np.array([panel.width_mm + FAR_COUPON_GAP_MM, cy]),
             "far_press": np.array([panel.width_mm + FAR_COUPON_GAP_MM + PRESS_OFFSET_MM[0], cy + PRESS_OFFSET_MM[1]])}
 

@@ -191,14 +191,15 @@ def offset_shifts(config) -> bool:
 
 
 def _cell_process(config):
-    """The process as this cell runs it: one hole per half turn with presenter feeding or on a
-    loose board (``CellProgram.batch_holes``; the loose board's own order, cell.steps.drift)."""
+    """The process as this cell runs it: one hole per half turn with presenter feeding, on a
+    loose board or with the attitude probe (``CellProgram.batch_holes``; the loose board's own order, cell.steps.drift)."""
     from dataclasses import replace
 
     p = process(config.process)
     board = getattr(config, "board", None)
     loose = board is not None and not board.fixtured
-    return replace(p, batch_holes=1) if (loose or config.feed == "presenter") else p
+    probe = getattr(config, "attitude", "none") == "probe"    # the laser is read on each hole's own half turn
+    return replace(p, batch_holes=1) if (loose or config.feed == "presenter" or probe) else p
 
 
 # ---------------------------------------------------------------------------- the nominal cell

@@ -71,6 +71,10 @@ class CellProgram(ProgramBase):
         yield from nine_point_calibration(self, self.saved)
         yield Phase("offset_calibration")
         yield from offset_calibration(self)
+        if self.cfg.attitude == "probe":
+            from .steps.attitude import coupon_reference
+
+            yield from coupon_reference(self)
         yield Phase("plan")
         k = self.k
         yield Emit({"type": "calibration", "affine": k.affine.to_json(), "offset_mm": k.offset_mm.tolist(),

@@ -45,6 +45,7 @@ def hole_record(e, out, t_prev, wall_prev=None) -> dict:
                     "p_value": e.get("verdict_p_value"), "direction": e.get("verdict_direction"),
                     "reason": e.get("verdict_reason"), "nearest": e.get("verdict_nearest")},
         "approx_error_mm": e.get("approx_error_mm"), "notes": list(e.get("notes", [])),
+        **({"attitude": e["attitude"]} if e.get("attitude") is not None else {}),   # servo.attitude: probe
         "plate_drift": truth.get("plate_drift"), "measured_drift": e.get("measured_drift"),
         "timings": {"t_end_s": t_end, "cycle_s": (t_end - t_prev) if (t_end is not None and t_prev is not None) else None,
                     "compute_s": e.get("compute_s"),
@@ -102,6 +103,8 @@ def calibration_figures(truth, scenario, events) -> dict:
         fig["offset"]["verification"] = {k: v for k, v in _last(events, "offset_check").items() if k != "type"}
     if _last(events, "offset_map") is not None:      # calibration.offset: map (cell.steps.offset)
         fig["offset_map"] = {k: v for k, v in _last(events, "offset_map").items() if k != "type"}
+    if _last(events, "attitude_reference") is not None:   # servo.attitude: probe (cell.steps.attitude)
+        fig["attitude_reference"] = {k: v for k, v in _last(events, "attitude_reference").items() if k != "type"}
     return fig
 
 

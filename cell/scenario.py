@@ -110,6 +110,7 @@ class Servo:
     max_retries: int = 1              # re-centred photos before a hole is given up
     settle_s: float = 0.15            # wait after a move before a photo
     roi_half_mm: float = 12.0         # precise photos read out a window this far about the image centre (0: full frame)
+    attitude: str = "none"            # "probe": the face's attitude at each hole by the laser on the half turn (cell.steps.attitude)
 
 
 @dataclass

@@ -52,6 +52,7 @@ class ControllerConfig:
     offset: str = "procedure"
     fov_margin_mm: float = 1.0
     precise_roi_mm: float = 12.0        # half size of the window read out for a precise photo (0: full frame)
+    attitude: str = "none"              # "probe": the driver moved by the face's attitude at each hole (steps.attitude)
     holes: tuple = ()                   # screw only these ids (plan order); empty = all
     max_holes: int = 0
     latency: Latency = field(default_factory=Latency)
@@ -100,6 +101,10 @@ class Knowledge:
     cal_q_centre: object = None                        # camera over the marker (nine-point centre)
     cal_pixels: list = field(default_factory=list)     # the nine-point data, kept to save and refit
     cal_points: list = field(default_factory=list)
+    coupon_marks: list = field(default_factory=list)   # where this run's marks are on the coupon ({F} mm)
+    driver_ref_aim: dict = field(default_factory=dict) # {orient: camera aim of the last verified press} ({F} mm)
+    attitude_ref: dict = field(default_factory=dict)   # {orient: the coupon's reference} (steps.attitude)
+    attitude_field: dict = field(default_factory=dict) # {orient: [(hole xy mm, attitude)]} probed so far
 
 
 class ProgramError(RuntimeError):

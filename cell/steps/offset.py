@@ -340,6 +340,7 @@ def driver_pixel_calibration(b: ProgramBase):
                 b.orient = 1
                 raise ProgramError("offset calibration: no free spot left on the coupon")
             aim = free[0] - r                # the camera's aim, so that the mark lands on the free spot
+            b.k.driver_ref_aim[orient] = aim           # (orientation +1's coordinates, as ``marks``)
             rc = yield from press_and_look(b, to_orient(b, aim, 1, orient), np.zeros(2), u)
             marks.append(aim + b.eq10(rc))
             tol = check_tolerance_mm(b, len(pixels))
@@ -360,6 +361,7 @@ def driver_pixel_calibration(b: ProgramBase):
         else:
             b.k.offset_flipped_mm = b.eq10(u)
     b.orient = 1
+    b.k.coupon_marks = marks
     b.k.offset_check_mm = max(checks)
     b.k.offset_check_tol_mm = tol
     if extra:

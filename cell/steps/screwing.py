@@ -81,6 +81,12 @@ def screw(b: ProgramBase, hole, q, rec, leg_sign=None):
     p = b.cfg.proc
     measured = b.orient if leg_sign is None else -b.orient
     q_d = flip_j6(q) if leg_sign is None else turn_j6(q, leg_sign)
+    q_from = q
+    if leg_sign is None and b.cfg.attitude == "probe":      # the laser read on the half turn (steps.attitude)
+        from .attitude import driver_stop
+
+        q_d, rec["attitude"], q_from = yield from driver_stop(b, q, hole)
+        b.q = q_from
     if leg_sign is not None and not UR5E_LIMITS.lower[5] <= q_d[5] <= UR5E_LIMITS.upper[5]:
         q_d = flip_j6(q)             # past J6's range that way: the other way round (a slower leg)
     off = b.offset_for(measured, (hole.x_mm, hole.y_mm))
@@ -92,7 +98,7 @@ def screw(b: ProgramBase, hole, q, rec, leg_sign=None):
         b.q = q_d
     else:
         yield Move(q_d, settle_s=p.offset_settle_s, label="offset move", in_position_rad=p.in_position_rad,
-                   slide_at_s=slide_lead_s(b, q, q_d), still=p.offset_still)
+                   slide_at_s=slide_lead_s(b, q_from, q_d), still=p.offset_still)
         b.q = q_d
         b.orient = -b.orient
     yield Slide(True)

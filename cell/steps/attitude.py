@@ -1,0 +1,419 @@
+"""The face's attitude at each hole by the laser, read at rest on the offset move's own half turn
+(scenario ``servo.attitude: probe``; issue 15, docs/attitude.md "The half-turn probe").
+
+Why: the driver pixel is learnt at the coupon, and the bit lands where the driver's axis meets the
+face. Over a hole whose face stands at another depth or tilt in the camera frame than the coupon's
+did -- the arm's orientation error changes over the plate: up to 2.3 mm and 0.7 deg on the
+population's worst cells -- that point is seen on another pixel (0.05-0.16 mm of bit error there).
+So the axis is measured as a line in the camera frame at the coupon (the verified presses' pixel and
+one press from a stop LOWER_MM nearer the face), the coupon's face plane by the laser on the stand's
+reference ledge, and at each hole the face plane by the laser read at the camera stop (0 deg), at the
+half turn's end (180 deg) and at one or two stops between, where the drawing puts every spot on the
+face. The driver then moves by where the line meets the hole's plane against where the servo pixel's
+ray does. A hole whose spots cannot all be put on the face takes its plane from a field (quadratic,
+else linear) through the holes probed so far in that orientation, else it gets no correction (logged).
+Only attitude *changes* enter, so the constant tool and camera mounting errors cancel to first order.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planning.ik import IkError
+
+from ..controller import Emit, LaserReading, Move, Slide, Wait
+from .base import ProgramBase, ProgramError, flip_j6, to_orient
+from .offset import MARK_DISC_MM, OFFSET_FINE_SEARCH_MM, PRESS_DWELL_S, free_spots
+
+GRID_DEG = 15.0              # the probe's J6 angles on this grid
+PLAN_MARGIN_MM = 3.5         # a predicted spot this far inside a face (and clear of every countersink) ...
+J6_RESIDUAL_MM = 12.0        # ... plus |sin(theta / 2)| x this (the J6 half-turn residual at 8 mm of arm error)
+MIN_AREA_MM2 = 1500.0        # the spots' triangle at least this large (0.035 mm of noise: < 0.1 deg of tilt)
+REFERENCE_SHIFTS_MM = (0.0, -20.0, -40.0, -60.0)   # the ledge read from the press stop, else moved this far in x
+STOP_PENALTY_MM2 = 1e4       # fewest J6 stops between 0 and 180 deg first, then the widest triangle
+LOWER_MM = 3.0               # the axis line's second press, from a stop this much nearer the face
+FIELD_MIN = {2: 6, 1: 3}     # probed holes a field of that degree needs (quadratic, linear)
+MAX_CORRECTION_MM = 0.6      # a correction above this is refused (a reading gone wrong): the hole as learnt
+MAX_TILT_CHANGE_DEG = 4.0    # a probed face tilted this much against the coupon's is refused (a spot off the face:
+                             # the population's largest true change is 2.7 deg, docs/attitude.md) ...
+MAX_DEPTH_CHANGE_MM = 8.0    # ... or this much nearer or farther (the frame's 3-point levelling holds ~2 mm)
+MAX_AXIS_OFF_DEG = 6.0       # the measured axis this far off the drawing's stops the run (a wrong mark)
+
+
+# ------------------------------------------------------------------ geometry (camera frame, metres)
+def pixel_ray(b: ProgramBase, rc) -> np.ndarray:
+    """The nominal pinhole ray (x/z, y/z, 1) of pixel (row, col): +X = columns, +Y = rows."""
+    r0, c0 = b.cfg.centre_px
+    f = b.cfg.focal_x_px
+    return np.array([(rc[1] - c0) / f, (rc[0] - r0) / f, 1.0])
+
+
+def fit_plane(P) -> np.ndarray:
+    """The plane z = h + g_x x + g_y y through points P (N x 3, camera frame): (g_x, g_y, h)."""
+    P = np.asarray(P, float)
+    h, gx, gy = np.linalg.lstsq(np.c_[np.ones(len(P)), P[:, 0], P[:, 1]], P[:, 2], rcond=None)[0]
+    return np.array([gx, gy, h])
+
+
+def on_plane(ray, a) -> np.ndarray:
+    """Where ``ray`` meets the plane a = (g_x, g_y, h)."""
+    return ray * (a[2] / (1.0 - a[:2] @ ray[:2]))
+
+
+def line_hit(d, X0, a) -> np.ndarray:
+    """Where the line through X0 along d meets the plane a."""
+    s = (a[2] + a[:2] @ X0[:2] - X0[2]) / (d[2] - a[:2] @ d[:2])
+    return X0 + s * d
+
+
+def landing_correction(ref: dict, a_h) -> np.ndarray:
+    """Camera frame (m): from where the bit lands over a face a_h (the axis line through its point
+    on the coupon's face) to where the servo pixel's ray meets that face (the hole)."""
+    ray_c, d = np.asarray(ref["ray"]), np.asarray(ref["line"])
+    X0 = on_plane(ray_c, np.asarray(ref["face"]))
+    return on_plane(ray_c, a_h) - line_hit(d, X0, a_h)
+
+
+def tilt_deg(a) -> float:
+    return math.degrees(math.atan(math.hypot(a[0], a[1])))
+
+
+# ------------------------------------------------------------------ where the spots fall
+def j6(q, deg) -> np.ndarray:
+    q = np.array(q, float)
+    q[5] += math.radians(deg)
+    return q
+
+
+def spot_F(b: ProgramBase, q) -> np.ndarray:
+    """The laser spot at q as the drawing predicts it ({F} mm, the frame estimate, on z = 0)."""
+    T = b.k.X_WF.inverse().GetAsMatrix4() @ b.kin.tool_pose_W("laser_beam", q)
+    o, d = T[:3, 3], T[:3, 2]
+    return (o - (o[2] / d[2]) * d)[:2] * 1e3
+
+
+def on_plate(b: ProgramBase, p, margin) -> bool:
+    from .framing import clear_mask
+
+    W, H = b.panel.width_mm, b.panel.height_mm
+    return margin <= p[0] <= W - margin and margin <= p[1] <= H - margin and bool(clear_mask(b, p, margin)[0])
+
+
+def on_ledge(b: ProgramBase, p, margin) -> bool:
+    """On the coupon stand's ledge and clear of the coupon standing on it (5 mm higher)."""
+    from ..station import coupon_layout_F
+
+    lay = coupon_layout_F(b.panel)
+    shift = b.coupon_F("centre") - lay["centre"]                 # the drawing's ledge where the coupon was seen
+    x0, x1, y0, y1 = lay["ledge"] + np.repeat(shift, 2)
+    c = b.coupon_F("centre")
+    inside = x0 + margin <= p[0] <= x1 - margin and y0 + margin <= p[1] <= y1 - margin
+    return inside and np.max(np.abs(np.asarray(p) - c)) > lay["half"] + margin
+
+
+def plan(b: ProgramBase, q, ok, angles, min_area) -> tuple | None:
+    """Three J6 offsets (deg) among ``angles`` whose predicted spots are all ``ok`` with the margin:
+    the fewest stops off 0 and +-180 deg, then the widest triangle; None if none is ``min_area``."""
+    good = [a for a in angles if ok(b, spot_F(b, j6(q, a)), PLAN_MARGIN_MM + J6_RESIDUAL_MM * abs(math.sin(math.radians(a) / 2)))]
+    P = {a: spot_F(b, j6(q, a)) for a in good}
+    best, key = None, -math.inf
+    for i, a in enumerate(good):
+        for j, c in enumerate(good[i + 1:], i + 1):
+            for e in good[j + 1:]:
+                u, v = P[c] - P[a], P[e] - P[a]
+                area = 0.5 * abs(u[0] * v[1] - u[1] * v[0])
+                stops = sum(1 for x in (a, c, e) if abs(x) not in (0.0, 180.0))
+                if area >= min_area and area - STOP_PENALTY_MM2 * stops > key:
+                    best, key = (float(a), float(c), float(e)), area - STOP_PENALTY_MM2 * stops
+    return best
+
+
+def read_plane(b: ProgramBase, q_ref, angles, label, q_base=None):
+    """The laser read at rest at J6 offsets ``angles`` from q_base (default q_ref, where the arm
+    stands), in the order given; each spot put in the camera frame at q_ref by the nominal
+    kinematics. Returns (plane, spots, last q) or (None, reason, last q) on a missing return."""
+    T_C = b.kin.tool_pose_W("camera_optical", q_ref)
+    base = np.asarray(q_ref if q_base is None else q_base, float)
+    P, q = [], np.asarray(q_ref, float)              # where the arm stands
+    for a in angles:
+        if np.abs(j6(base, a) - q).max() > 1e-9:
+            q = j6(base, a)
+            yield Move(q, settle_s=0.05, label=label)
+        r = yield LaserReading()
+        if r <= 0:
+            r = yield LaserReading()
+            if r <= 0:
+                return None, f"no laser return at J6 {a:+.0f} deg", q
+        T_L = b.kin.tool_pose_W("laser_beam", q)
+        P.append(np.linalg.solve(T_C, np.r_[T_L[:3, 3] + r * T_L[:3, 2], 1.0])[:3])
+    return fit_plane(P), P, q
+
+
+def within_j6(q, a) -> bool:
+    from models.arm import UR5E_LIMITS
+
+    return UR5E_LIMITS.lower[5] <= q[5] + math.radians(a) <= UR5E_LIMITS.upper[5]
+
+
+# ------------------------------------------------------------------ the coupon's reference
+def lowered_camera_q(b: ProgramBase, p_F_mm, dz_m):
+    """``b.camera_q`` with the camera dz nearer the face (the pressing bit meets it dz early)."""
+    from models.end_effector import WORKING_DISTANCE as WD
+
+    if b.orient > 0:
+        return (yield from b.ik("camera_optical", p_F_mm, WD - dz_m))
+    q = yield from b.ik("camera_optical", *b.kin.camera_target_for("driver_axis", p_F_mm, -dz_m))
+    return flip_j6(q)
+
+
+def coupon_reference(b: ProgramBase):
+    """Per camera orientation, after the driver pixel is verified: the coupon's face plane in the
+    camera frame (the laser on the ledge, shifted up by the ledge's drop) and the driver's axis as
+    a line (the pixel's point on that face, and the mark of one press from a stop LOWER_MM nearer).
+    Sets ``b.k.attitude_ref``. An orientation whose reference cannot be measured gets none (its
+    holes are screwed on the pixel as learnt, as without the probe) and the record says why."""
+    rec = {}
+    for orient in (1, -1):
+        b.orient = orient
+        try:
+            rec[str(orient)] = yield from _orientation_reference(b, orient)
+        except (ProgramError, IkError) as e:
+            b.k.attitude_ref.pop(orient, None)
+            rec[str(orient)] = {"refused": str(e)}
+            b.log(f"{e}: camera orientation {orient:+d} without the attitude correction")
+    b.orient = 1
+    yield Emit({"type": "attitude_reference", **rec})
+
+
+def _orientation_reference(b: ProgramBase, orient: int):
+    from ..station import coupon_layout_F
+
+    drop = coupon_layout_F(b.panel)["ledge_drop"] * 1e-3
+    aim = np.asarray(b.k.driver_ref_aim[orient], float)
+    q_ref = yield from b.camera_q(to_orient(b, aim, 1, orient))
+    # the laser's spots circle the flange axis, 35 mm from the camera's: at the press stop half
+    # of the circle lies over the plate, so the ledge is read from a stop moved away from it
+    # (the first of REFERENCE_SHIFTS_MM with a plan); each spot is put in the camera frame at
+    # q_ref by the nominal kinematics (over <= 60 mm their error changes by ~1/10 of the plate's)
+    ang = None
+    for dx in REFERENCE_SHIFTS_MM:
+        q_base = q_ref if dx == 0.0 else (yield from b.camera_q(to_orient(b, aim + np.array([dx, 0.0]), 1, orient), q_ref))
+        angles = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q_base, a)]
+        ang = plan(b, q_base, on_ledge, sorted(angles, key=abs), MIN_AREA_MM2)
+        if ang is not None:
+            break
+    if ang is None:
+        raise ProgramError("attitude reference: no three J6 angles put the laser on the coupon's ledge")
+    ang = tuple(sorted(ang))
+    a_l, spots, _ = yield from read_plane(b, q_ref, ang, "attitude reference", q_base=q_base)
+    if a_l is None:
+        raise ProgramError(f"attitude reference: {spots} on the coupon's ledge")
+    a_c = a_l.copy()
+    a_c[2] -= drop * math.sqrt(1.0 + a_l[0] ** 2 + a_l[1] ** 2)      # the coupon's face, drop above the ledge
+    # the axis: the pixel's point on the face, and one press from a stop LOWER_MM nearer
+    u0 = np.asarray(b.k.driver_px[orient], float)
+    r = b.eq10(u0)
+    free = free_spots(b, b.k.coupon_marks, aim + r)
+    if not len(free):
+        raise ProgramError("attitude reference: no free spot left on the coupon")
+    aim_low = free[0] - r
+    q_low = yield from lowered_camera_q(b, to_orient(b, aim_low, 1, orient), LOWER_MM * 1e-3)
+    yield Move(q_low, label="attitude reference")
+    yield Move(flip_j6(q_low), label="attitude reference")
+    yield Slide(True)
+    yield Wait(PRESS_DWELL_S)
+    yield Slide(False)
+    yield Move(q_low, label="attitude reference")
+    img = yield from b.photo("attitude reference (lowered press)")
+    half = OFFSET_FINE_SEARCH_MM / b.mm_per_px_nominal
+    u_low = np.asarray((yield from b.find_dot(img, MARK_DISC_MM, "attitude reference", search=(u0[0], u0[1], half))), float)
+    b.k.coupon_marks.append(aim_low + b.eq10(u_low))
+    ray0, ray1 = pixel_ray(b, u0), pixel_ray(b, u_low)
+    a_low = a_c - np.array([0.0, 0.0, LOWER_MM * 1e-3])
+    d = on_plane(ray0, a_c) - on_plane(ray1, a_low)
+    T_C = b.kin.tool_pose_W("camera_optical", q_ref)
+    d_nom = np.linalg.solve(T_C[:3, :3], b.kin.tool_pose_W("driver_axis", flip_j6(q_ref))[:3, 2])
+    off = math.degrees(math.acos(min(1.0, abs(d @ d_nom) / np.linalg.norm(d) / np.linalg.norm(d_nom))))
+    if off > MAX_AXIS_OFF_DEG:
+        raise ProgramError(f"attitude reference: the driver's axis measured {off:.1f} deg off the drawing's "
+                           f"(camera orientation {orient:+d}): a wrong mark?")
+    b.k.attitude_ref[orient] = {"ray": ray0.tolist(), "face": a_c.tolist(), "line": (d / d[2]).tolist()}
+    b.k.attitude_field[orient] = []
+    return {"ledge_angles_deg": list(ang), "face_tilt_deg": tilt_deg(a_c), "face_depth_mm": a_c[2] * 1e3,
+                        "ledge_stop_shift_mm": float(dx), "lowered_press_px": u_low.tolist(), "axis_off_drawing_deg": off,
+                        "pixel_shift_per_mm_px": float(np.hypot(*(u_low - u0)) / LOWER_MM)}
+
+
+# ------------------------------------------------------------------ at each hole
+def _basis(P, deg):
+    x, y = P[:, 0] / 100.0, P[:, 1] / 100.0
+    cols = [np.ones_like(x), x, y] + ([x * x, x * y, y * y] if deg >= 2 else [])
+    return np.stack(cols, -1)
+
+
+def field_at(samples, p):
+    """The attitude at drawing point p from the holes probed so far (a quadratic field in x, y,
+    else linear, if the probed holes determine it); (None, None) if they do not."""
+    if not samples:
+        return None, None
+    P = np.array([s[0] for s in samples], float)
+    A = np.array([s[1] for s in samples], float)
+    for deg in (2, 1):
+        B = _basis(P, deg)
+        if len(P) >= FIELD_MIN[deg] and np.linalg.matrix_rank(B) == B.shape[1]:
+            coef = np.linalg.lstsq(B, A, rcond=None)[0]
+            return _basis(np.asarray(p, float)[None], deg)[0] @ coef, deg
+    return None, None
+
+
+def hole_plan(b: ProgramBase, q, full_circle: bool):
+    """The probe's J6 angles at a hole's camera stop q, in the order read, and the half turn's
+    end: on the half turn either way round (0 and 180 deg at rest, the fewest stops between), or
+    with ``full_circle`` anywhere in -180..180 deg (more J6 travel). (None, None) if no plan."""
+    best, key, end = None, None, None
+    for s in (1.0, -1.0):
+        if not within_j6(q, s * 180.0):
+            continue
+        if full_circle:
+            angles = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a)]
+        else:
+            angles = [s * a for a in np.arange(0.0, 180.0 + 1e-9, GRID_DEG)]
+        ang = plan(b, q, on_plate, angles, MIN_AREA_MM2)
+        if ang is None:
+            continue
+        stops = sum(1 for x in ang if abs(x) not in (0.0, 180.0))
+        if key is None or stops < key:
+            best, key, end = ang, stops, j6(q, s * 180.0)
+        if full_circle:
+            break
+    if best is None:
+        return None, None
+    order = sorted(best, key=abs) if not full_circle else sorted(best)
+    return tuple(order), end
+
+
+def _plausible(a_h, face) -> str | None:
+    """Why a probed plane cannot be the face (None if it can)."""
+    dt = math.degrees(math.atan(float(np.hypot(*(a_h[:2] - face[:2])))))
+    if dt > MAX_TILT_CHANGE_DEG or abs(a_h[2] - face[2]) * 1e3 > MAX_DEPTH_CHANGE_MM:
+        return f"probed face {dt:.1f} deg / {(a_h[2] - face[2]) * 1e3:+.1f} mm off the coupon's: a spot off the face"
+    return None
+
+
+def _best_triple(P, face):
+    """Among the spots P (camera frame, m), the three spanning >= MIN_AREA_MM2 whose plane is
+    plausible and nearest the coupon's tilt: a spot off the face (the plate's edge, a bore) tilts
+    every plane it is in by degrees. (plane, indices) or (None, None)."""
+    best, key = (None, None), math.inf
+    for i in range(len(P)):
+        for j in range(i + 1, len(P)):
+            for k in range(j + 1, len(P)):
+                u, v = (P[j] - P[i])[:2] * 1e3, (P[k] - P[i])[:2] * 1e3
+                if 0.5 * abs(u[0] * v[1] - u[1] * v[0]) < MIN_AREA_MM2:
+                    continue
+                a = fit_plane(P[[i, j, k]])
+                dt = float(np.hypot(*(a[:2] - face[:2])))
+                if _plausible(a, face) is None and dt < key:
+                    best, key = (a, (i, j, k)), dt
+    return best
+
+
+def probe_face(b: ProgramBase, q, face, full_circle: bool):
+    """The hole's face plane at camera stop q: ``hole_plan``'s three readings; if their plane is
+    not plausible (``_plausible``), up to three more where another plan puts them, and the best
+    plausible three of all (``_best_triple``). Returns (plane or None, record, arm's q, half
+    turn's end or None)."""
+    ang, end = hole_plan(b, q, full_circle)
+    if ang is None:
+        return None, {}, np.asarray(q, float), None
+    plane, P, q_at = yield from read_plane(b, q, ang, "attitude probe")
+    info = {"angles_deg": list(ang)}
+    if plane is None:
+        info["refused"] = P
+        return None, info, q_at, None
+    why = _plausible(plane, face)
+    if why is None:
+        info["spots_mm"] = np.round(np.asarray(P) * 1e3, 3).tolist()
+        return plane, info, q_at, end
+    circle = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a)]
+    extra = set()
+    for suspect in ang:                # a plan without each read spot in turn: the new angles they need
+        other = plan(b, q, on_plate, [a for a in circle if abs(a - suspect) > 1e-9 and abs(abs(a - suspect) - 360.0) > 1e-9],
+                     MIN_AREA_MM2)
+        extra |= {a for a in (other or ()) if all(abs(a - x) > 1e-9 for x in ang)}
+    if not extra:
+        info["refused"] = why
+        return None, info, q_at, None
+    here = math.degrees(q_at[5] - q[5])
+    extra = tuple(sorted(extra, key=lambda a: abs(a - here)))
+    T_C = b.kin.tool_pose_W("camera_optical", q)
+    P = list(P)
+    for a in extra:                    # read from where the arm stands, nearest first
+        q_at = j6(q, a)
+        yield Move(q_at, settle_s=0.05, label="attitude probe")
+        r = yield LaserReading()
+        if r <= 0:
+            continue
+        T_L = b.kin.tool_pose_W("laser_beam", q_at)
+        P.append(np.linalg.solve(T_C, np.r_[T_L[:3, 3] + r * T_L[:3, 2], 1.0])[:3])
+    info["angles_deg"] = list(ang) + list(extra)
+    plane, idx = _best_triple(np.asarray(P), face)
+    if plane is None:
+        info["refused"] = why + "; no plausible three of " + str(len(P))
+        return None, info, q_at, None
+    info["spots_mm"] = np.round(np.asarray(P) * 1e3, 3).tolist()
+    info["kept_spots"] = list(idx)
+    return plane, info, q_at, end
+
+
+def driver_stop(b: ProgramBase, q, hole):
+    """The offset move's end for ``hole`` from its verified camera stop q: the pure half turn,
+    with the driver moved by the attitude correction. The laser is read on the way: on the half
+    turn (``hole_plan``); where its spots cannot all lie on the face, the field through the holes
+    probed so far; without one, a probe anywhere on J6's circle (``probe_face`` either way).
+    Returns (joint angles, record, where the arm stands now)."""
+    o = b.orient
+    ref = b.k.attitude_ref.get(o)
+    q_flip = flip_j6(q)
+    info = {"source": "none"}
+    q_at = np.asarray(q, float)
+    if ref is None:
+        return q_flip, info, q_at
+    face = np.asarray(ref["face"])
+    p = (float(hole.x_mm), float(hole.y_mm))
+    a_h, deg = None, None
+    for full in (False, True):
+        if full and a_h is None:
+            a_h, deg = field_at(b.k.attitude_field[o], p)
+            if a_h is not None:
+                info["source"] = f"field (degree {deg}, {len(b.k.attitude_field[o])} holes)"
+                break
+            if "angles_deg" in info:           # the half turn's readings were refused, extras included
+                break
+        a_h, got, q_at, end = yield from probe_face(b, q, face, full)
+        info.update(got)
+        if a_h is not None:
+            info["source"] = "probe"
+            info.pop("refused", None)
+            b.k.attitude_field[o].append((p, a_h.tolist()))
+            if end is not None and np.abs(end - q_at).max() < 1e-9:
+                q_flip = end                   # the half turn made the other way round: stay on that winding
+            break
+        if "refused" in info:
+            b.log(f"{hole.id}: attitude probe refused: {info['refused']}")
+    if a_h is None:
+        b.log(f"{hole.id}: no attitude (no plausible probe, {len(b.k.attitude_field[o])} probed holes): the pixel as learnt")
+        return q_flip, info, q_at
+    face = np.asarray(ref["face"])
+    c_C = landing_correction(ref, np.asarray(a_h))
+    R = (b.k.X_WF.inverse().GetAsMatrix4() @ b.kin.tool_pose_W("camera_optical", q))[:3, :3]
+    c_F = (R @ c_C)[:2] * 1e3
+    info.update(correction_mm=c_F.tolist(), depth_change_mm=float((a_h[2] - face[2]) * 1e3),
+                tilt_change_deg=math.degrees(math.atan(float(np.hypot(*(np.asarray(a_h[:2]) - face[:2]))))))
+    if np.hypot(*c_F) > MAX_CORRECTION_MM:
+        info["refused"] = f"correction {np.hypot(*c_F):.3f} mm above {MAX_CORRECTION_MM} mm"
+        b.log(f"{hole.id}: attitude {info['refused']}: the pixel as learnt")
+        return q_flip, info, q_at
+    q_d = yield from b.shift_q(q_flip, "driver_axis", c_F)
+    return q_d, info, q_at
