@@ -105,6 +105,8 @@ def test_the_scenario_checks_the_option_and_models_the_ledge_only_with_it():
         load_scenario("fast", text="servo: {attitude: sometimes}")
     with pytest.raises(InputError, match="calibration.offset: pixel"):
         load_scenario("fast", text="servo: {attitude: probe}\ncalibration: {offset: procedure}")
+    with pytest.raises(InputError, match="process: paper only"):
+        load_scenario("default", text="servo: {attitude: probe}")
     uri = {"plate": "file:///p.obj", "bores": "file:///b.obj"}
     plain = cell_model_texts(sample_truth(load_scenario("fast")), True, uri)["work.sdf"]
     probe = cell_model_texts(sample_truth(load_scenario("fast", text="servo: {attitude: probe}")), True, uri)["work.sdf"]
@@ -128,3 +130,17 @@ def test_population_cell_1114_probed_on_the_half_turn_within_0p05(tmp_path):
     att = [h["attitude"] for h in holes if h.get("type") == "hole"]
     assert [a["source"] for a in att] == ["probe", "probe"]
     assert all(math.hypot(*a["correction_mm"]) >= 0.1 for a in att)
+
+
+def test_the_nudge_moves_the_driver_by_the_correction_and_nothing_else():
+    from cell.steps.attitude import nudge
+
+    b = fast_program()
+    b.k.X_WF = b.X_WF_prior
+    q = np.radians([10.0, -100.0, 110.0, -100.0, -90.0, 200.0])
+    assert np.array_equal(nudge(b, q, "driver_axis", np.zeros(2)), q)          # no correction: the pure half turn
+    q2 = nudge(b, q, "driver_axis", np.array([0.12, -0.05]))
+    T0, T1 = b.kin.tool_pose_W("driver_axis", q), b.kin.tool_pose_W("driver_axis", q2)
+    np.testing.assert_allclose((T1[:3, 3] - T0[:3, 3]) * 1e3, [0.12, -0.05, 0.0], atol=1e-4)   # 0.1 micrometre: the linearisation
+    np.testing.assert_allclose(T1[:3, :3], T0[:3, :3], atol=1e-7)
+    assert np.abs(q2 - q).max() < 1e-3

@@ -269,12 +269,14 @@ def field_at(samples, p):
 
 def hole_plan(b: ProgramBase, q, full_circle: bool):
     """The probe's J6 angles at a hole's camera stop q, in the order read, and the half turn's
-    end: on the half turn either way round (0 and 180 deg at rest, the fewest stops between), or
+    end: on the offset move's own half turn (0 and 180 deg at rest, the fewest stops between), or
     with ``full_circle`` anywhere in -180..180 deg (more J6 travel). (None, None) if no plan."""
     best, key, end = None, None, None
-    for s in (1.0, -1.0):
-        if not within_j6(q, s * 180.0):
-            continue
+    # only the way round the offset move itself turns (``flip_j6``): the true arm is not quite the
+    # same pose a full turn of J6 further on (`default`'s P205: 0.025 mm at -14.9 deg, 0.049 mm at
+    # 345.1 deg), and the driver pixel was learnt on flip_j6's winding
+    s_flip = 1.0 if flip_j6(q)[5] > q[5] else -1.0
+    for s in (s_flip,):
         if full_circle:
             angles = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a)]
         else:
@@ -284,9 +286,7 @@ def hole_plan(b: ProgramBase, q, full_circle: bool):
             continue
         stops = sum(1 for x in ang if abs(x) not in (0.0, 180.0))
         if key is None or stops < key:
-            best, key, end = ang, stops, j6(q, s * 180.0)
-        if full_circle:
-            break
+            best, key, end = ang, stops, flip_j6(q)
     if best is None:
         return None, None
     order = sorted(best, key=abs) if not full_circle else sorted(best)
@@ -397,8 +397,6 @@ def driver_stop(b: ProgramBase, q, hole):
             info["source"] = "probe"
             info.pop("refused", None)
             b.k.attitude_field[o].append((p, a_h.tolist()))
-            if end is not None and np.abs(end - q_at).max() < 1e-9:
-                q_flip = end                   # the half turn made the other way round: stay on that winding
             break
         if "refused" in info:
             b.log(f"{hole.id}: attitude probe refused: {info['refused']}")
@@ -415,5 +413,26 @@ def driver_stop(b: ProgramBase, q, hole):
         info["refused"] = f"correction {np.hypot(*c_F):.3f} mm above {MAX_CORRECTION_MM} mm"
         b.log(f"{hole.id}: attitude {info['refused']}: the pixel as learnt")
         return q_flip, info, q_at
-    q_d = yield from b.shift_q(q_flip, "driver_axis", c_F)
-    return q_d, info, q_at
+    return nudge(b, q_flip, "driver_axis", c_F), info, q_at
+
+
+def nudge(b: ProgramBase, q, frame, d_F_mm) -> np.ndarray:
+    """Joint angles that move ``frame`` by d (mm, in the estimated plate plane) with its
+    orientation kept: the least joint change through the nominal Jacobian at q, not a fresh IK
+    stop (``shift_q`` re-solves joints 1-5 onto the exact stop orientation, and the arm's own
+    error changes with them: 0.05 mm on `default`'s P205 for a 0.0003 mm correction). A zero
+    shift is the pure half turn itself."""
+    q = np.asarray(q, float)
+    d = np.r_[b.k.X_WF.rotation().matrix() @ np.r_[np.asarray(d_F_mm, float) * 1e-3, 0.0], 0.0, 0.0, 0.0]
+    if not np.any(d):
+        return q
+    T0 = b.kin.tool_pose_W(frame, q)
+    J, eps = np.zeros((6, 6)), 1e-6
+    for i in range(6):
+        qi = q.copy()
+        qi[i] += eps
+        T = b.kin.tool_pose_W(frame, qi)
+        dR = T[:3, :3] @ T0[:3, :3].T
+        J[:3, i] = (T[:3, 3] - T0[:3, 3]) / eps
+        J[3:, i] = np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]]) / (2 * eps)
+    return q + np.linalg.lstsq(J, d, rcond=None)[0]
