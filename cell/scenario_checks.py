@@ -78,10 +78,6 @@ def check_scenario(s, source: str) -> None:
         raise InputError(source, "servo.attitude", f"must be none or probe, got {v.attitude!r}")
     if v.attitude == "probe" and s.calibration.offset != "pixel":
         raise InputError(source, "servo.attitude", "probe corrects the driver pixel: needs calibration.offset: pixel")
-    if v.attitude == "probe" and s.process != "paper":
-        # measured, not explained yet: with process fast the probe's holes land ~0.04 mm off where
-        # the same commanded joints land without it (docs/attitude.md, "The half-turn probe")
-        raise InputError(source, "servo.attitude", f"probe is validated with process: paper only, got process {s.process!r}")
     if s.calibration.nine_point != "procedure":
         raise InputError(source, "calibration.nine_point", f"only 'procedure' is implemented, got {s.calibration.nine_point!r}")
     if s.calibration.offset not in ("procedure", "nominal", "map", "pixel"):

@@ -105,8 +105,7 @@ def test_the_scenario_checks_the_option_and_models_the_ledge_only_with_it():
         load_scenario("fast", text="servo: {attitude: sometimes}")
     with pytest.raises(InputError, match="calibration.offset: pixel"):
         load_scenario("fast", text="servo: {attitude: probe}\ncalibration: {offset: procedure}")
-    with pytest.raises(InputError, match="process: paper only"):
-        load_scenario("default", text="servo: {attitude: probe}")
+    assert load_scenario("default", text="servo: {attitude: probe}").servo.attitude == "probe"   # process fast too
     uri = {"plate": "file:///p.obj", "bores": "file:///b.obj"}
     plain = cell_model_texts(sample_truth(load_scenario("fast")), True, uri)["work.sdf"]
     probe = cell_model_texts(sample_truth(load_scenario("fast", text="servo: {attitude: probe}")), True, uri)["work.sdf"]

@@ -108,6 +108,10 @@ def screw(b: ProgramBase, hole, q, rec, leg_sign=None):
         yield Move(q_d, settle_s=0.0, label="seat", in_position_rad=p.in_position_rad, still=True)
     if p.seat_wait_s > 0:
         yield Wait(p.seat_wait_s)
+    elif "attitude" in rec and p.slide_overlap:
+        # the probe's slide runs its whole stroke from rest after the half turn (not overlapped with
+        # it): the bit is seated and the arm still before the spindle starts, as with process paper
+        yield Wait(PAPER.seat_wait_s)
     rec["tighten_after_frame"] = b.last_frame
     b.tightenings += 1
     rec["tighten_seq"] = b.tightenings        # the scorer's key when no photo came between two tightenings (a batch)
