@@ -272,9 +272,8 @@ def hole_plan(b: ProgramBase, q, full_circle: bool):
     end: on the offset move's own half turn (0 and 180 deg at rest, the fewest stops between), or
     with ``full_circle`` anywhere in -180..180 deg (more J6 travel). (None, None) if no plan."""
     best, key, end = None, None, None
-    # only the way round the offset move itself turns (``flip_j6``): the true arm is not quite the
-    # same pose a full turn of J6 further on (`default`'s P205: 0.025 mm at -14.9 deg, 0.049 mm at
-    # 345.1 deg), and the driver pixel was learnt on flip_j6's winding
+    # only the way round the offset move itself turns (``flip_j6``): the driver ends on the winding
+    # the rest of the program assumes (J6's range, the moves after), at no extra J6 travel
     s_flip = 1.0 if flip_j6(q)[5] > q[5] else -1.0
     for s in (s_flip,):
         if full_circle:
@@ -418,10 +417,9 @@ def driver_stop(b: ProgramBase, q, hole):
 
 def nudge(b: ProgramBase, q, frame, d_F_mm) -> np.ndarray:
     """Joint angles that move ``frame`` by d (mm, in the estimated plate plane) with its
-    orientation kept: the least joint change through the nominal Jacobian at q, not a fresh IK
-    stop (``shift_q`` re-solves joints 1-5 onto the exact stop orientation, and the arm's own
-    error changes with them: 0.05 mm on `default`'s P205 for a 0.0003 mm correction). A zero
-    shift is the pure half turn itself."""
+    orientation kept: the least joint change through the nominal Jacobian at q (exact to 0.1 um
+    for the <= 0.6 mm corrections here), not a fresh IK stop, so a zero correction is exactly the
+    pure half turn the driver pixel was learnt with."""
     q = np.asarray(q, float)
     d = np.r_[b.k.X_WF.rotation().matrix() @ np.r_[np.asarray(d_F_mm, float) * 1e-3, 0.0], 0.0, 0.0, 0.0]
     if not np.any(d):
