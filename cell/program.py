@@ -72,9 +72,10 @@ class CellProgram(ProgramBase):
         yield Phase("offset_calibration")
         yield from offset_calibration(self)
         if self.cfg.attitude == "probe":
-            from .steps.attitude import coupon_reference
+            from .steps.attitude import coupon_reference, driver_stop
 
             yield from coupon_reference(self)
+            self.attitude_stop = driver_stop      # the offset move reads the laser on its half turn
         yield Phase("plan")
         k = self.k
         yield Emit({"type": "calibration", "affine": k.affine.to_json(), "offset_mm": k.offset_mm.tolist(),

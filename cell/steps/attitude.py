@@ -23,8 +23,8 @@ import numpy as np
 from planning.ik import IkError
 
 from ..controller import Emit, LaserReading, Move, Slide, Wait
-from .base import ProgramBase, ProgramError, flip_j6, to_orient
-from .offset import MARK_DISC_MM, OFFSET_FINE_SEARCH_MM, PRESS_DWELL_S, free_spots
+from .base import (MARK_DISC_MM, OFFSET_FINE_SEARCH_MM, PRESS_DWELL_S, ProgramBase, ProgramError, clear_mask, flip_j6,
+                   free_spots, to_orient)
 
 GRID_DEG = 15.0              # the probe's J6 angles on this grid
 PLAN_MARGIN_MM = 3.5         # a predicted spot this far inside a face (and clear of every countersink) ...
@@ -94,8 +94,6 @@ def spot_F(b: ProgramBase, q) -> np.ndarray:
 
 
 def on_plate(b: ProgramBase, p, margin) -> bool:
-    from .framing import clear_mask
-
     W, H = b.panel.width_mm, b.panel.height_mm
     return margin <= p[0] <= W - margin and margin <= p[1] <= H - margin and bool(clear_mask(b, p, margin)[0])
 

@@ -391,3 +391,44 @@ def to_orient(b: "ProgramBase", p, src: int, dst: int) -> np.ndarray:
     if src == dst:
         return p
     return p + flip_shift(b) if dst < 0 else p - flip_shift(b)
+
+
+# ------------------------------------------------------------------ shared by the steps
+# the coupon's marks (cell.steps.offset, cell.steps.attitude)
+MARK_DISC_MM = 0.8
+OFFSET_FINE_SEARCH_MM = 1.5  # a corrected press's mark is looked for this close to the servo pixel
+SPOT_GRID_MM = 4.0           # later presses on this grid ...
+SPOT_EDGE_MM = 3.0           # ... this far inside the coupon's edges ...
+MARK_CLEARANCE_MM = 4.0      # ... and this far from every mark already there (and the printed marker's edge)
+PRESS_DWELL_S = 0.15         # the bit rests on the coupon
+# the laser's spots on the face (cell.steps.framing, cell.steps.attitude)
+LASER_CLEARANCE_MM = 2.5     # probe points keep this far from any countersink
+
+
+def clear_mask(b: ProgramBase, P, margin_mm=LASER_CLEARANCE_MM):
+    """For points P (N x 2, mm in {F}): True where every countersink is > margin away."""
+    P = np.asarray(P, float).reshape(-1, 2)
+    ok = np.ones(len(P), bool)
+    for (hx, hy), h in zip(b.panel.xy(), b.panel.holes):
+        ok &= np.hypot(P[:, 0] - hx, P[:, 1] - hy) - 0.5 * h.countersink_mm > margin_mm
+    return ok
+
+
+def free_spots(b: ProgramBase, marks, near):
+    """Press spots on the coupon (mm, {F}), nearest ``near`` first: a SPOT_GRID_MM grid at least
+    SPOT_EDGE_MM inside the coupon's edges, clear of the printed marker, and at least
+    MARK_CLEARANCE_MM from every mark already pressed (``marks``, where they were measured), so
+    the small search about the servo pixel never holds an old mark."""
+    from ..station import coupon_layout_F
+
+    c = b.coupon_F("centre")
+    half = coupon_layout_F(b.panel)["half"] - SPOT_EDGE_MM
+    marker = b.coupon_F("marker")
+    r_marker = coupon_layout_F(b.panel)["marker_radius"] + MARK_CLEARANCE_MM
+    g = np.arange(-half, half + 1e-9, SPOT_GRID_MM)
+    P = np.array([[c[0] + x, c[1] + y] for y in g for x in g])
+    ok = np.hypot(*(P - marker).T) >= r_marker
+    for m in marks:
+        ok &= np.hypot(*(P - np.asarray(m)).T) >= MARK_CLEARANCE_MM
+    P = P[ok]
+    return P[np.argsort(np.hypot(*(P - np.asarray(near)).T), kind="stable")]

@@ -17,7 +17,7 @@ from models.end_effector import LASER_NOMINAL_RANGE
 from perception.calibration import three_point_frame
 
 from ..controller import LaserReading, Move
-from .base import ProgramBase, ProgramError
+from .base import LASER_CLEARANCE_MM, ProgramBase, ProgramError, clear_mask  # noqa: F401 (re-exported)
 
 EDGE_BRACKET_MM = 7.0        # edge probes start +- this around the drawing's edge ...
 EDGE_SEARCH_MM = 21.0        # ... the probe line is chosen clear of holes this far outside the edge ...
@@ -27,7 +27,6 @@ EDGE_RESOLUTION_MM = 0.01
 PLANE_INSET_MM = 12.0
 PLANE_STEP_IN_MM = 10.0      # a levelling point found off the face moves this far inwards per try ...
 PLANE_STEPS_IN = 3           # ... at most this often (30 mm: 2 deg of yaw at 450 mm + placement + arm)
-LASER_CLEARANCE_MM = 2.5     # probe points keep this far from any countersink
 FACE_STEP_FRACTION = 0.5     # off the face the beam drops by the plate's thickness (onto the fixture):
                              # a return less than half of that below the local face height is "on the face"
 FACE_TRACK_M = 0.5e-3        # ... and one this close to it also updates that height: the arm's drift along a
@@ -35,15 +34,6 @@ FACE_TRACK_M = 0.5e-3        # ... and one this close to it also updates that he
                              # the edge can drop less (seed 1 of `default`: 0.94 mm, tracked by the old 1 mm band).
                              # Edge heights no longer set the plane (three_point_framing), only this judgement
 EDGE_FACE_INSET_MM = 1.0     # face readings this far inside a found edge check the levelled plane (no graze)
-
-
-def clear_mask(b: ProgramBase, P, margin_mm=LASER_CLEARANCE_MM):
-    """For points P (N x 2, mm in {F}): True where every countersink is > margin away."""
-    P = np.asarray(P, float).reshape(-1, 2)
-    ok = np.ones(len(P), bool)
-    for (hx, hy), h in zip(b.panel.xy(), b.panel.holes):
-        ok &= np.hypot(P[:, 0] - hx, P[:, 1] - hy) - 0.5 * h.countersink_mm > margin_mm
-    return ok
 
 
 def probe_point(b: ProgramBase, target, search, along):

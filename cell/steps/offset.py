@@ -34,13 +34,12 @@ from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
 from .base import ProgramBase, ProgramError, flip_j6, offset_at  # noqa: F401 (offset_at re-exported)
-from .base import to_orient
+from .base import (MARK_CLEARANCE_MM, MARK_DISC_MM, OFFSET_FINE_SEARCH_MM, PRESS_DWELL_S,  # noqa: F401 (re-exported)
+                   SPOT_EDGE_MM, SPOT_GRID_MM, free_spots, to_orient)
 
-MARK_DISC_MM = 0.8
 OFFSET_PRESSES = 4           # marks per camera orientation (the first one uncorrected)
 OFFSET_MAX_PRESSES = 8       # ... at most, when the check asks for a re-calibration
 OFFSET_CHECK_SIGMAS = 3.5    # a verified press lands within this many sigma of the repeatability
-OFFSET_FINE_SEARCH_MM = 1.5  # a corrected press's mark is looked for this close to the servo pixel
 MARK_SPACING_MM = 8.0        # between marks on the far coupon
 COARSE_SPOT_MM = {1: (8.0, 3.0), -1: (-8.0, 3.0)}   # first press of each orientation, from the press point:
                              # >= 10 mm inside every coupon edge and from the marker, so an uncorrected
@@ -49,10 +48,6 @@ COARSE_RETRY_SPOT_MM = (0.0, 4.0)   # ... and where it is pressed again if its m
                              # 18 mm from the sides, 13 mm from the bottom, 11 mm from the marker's edge)
 COARSE_EDGE_MM = 8.0         # if both are taken by earlier marks: the free grid spot nearest them at least
                              # this far inside the coupon's edges (and clear of the marker and every mark)
-SPOT_GRID_MM = 4.0           # later presses on this grid ...
-SPOT_EDGE_MM = 3.0           # ... this far inside the coupon's edges ...
-MARK_CLEARANCE_MM = 4.0      # ... and this far from every mark already there (and the printed marker's edge)
-PRESS_DWELL_S = 0.15         # the bit rests on the coupon
 FAR_PRESSES = 2              # marks per orientation at the far coupon (each starts from the near estimate)
 FAR_SEARCH_MM = 1.5          # a far mark is looked for this close to the servo pixel
 
@@ -81,26 +76,6 @@ def check_tolerance_mm(b: ProgramBase, n_fine: int) -> float:
     if aff is not None and np.isfinite(getattr(aff, "rms_mm", np.nan)):
         sigma = max(sigma, float(aff.rms_mm) / np.sqrt(2.0))
     return OFFSET_CHECK_SIGMAS * sigma * float(np.sqrt(1.0 + 1.0 / max(n_fine, 1)))
-
-
-def free_spots(b: ProgramBase, marks, near):
-    """Press spots on the coupon (mm, {F}), nearest ``near`` first: a SPOT_GRID_MM grid at least
-    SPOT_EDGE_MM inside the coupon's edges, clear of the printed marker, and at least
-    MARK_CLEARANCE_MM from every mark already pressed (``marks``, where they were measured), so
-    the small search about the servo pixel never holds an old mark."""
-    from ..station import coupon_layout_F
-
-    c = b.coupon_F("centre")
-    half = coupon_layout_F(b.panel)["half"] - SPOT_EDGE_MM
-    marker = b.coupon_F("marker")
-    r_marker = coupon_layout_F(b.panel)["marker_radius"] + MARK_CLEARANCE_MM
-    g = np.arange(-half, half + 1e-9, SPOT_GRID_MM)
-    P = np.array([[c[0] + x, c[1] + y] for y in g for x in g])
-    ok = np.hypot(*(P - marker).T) >= r_marker
-    for m in marks:
-        ok &= np.hypot(*(P - np.asarray(m)).T) >= MARK_CLEARANCE_MM
-    P = P[ok]
-    return P[np.argsort(np.hypot(*(P - np.asarray(near)).T), kind="stable")]
 
 
 def coarse_mark(b: ProgramBase, spot):

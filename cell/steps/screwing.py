@@ -82,10 +82,8 @@ def screw(b: ProgramBase, hole, q, rec, leg_sign=None):
     measured = b.orient if leg_sign is None else -b.orient
     q_d = flip_j6(q) if leg_sign is None else turn_j6(q, leg_sign)
     q_from = q
-    if leg_sign is None and b.cfg.attitude == "probe":      # the laser read on the half turn (steps.attitude)
-        from .attitude import driver_stop
-
-        q_d, rec["attitude"], q_from = yield from driver_stop(b, q, hole)
+    if leg_sign is None and getattr(b, "attitude_stop", None) is not None:   # servo.attitude: probe
+        q_d, rec["attitude"], q_from = yield from b.attitude_stop(b, q, hole)      # (steps.attitude.driver_stop)
         b.q = q_from
     if leg_sign is not None and not UR5E_LIMITS.lower[5] <= q_d[5] <= UR5E_LIMITS.upper[5]:
         q_d = flip_j6(q)             # past J6's range that way: the other way round (a slower leg)
