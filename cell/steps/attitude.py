@@ -30,7 +30,9 @@ GRID_DEG = 15.0              # the probe's J6 angles on this grid
 PLAN_MARGIN_MM = 3.5         # a predicted spot this far inside a face (and clear of every countersink) ...
 J6_RESIDUAL_MM = 12.0        # ... plus |sin(theta / 2)| x this (the J6 half-turn residual at 8 mm of arm error)
 MIN_AREA_MM2 = 1500.0        # the spots' triangle at least this large (0.035 mm of noise: < 0.1 deg of tilt)
-REFERENCE_SHIFTS_MM = (0.0, -20.0, -40.0, -60.0)   # the ledge read from the press stop, else moved this far in x
+REFERENCE_MIN_SPOTS = 5      # the ledge read at every J6 angle whose spot it holds, at least this many ...
+REFERENCE_MIN_AREA_MM2 = 400.0   # ... three of them spanning this much (their arc's bulge: the tilt across it)
+REFERENCE_RESIDUAL_M = 0.2e-3    # a reading this far off the others' plane is off the ledge (noise: 0.035 mm)
 STOP_PENALTY_MM2 = 1e4       # fewest J6 stops between 0 and 180 deg first, then the widest triangle
 LOWER_MM = 3.0               # the axis line's second press, from a stop this much nearer the face
 FIELD_MIN = {2: 6, 1: 3}     # probed holes a field of that degree needs (quadratic, linear)
@@ -190,23 +192,34 @@ def _orientation_reference(b: ProgramBase, orient: int):
     drop = coupon_layout_F(b.panel)["ledge_drop"] * 1e-3
     aim = np.asarray(b.k.driver_ref_aim[orient], float)
     q_ref = yield from b.camera_q(to_orient(b, aim, 1, orient))
-    # the laser's spots circle the flange axis, 35 mm from the camera's: at the press stop half
-    # of the circle lies over the plate, so the ledge is read from a stop moved away from it
-    # (the first of REFERENCE_SHIFTS_MM with a plan); each spot is put in the camera frame at
-    # q_ref by the nominal kinematics (over <= 60 mm their error changes by ~1/10 of the plate's)
-    ang = None
-    for dx in REFERENCE_SHIFTS_MM:
-        q_base = q_ref if dx == 0.0 else (yield from b.camera_q(to_orient(b, aim + np.array([dx, 0.0]), 1, orient), q_ref))
-        angles = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q_base, a)]
-        ang = plan(b, q_base, on_ledge, sorted(angles, key=abs), MIN_AREA_MM2)
-        if ang is not None:
-            break
-    if ang is None:
-        raise ProgramError("attitude reference: no three J6 angles put the laser on the coupon's ledge")
-    ang = tuple(sorted(ang))
-    a_l, spots, _ = yield from read_plane(b, q_ref, ang, "attitude reference", q_base=q_base)
+    yield Move(q_ref, label="attitude reference")
+    # every J6 angle of the grid whose spot the drawing puts on the ledge, read in one sweep of J6
+    # and fitted by least squares: at the press stop half of the spots' circle lies over the plate,
+    # and a stop moved away from it carries the arm's error gradient into the reference (-0.27 to
+    # -0.48 mm of depth per 20 mm on the population's worst cells: tests/servo_halfturn.py's model)
+    angles = [float(a) for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q_ref, a)
+              and on_ledge(b, spot_F(b, j6(q_ref, a)), PLAN_MARGIN_MM + J6_RESIDUAL_MM * abs(math.sin(math.radians(a) / 2)))]
+    if len(angles) < REFERENCE_MIN_SPOTS or plan(b, q_ref, on_ledge, angles, REFERENCE_MIN_AREA_MM2) is None:
+        raise ProgramError(f"attitude reference: {len(angles)} J6 angles put the laser on the coupon's ledge "
+                           f"(at least {REFERENCE_MIN_SPOTS}, spanning {REFERENCE_MIN_AREA_MM2:.0f} mm2)")
+    # one sweep: the angles as one contiguous arc (the same poses a full turn apart), least J6 travel
+    sweeps = [sorted(angles), sorted(a % 360.0 for a in angles), sorted(a % 360.0 - 360.0 for a in angles)]
+    sweeps = [w for w in sweeps if all(within_j6(q_ref, a) for a in w)]
+    ang = tuple(min(sweeps, key=lambda w: (w[-1] - w[0]) + min(abs(w[0]), abs(w[-1]))))
+    a_l, spots, _ = yield from read_plane(b, q_ref, ang, "attitude reference")
     if a_l is None:
         raise ProgramError(f"attitude reference: {spots} on the coupon's ledge")
+    P = np.asarray(spots)
+    for _ in range(2):                 # a spot off the ledge (the coupon's edge, the fixture) is dropped
+        r = P[:, 2] - (a_l[2] + P[:, :2] @ a_l[:2])
+        k = int(np.argmax(np.abs(r)))
+        if abs(r[k]) <= REFERENCE_RESIDUAL_M or len(P) <= REFERENCE_MIN_SPOTS:
+            break
+        P = np.delete(P, k, axis=0)
+        a_l = fit_plane(P)
+    resid = float(np.abs(P[:, 2] - (a_l[2] + P[:, :2] @ a_l[:2])).max())
+    if resid > REFERENCE_RESIDUAL_M:
+        raise ProgramError(f"attitude reference: the ledge's readings are not one plane ({resid * 1e3:.2f} mm off)")
     a_c = a_l.copy()
     a_c[2] -= drop * math.sqrt(1.0 + a_l[0] ** 2 + a_l[1] ** 2)      # the coupon's face, drop above the ledge
     # the axis: the pixel's point on the face, and one press from a stop LOWER_MM nearer
@@ -239,7 +252,7 @@ def _orientation_reference(b: ProgramBase, orient: int):
     b.k.attitude_ref[orient] = {"ray": ray0.tolist(), "face": a_c.tolist(), "line": (d / d[2]).tolist()}
     b.k.attitude_field[orient] = []
     return {"ledge_angles_deg": list(ang), "face_tilt_deg": tilt_deg(a_c), "face_depth_mm": a_c[2] * 1e3,
-                        "ledge_stop_shift_mm": float(dx), "lowered_press_px": u_low.tolist(), "axis_off_drawing_deg": off,
+                        "ledge_spots": len(P), "ledge_residual_mm": resid * 1e3, "lowered_press_px": u_low.tolist(), "axis_off_drawing_deg": off,
                         "pixel_shift_per_mm_px": float(np.hypot(*(u_low - u0)) / LOWER_MM)}
 
 
