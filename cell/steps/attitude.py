@@ -6,7 +6,7 @@ face. Over a hole whose face stands at another depth or tilt in the camera frame
 did -- the arm's orientation error changes over the plate: up to 2.3 mm and 0.7 deg on the
 population's worst cells -- that point is seen on another pixel (0.05-0.16 mm of bit error there).
 So the axis is measured as a line in the camera frame at the coupon (the verified presses' pixel and
-one press from a stop LOWER_MM nearer the face), the coupon's face plane by the laser on the stand's
+LOWER_PRESSES presses from a stop LOWER_MM nearer the face), the coupon's face plane by the laser on the stand's
 reference ledge, and at each hole the face plane by the laser read at the camera stop (0 deg), at the
 half turn's end (180 deg) and at one or two stops between, where the drawing puts every spot on the
 face. The driver then moves by where the line meets the hole's plane against where the servo pixel's
@@ -34,7 +34,9 @@ REFERENCE_MIN_SPOTS = 5      # the ledge read at every J6 angle whose spot it ho
 REFERENCE_MIN_AREA_MM2 = 400.0   # ... three of them spanning this much (their arc's bulge: the tilt across it)
 REFERENCE_RESIDUAL_M = 0.2e-3    # a reading this far off the others' plane is off the ledge (noise: 0.035 mm)
 STOP_PENALTY_MM2 = 1e4       # fewest J6 stops between 0 and 180 deg first, then the widest triangle
-LOWER_MM = 3.0               # the axis line's second press, from a stop this much nearer the face
+LOWER_MM = 5.0               # the axis line's second point: presses from a stop this much nearer the face ...
+LOWER_PRESSES = 2            # ... this many, their marks' mean (one press at 3 mm: the line's slope 0.82 / 0.93 px/mm
+                             # in two runs of cell 1114, 0.02 mm at a hole 2.5 mm deeper)
 FIELD_MIN = {2: 6, 1: 3}     # probed holes a field of that degree needs (quadratic, linear)
 MAX_CORRECTION_MM = 0.6      # a correction above this is refused (a reading gone wrong): the hole as learnt
 MAX_TILT_CHANGE_DEG = 4.0    # a probed face tilted this much against the coupon's is refused (a spot off the face:
@@ -170,7 +172,7 @@ def lowered_camera_q(b: ProgramBase, p_F_mm, dz_m):
 def coupon_reference(b: ProgramBase):
     """Per camera orientation, after the driver pixel is verified: the coupon's face plane in the
     camera frame (the laser on the ledge, shifted up by the ledge's drop) and the driver's axis as
-    a line (the pixel's point on that face, and the mark of one press from a stop LOWER_MM nearer).
+    a line (the pixel's point on that face, and the mark of LOWER_PRESSES presses from a stop LOWER_MM nearer).
     Sets ``b.k.attitude_ref``. An orientation whose reference cannot be measured gets none (its
     holes are screwed on the pixel as learnt, as without the probe) and the record says why."""
     rec = {}
@@ -222,24 +224,29 @@ def _orientation_reference(b: ProgramBase, orient: int):
         raise ProgramError(f"attitude reference: the ledge's readings are not one plane ({resid * 1e3:.2f} mm off)")
     a_c = a_l.copy()
     a_c[2] -= drop * math.sqrt(1.0 + a_l[0] ** 2 + a_l[1] ** 2)      # the coupon's face, drop above the ledge
-    # the axis: the pixel's point on the face, and one press from a stop LOWER_MM nearer
+    # the axis: the pixel's point on the face, and LOWER_PRESSES presses from a stop LOWER_MM nearer
     u0 = np.asarray(b.k.driver_px[orient], float)
     r = b.eq10(u0)
-    free = free_spots(b, b.k.coupon_marks, aim + r)
-    if not len(free):
-        raise ProgramError("attitude reference: no free spot left on the coupon")
-    aim_low = free[0] - r
-    q_low = yield from lowered_camera_q(b, to_orient(b, aim_low, 1, orient), LOWER_MM * 1e-3)
-    yield Move(q_low, label="attitude reference")
-    yield Move(flip_j6(q_low), label="attitude reference")
-    yield Slide(True)
-    yield Wait(PRESS_DWELL_S)
-    yield Slide(False)
-    yield Move(q_low, label="attitude reference")
-    img = yield from b.photo("attitude reference (lowered press)")
     half = OFFSET_FINE_SEARCH_MM / b.mm_per_px_nominal
-    u_low = np.asarray((yield from b.find_dot(img, MARK_DISC_MM, "attitude reference", search=(u0[0], u0[1], half))), float)
-    b.k.coupon_marks.append(aim_low + b.eq10(u_low))
+    lows = []
+    for _ in range(LOWER_PRESSES):
+        free = free_spots(b, b.k.coupon_marks, aim + r)
+        if not len(free):
+            raise ProgramError("attitude reference: no free spot left on the coupon")
+        aim_low = free[0] - r
+        q_low = yield from lowered_camera_q(b, to_orient(b, aim_low, 1, orient), LOWER_MM * 1e-3)
+        yield Move(q_low, label="attitude reference")
+        yield Move(flip_j6(q_low), label="attitude reference")
+        yield Slide(True)
+        yield Wait(PRESS_DWELL_S)
+        yield Slide(False)
+        yield Move(q_low, label="attitude reference")
+        img = yield from b.photo("attitude reference (lowered press)")
+        near = lows[-1] if lows else u0
+        rc = yield from b.find_dot(img, MARK_DISC_MM, "attitude reference", search=(near[0], near[1], half))
+        lows.append(np.asarray(rc, float))
+        b.k.coupon_marks.append(aim_low + b.eq10(lows[-1]))
+    u_low = np.mean(lows, axis=0)
     ray0, ray1 = pixel_ray(b, u0), pixel_ray(b, u_low)
     a_low = a_c - np.array([0.0, 0.0, LOWER_MM * 1e-3])
     d = on_plane(ray0, a_c) - on_plane(ray1, a_low)
@@ -252,7 +259,7 @@ def _orientation_reference(b: ProgramBase, orient: int):
     b.k.attitude_ref[orient] = {"ray": ray0.tolist(), "face": a_c.tolist(), "line": (d / d[2]).tolist()}
     b.k.attitude_field[orient] = []
     return {"ledge_angles_deg": list(ang), "face_tilt_deg": tilt_deg(a_c), "face_depth_mm": a_c[2] * 1e3,
-                        "ledge_spots": len(P), "ledge_residual_mm": resid * 1e3, "lowered_press_px": u_low.tolist(), "axis_off_drawing_deg": off,
+                        "ledge_spots": len(P), "ledge_residual_mm": resid * 1e3, "lowered_press_px": [u.tolist() for u in lows], "axis_off_drawing_deg": off,
                         "pixel_shift_per_mm_px": float(np.hypot(*(u_low - u0)) / LOWER_MM)}
 
 
