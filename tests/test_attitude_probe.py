@@ -143,3 +143,16 @@ def test_the_nudge_moves_the_driver_by_the_correction_and_nothing_else():
     np.testing.assert_allclose((T1[:3, 3] - T0[:3, 3]) * 1e3, [0.12, -0.05, 0.0], atol=1e-4)   # 0.1 micrometre: the linearisation
     np.testing.assert_allclose(T1[:3, :3], T0[:3, :3], atol=1e-7)
     assert np.abs(q2 - q).max() < 1e-3
+
+
+def test_a_spot_off_the_face_is_found_and_left_out():
+    from perception.face_plane import best_triple, plausible
+
+    face = np.array([0.01, -0.02, 0.150])
+    xy = np.array([[-0.055, -0.035], [0.0, -0.09], [0.055, -0.035], [0.0, 0.02]])
+    P = np.c_[xy, face[2] + xy @ face[:2]]
+    P[1, 2] += 0.006                                       # this spot fell off the plate's edge onto the fixture
+    assert plausible(fit_plane(P[:3]), face) is not None   # the three read first: a plane tilted by degrees
+    plane, idx = best_triple(P, face)
+    assert 1 not in idx
+    np.testing.assert_allclose(plane, face, atol=1e-12)

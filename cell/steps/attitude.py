@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+from perception.face_plane import (MIN_AREA_MM2, best_triple, field_at, fit_plane, landing_correction,  # noqa: F401 (re-exported)
+                                   line_hit, on_plane, plausible, tilt_deg)
 from planning.ik import IkError
 
 from ..controller import Emit, LaserReading, Move, Slide, Wait
@@ -29,7 +31,6 @@ from .base import (MARK_DISC_MM, OFFSET_FINE_SEARCH_MM, PRESS_DWELL_S, ProgramBa
 GRID_DEG = 15.0              # the probe's J6 angles on this grid
 PLAN_MARGIN_MM = 3.5         # a predicted spot this far inside a face (and clear of every countersink) ...
 J6_RESIDUAL_MM = 12.0        # ... plus |sin(theta / 2)| x this (the J6 half-turn residual at 8 mm of arm error)
-MIN_AREA_MM2 = 1500.0        # the spots' triangle at least this large (0.035 mm of noise: < 0.1 deg of tilt)
 REFERENCE_MIN_SPOTS = 5      # the ledge read at every J6 angle whose spot it holds, at least this many ...
 REFERENCE_MIN_AREA_MM2 = 400.0   # ... three of them spanning this much (their arc's bulge: the tilt across it)
 REFERENCE_RESIDUAL_M = 0.2e-3    # a reading this far off the others' plane is off the ledge (noise: 0.035 mm)
@@ -37,12 +38,8 @@ STOP_PENALTY_MM2 = 1e4       # fewest J6 stops between 0 and 180 deg first, then
 LOWER_MM = 5.0               # the axis line's second point: presses from a stop this much nearer the face ...
 LOWER_PRESSES = 2            # ... this many, their marks' mean (one press at 3 mm: the line's slope 0.82 / 0.93 px/mm
                              # in two runs of cell 1114, 0.02 mm at a hole 2.5 mm deeper)
-FIELD_MIN = {2: 6, 1: 3}     # probed holes a field of that degree needs (quadratic, linear)
 MAX_CORRECTION_MM = 0.6      # a correction above this is refused (a reading gone wrong): the hole as learnt
-MAX_TILT_CHANGE_DEG = 4.0    # a probed face tilted this much against the coupon's is refused (a spot off the face:
-                             # the population's largest true change is 2.7 deg, docs/attitude.md) ...
-MAX_DEPTH_CHANGE_MM = 8.0    # ... or this much nearer or farther (the frame's 3-point levelling holds ~2 mm)
-MAX_AXIS_OFF_DEG = 6.0       # the measured axis this far off the drawing's stops the run (a wrong mark)
+MAX_AXIS_OFF_DEG = 6.0       # the measured axis this far off the drawing's: no reference for that orientation (a wrong mark)
 
 
 # ------------------------------------------------------------------ geometry (camera frame, metres)
@@ -51,36 +48,6 @@ def pixel_ray(b: ProgramBase, rc) -> np.ndarray:
     r0, c0 = b.cfg.centre_px
     f = b.cfg.focal_x_px
     return np.array([(rc[1] - c0) / f, (rc[0] - r0) / f, 1.0])
-
-
-def fit_plane(P) -> np.ndarray:
-    """The plane z = h + g_x x + g_y y through points P (N x 3, camera frame): (g_x, g_y, h)."""
-    P = np.asarray(P, float)
-    h, gx, gy = np.linalg.lstsq(np.c_[np.ones(len(P)), P[:, 0], P[:, 1]], P[:, 2], rcond=None)[0]
-    return np.array([gx, gy, h])
-
-
-def on_plane(ray, a) -> np.ndarray:
-    """Where ``ray`` meets the plane a = (g_x, g_y, h)."""
-    return ray * (a[2] / (1.0 - a[:2] @ ray[:2]))
-
-
-def line_hit(d, X0, a) -> np.ndarray:
-    """Where the line through X0 along d meets the plane a."""
-    s = (a[2] + a[:2] @ X0[:2] - X0[2]) / (d[2] - a[:2] @ d[:2])
-    return X0 + s * d
-
-
-def landing_correction(ref: dict, a_h) -> np.ndarray:
-    """Camera frame (m): from where the bit lands over a face a_h (the axis line through its point
-    on the coupon's face) to where the servo pixel's ray meets that face (the hole)."""
-    ray_c, d = np.asarray(ref["ray"]), np.asarray(ref["line"])
-    X0 = on_plane(ray_c, np.asarray(ref["face"]))
-    return on_plane(ray_c, a_h) - line_hit(d, X0, a_h)
-
-
-def tilt_deg(a) -> float:
-    return math.degrees(math.atan(math.hypot(a[0], a[1])))
 
 
 # ------------------------------------------------------------------ where the spots fall
@@ -264,27 +231,6 @@ def _orientation_reference(b: ProgramBase, orient: int):
 
 
 # ------------------------------------------------------------------ at each hole
-def _basis(P, deg):
-    x, y = P[:, 0] / 100.0, P[:, 1] / 100.0
-    cols = [np.ones_like(x), x, y] + ([x * x, x * y, y * y] if deg >= 2 else [])
-    return np.stack(cols, -1)
-
-
-def field_at(samples, p):
-    """The attitude at drawing point p from the holes probed so far (a quadratic field in x, y,
-    else linear, if the probed holes determine it); (None, None) if they do not."""
-    if not samples:
-        return None, None
-    P = np.array([s[0] for s in samples], float)
-    A = np.array([s[1] for s in samples], float)
-    for deg in (2, 1):
-        B = _basis(P, deg)
-        if len(P) >= FIELD_MIN[deg] and np.linalg.matrix_rank(B) == B.shape[1]:
-            coef = np.linalg.lstsq(B, A, rcond=None)[0]
-            return _basis(np.asarray(p, float)[None], deg)[0] @ coef, deg
-    return None, None
-
-
 def hole_plan(b: ProgramBase, q, full_circle: bool):
     """The probe's J6 angles at a hole's camera stop q, in the order read, and the half turn's
     end: on the offset move's own half turn (0 and 180 deg at rest, the fewest stops between), or
@@ -310,32 +256,6 @@ def hole_plan(b: ProgramBase, q, full_circle: bool):
     return tuple(order), end
 
 
-def _plausible(a_h, face) -> str | None:
-    """Why a probed plane cannot be the face (None if it can)."""
-    dt = math.degrees(math.atan(float(np.hypot(*(a_h[:2] - face[:2])))))
-    if dt > MAX_TILT_CHANGE_DEG or abs(a_h[2] - face[2]) * 1e3 > MAX_DEPTH_CHANGE_MM:
-        return f"probed face {dt:.1f} deg / {(a_h[2] - face[2]) * 1e3:+.1f} mm off the coupon's: a spot off the face"
-    return None
-
-
-def _best_triple(P, face):
-    """Among the spots P (camera frame, m), the three spanning >= MIN_AREA_MM2 whose plane is
-    plausible and nearest the coupon's tilt: a spot off the face (the plate's edge, a bore) tilts
-    every plane it is in by degrees. (plane, indices) or (None, None)."""
-    best, key = (None, None), math.inf
-    for i in range(len(P)):
-        for j in range(i + 1, len(P)):
-            for k in range(j + 1, len(P)):
-                u, v = (P[j] - P[i])[:2] * 1e3, (P[k] - P[i])[:2] * 1e3
-                if 0.5 * abs(u[0] * v[1] - u[1] * v[0]) < MIN_AREA_MM2:
-                    continue
-                a = fit_plane(P[[i, j, k]])
-                dt = float(np.hypot(*(a[:2] - face[:2])))
-                if _plausible(a, face) is None and dt < key:
-                    best, key = (a, (i, j, k)), dt
-    return best
-
-
 def probe_face(b: ProgramBase, q, face, full_circle: bool):
     """The hole's face plane at camera stop q: ``hole_plan``'s three readings; if their plane is
     not plausible (``_plausible``), up to three more where another plan puts them, and the best
@@ -349,7 +269,7 @@ def probe_face(b: ProgramBase, q, face, full_circle: bool):
     if plane is None:
         info["refused"] = P
         return None, info, q_at, None
-    why = _plausible(plane, face)
+    why = plausible(plane, face)
     if why is None:
         info["spots_mm"] = np.round(np.asarray(P) * 1e3, 3).tolist()
         return plane, info, q_at, end
@@ -375,7 +295,7 @@ def probe_face(b: ProgramBase, q, face, full_circle: bool):
         T_L = b.kin.tool_pose_W("laser_beam", q_at)
         P.append(np.linalg.solve(T_C, np.r_[T_L[:3, 3] + r * T_L[:3, 2], 1.0])[:3])
     info["angles_deg"] = list(ang) + list(extra)
-    plane, idx = _best_triple(np.asarray(P), face)
+    plane, idx = best_triple(np.asarray(P), face)
     if plane is None:
         info["refused"] = why + "; no plausible three of " + str(len(P))
         return None, info, q_at, None
