@@ -73,7 +73,7 @@ def sample_truth(scenario: Scenario, panel: Panel | None = None) -> CellTruth:
         raise InputError("scenario", "faults.hole_id", f"no hole {unknown[0]!r} on panel {panel.name!r}")
     return CellTruth(panel, UR5E_DH, dh_true, X_WF_nom, X_WF_true, holes, drilled, frozenset(occluded),
                      tool_errors, hole_faults, sample_camera_mount(scenario),
-                     reference_ledge=getattr(scenario.servo, "attitude", "none") == "probe")
+                     reference_ledge=scenario.servo.attitude == "probe")
 
 
 def sample_camera_mount(scenario: Scenario) -> RigidTransform:
@@ -114,6 +114,17 @@ def coupon_layout_F(panel: Panel) -> dict:
             "ledge": np.array([LEDGE_F_MM[0], LEDGE_F_MM[1], cy + LEDGE_F_MM[2], cy + LEDGE_F_MM[3]]), "ledge_drop": LEDGE_DROP_MM,
             "far_centre": np.array([panel.width_mm + FAR_COUPON_GAP_MM, cy]),
             "far_press": np.array([panel.width_mm + FAR_COUPON_GAP_MM + PRESS_OFFSET_MM[0], cy + PRESS_OFFSET_MM[1]])}
+
+
+def ledge_box_m(lay: dict, face_height_m: float):
+    """The reference ledge as a box on the coupon's body (``coupon_layout_F``'s ``ledge``): its size
+    and its centre in the coupon body's frame (m), from the ledge's top down to the table at the
+    coupon face's height ``face_height_m`` above it. One definition for the station and the export."""
+    x0, x1, y0, y1 = lay["ledge"] * 1e-3
+    drop = lay["ledge_drop"] * 1e-3
+    size = (x1 - x0, y1 - y0, face_height_m - drop)
+    xy = np.r_[(x0 + x1) / 2, (y0 + y1) / 2] - lay["centre"] * 1e-3
+    return size, np.r_[xy, -drop - size[2] / 2]
 
 
 def _coupon_truth(truth: CellTruth):

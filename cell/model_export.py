@@ -72,6 +72,7 @@ def cell_model_texts(truth, true: bool, mesh_uri: dict) -> dict:
     from models.end_effector import end_effector_urdf
     from models.robot import FIXTURE_HEIGHT, TABLE_SIZE, TABLE_XY
 
+    from .cell_truth import ledge_box_m
     from .station import coupon_layout_F
 
     panel = _drilled(truth) if true else truth.panel
@@ -98,13 +99,10 @@ def cell_model_texts(truth, true: bool, mesh_uri: dict) -> dict:
     half, m = lay["half"] * 1e-3, (lay["marker"] - lay["centre"]) * 1e-3
     coupon = [("coupon", _box((2 * half, 2 * half, c_W[2])), _T([0, 0, -c_W[2] / 2]), (0.93, 0.93, 0.91, 1.0), False),
               ("marker", _cylinder(lay["marker_radius"] * 1e-3, 0.0001), _T([m[0], m[1], 0.00005]), (0.02, 0.02, 0.02, 1.0), False)]
-    if getattr(truth, "reference_ledge", False):
+    if truth.reference_ledge:
         # the stand's reference ledge (servo.attitude: probe), the table's colour: the camera sees what it saw
-        x0, x1, y0, y1 = lay["ledge"] * 1e-3
-        drop = lay["ledge_drop"] * 1e-3
-        size = (x1 - x0, y1 - y0, c_W[2] - drop)
-        centre = np.r_[(x0 + x1) / 2, (y0 + y1) / 2] - lay["centre"] * 1e-3
-        coupon.append(("ledge", _box(size), _T([centre[0], centre[1], -drop - size[2] / 2]), (0.32, 0.30, 0.28, 1.0), False))
+        size, centre = ledge_box_m(lay, c_W[2])
+        coupon.append(("ledge", _box(size), _T(centre), (0.32, 0.30, 0.28, 1.0), False))
     X_W_coupon = np.eye(4)
     X_W_coupon[:3, :3] = X_WFn.rotation().matrix()
     X_W_coupon[:3, 3] = c_W

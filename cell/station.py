@@ -56,7 +56,7 @@ from .arm_systems import RepeatabilityNoise, SlideCylinder, make_gravity_compens
 from .camera import CameraModel, make_render_engine
 from .laser import LASER_FOV_RAD, LASER_IMAGE_SIZE, LaserRangeSensor
 from .scenario import Scenario, panel_path
-from .cell_truth import (CellTruth, _coupon_truth, coupon_layout_F, nominal_plate_pose,  # noqa: F401  (re-exported:
+from .cell_truth import (CellTruth, _coupon_truth, coupon_layout_F, ledge_box_m, nominal_plate_pose,  # noqa: F401  (re-exported:
                          sample_camera_mount, sample_truth)                            # callers import them from here)
 
 ARM_KP = (6000.0, 6000.0, 4000.0, 800.0, 800.0, 500.0)
@@ -83,13 +83,9 @@ def _add_coupon(plant, truth: CellTruth):
     m = (lay["marker"] - lay["centre"]) * 1e-3
     plant.RegisterVisualGeometry(body, RigidTransform([m[0], m[1], 0.00005]), Cylinder(lay["marker_radius"] * 1e-3, 0.0001),
                                  "marker_visual", np.array([0.02, 0.02, 0.02, 1.0]))
-    if getattr(truth, "reference_ledge", False):       # the same ledge as cell.model_export writes
-        x0, x1, y0, y1 = lay["ledge"] * 1e-3
-        drop = lay["ledge_drop"] * 1e-3
-        size = (x1 - x0, y1 - y0, height - drop)
-        ctr = np.r_[(x0 + x1) / 2, (y0 + y1) / 2] - lay["centre"] * 1e-3
-        plant.RegisterVisualGeometry(body, RigidTransform([ctr[0], ctr[1], -drop - size[2] / 2]), Box(*size), "ledge_visual",
-                                     np.array([0.32, 0.30, 0.28, 1.0]))
+    if truth.reference_ledge:                           # the same ledge as cell.model_export writes
+        size, centre = ledge_box_m(lay, height)
+        plant.RegisterVisualGeometry(body, RigidTransform(centre), Box(*size), "ledge_visual", np.array([0.32, 0.30, 0.28, 1.0]))
     far = plant.AddRigidBody("coupon_far", inst, SpatialInertia(0.1, np.zeros(3), UnitInertia.SolidBox(0.04, 0.04, 0.04)))
     f_W = X_WF @ np.r_[lay["far_centre"] * 1e-3, 0.0]
     plant.WeldFrames(plant.world_frame(), far.body_frame(), RigidTransform(X_WF.rotation(), f_W))

@@ -71,7 +71,7 @@ def field_at(samples, p):
 
 def plausible(a_h, face) -> str | None:
     """Why a probed plane cannot be the face (None if it can)."""
-    dt = math.degrees(math.atan(float(np.hypot(*(a_h[:2] - face[:2])))))
+    dt = tilt_deg(np.asarray(a_h) - face)
     if dt > MAX_TILT_CHANGE_DEG or abs(a_h[2] - face[2]) * 1e3 > MAX_DEPTH_CHANGE_MM:
         return f"probed face {dt:.1f} deg / {(a_h[2] - face[2]) * 1e3:+.1f} mm off the coupon's: a spot off the face"
     return None

@@ -64,6 +64,17 @@ def spot_F(b: ProgramBase, q) -> np.ndarray:
     return (o - (o[2] / d[2]) * d)[:2] * 1e3
 
 
+def spot_margin_mm(a) -> float:
+    """How far inside a face a spot predicted at J6 offset a (deg) must lie (its prediction error)."""
+    return PLAN_MARGIN_MM + J6_RESIDUAL_MM * abs(math.sin(math.radians(a) / 2))
+
+
+def spot_C(b: ProgramBase, T_C, q, r) -> np.ndarray:
+    """A laser reading r (m) at q as a point in the camera frame T_C, by the nominal kinematics."""
+    T_L = b.kin.tool_pose_W("laser_beam", q)
+    return np.linalg.solve(T_C, np.r_[T_L[:3, 3] + r * T_L[:3, 2], 1.0])[:3]
+
+
 def on_plate(b: ProgramBase, p, margin) -> bool:
     W, H = b.panel.width_mm, b.panel.height_mm
     return margin <= p[0] <= W - margin and margin <= p[1] <= H - margin and bool(clear_mask(b, p, margin)[0])
@@ -74,9 +85,8 @@ def on_ledge(b: ProgramBase, p, margin) -> bool:
     from ..station import coupon_layout_F
 
     lay = coupon_layout_F(b.panel)
-    shift = b.coupon_F("centre") - lay["centre"]                 # the drawing's ledge where the coupon was seen
-    x0, x1, y0, y1 = lay["ledge"] + np.repeat(shift, 2)
     c = b.coupon_F("centre")
+    x0, x1, y0, y1 = lay["ledge"] + np.repeat(c - lay["centre"], 2)   # the drawing's ledge where the coupon was seen
     inside = x0 + margin <= p[0] <= x1 - margin and y0 + margin <= p[1] <= y1 - margin
     return inside and np.max(np.abs(np.asarray(p) - c)) > lay["half"] + margin
 
@@ -84,8 +94,8 @@ def on_ledge(b: ProgramBase, p, margin) -> bool:
 def plan(b: ProgramBase, q, ok, angles, min_area) -> tuple | None:
     """Three J6 offsets (deg) among ``angles`` whose predicted spots are all ``ok`` with the margin:
     the fewest stops off 0 and +-180 deg, then the widest triangle; None if none is ``min_area``."""
-    good = [a for a in angles if ok(b, spot_F(b, j6(q, a)), PLAN_MARGIN_MM + J6_RESIDUAL_MM * abs(math.sin(math.radians(a) / 2)))]
-    P = {a: spot_F(b, j6(q, a)) for a in good}
+    P = {a: spot_F(b, j6(q, a)) for a in angles}
+    good = [a for a in angles if ok(b, P[a], spot_margin_mm(a))]
     best, key = None, -math.inf
     for i, a in enumerate(good):
         for j, c in enumerate(good[i + 1:], i + 1):
@@ -98,24 +108,22 @@ def plan(b: ProgramBase, q, ok, angles, min_area) -> tuple | None:
     return best
 
 
-def read_plane(b: ProgramBase, q_ref, angles, label, q_base=None):
-    """The laser read at rest at J6 offsets ``angles`` from q_base (default q_ref, where the arm
-    stands), in the order given; each spot put in the camera frame at q_ref by the nominal
-    kinematics. Returns (plane, spots, last q) or (None, reason, last q) on a missing return."""
+def read_plane(b: ProgramBase, q_ref, angles, label):
+    """The laser read at rest at J6 offsets ``angles`` from q_ref (where the arm stands), in the
+    order given; each spot put in the camera frame at q_ref by the nominal kinematics. Returns
+    (plane, spots, last q) or (None, reason, last q) on a missing return."""
     T_C = b.kin.tool_pose_W("camera_optical", q_ref)
-    base = np.asarray(q_ref if q_base is None else q_base, float)
     P, q = [], np.asarray(q_ref, float)              # where the arm stands
     for a in angles:
-        if np.abs(j6(base, a) - q).max() > 1e-9:
-            q = j6(base, a)
+        if np.abs(j6(q_ref, a) - q).max() > 1e-9:
+            q = j6(q_ref, a)
             yield Move(q, settle_s=0.05, label=label)
         r = yield LaserReading()
         if r <= 0:
             r = yield LaserReading()
             if r <= 0:
                 return None, f"no laser return at J6 {a:+.0f} deg", q
-        T_L = b.kin.tool_pose_W("laser_beam", q)
-        P.append(np.linalg.solve(T_C, np.r_[T_L[:3, 3] + r * T_L[:3, 2], 1.0])[:3])
+        P.append(spot_C(b, T_C, q, r))
     return fit_plane(P), P, q
 
 
@@ -167,7 +175,7 @@ def _orientation_reference(b: ProgramBase, orient: int):
     # and a stop moved away from it carries the arm's error gradient into the reference (-0.27 to
     # -0.48 mm of depth per 20 mm on the population's worst cells: tests/servo_halfturn.py's model)
     angles = [float(a) for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q_ref, a)
-              and on_ledge(b, spot_F(b, j6(q_ref, a)), PLAN_MARGIN_MM + J6_RESIDUAL_MM * abs(math.sin(math.radians(a) / 2)))]
+              and on_ledge(b, spot_F(b, j6(q_ref, a)), spot_margin_mm(a))]
     if len(angles) < REFERENCE_MIN_SPOTS or plan(b, q_ref, on_ledge, angles, REFERENCE_MIN_AREA_MM2) is None:
         raise ProgramError(f"attitude reference: {len(angles)} J6 angles put the laser on the coupon's ledge "
                            f"(at least {REFERENCE_MIN_SPOTS}, spanning {REFERENCE_MIN_AREA_MM2:.0f} mm2)")
@@ -179,14 +187,14 @@ def _orientation_reference(b: ProgramBase, orient: int):
     if a_l is None:
         raise ProgramError(f"attitude reference: {spots} on the coupon's ledge")
     P = np.asarray(spots)
+    off_plane = lambda P, a: np.abs(P[:, 2] - (a[2] + P[:, :2] @ a[:2]))
     for _ in range(2):                 # a spot off the ledge (the coupon's edge, the fixture) is dropped
-        r = P[:, 2] - (a_l[2] + P[:, :2] @ a_l[:2])
-        k = int(np.argmax(np.abs(r)))
-        if abs(r[k]) <= REFERENCE_RESIDUAL_M or len(P) <= REFERENCE_MIN_SPOTS:
+        k = int(np.argmax(off_plane(P, a_l)))
+        if off_plane(P, a_l)[k] <= REFERENCE_RESIDUAL_M or len(P) <= REFERENCE_MIN_SPOTS:
             break
         P = np.delete(P, k, axis=0)
         a_l = fit_plane(P)
-    resid = float(np.abs(P[:, 2] - (a_l[2] + P[:, :2] @ a_l[:2])).max())
+    resid = float(off_plane(P, a_l).max())
     if resid > REFERENCE_RESIDUAL_M:
         raise ProgramError(f"attitude reference: the ledge's readings are not one plane ({resid * 1e3:.2f} mm off)")
     a_c = a_l.copy()
@@ -232,47 +240,37 @@ def _orientation_reference(b: ProgramBase, orient: int):
 
 # ------------------------------------------------------------------ at each hole
 def hole_plan(b: ProgramBase, q, full_circle: bool):
-    """The probe's J6 angles at a hole's camera stop q, in the order read, and the half turn's
-    end: on the offset move's own half turn (0 and 180 deg at rest, the fewest stops between), or
-    with ``full_circle`` anywhere in -180..180 deg (more J6 travel). (None, None) if no plan."""
-    best, key, end = None, None, None
-    # only the way round the offset move itself turns (``flip_j6``): the driver ends on the winding
-    # the rest of the program assumes (J6's range, the moves after), at no extra J6 travel
-    s_flip = 1.0 if flip_j6(q)[5] > q[5] else -1.0
-    for s in (s_flip,):
-        if full_circle:
-            angles = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a)]
-        else:
-            angles = [s * a for a in np.arange(0.0, 180.0 + 1e-9, GRID_DEG)]
-        ang = plan(b, q, on_plate, angles, MIN_AREA_MM2)
-        if ang is None:
-            continue
-        stops = sum(1 for x in ang if abs(x) not in (0.0, 180.0))
-        if key is None or stops < key:
-            best, key, end = ang, stops, flip_j6(q)
-    if best is None:
-        return None, None
-    order = sorted(best, key=abs) if not full_circle else sorted(best)
-    return tuple(order), end
+    """The probe's J6 angles at a hole's camera stop q, in the order read, or None: on the offset
+    move's own half turn (0 and 180 deg at rest, the fewest stops between; only the way round
+    ``flip_j6`` turns, so the driver ends on the winding the rest of the program assumes), or with
+    ``full_circle`` anywhere in -180..180 deg (more J6 travel)."""
+    if full_circle:
+        angles = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a)]
+    else:
+        s = 1.0 if flip_j6(q)[5] > q[5] else -1.0
+        angles = [s * a for a in np.arange(0.0, 180.0 + 1e-9, GRID_DEG)]
+    ang = plan(b, q, on_plate, angles, MIN_AREA_MM2)
+    if ang is None:
+        return None
+    return tuple(sorted(ang) if full_circle else sorted(ang, key=abs))
 
 
 def probe_face(b: ProgramBase, q, face, full_circle: bool):
     """The hole's face plane at camera stop q: ``hole_plan``'s three readings; if their plane is
-    not plausible (``_plausible``), up to three more where another plan puts them, and the best
-    plausible three of all (``_best_triple``). Returns (plane or None, record, arm's q, half
-    turn's end or None)."""
-    ang, end = hole_plan(b, q, full_circle)
+    not plausible (``plausible``), up to three more where another plan puts them, and the best
+    plausible three of all (``best_triple``). Returns (plane or None, record, arm's q)."""
+    ang = hole_plan(b, q, full_circle)
     if ang is None:
-        return None, {}, np.asarray(q, float), None
+        return None, {}, np.asarray(q, float)
     plane, P, q_at = yield from read_plane(b, q, ang, "attitude probe")
     info = {"angles_deg": list(ang)}
     if plane is None:
         info["refused"] = P
-        return None, info, q_at, None
+        return None, info, q_at
     why = plausible(plane, face)
     if why is None:
         info["spots_mm"] = np.round(np.asarray(P) * 1e3, 3).tolist()
-        return plane, info, q_at, end
+        return plane, info, q_at
     circle = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a)]
     extra = set()
     for suspect in ang:                # a plan without each read spot in turn: the new angles they need
@@ -281,7 +279,7 @@ def probe_face(b: ProgramBase, q, face, full_circle: bool):
         extra |= {a for a in (other or ()) if all(abs(a - x) > 1e-9 for x in ang)}
     if not extra:
         info["refused"] = why
-        return None, info, q_at, None
+        return None, info, q_at
     here = math.degrees(q_at[5] - q[5])
     extra = tuple(sorted(extra, key=lambda a: abs(a - here)))
     T_C = b.kin.tool_pose_W("camera_optical", q)
@@ -292,16 +290,15 @@ def probe_face(b: ProgramBase, q, face, full_circle: bool):
         r = yield LaserReading()
         if r <= 0:
             continue
-        T_L = b.kin.tool_pose_W("laser_beam", q_at)
-        P.append(np.linalg.solve(T_C, np.r_[T_L[:3, 3] + r * T_L[:3, 2], 1.0])[:3])
+        P.append(spot_C(b, T_C, q_at, r))
     info["angles_deg"] = list(ang) + list(extra)
     plane, idx = best_triple(np.asarray(P), face)
     if plane is None:
         info["refused"] = why + "; no plausible three of " + str(len(P))
-        return None, info, q_at, None
+        return None, info, q_at
     info["spots_mm"] = np.round(np.asarray(P) * 1e3, 3).tolist()
     info["kept_spots"] = list(idx)
-    return plane, info, q_at, end
+    return plane, info, q_at
 
 
 def driver_stop(b: ProgramBase, q, hole):
@@ -319,7 +316,7 @@ def driver_stop(b: ProgramBase, q, hole):
         return q_flip, info, q_at
     face = np.asarray(ref["face"])
     p = (float(hole.x_mm), float(hole.y_mm))
-    a_h, deg = None, None
+    a_h = None
     for full in (False, True):
         if full and a_h is None:
             a_h, deg = field_at(b.k.attitude_field[o], p)
@@ -328,7 +325,7 @@ def driver_stop(b: ProgramBase, q, hole):
                 break
             if "angles_deg" in info:           # the half turn's readings were refused, extras included
                 break
-        a_h, got, q_at, end = yield from probe_face(b, q, face, full)
+        a_h, got, q_at = yield from probe_face(b, q, face, full)
         info.update(got)
         if a_h is not None:
             info["source"] = "probe"
@@ -340,12 +337,11 @@ def driver_stop(b: ProgramBase, q, hole):
     if a_h is None:
         b.log(f"{hole.id}: no attitude (no plausible probe, {len(b.k.attitude_field[o])} probed holes): the pixel as learnt")
         return q_flip, info, q_at
-    face = np.asarray(ref["face"])
     c_C = landing_correction(ref, np.asarray(a_h))
     R = (b.k.X_WF.inverse().GetAsMatrix4() @ b.kin.tool_pose_W("camera_optical", q))[:3, :3]
     c_F = (R @ c_C)[:2] * 1e3
     info.update(correction_mm=c_F.tolist(), depth_change_mm=float((a_h[2] - face[2]) * 1e3),
-                tilt_change_deg=math.degrees(math.atan(float(np.hypot(*(np.asarray(a_h[:2]) - face[:2]))))))
+                tilt_change_deg=tilt_deg(np.asarray(a_h) - face))
     if np.hypot(*c_F) > MAX_CORRECTION_MM:
         info["refused"] = f"correction {np.hypot(*c_F):.3f} mm above {MAX_CORRECTION_MM} mm"
         b.log(f"{hole.id}: attitude {info['refused']}: the pixel as learnt")
