@@ -85,11 +85,73 @@ def best_triple(P, face):
     for i in range(len(P)):
         for j in range(i + 1, len(P)):
             for k in range(j + 1, len(P)):
-                u, v = (P[j] - P[i])[:2] * 1e3, (P[k] - P[i])[:2] * 1e3
-                if 0.5 * abs(u[0] * v[1] - u[1] * v[0]) < MIN_AREA_MM2:
+                if _area_mm2(P[[i, j, k]]) < MIN_AREA_MM2:
                     continue
                 a = fit_plane(P[[i, j, k]])
                 dt = float(np.hypot(*(a[:2] - face[:2])))
                 if plausible(a, face) is None and dt < key:
                     best, key = (a, (i, j, k)), dt
     return best
+
+
+CONSENSUS_TOL_M = 0.15e-3    # a reading this near the others' plane is on it (4 sigma of the laser's 0.035 mm)
+CONSENSUS_MIN = 5            # a consensus plane needs this many readings: two more than a plane's three unknowns ...
+CONSENSUS_AREA_MM2 = 800.0   # ... spanning this much: a 105 deg arc of the spots' 55 mm circle, whose 5 readings give
+                             # the depth at the circle's centre to 0.15 mm (p95 of the laser's noise; 0.05 mm over
+                             # 180 deg), ~0.01 mm at the bit
+
+
+def consensus_plane(P, face, tol_m: float = CONSENSUS_TOL_M, min_inliers: int = CONSENSUS_MIN,
+                    min_area_mm2: float = CONSENSUS_AREA_MM2):
+    """The one plane most readings P (camera frame, m) lie on, for readings not planned clear of
+    every countersink and edge (some fell into a countersink, a bore or off the plate): every three
+    spanning >= ``min_area_mm2`` with a plausible plane proposes it; the plane with the most readings
+    within ``tol_m`` is refitted on them. Refused (None, reason) below ``min_inliers``, when its
+    readings span less than ``min_area_mm2``, or when a plane through other readings holds nearly as
+    many (two faces: which is the plate's is unknown). Returns (plane, inlier indices) or (None, reason)."""
+    P = np.asarray(P, float)
+    n = len(P)
+    best = []                                # (inlier count, -residual, plane, mask)
+    for i in range(n):
+        for j in range(i + 1, n):
+            for k in range(j + 1, n):
+                if _area_mm2(P[[i, j, k]]) < min_area_mm2:
+                    continue
+                a = fit_plane(P[[i, j, k]])
+                if plausible(a, face) is not None:
+                    continue
+                m = _off(P, a) <= tol_m
+                if m.sum() >= 3:
+                    a = fit_plane(P[m])
+                    m = _off(P, a) <= tol_m
+                    best.append((int(m.sum()), -float(_off(P[m], a).max()) if m.any() else 0.0, a, m))
+    if not best:
+        return None, f"no plausible plane through {n} readings"
+    best.sort(key=lambda t: (t[0], t[1]), reverse=True)
+    cnt, _, a, m = best[0]
+    if cnt < min_inliers:
+        return None, f"at most {cnt} of {n} readings on one plane (at least {min_inliers})"
+    if _span_mm2(P[m]) < min_area_mm2:
+        return None, f"the {cnt} readings on one plane span less than {min_area_mm2:.0f} mm2"
+    for c2, _, a2, m2 in best[1:]:     # another face nearly as well held: which is the plate's is unknown
+        if c2 < cnt - 1:
+            break
+        if (m & m2).sum() <= 2:          # (two planes share at most the readings on their line)
+            return None, f"two planes hold {cnt} and {c2} of {n} readings: which is the face is unknown"
+    return a, np.flatnonzero(m).tolist()
+
+
+def _off(P, a) -> np.ndarray:
+    return np.abs(P[:, 2] - (a[2] + P[:, :2] @ a[:2]))
+
+
+def _area_mm2(T) -> float:
+    u, v = (T[1] - T[0])[:2] * 1e3, (T[2] - T[0])[:2] * 1e3
+    return 0.5 * abs(u[0] * v[1] - u[1] * v[0])
+
+
+def _span_mm2(P) -> float:
+    """The largest triangle among points P (their spread for the plane's tilt)."""
+    n = len(P)
+    return max((_area_mm2(P[[i, j, k]]) for i in range(n) for j in range(i + 1, n) for k in range(j + 1, n)),
+               default=0.0)

@@ -156,3 +156,26 @@ def test_a_spot_off_the_face_is_found_and_left_out():
     plane, idx = best_triple(P, face)
     assert 1 not in idx
     np.testing.assert_allclose(plane, face, atol=1e-12)
+
+
+def test_the_consensus_plane_leaves_out_countersinks_and_refuses_two_faces():
+    from perception.face_plane import consensus_plane
+
+    face = np.array([0.004, -0.006, 0.150])
+    t = np.radians(np.arange(0.0, 181.0, 15.0))
+    xy = np.c_[0.055 * np.cos(t) - 0.035, 0.055 * np.sin(t)]          # a half turn's spots, 55 mm about the flange
+    P = np.c_[xy, face[2] + xy @ face[:2]]
+    rng = np.random.default_rng(3)
+    P[:, 2] += rng.normal(0.0, 0.035e-3, len(P))                      # the laser's noise
+    deep = [2, 3, 9]
+    P[deep, 2] += [0.4e-3, 1.1e-3, 6.0e-3]                            # two countersinks and a bore
+    plane, idx = consensus_plane(P, face)
+    assert sorted(set(range(len(P))) - set(idx)) == deep
+    good = np.delete(P, deep, axis=0)
+    depth_err = np.abs(good[:, 2] - (plane[2] + good[:, :2] @ plane[:2])).max()
+    assert depth_err < 0.1e-3                                         # the face within the noise at its own spots
+    assert consensus_plane(P[[0, 1, 4, 5]], face)[0] is None          # four readings: one more than a plane needs
+    Q = good.copy()
+    Q[1::2, 2] += 3e-3                                                # every other spot on a face 3 mm lower
+    plane, why = consensus_plane(Q, face)
+    assert plane is None and "which is the face" in why

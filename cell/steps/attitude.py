@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from perception.face_plane import (MIN_AREA_MM2, best_triple, field_at, fit_plane, landing_correction,  # noqa: F401 (re-exported)
-                                   line_hit, on_plane, plausible, tilt_deg)
+from perception.face_plane import (CONSENSUS_MIN, MIN_AREA_MM2, best_triple, consensus_plane, field_at,  # noqa: F401 (re-exported)
+                                   fit_plane, landing_correction, line_hit, on_plane, plausible, tilt_deg)
 from planning.ik import IkError
 
 from ..controller import Emit, LaserReading, Move, Slide, Wait
@@ -301,12 +301,55 @@ def probe_face(b: ProgramBase, q, face, full_circle: bool):
     return plane, info, q_at
 
 
+def sweep_face(b: ProgramBase, q, face, q_at):
+    """The face plane at camera stop q where no three spots can be planned clear of every
+    countersink and edge (a dense panel's 3 mm gaps, a hole near the plate's edge): the laser read
+    at every grid angle of the offset move's own half turn whose spot the drawing puts on the
+    plate (too few: of the whole circle), and the one plane most of them lie on (``consensus_plane``: readings that fell into a
+    countersink or off the plate are left out; too few, or two planes, refused). Returns (plane
+    or None, record, arm's q)."""
+    W, H = b.panel.width_mm, b.panel.height_mm
+
+    def on(a):
+        p = spot_F(b, j6(q, a))
+        return 0.0 <= p[0] <= W and 0.0 <= p[1] <= H
+
+    s = 1.0 if flip_j6(q)[5] > q[5] else -1.0
+    ang = [float(s * a) + 0.0 for a in np.arange(0.0, 180.0 + 1e-9, GRID_DEG) if on(s * a)]
+    q_at = np.asarray(q_at, float)                   # where the arm stands
+    if len(ang) < CONSENSUS_MIN:                     # the whole circle, one way from where the arm stands
+        ang = sorted(float(a) for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a) and on(a))
+        here = math.degrees(q_at[5] - q[5])
+        if ang and abs(ang[-1] - here) < abs(ang[0] - here):
+            ang = ang[::-1]
+    info = {"angles_deg": ang, "sweep": True}
+    if len(ang) < CONSENSUS_MIN:
+        info["refused"] = f"{len(ang)} of J6's spots on the plate (at least {CONSENSUS_MIN})"
+        return None, info, q_at
+    T_C = b.kin.tool_pose_W("camera_optical", q)
+    P = []
+    for a in ang:
+        if np.abs(j6(q, a) - q_at).max() > 1e-9:
+            q_at = j6(q, a)
+            yield Move(q_at, settle_s=0.05, label="attitude probe")
+        r = yield LaserReading()
+        P.append(spot_C(b, T_C, q_at, r) if r > 0 else np.full(3, np.nan))
+    ok = [i for i, x in enumerate(P) if np.isfinite(x).all()]
+    plane, idx = consensus_plane(np.asarray([P[i] for i in ok]).reshape(-1, 3), face)
+    if plane is None:
+        info["refused"] = f"half-turn sweep: {idx}"
+        return None, info, q_at
+    info["spots_mm"] = np.round(np.asarray([P[i] for i in ok]) * 1e3, 3).tolist()
+    info["kept_spots"] = idx
+    return plane, info, q_at
+
+
 def driver_stop(b: ProgramBase, q, hole):
     """The offset move's end for ``hole`` from its verified camera stop q: the pure half turn,
     with the driver moved by the attitude correction. The laser is read on the way: on the half
     turn (``hole_plan``); where its spots cannot all lie on the face, the field through the holes
-    probed so far; without one, a probe anywhere on J6's circle (``probe_face`` either way).
-    Returns (joint angles, record, where the arm stands now)."""
+    probed so far; without one, a probe anywhere on J6's circle (``probe_face`` either way);
+    failing those, every spot of the half turn and their consensus (``sweep_face``). Returns (joint angles, record, where the arm stands now)."""
     o = b.orient
     ref = b.k.attitude_ref.get(o)
     q_flip = flip_j6(q)
@@ -334,6 +377,17 @@ def driver_stop(b: ProgramBase, q, hole):
             break
         if "refused" in info:
             b.log(f"{hole.id}: attitude probe refused: {info['refused']}")
+    if a_h is None and not info["source"].startswith("field"):
+        tried = {k: info.pop(k) for k in ("angles_deg", "refused", "spots_mm", "kept_spots") if k in info}
+        a_h, got, q_at = yield from sweep_face(b, q, face, q_at)
+        info.update(got)
+        if tried:
+            info["planned"] = tried
+        if a_h is not None:
+            info["source"] = "sweep"
+            b.k.attitude_field[o].append((p, a_h.tolist()))
+        else:
+            b.log(f"{hole.id}: attitude {info['refused']}")
     if a_h is None:
         b.log(f"{hole.id}: no attitude (no plausible probe, {len(b.k.attitude_field[o])} probed holes): the pixel as learnt")
         return q_flip, info, q_at
