@@ -72,7 +72,8 @@ class CellProgram(ProgramBase):
         yield Phase("offset_calibration")
         yield from offset_calibration(self)
         if self.cfg.attitude == "probe":
-            from .steps.attitude import coupon_reference, driver_stop
+            from .steps.attitude import driver_stop
+            from .steps.attitude_reference import coupon_reference
 
             yield from coupon_reference(self)
             self.attitude_stop = driver_stop      # the offset move reads the laser on its half turn

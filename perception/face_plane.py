@@ -129,6 +129,13 @@ def consensus_plane(P, face, tol_m: float = CONSENSUS_TOL_M, min_inliers: int = 
         return None, f"no plausible plane through {n} readings"
     best.sort(key=lambda t: (t[0], t[1]), reverse=True)
     cnt, _, a, m = best[0]
+    for _ in range(3):                   # the plane of its own readings, whichever three proposed it
+        a = fit_plane(P[m])
+        m_new = _off(P, a) <= tol_m
+        if np.array_equal(m_new, m) or m_new.sum() < 3:
+            break
+        m = m_new
+    a, cnt = fit_plane(P[m]), int(m.sum())
     if cnt < min_inliers:
         return None, f"at most {cnt} of {n} readings on one plane (at least {min_inliers})"
     if _span_mm2(P[m]) < min_area_mm2:
