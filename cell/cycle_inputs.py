@@ -332,7 +332,30 @@ def predict(scenario, config, panel, plan, X_WF_nominal, n_holes=None, fixed=Non
     loose = None
     if getattr(config, "board", None) is not None and not config.board.fixtured:
         order, loose = loose_board(config, panel, plan, order, timing.hole_fates, loose_order)
+    if getattr(config, "attitude", "none") == "probe":
+        timing.probe_deg = probe_stops(cell.b, stops, order, timing.hole_fates)
     return predict_run(timing, cell.q, stops, order, photo_of, loose=loose)
+
+
+def probe_stops(program, stops, order, fates) -> dict:
+    """(orientation, hole index) -> the attitude probe's J6 offsets at that hole's drawn camera
+    stop (``cell.steps.attitude.expected_angles``: every reading plausible, the field from the
+    holes probed before in that orientation), the orientation alternating as ``predict_holes``
+    runs it (a hole not found does not turn J6)."""
+    from .steps.attitude import expected_angles
+
+    xy = program.panel.xy()
+    probed, out, o = {1: [], -1: []}, {}, 1
+    for i in order:
+        if fates.get(i) == "not_found":
+            continue
+        p = (float(xy[i][0]), float(xy[i][1]))
+        ang = expected_angles(program, stops.cam[o][i], p, probed[o])
+        out[(o, i)] = tuple(ang)
+        if ang:
+            probed[o].append(p)
+        o = -o
+    return out
 
 
 def loose_board(config, panel, plan, order, fates, loose_order=None):

@@ -59,6 +59,10 @@ class CellTiming:
     reverse_s: float = 1.2           # the program's Reverse action
     fixed_phases: dict = field(default_factory=dict)   # phase -> kind -> s (framing, calibration, plan)
     process: Process = PAPER
+    # the attitude probe (servo.attitude: probe): (orientation, hole index) -> its J6 offsets (deg)
+    # in the order read, each at rest after probe_settle_s, one tick a reading; empty: no reading
+    probe_deg: dict = field(default_factory=dict)
+    probe_settle_s: float = 0.05
 
     def settle(self, kind):
         p = self.process

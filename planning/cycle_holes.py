@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .cycle_clock import CellTiming, Clock
-from .cycle_process import camera_stop, flip_j6, turn_j6, turn_sign
+from .cycle_process import PAPER, camera_stop, flip_j6, turn_j6, turn_sign
 from .moves import move_duration
 
 
@@ -37,19 +37,19 @@ def feed_trip(clock: Clock, q_from, q_feeder, q_back=None):
 
 
 def precise_and_screw(clock: Clock, q_from, q_cam, size, corrections: int, q_corr=None, skip=False, q_feeder=None,
-                      reject_s=None):
+                      reject_s=None, probe=None):
     """From ``q_from`` to the camera over the hole, ``corrections`` precise corrections (with
     ``skip`` the one correction goes straight into the offset move, no verifying photo), the
     offset move (J6 half turn), slide, tightening, slide up. Returns the driver pose.
 
     The first stop is where the approximate stage measured the hole (``q_corr``, a typical
     approximate error away from the drawn stop ``q_cam``); the correction brings the camera
-    onto the hole."""
+    onto the hole. ``probe``: the attitude probe's J6 offsets on the way (``screw_part``)."""
     q_now, q = precise_part(clock, q_from, q_cam, corrections, q_corr, skip)
     if q_feeder is not None:         # the paper's order: the feeder trip from the hole and back
         q_now = feed_trip(clock, q_now, q_feeder, q_now)
     q_d = flip_j6(q)
-    screw_part(clock, q_now, q_d, size, reject_s=reject_s)
+    screw_part(clock, q_now, q_d, size, reject_s=reject_s, probe=probe)
     return q_d
 
 
@@ -73,13 +73,27 @@ def precise_part(clock: Clock, q_from, q_cam, corrections: int, q_corr=None, ski
     return q_now, (q_on if corrections else q_first)
 
 
-def screw_part(clock: Clock, q_now, q_d, size, leg=False, reject_s=None):
+def screw_part(clock: Clock, q_now, q_d, size, leg=False, reject_s=None, probe=None):
     """The move to the driver stop ``q_d`` (the offset move, or with ``leg`` a batch's driver
     leg from the screw before), slide, tightening, slide up until clear. ``reject_s``: a
-    tightening judged not ok after that spindle time: reversed out, the slide fully up."""
+    tightening judged not ok after that spindle time: reversed out, the slide fully up.
+    ``probe`` (the attitude probe, ``cell.steps.attitude``): J6 offsets (deg) from ``q_now``,
+    the camera stop, read at rest one by one before the move to ``q_d``; then, with a process
+    whose slide overlaps the move, the bit is seated for PAPER's seat wait (the slide ran its
+    whole stroke from rest)."""
     c = clock.c
     p = c.process
     clock.phase = "screw"
+    if probe is not None:
+        q0 = q = np.asarray(q_now, float)
+        for a in probe:
+            qa = q0.copy()
+            qa[5] += np.radians(a)
+            if np.abs(qa - q).max() > 1e-9:
+                clock.move(q, qa, c.probe_settle_s)
+            clock._book("laser", c.tick_s)
+            q = qa
+        q_now = q
     if c.offset_shift:                 # the offset correction (shift_q); none with the driver pixel
         clock.compute(c.ik_s)
     if p.slide_overlap:
@@ -100,7 +114,7 @@ def screw_part(clock: Clock, q_now, q_d, size, leg=False, reject_s=None):
             clock.slide_rest(c.slide_full_s() - c.slide_from_rest_s(p.retract_clear_m or 0.0))
         clock.move(q_now, q_d, c.settle("offset"))
         clock.slide_rest(c.slide_full_s())
-    clock.wait(p.seat_wait_s)
+    clock.wait(PAPER.seat_wait_s if probe is not None and p.slide_overlap and not p.seat_wait_s else p.seat_wait_s)
     clock.tighten(size, reject_s)
     if reject_s is not None:
         clock._book("reverse", clock._ticks(c.reverse_s))
@@ -255,8 +269,9 @@ def predict_holes(cell: CellTiming, q_start, stops: HoleStops, order, photo_of, 
             q1 = (stops.near[o][i] if stops.near is not None else stops.cam[o][i]) if over else stops.first[o][i]
             a = stops.approx_mm(c, i, photo_of[i])
             if K == 1:
+                probe = c.probe_deg.get((o, i)) if c.probe_deg else None
                 q = _expected(clock, skip, lambda m: precise_and_screw(clock, q, stops.cam[o][i], stops.sizes[i], m,
-                                                                       q1, skip and m > 0, qf, fates.get(i)), over, a)
+                                                                       q1, skip and m > 0, qf, fates.get(i), probe), over, a)
                 o = -o
                 continue
             q, q_cam = _expected(clock, skip, lambda m: precise_part(clock, q, stops.cam[o][i], m, q1, skip and m > 0), over, a)

@@ -413,3 +413,24 @@ def test_first_error_from_photo_distance_and_in_position_photo():
     s1 = math.hypot(sigma, 0.09 / math.sqrt(math.pi / 2.0))
     assert far[0] == pytest.approx(1.0 - math.exp(-0.025 ** 2 / (2 * s1 ** 2)), rel=1e-12)
     assert sum(far.values()) == pytest.approx(1.0)
+
+
+def test_the_attitude_probes_stops_by_hand():
+    # the probe on the paper's process: readings at 0, 90 and 180 deg of the half turn, each at rest
+    # 0.05 s after its J6 quarter turn: T = (pi/2)/pi + pi/12 + 12/90 = 0.8951, + 0.05 -> 0.96 twice;
+    # three readings of one tick 0.06; the driver already over the hole: the offset move's fixed
+    # wait 0.10; then as without the probe: ik 0.02, slide 0.36, seat 0.10, tighten 0.76, retract 0.36
+    q = np.array([0.1, -1.2, 1.0, -1.4, -1.57, 0.2])
+    s = math.copysign(1.0, flip_j6(q)[5] - q[5])
+    c = Clock(_cell(PAPER))
+    precise_and_screw(c, q, q, "M3", corrections=0, probe=(0.0, 90.0 * s, 180.0 * s))
+    assert sum(c.phases["screw"].values()) == pytest.approx(0.02 + 0.96 * 2 + 0.06 + 0.10 + 0.36 + 0.10 + 0.76 + 0.36,
+                                                            abs=1e-6)
+    assert c.phases["screw"]["laser"] == pytest.approx(0.06)
+    # process fast overlaps the slide with the move: with the probe the slide runs from rest and the
+    # bit is seated for the paper's 0.1 s before the spindle starts, even where nothing is read
+    plain, none = Clock(_cell(FAST)), Clock(_cell(FAST))
+    precise_and_screw(plain, q, q, "M3", corrections=0)
+    precise_and_screw(none, q, q, "M3", corrections=0, probe=())
+    assert none.phases["screw"]["wait"] - plain.phases["screw"].get("wait", 0.0) == pytest.approx(PAPER.seat_wait_s)
+    assert "laser" not in none.phases["screw"]

@@ -31,6 +31,7 @@ PLAN_MARGIN_MM = 3.5         # a predicted spot this far inside a face (and clea
 J6_RESIDUAL_MM = 12.0        # ... plus |sin(theta / 2)| x this (the J6 half-turn residual at 8 mm of arm error)
 STOP_PENALTY_MM2 = 1e4       # fewest J6 stops between 0 and 180 deg first, then the widest triangle
 MAX_CORRECTION_MM = 0.6      # a correction above this is refused (a reading gone wrong): the hole as learnt
+PROBE_SETTLE_S = 0.05        # the wait at each J6 stop before its reading (the cycle model books the same)
 
 
 # ------------------------------------------------------------------ geometry (camera frame, metres)
@@ -97,7 +98,7 @@ def read_plane(b: ProgramBase, q_ref, angles, label):
     for a in angles:
         if np.abs(j6(q_ref, a) - q).max() > 1e-9:
             q = j6(q_ref, a)
-            yield Move(q, settle_s=0.05, label=label)
+            yield Move(q, settle_s=PROBE_SETTLE_S, label=label)
         r = yield LaserReading()
         if r <= 0:
             r = yield LaserReading()
@@ -123,7 +124,7 @@ def hole_plan(b: ProgramBase, q, full_circle: bool):
         angles = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a)]
     else:
         s = 1.0 if flip_j6(q)[5] > q[5] else -1.0
-        angles = [s * a for a in np.arange(0.0, 180.0 + 1e-9, GRID_DEG)]
+        angles = [s * a + 0.0 for a in np.arange(0.0, 180.0 + 1e-9, GRID_DEG)]
     ang = plan(b, q, on_plate, angles, MIN_AREA_MM2)
     if ang is None:
         return None
@@ -161,7 +162,7 @@ def probe_face(b: ProgramBase, q, face, full_circle: bool):
     P = list(P)
     for a in extra:                    # read from where the arm stands, nearest first
         q_at = j6(q, a)
-        yield Move(q_at, settle_s=0.05, label="attitude probe")
+        yield Move(q_at, settle_s=PROBE_SETTLE_S, label="attitude probe")
         r = yield LaserReading()
         if r <= 0:
             continue
@@ -176,13 +177,10 @@ def probe_face(b: ProgramBase, q, face, full_circle: bool):
     return plane, info, q_at
 
 
-def sweep_face(b: ProgramBase, q, face, q_at):
-    """The face plane at camera stop q where no three spots can be planned clear of every
-    countersink and edge (a dense panel's 3 mm gaps, a hole near the plate's edge): the laser read
-    at every grid angle of the offset move's own half turn whose spot the drawing puts on the
-    plate (too few: of the whole circle), and the one plane most of them lie on (``consensus_plane``: readings that fell into a
-    countersink or off the plate are left out; too few, or two planes, refused). Returns (plane
-    or None, record, arm's q)."""
+def sweep_angles(b: ProgramBase, q, q_at) -> list:
+    """``sweep_face``'s J6 offsets at camera stop q, in the order read from where the arm stands
+    (q_at): the half turn's grid stops whose spots the drawing puts on the plate; fewer than
+    CONSENSUS_MIN: every such stop of J6's whole circle, one way round."""
     W, H = b.panel.width_mm, b.panel.height_mm
 
     def on(a):
@@ -191,12 +189,40 @@ def sweep_face(b: ProgramBase, q, face, q_at):
 
     s = 1.0 if flip_j6(q)[5] > q[5] else -1.0
     ang = [float(s * a) + 0.0 for a in np.arange(0.0, 180.0 + 1e-9, GRID_DEG) if on(s * a)]
-    q_at = np.asarray(q_at, float)                   # where the arm stands
-    if len(ang) < CONSENSUS_MIN:                     # the whole circle, one way from where the arm stands
+    if len(ang) < CONSENSUS_MIN:
         ang = sorted(float(a) for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a) and on(a))
-        here = math.degrees(q_at[5] - q[5])
+        here = math.degrees(np.asarray(q_at, float)[5] - q[5])
         if ang and abs(ang[-1] - here) < abs(ang[0] - here):
             ang = ang[::-1]
+    return ang
+
+
+def expected_angles(b: ProgramBase, q, p_mm, probed) -> tuple:
+    """The J6 offsets ``driver_stop`` reads at camera stop q of the hole at p_mm when every
+    reading is plausible, the holes at ``probed`` (mm) probed before it in this orientation:
+    for the cycle-time model (``cell.cycle_inputs``), so it books the stops the cell makes.
+    Empty: no reading (the field's value)."""
+    ang = hole_plan(b, q, False)
+    if ang is not None:
+        return ang
+    if field_at([(x, (0.0, 0.0, 0.0)) for x in probed], p_mm)[0] is not None:
+        return ()
+    ang = hole_plan(b, q, True)
+    if ang is not None:
+        return ang
+    ang = sweep_angles(b, q, q)
+    return tuple(ang) if len(ang) >= CONSENSUS_MIN else ()
+
+
+def sweep_face(b: ProgramBase, q, face, q_at):
+    """The face plane at camera stop q where no three spots can be planned clear of every
+    countersink and edge (a dense panel's 3 mm gaps, a hole near the plate's edge): the laser read
+    at every grid angle of the offset move's own half turn whose spot the drawing puts on the
+    plate (too few: of the whole circle, ``sweep_angles``), and the one plane most of them lie on
+    (``consensus_plane``: readings that fell into a countersink or off the plate are left out; too
+    few, or two planes, refused). Returns (plane or None, record, arm's q)."""
+    q_at = np.asarray(q_at, float)                   # where the arm stands
+    ang = sweep_angles(b, q, q_at)
     info = {"angles_deg": ang, "sweep": True}
     if len(ang) < CONSENSUS_MIN:
         info["refused"] = f"{len(ang)} of J6's spots on the plate (at least {CONSENSUS_MIN})"
@@ -206,7 +232,7 @@ def sweep_face(b: ProgramBase, q, face, q_at):
     for a in ang:
         if np.abs(j6(q, a) - q_at).max() > 1e-9:
             q_at = j6(q, a)
-            yield Move(q_at, settle_s=0.05, label="attitude probe")
+            yield Move(q_at, settle_s=PROBE_SETTLE_S, label="attitude probe")
         r = yield LaserReading()
         P.append(spot_C(b, T_C, q_at, r) if r > 0 else np.full(3, np.nan))
     ok = [i for i, x in enumerate(P) if np.isfinite(x).all()]
