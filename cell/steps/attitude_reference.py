@@ -19,7 +19,7 @@ from perception.face_plane import fit_plane, on_plane, tilt_deg
 from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
-from .attitude import GRID_DEG, j6, pixel_ray, plan, read_plane, spot_F, spot_margin_mm, within_j6
+from ..laser_spots import GRID_DEG, j6, pixel_ray, plan, read_plane, spot_F, spot_margin_mm, within_j6
 from .base import (MARK_DISC_MM, OFFSET_FINE_SEARCH_MM, PRESS_DWELL_S, ProgramBase, ProgramError, flip_j6, free_spots,
                    to_orient)
 
