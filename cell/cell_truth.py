@@ -16,7 +16,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from models.arm import UR5E_DH, perturb_dh
 from models.panel import Panel, load_panel
 
-from .scenario import Scenario, panel_path
+from .scenario import Scenario, attitude_mode, panel_path
 
 
 @dataclass
@@ -73,7 +73,7 @@ def sample_truth(scenario: Scenario, panel: Panel | None = None) -> CellTruth:
         raise InputError("scenario", "faults.hole_id", f"no hole {unknown[0]!r} on panel {panel.name!r}")
     return CellTruth(panel, UR5E_DH, dh_true, X_WF_nom, X_WF_true, holes, drilled, frozenset(occluded),
                      tool_errors, hole_faults, sample_camera_mount(scenario),
-                     reference_ledge=scenario.servo.attitude == "probe")
+                     reference_ledge=attitude_mode(scenario) == "probe")
 
 
 def sample_camera_mount(scenario: Scenario) -> RigidTransform:

@@ -16,6 +16,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from .controller import PERIOD_S, CellController
 from .latency import Latency
+from .scenario import attitude_mode
 from .program import CellProgram
 from .scorer import Scorer
 from .station import MakeCellStation, camera_intrinsics, sample_truth
@@ -63,7 +64,7 @@ def controller_config(scenario) -> ControllerConfig:
         laser_noise_sigma_mm=float(scenario.laser.noise_sigma_mm),
         servo_tolerance_mm=sv.tolerance_mm, servo_accept_mm=sv.accept_mm, servo_target_iterations=sv.target_iterations,
         servo_max_iterations=sv.max_iterations, servo_settle_s=sv.settle_s, precise_roi_mm=float(sv.roi_half_mm),
-        attitude=sv.attitude,
+        attitude=attitude_mode(scenario),
         feed=sd.feed, feeders=tuple(FeederConfig(f.size, tuple(f.position_mm)) for f in sd.feeders),
         nine_point=scenario.calibration.nine_point, offset=scenario.calibration.offset,
         fov_margin_mm=scenario.fov_margin_mm, holes=tuple(scenario.holes), max_holes=int(scenario.max_holes),

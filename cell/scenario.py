@@ -110,7 +110,10 @@ class Servo:
     max_retries: int = 1              # re-centred photos before a hole is given up
     settle_s: float = 0.15            # wait after a move before a photo
     roi_half_mm: float = 12.0         # precise photos read out a window this far about the image centre (0: full frame)
-    attitude: str = "none"            # "probe": the face's attitude at each hole by the laser on the half turn (cell.steps.attitude)
+    # "probe": the face's attitude at each hole by the laser on the half turn (cell.steps.attitude);
+    # "none": the driver pixel as learnt; "auto" (default): probe with the driver pixel on a fixtured
+    # board, else none (``attitude_mode``)
+    attitude: str = "auto"
 
 
 @dataclass
@@ -164,6 +167,16 @@ class Scenario:
 
 FAULT_KINDS = ("missing_screw", "cross_thread", "occluded_hole", "missing_hole", "already_filled",
                "worn_thread", "dropped_frame", "laser_dropout")
+
+
+def attitude_mode(s: "Scenario") -> str:
+    """``servo.attitude`` as the cell runs it: ``auto`` is the probe wherever it applies -- the
+    driver pixel (it corrects that pixel) on a fixtured board (a loose board moves under the
+    laser between its holes) -- else none."""
+    a = s.servo.attitude
+    if a != "auto":
+        return a
+    return "probe" if s.calibration.offset == "pixel" and s.board.fixtured else "none"
 
 
 def scenario_names(path: Path = SCENARIOS_FILE) -> list[str]:

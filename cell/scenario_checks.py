@@ -74,10 +74,13 @@ def check_scenario(s, source: str) -> None:
     non_negative("servo.max_retries", v.max_retries)
     non_negative("servo.settle_s", v.settle_s)
     non_negative("servo.roi_half_mm", v.roi_half_mm)
-    if v.attitude not in ("none", "probe"):
-        raise InputError(source, "servo.attitude", f"must be none or probe, got {v.attitude!r}")
+    if v.attitude not in ("auto", "none", "probe"):
+        raise InputError(source, "servo.attitude", f"must be auto, none or probe, got {v.attitude!r}")
     if v.attitude == "probe" and s.calibration.offset != "pixel":
         raise InputError(source, "servo.attitude", "probe corrects the driver pixel: needs calibration.offset: pixel")
+    if v.attitude == "probe" and not s.board.fixtured:
+        raise InputError(source, "servo.attitude", "probe reads the face between holes: needs a fixtured board "
+                                                   "(board.fixtured: true)")
     if s.calibration.nine_point != "procedure":
         raise InputError(source, "calibration.nine_point", f"only 'procedure' is implemented, got {s.calibration.nine_point!r}")
     if s.calibration.offset not in ("procedure", "nominal", "map", "pixel"):

@@ -97,7 +97,7 @@ def test_the_field_is_quadratic_from_six_holes_linear_from_three_none_below():
 
 def test_the_scenario_checks_the_option_and_models_the_ledge_only_with_it():
     from cell.model_export import cell_model_texts
-    from cell.scenario import load_scenario
+    from cell.scenario import attitude_mode, load_scenario
     from cell.station import sample_truth
     from models.errors import InputError
 
@@ -106,10 +106,16 @@ def test_the_scenario_checks_the_option_and_models_the_ledge_only_with_it():
     with pytest.raises(InputError, match="calibration.offset: pixel"):
         load_scenario("fast", text="servo: {attitude: probe}\ncalibration: {offset: procedure}")
     assert load_scenario("default", text="servo: {attitude: probe}").servo.attitude == "probe"   # process fast too
+    # auto (the default): the probe wherever it applies, none where it does not
+    assert attitude_mode(load_scenario("fast")) == "probe"
+    assert attitude_mode(load_scenario("fast", text="calibration: {offset: procedure}")) == "none"
+    assert attitude_mode(load_scenario("unfixtured_fast")) == "none"                 # a loose board
+    assert attitude_mode(load_scenario("fast", text="servo: {attitude: none}")) == "none"
     uri = {"plate": "file:///p.obj", "bores": "file:///b.obj"}
-    plain = cell_model_texts(sample_truth(load_scenario("fast")), True, uri)["work.sdf"]
+    plain = cell_model_texts(sample_truth(load_scenario("fast", text="servo: {attitude: none}")), True, uri)["work.sdf"]
     probe = cell_model_texts(sample_truth(load_scenario("fast", text="servo: {attitude: probe}")), True, uri)["work.sdf"]
-    assert "ledge" not in plain and "ledge" in probe
+    auto = cell_model_texts(sample_truth(load_scenario("fast")), True, uri)["work.sdf"]
+    assert "ledge" not in plain and "ledge" in probe and auto == probe
 
 
 def test_population_cell_1114_probed_on_the_half_turn_within_0p05(tmp_path):

@@ -415,10 +415,11 @@ def test_a_loose_board_keeps_one_hole_per_half_turn():
     from cell.diagram import controller_config
     from cell.scenario import load_scenario
 
-    loose, fixed = load_scenario("unfixtured"), load_scenario("default")
+    loose, fixed = load_scenario("unfixtured"), load_scenario("default", text="servo: {attitude: none}")
     assert loose.process == fixed.process == "fast"
-    assert _cell_process(controller_config(fixed)).batch_holes > 1
+    assert _cell_process(controller_config(fixed)).batch_holes > 1     # (the attitude probe reads on each hole's turn)
     assert _cell_process(controller_config(loose)).batch_holes == 1
+    assert _cell_process(controller_config(load_scenario("default"))).batch_holes == 1
 
 
 def test_a_safe_tour_is_replanned_on_the_loose_cells_cost_and_stays_safe():

@@ -6,7 +6,9 @@
 default:
   panel: paper_plate
   random_seed: 1
-  process: fast   # holes in batches per J6 half turn (docs/cycle-time.md); `process: paper` is the paper's procedure
+  process: fast   # the paper's waits cut (docs/cycle-time.md); `process: paper` is the paper's procedure. With the
+                  # attitude probe (servo.attitude: auto, the default) one hole per J6 half turn; `servo: {attitude:
+                  # none}` batches the holes per half turn (for an arm known within ~2 mm: docs/attitude.md)
 
 # Same cell with a quarter-resolution camera (916 x 687, 0.07 mm/px): fast tests and sweeps.
 fast:
@@ -54,7 +56,7 @@ faults:
     - {kind: missing_hole, hole_id: P304}
     - {kind: already_filled, hole_id: P203}
     - {kind: worn_thread, hole_id: P302}
-    - {kind: dropped_frame, index: 22}
+    - {kind: dropped_frame, index: 26}     # a hole's photo: the attitude reference takes four before the holes
     - {kind: laser_dropout, index: 4}
   random_seed: 1
 
