@@ -15,7 +15,7 @@ import numpy as np
 from perception.face_plane import fit_plane
 
 from .controller import LaserReading, Move
-from .steps.base import ProgramBase, clear_mask
+from .steps.base import ProgramBase, clear_mask, flip_j6
 
 GRID_DEG = 15.0              # the probe's J6 angles on this grid
 PLAN_MARGIN_MM = 3.5         # a predicted spot this far inside a face (and clear of every countersink) ...
@@ -102,3 +102,14 @@ def within_j6(q, a) -> bool:
     from models.arm import UR5E_LIMITS
 
     return UR5E_LIMITS.lower[5] <= q[5] + math.radians(a) <= UR5E_LIMITS.upper[5]
+
+
+def circle_deg(q) -> list:
+    """The grid's J6 offsets (deg) in (-180, 180] that J6's range allows from q."""
+    return [float(a) for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a)]
+
+
+def half_turn_deg(q) -> list:
+    """The grid's J6 offsets 0..180 deg the way ``flip_j6`` turns from q: the offset move's own half turn."""
+    s = 1.0 if flip_j6(q)[5] > q[5] else -1.0
+    return [float(s * a) + 0.0 for a in np.arange(0.0, 180.0 + 1e-9, GRID_DEG)]

@@ -24,8 +24,8 @@ from perception.face_plane import (CONSENSUS_MIN, MIN_AREA_MM2, best_triple, con
                                    fit_plane, landing_correction, plausible, tilt_deg)  # (fit_plane re-exported)
 
 from ..controller import LaserReading, Move
-from ..laser_spots import (GRID_DEG, PROBE_SETTLE_S, j6, on_plate, plan, read_plane, spot_C, spot_F,  # noqa: F401
-                           within_j6)  # (read_plane re-exported)
+from ..laser_spots import (PROBE_SETTLE_S, circle_deg, half_turn_deg, j6, on_plate, plan, read_plane, spot_C,  # noqa: F401
+                           spot_F)  # (read_plane re-exported)
 from .base import ProgramBase, flip_j6
 
 MAX_CORRECTION_MM = 0.6      # a correction above this is refused (a reading gone wrong): the hole as learnt
@@ -37,12 +37,7 @@ def hole_plan(b: ProgramBase, q, full_circle: bool):
     move's own half turn (0 and 180 deg at rest, the fewest stops between; only the way round
     ``flip_j6`` turns, so the driver ends on the winding the rest of the program assumes), or with
     ``full_circle`` anywhere in -180..180 deg (more J6 travel)."""
-    if full_circle:
-        angles = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a)]
-    else:
-        s = 1.0 if flip_j6(q)[5] > q[5] else -1.0
-        angles = [s * a + 0.0 for a in np.arange(0.0, 180.0 + 1e-9, GRID_DEG)]
-    ang = plan(b, q, on_plate, angles, MIN_AREA_MM2)
+    ang = plan(b, q, on_plate, circle_deg(q) if full_circle else half_turn_deg(q), MIN_AREA_MM2)
     if ang is None:
         return None
     return tuple(sorted(ang) if full_circle else sorted(ang, key=abs))
@@ -64,7 +59,7 @@ def probe_face(b: ProgramBase, q, face, full_circle: bool):
     if why is None:
         info["spots_mm"] = np.round(np.asarray(P) * 1e3, 3).tolist()
         return plane, info, q_at
-    circle = [a for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a)]
+    circle = circle_deg(q)
     extra = set()
     for suspect in ang:                # a plan without each read spot in turn: the new angles they need
         other = plan(b, q, on_plate, [a for a in circle if abs(a - suspect) > 1e-9 and abs(abs(a - suspect) - 360.0) > 1e-9],
@@ -104,10 +99,9 @@ def sweep_angles(b: ProgramBase, q, q_at) -> list:
         p = spot_F(b, j6(q, a))
         return 0.0 <= p[0] <= W and 0.0 <= p[1] <= H
 
-    s = 1.0 if flip_j6(q)[5] > q[5] else -1.0
-    ang = [float(s * a) + 0.0 for a in np.arange(0.0, 180.0 + 1e-9, GRID_DEG) if on(s * a)]
+    ang = [a for a in half_turn_deg(q) if on(a)]
     if len(ang) < CONSENSUS_MIN:
-        ang = sorted(float(a) for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q, a) and on(a))
+        ang = sorted(a for a in circle_deg(q) if on(a))
         here = math.degrees(np.asarray(q_at, float)[5] - q[5])
         if ang and abs(ang[-1] - here) < abs(ang[0] - here):
             ang = ang[::-1]

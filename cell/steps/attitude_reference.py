@@ -19,7 +19,7 @@ from perception.face_plane import fit_plane, on_plane, tilt_deg
 from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
-from ..laser_spots import GRID_DEG, j6, pixel_ray, plan, read_plane, spot_F, spot_margin_mm, within_j6
+from ..laser_spots import circle_deg, j6, pixel_ray, plan, read_plane, spot_F, spot_margin_mm, within_j6
 from .base import (MARK_DISC_MM, OFFSET_FINE_SEARCH_MM, PRESS_DWELL_S, ProgramBase, ProgramError, flip_j6, free_spots,
                    to_orient)
 
@@ -83,8 +83,7 @@ def _orientation_reference(b: ProgramBase, orient: int):
     # and fitted by least squares: at the press stop half of the spots' circle lies over the plate,
     # and a stop moved away from it carries the arm's error gradient into the reference (-0.27 to
     # -0.48 mm of depth per 20 mm on the population's worst cells: tests/servo_halfturn.py's model)
-    angles = [float(a) for a in np.arange(-180.0 + GRID_DEG, 180.0 + 1e-9, GRID_DEG) if within_j6(q_ref, a)
-              and on_ledge(b, spot_F(b, j6(q_ref, a)), spot_margin_mm(a))]
+    angles = [a for a in circle_deg(q_ref) if on_ledge(b, spot_F(b, j6(q_ref, a)), spot_margin_mm(a))]
     if len(angles) < REFERENCE_MIN_SPOTS or plan(b, q_ref, on_ledge, angles, REFERENCE_MIN_AREA_MM2) is None:
         raise ProgramError(f"attitude reference: {len(angles)} J6 angles put the laser on the coupon's ledge "
                            f"(at least {REFERENCE_MIN_SPOTS}, spanning {REFERENCE_MIN_AREA_MM2:.0f} mm2)")
