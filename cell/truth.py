@@ -23,6 +23,8 @@ MARK_RADIUS_M = 0.4e-3       # a pressed bit leaves a 0.8 mm dark dot on the cou
 PROCESS_FAULTS = ("missing_screw", "already_filled", "worn_thread")
 CROSS_THREAD_OFFSET_PITCHES = 1.2   # injected cross-threading: the screw tip lands this far off
 PRESS_DEPTH_M = 0.5e-3       # slide within this of full stroke counts as pressing
+MARK_REST_M = 0.05e-3        # ... and within this the tip rests at the bottom of the press (the slide's PD holds
+                             # it within ~0.01 mm): the mark is where it rests, not where a rising tip passes
 FACE_REACH_M = 3e-3          # an extended tip this far above a coupon's face still marks it
 
 
@@ -177,16 +179,19 @@ class BitTruth(LeafSystem):
                 return EventStatus.DidNothing()    # nothing pressed, nothing newly filled: no change
         st = copy.deepcopy(st0)
         if pressing:
-            # the mark is where the bit rests at the end of the press: follow it while pressed
+            # the mark is where the bit rests at the bottom of the press: follow it while it rests there
             X = self.bit_axis_W(context)
             tip = X.translation()
             c = self._coupon
             if c.on_face(tip, self._stroke):
                 mark = landing_point(X, c.surface_z)
-                if st.pressing and st.marks:
-                    st.marks[-1] = mark
-                else:
+                if not (st.pressing and st.marks):
                     st.marks.append(mark)
+                elif self._slide.Eval(context)[0] >= self._stroke - MARK_REST_M:
+                    # the tip at rest on the face: the mark follows it there. Once the slide rises
+                    # the tip has left the face -- the retraction's kick (0.01 mm at the bit on the
+                    # ideal cell) must not move a mark already made (docs/sweep.md, "The mark")
+                    st.marks[-1] = mark
         st.pressing = bool(pressing)
         status = self._status.Eval(context)
         if getattr(status, "finished", False) and getattr(status, "outcome", None) == "ok" and status.hole_id:

@@ -68,3 +68,34 @@ def test_a_coupon_press_marks_where_the_face_stops_the_bit(h_mm, marks):
     if marks:
         np.testing.assert_allclose(got[0], landing_point(X, 0.0), atol=1e-12)
         assert np.hypot(got[0][0] - 1.0, got[0][1] - 1.0) == pytest.approx(abs(h_mm) * 1e-3 * math.tan(math.radians(2.0)), rel=1e-9)
+
+
+def test_a_mark_stays_where_the_tip_rested_when_the_slide_rises():
+    """The mark follows the tip while it rests at the bottom of the press (slide within 0.05 mm of
+    its stroke: the slide's PD chatter), and no longer once the slide rises: 0.3 mm up, still inside
+    the 0.5 mm that counts as pressing, the retraction's kick moves the tool 0.02 mm sideways and the
+    mark stays where the tip rested. (Before, it followed the rising tip: every hole of the ideal cell
+    landed 0.004-0.013 mm off in one direction, docs/sweep.md "The mark".) Upright tool, by hand."""
+    from pydrake.systems.analysis import Simulator
+
+    coupon = Coupon(np.array([1.0, 1.0, 0.0]), 0.018, np.array([1.01, 1.01, 0.0]), 0.003, 0.0)
+    bt = BitTruth({}, {}, {}, coupon, 0.03)
+    sim = Simulator(bt)
+    ctx = sim.get_mutable_context()
+    bt.GetInputPort("process_status").FixValue(ctx, object())
+    slide = bt.GetInputPort("slide_position")
+    pose = bt.GetInputPort("driver_pose")
+    # landing on its way down (29.6 mm: pressing, not yet at rest), then at rest 0.005 mm further
+    pose.FixValue(ctx, axis_pose(0.0, [1.0, 1.0, 0.0]))
+    slide.FixValue(ctx, [0.0296])
+    sim.AdvanceTo(0.015)
+    pose.FixValue(ctx, axis_pose(0.0, [1.0 + 5e-6, 1.0, 0.0]))
+    slide.FixValue(ctx, [0.02999])                      # at rest (PD chatter 0.01 mm)
+    sim.AdvanceTo(0.035)
+    # rising: 0.3 mm up, kicked 0.02 mm sideways
+    pose.FixValue(ctx, axis_pose(0.0, [1.0 + 25e-6, 1.0, 0.0]))
+    slide.FixValue(ctx, [0.0297])
+    sim.AdvanceTo(0.055)
+    got = bt.GetOutputPort("marks").Eval(ctx)
+    assert len(got) == 1
+    np.testing.assert_allclose(got[0][:2], [1.0 + 5e-6, 1.0], atol=1e-12)
