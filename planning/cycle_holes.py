@@ -78,9 +78,10 @@ def screw_part(clock: Clock, q_now, q_d, size, leg=False, reject_s=None, probe=N
     leg from the screw before), slide, tightening, slide up until clear. ``reject_s``: a
     tightening judged not ok after that spindle time: reversed out, the slide fully up.
     ``probe`` (the attitude probe, ``cell.steps.attitude``): J6 offsets (deg) from ``q_now``,
-    the camera stop, read at rest one by one before the move to ``q_d``; then, with a process
-    whose slide overlaps the move, the bit is seated for PAPER's seat wait (the slide ran its
-    whole stroke from rest)."""
+    the camera stop, read at rest one by one before the move to ``q_d``. Before the spindle
+    starts the arm is still (``cell.steps.base.seated``): where the slide lands after the arm is
+    still, the seat check settles it from the slide's stop; where it lands during the move's
+    settling, the landing draws that out (``leg_still_s``)."""
     c = clock.c
     p = c.process
     clock.phase = "screw"
@@ -103,18 +104,19 @@ def screw_part(clock: Clock, q_now, q_d, size, leg=False, reject_s=None, probe=N
         # arm from the slide's stop), or during its settling, which the landing draws out
         # (``leg_still_s``); which one follows from the arm's own stillness time
         arm_still = clock._ticks(T + max(c.settle("offset"), c.still_after(T) if p.offset_still else 0.0))
-        late = leg and slide_end > arm_still
+        late = slide_end > arm_still
         done = clock.move(q_now, q_d, c.settle("offset"), still=p.offset_still,
                           still_extra_s=c.leg_still_s if leg and not late else 0.0)
         clock.slide_rest(slide_end - done)
-        if late:                       # the arm settles from the slide's stop (the seat check)
-            clock._book("settle", clock._ticks(c.seat_still_s))
     else:
         if leg:                        # the slide up first (the paper's order)
             clock.slide_rest(c.slide_full_s() - c.slide_from_rest_s(p.retract_clear_m or 0.0))
         clock.move(q_now, q_d, c.settle("offset"))
         clock.slide_rest(c.slide_full_s())
-    clock.wait(PAPER.seat_wait_s if probe is not None and p.slide_overlap and not p.seat_wait_s else p.seat_wait_s)
+        late = True
+    if late:                           # the arm settles from the slide's stop (the seat check, ``seated``)
+        clock._book("settle", clock._ticks(c.seat_still_s))
+    clock.wait(p.seat_wait_s)
     clock.tighten(size, reject_s)
     if reject_s is not None:
         clock._book("reverse", clock._ticks(c.reverse_s))

@@ -1,4 +1,5 @@
 """The cycle-time model against hand calculations, and the ``process`` / ``sequence`` switches."""
+import dataclasses
 import math
 
 import numpy as np
@@ -427,10 +428,16 @@ def test_the_attitude_probes_stops_by_hand():
     assert sum(c.phases["screw"].values()) == pytest.approx(0.02 + 0.96 * 2 + 0.06 + 0.10 + 0.36 + 0.10 + 0.76 + 0.36,
                                                             abs=1e-6)
     assert c.phases["screw"]["laser"] == pytest.approx(0.06)
-    # process fast overlaps the slide with the move: with the probe the slide runs from rest and the
-    # bit is seated for the paper's 0.1 s before the spindle starts, even where nothing is read
+    # the arm is still before the spindle starts, with the probe or without (cell.steps.base.seated): on
+    # the paper's process the slide runs its stroke from rest after the move, so the seat check settles
+    # the arm from the slide's stop -- seat_still_s more, in whole ticks (0.18 s at 0.02 s ticks)
+    seat = Clock(dataclasses.replace(_cell(PAPER), seat_still_s=0.18))
+    precise_and_screw(seat, q, q, "M3", corrections=0, probe=(0.0, 90.0 * s, 180.0 * s))
+    assert sum(seat.phases["screw"].values()) - sum(c.phases["screw"].values()) == pytest.approx(0.18, abs=1e-6)
+    # process fast overlaps the slide with the move: a probe that reads nothing books nothing (no
+    # fixed seat wait of its own any more)
     plain, none = Clock(_cell(FAST)), Clock(_cell(FAST))
     precise_and_screw(plain, q, q, "M3", corrections=0)
     precise_and_screw(none, q, q, "M3", corrections=0, probe=())
-    assert none.phases["screw"]["wait"] - plain.phases["screw"].get("wait", 0.0) == pytest.approx(PAPER.seat_wait_s)
+    assert none.phases["screw"] == pytest.approx(plain.phases["screw"])
     assert "laser" not in none.phases["screw"]

@@ -21,7 +21,7 @@ from planning.ik import IkError
 from ..controller import Emit, Move, Slide, Wait
 from ..laser_spots import circle_deg, j6, pixel_ray, plan, read_plane, spot_F, spot_margin_mm, within_j6
 from .base import (MARK_DISC_MM, OFFSET_FINE_SEARCH_MM, PRESS_DWELL_S, ProgramBase, ProgramError, flip_j6, free_spots,
-                   to_orient)
+                   seated, to_orient)
 
 REFERENCE_MIN_SPOTS = 5      # the ledge read at every J6 angle whose spot it holds, at least this many ...
 REFERENCE_MIN_AREA_MM2 = 400.0   # ... three of them spanning this much (their arc's bulge: the tilt across it)
@@ -121,6 +121,7 @@ def _orientation_reference(b: ProgramBase, orient: int):
         yield Move(q_low, label="attitude reference")
         yield Move(flip_j6(q_low), label="attitude reference")
         yield Slide(True)
+        yield seated(flip_j6(q_low))
         yield Wait(PRESS_DWELL_S)
         yield Slide(False)
         yield Move(q_low, label="attitude reference")

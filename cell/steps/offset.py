@@ -33,7 +33,7 @@ from perception.marker import MarkerNotFoundError, centroid_reach_px, find_new_d
 from planning.ik import IkError
 
 from ..controller import Emit, Move, Slide, Wait
-from .base import ProgramBase, ProgramError, flip_j6, offset_at  # noqa: F401 (offset_at re-exported)
+from .base import ProgramBase, ProgramError, flip_j6, offset_at, seated  # noqa: F401 (offset_at re-exported)
 from .base import (MARK_CLEARANCE_MM, MARK_DISC_MM, OFFSET_FINE_SEARCH_MM, PRESS_DWELL_S,  # noqa: F401 (re-exported)
                    SPOT_EDGE_MM, SPOT_GRID_MM, free_spots, to_orient)
 
@@ -60,6 +60,7 @@ def press_mark(b: ProgramBase, p_F, correction_mm):
         q_d = yield from b.shift_q(q_d, "driver_axis", -np.asarray(correction_mm))
     yield Move(q_d, label="offset")
     yield Slide(True)
+    yield seated(q_d)
     yield Wait(PRESS_DWELL_S)
     yield Slide(False)
     yield Move(q_c, label="offset")

@@ -22,7 +22,7 @@ from planning.cycle_time import PAPER, CellTiming, turn_j6
 from planning.moves import move_duration
 
 from ..controller import Move, Reverse, Slide, Tighten, Wait
-from .base import ProgramBase, flip_j6
+from .base import ProgramBase, flip_j6, seated
 
 OFFSET_SETTLE_S = PAPER.offset_settle_s      # (kept names: the paper's procedure)
 SEAT_WAIT_S = PAPER.seat_wait_s              # the screw sits in the countersink; the arm settles from the slide's stop
@@ -100,16 +100,12 @@ def screw(b: ProgramBase, hole, q, rec, leg_sign=None):
         b.q = q_d
         b.orient = -b.orient
     yield Slide(True)
-    if leg_sign is not None and p.slide_overlap:
-        # a driver leg's slide lands after the arm is still (it went up to its end first): the
-        # arm settles from the slide's stop, detected on the encoders (no move, no new scatter)
-        yield Move(q_d, settle_s=0.0, label="seat", in_position_rad=p.in_position_rad, still=True)
+    # the arm settles from the slide's stop before the thread starts, detected on the encoders
+    # (no move, no new scatter): a driver leg's slide lands after the arm is still, a single
+    # hole's during or after its offset move (``seated``)
+    yield seated(q_d, p.in_position_rad)
     if p.seat_wait_s > 0:
         yield Wait(p.seat_wait_s)
-    elif "attitude" in rec and p.slide_overlap:
-        # the probe's slide runs its whole stroke from rest after the half turn (not overlapped with
-        # it): the bit is seated and the arm still before the spindle starts, as with process paper
-        yield Wait(PAPER.seat_wait_s)
     rec["tighten_after_frame"] = b.last_frame
     b.tightenings += 1
     rec["tighten_seq"] = b.tightenings        # the scorer's key when no photo came between two tightenings (a batch)
