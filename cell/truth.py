@@ -171,7 +171,8 @@ class BitTruth(LeafSystem):
     # -- events
     def _update(self, context, state):
         st0 = context.get_abstract_state(self._state).get_value()
-        pressing = self._slide.Eval(context)[0] >= self._stroke - PRESS_DEPTH_M
+        slide = self._slide.Eval(context)[0]
+        pressing = slide >= self._stroke - PRESS_DEPTH_M
         if not pressing and not st0.pressing:
             status = self._status.Eval(context)
             if not (getattr(status, "finished", False) and getattr(status, "outcome", None) == "ok" and status.hole_id
@@ -187,7 +188,7 @@ class BitTruth(LeafSystem):
                 mark = landing_point(X, c.surface_z)
                 if not (st.pressing and st.marks):
                     st.marks.append(mark)
-                elif self._slide.Eval(context)[0] >= self._stroke - MARK_REST_M:
+                elif slide >= self._stroke - MARK_REST_M:
                     # the tip at rest on the face: the mark follows it there. Once the slide rises
                     # the tip has left the face -- the retraction's kick (0.01 mm at the bit on the
                     # ideal cell) must not move a mark already made (docs/sweep.md, "The mark")

@@ -93,6 +93,7 @@ def test_calibration_positioning_and_screwing_steps_meet_their_targets():
     rec = next(e for e in events if e["type"] == "hole")
     assert rec["approx_error_mm"] <= 0.3                               # the drawing is the truth
     assert rec["result"] == "ok" and rec["truth"]["screwed_hole_id"] == hole.id
+    assert rec["truth"]["bit_error_mm"] <= 0.05
     assert all(t is not None and t <= 0.05 for t in rec["truth"]["iterations_true_mm"][-1:])
     # no arm error, no scatter: the half turn carries the camera's centring to the bit unchanged,
     # up to the marks' sub-pixel centres (0.02 px, 0.0014 mm) and the slide's settling. 0.005 mm

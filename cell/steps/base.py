@@ -401,19 +401,18 @@ SPOT_GRID_MM = 4.0           # later presses on this grid ...
 SPOT_EDGE_MM = 3.0           # ... this far inside the coupon's edges ...
 MARK_CLEARANCE_MM = 4.0      # ... and this far from every mark already there (and the printed marker's edge)
 PRESS_DWELL_S = 0.15         # the bit rests on the coupon
+# the laser's spots on the face (cell.steps.framing, cell.steps.attitude)
+LASER_CLEARANCE_MM = 2.5     # probe points keep this far from any countersink
 
 
 def seated(q, in_position_rad: float = 0.0):
     """Once the slide has landed the bit (a coupon press, a screw): wait until the encoders say
-    the arm is in position and still. Why: the slide's stop rings the arm; a mark pressed, or a
-    thread started, while it rings lands where the ring has the bit at that instant, not where
-    the arm stands. On the ideal cell (no arm error, no scatter) every hole landed 0.004-0.013 mm
-    off in one direction, (-x, +y) in {F} -- the marks were left in the ring's phase at the end of
-    a 0.15 s dwell, the screws started in another -- and the 200-cell population carried the same
-    (-0.007, +0.009) mm mean (docs/sweep.md, "The mark")."""
+    the arm is in position and still. Why: the slide's stop rings the arm about 0.03 mm at the bit
+    for ~0.15 s; a thread started inside the ring starts where the ring has the bit at that instant,
+    not where the arm stands (ideal cell, P103: 0.004 mm), and a mark's dwell must begin at rest for
+    the mark to be where the arm stands (docs/sweep.md, "The mark": the marks' 0.012 mm bias itself
+    was the truth's, fixed in ``cell.truth``)."""
     return Move(q, settle_s=0.0, label="seat", in_position_rad=in_position_rad, still=True)
-# the laser's spots on the face (cell.steps.framing, cell.steps.attitude)
-LASER_CLEARANCE_MM = 2.5     # probe points keep this far from any countersink
 
 
 def clear_mask(b: ProgramBase, P, margin_mm=LASER_CLEARANCE_MM):
