@@ -408,7 +408,6 @@ def view_counts(timing, config, panel, photos):
 def _order_and_stops(config, panel, plan, X_WF_nominal, timing, n_holes=None):
     """The holes the program will screw (plan order, ``holes``/``max_holes``), each hole's
     photo, and every stop of the screwing part (``planning.cycle_time.hole_stops``)."""
-    from planning.cycle_time import hole_stops
     from planning.ik import _solver_for
     from planning.job import hole_photo
 

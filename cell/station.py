@@ -55,7 +55,7 @@ from models.robot import RobotInstances, add_arm_and_tool, add_table_and_fixture
 from .arm_systems import RepeatabilityNoise, SlideCylinder, make_gravity_compensation
 from .camera import CameraModel, make_render_engine
 from .laser import LASER_FOV_RAD, LASER_IMAGE_SIZE, LaserRangeSensor
-from .scenario import Scenario, panel_path
+from .scenario import Scenario
 from .cell_truth import (CellTruth, _coupon_truth, coupon_layout_F, ledge_box_m, nominal_plate_pose,  # noqa: F401  (re-exported:
                          sample_camera_mount, sample_truth)                            # callers import them from here)
 

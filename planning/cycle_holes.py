@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .cycle_clock import CellTiming, Clock
-from .cycle_process import PAPER, camera_stop, flip_j6, turn_j6, turn_sign
+from .cycle_process import camera_stop, flip_j6, turn_j6, turn_sign
 from .moves import move_duration
 
 
