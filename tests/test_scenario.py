@@ -27,7 +27,7 @@ def test_base_shipped_name_then_override_typed(tmp_path):
     s = load_scenario(str(_write(tmp_path / "mine.yaml", "base: fast\nlaser: {noise_sigma_mm: 0.05}\nholes: [P101]\n")))
     assert s.laser.noise_sigma_mm == 0.05 and isinstance(s.laser.noise_sigma_mm, float)
     assert s.camera.width == fast.camera.width == 916           # from the base
-    assert s.servo.accept_mm == fast.servo.accept_mm == 0.04    # from the base
+    assert s.servo.accept_mm == fast.servo.accept_mm == 0.03    # from the base (= the default since fast took it)
     assert s.laser.max_range_m == fast.laser.max_range_m        # untouched sibling of the override
     assert s.holes == ["P101"] and s.base == ""
 

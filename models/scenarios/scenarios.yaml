@@ -14,7 +14,7 @@ default:
 fast:
   panel: paper_plate
   camera: {name: camera, width: 916, height: 687, focal: !FocalLength {x: 2142.857, y: 2142.857}, renderer_name: vtk}
-  servo: {tolerance_mm: 0.025, accept_mm: 0.04}
+  servo: {tolerance_mm: 0.02, accept_mm: 0.03}   # the default's; at 0.025 / 0.04 one population hole reached 0.055 mm (docs/sweep.md)
   random_seed: 1
 
 # The 40-hole dense panel (countersink gaps down to 3 mm).
