@@ -176,3 +176,25 @@ def test_population_cell_1021_first_half_turned_mark_beside_an_old_one_is_only_a
     assert ver["coarse_seed_only"] == [False, True]
     assert ver["check_mm"] < 0.05                     # 0.171 mm with the old mark in the mean
     assert res["final_error_mm"]["max"] <= 0.05       # P305: 0.100 mm before
+
+
+def test_population_cell_1088_a_centring_over_the_tolerance_is_corrected(tmp_path):
+    """Population cell 1088 (7.55 mm of arm error), its first hole P204: the first precise photo
+    measures 0.0243 mm. At `fast`'s old 0.025 mm tolerance it was screwed uncorrected and the bit
+    landed 0.0546 mm off; at the default's 0.02 mm, which `fast` now takes, it is corrected
+    (0.0215 mm; docs/sweep.md). 1 hole."""
+    import json
+
+    from cell import sweep
+    from cell.scenario import load_scenario
+
+    base = load_scenario("fast")
+    cfg = sweep.population_configs(1, 1088, 8.0, (5.0, 2.0))[0]
+    out = tmp_path / cfg["name"]
+    res = sweep.run_config(base, cfg, out, sweep.working_poses(base), sweep.base_arm_errors(base), 1)
+    assert res["error"] is None, res["error"]
+    assert res["wrong_hole"] == 0 and (res["ok"], res["planned"]) == (1, 1), res["failure_reasons"]
+    hole = [h for h in map(json.loads, (out / "log.jsonl").read_text().splitlines()) if h.get("type") == "hole"][0]
+    assert hole["iterations"][0]["measured_mm"] > base.servo.tolerance_mm     # 0.0243 against 0.02
+    assert hole["precise_iterations"] >= 1
+    assert hole["final_error_mm"] <= 0.05
