@@ -118,6 +118,23 @@ def test_hard_corner_seed21_at_6mm_every_hole_located_none_wrong(tmp_path):
     assert res["camera_error_mm"]["max"] <= 0.03      # the servo's accept tolerance, true
 
 
+def _population_cell(tmp_path, seed, holes, base=None):
+    """Run population cell ``seed`` (the issue's draw: arm 0-8 mm, plate +-5 mm / +-2 deg) on
+    ``base`` (default `fast`) through the sweep's runner, ``holes`` holes, and check what every such
+    test needs: it ran to the end, every hole ok, none into a wrong hole. Returns (result, folder)."""
+    from cell import sweep
+    from cell.scenario import load_scenario
+
+    base = base if base is not None else load_scenario("fast")
+    cfg = sweep.population_configs(1, seed, 8.0, (5.0, 2.0))[0]
+    out = tmp_path / cfg["name"]
+    res = sweep.run_config(base, cfg, out, sweep.working_poses(base), sweep.base_arm_errors(base), holes)
+    assert res["error"] is None, res["error"]
+    assert res["wrong_hole"] == 0
+    assert (res["ok"], res["planned"]) == (holes, holes), res["failure_reasons"]
+    return res, out
+
+
 DENSE40_FAST = ("camera: {name: camera, width: 916, height: 687, focal: !FocalLength {x: 2142.857, y: 2142.857}, "
                 "renderer_name: vtk}\nservo: {tolerance_mm: 0.025, accept_mm: 0.04}")
 
@@ -126,16 +143,10 @@ def test_dense40_cell_5051_at_6mm_registers_its_sheared_photos_none_wrong(tmp_pa
     """The dense40 capability study's cell 5051 (6.2 mm of arm error; `fast` camera), 2 holes:
     before the scale-and-shear recovery every sub-area photo was refused for weak evidence (its
     nine-point affine 1.8 % off in scale) and no hole was screwed (docs/sweep.md)."""
-    from cell import sweep
     from cell.scenario import load_scenario
 
-    base = load_scenario("dense40", text=DENSE40_FAST)
-    cfg = sweep.population_configs(1, 5051, 8.0, (5.0, 2.0))[0]
-    res = sweep.run_config(base, cfg, tmp_path / cfg["name"], sweep.working_poses(base), sweep.base_arm_errors(base), 2)
-    assert res["error"] is None
-    assert res["wrong_hole"] == 0
-    assert (res["ok"], res["planned"]) == (2, 2), res["failure_reasons"]
-    log = (tmp_path / cfg["name"] / "log.jsonl").read_text()
+    _, out = _population_cell(tmp_path, 5051, 2, load_scenario("dense40", text=DENSE40_FAST))
+    log = (out / "log.jsonl").read_text()
     assert "scale and shear free" in log and "accepted, scale" in log
 
 
@@ -144,15 +155,7 @@ def test_population_cell_1125_presses_its_coupon_below_the_expected_face(tmp_pat
     the frame estimate puts the coupon 3.5 mm low, so the extended tip would stand 3.5 mm below its
     face; the simulated truth counted that as no contact, left no mark and the run stopped at the
     offset calibration (docs/sweep.md). A face the bit meets on its way down is pressed: 1 hole."""
-    from cell import sweep
-    from cell.scenario import load_scenario
-
-    base = load_scenario("fast")
-    cfg = sweep.population_configs(1, 1125, 8.0, (5.0, 2.0))[0]
-    res = sweep.run_config(base, cfg, tmp_path / cfg["name"], sweep.working_poses(base), sweep.base_arm_errors(base), 1)
-    assert res["error"] is None, res["error"]
-    assert res["wrong_hole"] == 0
-    assert (res["ok"], res["planned"]) == (1, 1), res["failure_reasons"]
+    res, _ = _population_cell(tmp_path, 1125, 1)
     assert res["final_error_mm"]["max"] <= 0.05
 
 
@@ -163,15 +166,7 @@ def test_population_cell_1021_first_half_turned_mark_beside_an_old_one_is_only_a
     (docs/sweep.md). The mark is now flagged and only places the next press: 2 holes."""
     import json
 
-    from cell import sweep
-    from cell.scenario import load_scenario
-
-    base = load_scenario("fast")
-    cfg = sweep.population_configs(1, 1021, 8.0, (5.0, 2.0))[0]
-    out = tmp_path / cfg["name"]
-    res = sweep.run_config(base, cfg, out, sweep.working_poses(base), sweep.base_arm_errors(base), 2)
-    assert res["error"] is None, res["error"]
-    assert res["wrong_hole"] == 0 and (res["ok"], res["planned"]) == (2, 2), res["failure_reasons"]
+    res, out = _population_cell(tmp_path, 1021, 2)
     ver = json.loads((out / "report.json").read_text())["calibration"]["offset"]["verification"]
     assert ver["coarse_seed_only"] == [False, True]
     assert ver["check_mm"] < 0.05                     # 0.171 mm with the old mark in the mean
@@ -185,15 +180,10 @@ def test_population_cell_1088_a_centring_over_the_tolerance_is_corrected(tmp_pat
     (0.0215 mm; docs/sweep.md). 1 hole."""
     import json
 
-    from cell import sweep
     from cell.scenario import load_scenario
 
     base = load_scenario("fast")
-    cfg = sweep.population_configs(1, 1088, 8.0, (5.0, 2.0))[0]
-    out = tmp_path / cfg["name"]
-    res = sweep.run_config(base, cfg, out, sweep.working_poses(base), sweep.base_arm_errors(base), 1)
-    assert res["error"] is None, res["error"]
-    assert res["wrong_hole"] == 0 and (res["ok"], res["planned"]) == (1, 1), res["failure_reasons"]
+    _, out = _population_cell(tmp_path, 1088, 1, base)
     hole = [h for h in map(json.loads, (out / "log.jsonl").read_text().splitlines()) if h.get("type") == "hole"][0]
     assert hole["iterations"][0]["measured_mm"] > base.servo.tolerance_mm     # 0.0243 against 0.02
     assert hole["precise_iterations"] >= 1
