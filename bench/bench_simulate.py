@@ -16,6 +16,10 @@ framework, in C++); with ``--old`` the old checkout's profile is printed beside 
 controller: the plant, its SceneGraph and the 500 Hz systems), beside ``--old``'s, each in a
 child process, alternated three times -- on a loaded machine the steadiest ratio there is.
 
+``--frames``: a ledger of each ROI run's frames (full frames and windows: how many, and the
+wall and CPU seconds of their render + image model) and the RTF the run would have if every
+frame were free: what rendering alone can give, measured on the run itself.
+
 ``--quick``: 2 holes per scenario; the full run does every hole.
 """
 from __future__ import annotations
@@ -71,13 +75,47 @@ def summarise(report: dict, out: Path, wall: float, cpu: float) -> dict:
             "wrong": s.get("wrong_hole"), "error": s.get("error")}
 
 
-def timed_run(spec: str, max_holes: int | None, out: Path) -> dict:
+@contextlib.contextmanager
+def frame_ledger():
+    """Every frame the camera model makes in this process, as (full frame?, wall s, CPU s) of
+    its render + image model: ``CameraModel._calc`` is wrapped, for the bench only, while the
+    block runs (the cycle-time prediction's imagined photos are not frames and are not counted)."""
+    from cell.camera import CameraModel
+
+    calc = CameraModel._calc
+    frames = []
+
+    def timed(self, context, output):
+        w0, c0 = time.perf_counter(), time.process_time()
+        calc(self, context, output)
+        _, _, rows, cols = self._roi(context)
+        frames.append(((rows, cols) == (self._h, self._w), time.perf_counter() - w0, time.process_time() - c0))
+
+    CameraModel._calc = timed
+    try:
+        yield frames
+    finally:
+        CameraModel._calc = calc
+
+
+def ledger_summary(frames, row: dict) -> dict:
+    full = [f for f in frames if f[0]]
+    win = [f for f in frames if not f[0]]
+    frame_wall = sum(f[1] for f in frames)
+    return {"full_frames": len(full), "full_wall_s": sum(f[1] for f in full), "full_cpu_s": sum(f[2] for f in full),
+            "windows": len(win), "window_wall_s": sum(f[1] for f in win), "window_cpu_s": sum(f[2] for f in win),
+            "rtf_frames_free": row["sim_s"] / max(row["wall_s"] - frame_wall, 1e-9)}
+
+
+def timed_run(spec: str, max_holes: int | None, out: Path, ledger: bool = False) -> dict:
     """One run without playback or plots (what the bench measures is the cell simulation)."""
     sink = io.StringIO()
-    w0, c0 = time.perf_counter(), time.process_time()
-    with contextlib.redirect_stdout(sink):
-        report = run_simulation(spec, out, playback=False, plots=False, progress=False, max_holes=max_holes, stream=sink)
-    return summarise(report, out, time.perf_counter() - w0, time.process_time() - c0)
+    with frame_ledger() if ledger else contextlib.nullcontext([]) as frames:
+        w0, c0 = time.perf_counter(), time.process_time()
+        with contextlib.redirect_stdout(sink):
+            report = run_simulation(spec, out, playback=False, plots=False, progress=False, max_holes=max_holes, stream=sink)
+        row = summarise(report, out, time.perf_counter() - w0, time.process_time() - c0)
+    return {**row, "frames": ledger_summary(frames, row)} if ledger else row
 
 
 def old_run(checkout: Path, spec: str, max_holes: int | None, out: Path) -> dict:
@@ -205,6 +243,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-profile", action="store_true")
     ap.add_argument("--step", action="store_true", help="also the idle station's CPU per plant step (beside --old's)")
     ap.add_argument("--step-only", action="store_true", help="only that")
+    ap.add_argument("--frames", action="store_true", help="also a ledger of each ROI run's frames and the RTF with every frame free")
     ap.add_argument("--json", metavar="FILE", help="also write the rows as JSON (always written to the run folder)")
     args = ap.parse_args(argv)
     max_holes = args.max_holes if args.max_holes is not None else (2 if args.quick else None)
@@ -229,7 +268,8 @@ def main(argv=None) -> int:
     for scen in args.scenarios.split(","):
         variants = [("ROI read-out", False)] + ([] if args.no_full_frame else [("full frame", True)])
         for label, full in variants:
-            r = timed_run(scenario_file(tmp, scen, full), max_holes, tmp / f"{scen}-{'full' if full else 'roi'}")
+            r = timed_run(scenario_file(tmp, scen, full), max_holes, tmp / f"{scen}-{'full' if full else 'roi'}",
+                          ledger=args.frames and not full)
             rows.append({"scenario": scen, "variant": label, **r})
             print(f"  ran {scen} ({label}): {r['holes']} holes, {r['cpu_s']:.0f} s CPU", flush=True)
         if args.old:
@@ -254,6 +294,17 @@ def main(argv=None) -> int:
         print(f"{r['scenario']:<9} {r['variant']:<13} {r['holes']:>5} {r['ok']:>3} {me if me is None else round(me, 4)!s:>7} "
               f"{r['sim_s']:>7.1f} {r['wall_s']:>7.1f} {r['cpu_s']:>7.1f} {r['rtf']:>6.2f} {r['rtf_cpu']:>7.2f} "
               f"{r['cpu_s'] / base[r['scenario']]:>6.2f}" + (f"  stopped: {r['error']}" if r["error"] else ""))
+    if args.frames:
+        print("\nFrames of each ROI run: render + image model, wall / CPU s (the wall time the run would take with "
+              "every frame free gives the last column)")
+        print(f"{'scenario':<9} {'full frames':>11} {'wall s':>7} {'CPU s':>7} {'windows':>8} {'wall s':>7} {'CPU s':>7} "
+              f"{'RTF':>6} {'RTF, frames free':>17}")
+        for r in rows:
+            if "frames" in r:
+                f = r["frames"]
+                print(f"{r['scenario']:<9} {f['full_frames']:>11} {f['full_wall_s']:>7.1f} {f['full_cpu_s']:>7.1f} "
+                      f"{f['windows']:>8} {f['window_wall_s']:>7.1f} {f['window_cpu_s']:>7.1f} {r['rtf']:>6.2f} "
+                      f"{f['rtf_frames_free']:>17.2f}")
     (tmp / "rows.json").write_text(json.dumps(rows, indent=2))
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
