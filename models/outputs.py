@@ -26,9 +26,50 @@ def file_mode() -> int:
     return 0o644 & ~_umask()
 
 
-def atomic_output(path, write, suffix=".tmp", flag="--output"):
-    """Create ``path`` through ``write(tmp_path)``; errors name the file and the flag."""
+def _same_file(a: str, b) -> bool:
+    try:
+        return os.path.samefile(a, os.fspath(b))
+    except OSError:
+        return os.path.abspath(a) == os.path.abspath(os.fspath(b))
+
+
+def moved_aside(path: str) -> str:
+    """``path`` renamed to the first free ``path.1``, ``path.2``, ... (the run folders' rule);
+    returns the new name."""
+    k = 1
+    while os.path.lexists(f"{path}.{k}"):
+        k += 1
+    os.replace(path, f"{path}.{k}")
+    return f"{path}.{k}"
+
+
+def guard_output(path, inputs=(), force=False, flag="--output"):
+    """What a user's output may replace: never one of the command's ``inputs`` (a drawing, a
+    curve, a measured table: --force or not), and an existing file only with ``force``, which
+    moves it aside (``path.1``, ...) instead of overwriting it. Errors name the file and the flag."""
     path = os.fspath(path)
+    for src in inputs:
+        if os.path.exists(path) and _same_file(path, src):
+            raise InputError(path, flag, "is an input of this command: write the output to another file")
+    if os.path.isdir(path):
+        raise InputError(path, flag, "is a directory: name a file")
+    if os.path.lexists(path):
+        if not force:
+            raise InputError(path, flag, "exists: name another file, or give --force to move it aside")
+        try:
+            moved_aside(path)
+        except OSError as e:
+            raise InputError(path, flag, f"cannot move the old file aside: {e.strerror}") from None
+    return path
+
+
+def atomic_output(path, write, suffix=".tmp", flag="--output", inputs=None, force=False):
+    """Create ``path`` through ``write(tmp_path)``; errors name the file and the flag. With
+    ``inputs`` (the command's input paths) the output is first checked by ``guard_output``:
+    never over an input, over an existing file only with ``force`` (moved aside)."""
+    path = os.fspath(path)
+    if inputs is not None:
+        guard_output(path, inputs, force, flag)
     d = os.path.dirname(os.path.abspath(path))
     try:
         fd, tmp = tempfile.mkstemp(suffix=suffix, prefix=f".{os.path.basename(path)}.", dir=d)
@@ -47,10 +88,10 @@ def atomic_output(path, write, suffix=".tmp", flag="--output"):
     return path
 
 
-def write_text(path, text: str, flag="--output"):
+def write_text(path, text: str, flag="--output", inputs=None, force=False):
     def w(tmp):
         with open(tmp, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
-    return atomic_output(path, w, flag=flag)
+    return atomic_output(path, w, flag=flag, inputs=inputs, force=force)

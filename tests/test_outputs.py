@@ -1,0 +1,48 @@
+"""models.outputs: what a user's output may replace (an input never; an existing file only
+with --force, and then moved aside, not overwritten)."""
+import os
+
+import pytest
+
+from models.errors import InputError
+from models.outputs import guard_output, write_text
+
+
+def test_never_over_an_input(tmp_path):
+    src = tmp_path / "drawing.dxf"
+    src.write_text("drawing")
+    for force in (False, True):
+        with pytest.raises(InputError, match="is an input"):
+            write_text(src, "yaml", inputs=[src], force=force)
+    assert src.read_text() == "drawing"
+    # the same file reached by another spelling of its path
+    with pytest.raises(InputError, match="is an input"):
+        write_text(tmp_path / "." / "drawing.dxf", "yaml", inputs=[str(src)], force=True)
+    assert src.read_text() == "drawing"
+
+
+def test_existing_output_needs_force_and_is_moved_aside(tmp_path):
+    out = tmp_path / "templates.json"
+    out.write_text("first")
+    with pytest.raises(InputError, match="exists"):
+        write_text(out, "second", inputs=[])
+    assert out.read_text() == "first"
+    write_text(out, "second", inputs=[], force=True)
+    write_text(out, "third", inputs=[], force=True)
+    assert out.read_text() == "third"
+    assert (tmp_path / "templates.json.1").read_text() == "first"
+    assert (tmp_path / "templates.json.2").read_text() == "second"
+
+
+def test_new_output_and_legacy_callers(tmp_path):
+    out = tmp_path / "new.csv"
+    write_text(out, "a", inputs=[tmp_path / "in.csv"])
+    assert out.read_text() == "a"
+    # callers that pass no inputs keep the old behaviour (atomic replace)
+    write_text(out, "b")
+    assert out.read_text() == "b" and not os.path.exists(f"{out}.1")
+
+
+def test_directory_refused(tmp_path):
+    with pytest.raises(InputError, match="directory"):
+        guard_output(tmp_path, inputs=[])
