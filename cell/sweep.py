@@ -40,11 +40,12 @@ import numpy as np
 
 from models.errors import InputError
 
+from .arm_error import (SCALE_REL_TOL, absolute_error_mm, base_arm_errors, calibrate_arm_scale,  # noqa: F401
+                        scaled_arm, tool_points_flange, working_poses)
 from .sweep_report import _public, aggregate, config_result, format_table, wilson_interval, write_plot  # noqa: F401
 
 DEFAULT_ARM_ERRORS_MM = (0.0, 2.0, 4.0, 6.0, 8.0)
 DEFAULT_PLATE_ERRORS = ("0:0", "3:1", "5:2")
-SCALE_REL_TOL = 0.01          # measured arm error within 1 % of the requested level
 SWEEP_JSON = "sweep.json"
 SWEEP_PNG = "sweep.png"
 SWEEP_RUN = "sweep_run.json"          # the sweep's settings, written once, read by --resume
@@ -170,81 +171,6 @@ def population_configs(n: int, seed_start: int, arm_max_mm: float, plate: tuple)
     return out
 
 
-def working_poses(scenario) -> list[np.ndarray]:
-    """Joint angles of camera and driver stops over five points of the plate (centre and the
-    corners inset by 15 %), from the planner's IK on the nominal cell: the configurations
-    where the arm's absolute error matters."""
-    from models.panel import load_panel
-    from planning.ik import StopIk
-
-    from .scenario import panel_path
-    from .station import nominal_plate_pose
-
-    panel = load_panel(panel_path(scenario))
-    W, H, T = panel.width_mm, panel.height_mm, panel.thickness_mm
-    ik = StopIk(X_WF=nominal_plate_pose(scenario), plate_size_m=(W * 1e-3, H * 1e-3, T * 1e-3))
-    points = [(0.5 * W, 0.5 * H)] + [(fx * W, fy * H) for fx in (0.15, 0.85) for fy in (0.15, 0.85)]
-    poses = []
-    for p in points:
-        poses.append(ik.camera(p).q)
-        poses.append(ik.driver(p).q)
-    return poses
-
-
-def tool_points_flange() -> list[np.ndarray]:
-    from models.end_effector import tool_frame_offsets
-
-    f = tool_frame_offsets()
-    return [f["camera_optical"][:3, 3], f["driver_axis"][:3, 3]]
-
-
-def absolute_error_mm(dh_nominal, dh_true, poses, points=None) -> float:
-    """Mean distance (mm) between where the nominal and the true arm put the tool points
-    (camera centre, bit tip) for the same joint angles, over ``poses``."""
-    from models.arm import fk_flange
-
-    points = tool_points_flange() if points is None else points
-    d = []
-    for q in poses:
-        Tn, Tt = fk_flange(dh_nominal, q), fk_flange(dh_true, q)
-        for p in points:
-            ph = np.r_[p, 1.0]
-            d.append(np.linalg.norm((Tn @ ph - Tt @ ph)[:3]))
-    return 1e3 * float(np.mean(d))
-
-
-def scaled_arm(base_errors, scale: float):
-    e = copy.deepcopy(base_errors)
-    e.sigma_length_mm = base_errors.sigma_length_mm * scale
-    e.sigma_twist_deg = base_errors.sigma_twist_deg * scale
-    e.sigma_encoder_deg = base_errors.sigma_encoder_deg * scale
-    return e
-
-
-def calibrate_arm_scale(measure, level_mm: float, tol: float = SCALE_REL_TOL, max_iter: int = 8) -> tuple[float, float]:
-    """The sigma scale s with ``measure(s)`` (the seed's true-arm error, mm) at ``level_mm``.
-
-    The seed fixes the standard-normal draws, so the DH perturbation is s times a fixed
-    vector and the error is nearly linear in s: start from the linear guess and refine by
-    secant steps. Returns (scale, measured error)."""
-    if level_mm == 0:
-        return 0.0, measure(0.0)
-    e1 = measure(1.0)
-    if not (e1 > 0):
-        raise InputError("scenario", "arm_errors", "the base scenario's arm has no error to scale")
-    s_prev, e_prev = 1.0, e1
-    s = level_mm / e1
-    e = measure(s)
-    for _ in range(max_iter):
-        if abs(e - level_mm) <= tol * level_mm:
-            break
-        slope = (e - e_prev) / (s - s_prev) if s != s_prev else e / s
-        s_prev, e_prev = s, e
-        s = s + (level_mm - e) / slope if slope > 0 else s * level_mm / e
-        e = measure(s)
-    return s, e
-
-
 def config_scenario(base, cfg: dict, arm_scale: float):
     s = copy.deepcopy(base)
     s.arm_errors = scaled_arm(base.arm_errors, arm_scale)
@@ -252,18 +178,6 @@ def config_scenario(base, cfg: dict, arm_scale: float):
     s.plate.max_yaw_error_deg = cfg["plate_yaw_deg"]
     s.random_seed = cfg["seed"]
     return s
-
-
-def base_arm_errors(base):
-    """The sigma ratios to scale: the base scenario's, or the default arm's if it has none."""
-    from .scenario import ArmErrors
-
-    e = base.arm_errors
-    if e.sigma_length_mm == 0 and e.sigma_twist_deg == 0 and e.sigma_encoder_deg == 0:
-        d = ArmErrors()
-        e = copy.deepcopy(e)
-        e.sigma_length_mm, e.sigma_twist_deg, e.sigma_encoder_deg = d.sigma_length_mm, d.sigma_twist_deg, d.sigma_encoder_deg
-    return e
 
 
 def write_config_scenario(scenario, path: Path):
