@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from models.errors import InputError
@@ -55,6 +56,12 @@ def main(argv=None) -> int:
     except InputError as e:
         print(f"screwcell: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:      # whoever read stdout went away (``| head``): stop quietly, as Unix tools do
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # no second error at exit's flush
+        except (OSError, ValueError):
+            pass
+        return 141
     except KeyboardInterrupt:
         hint = getattr(args, "resume_hint", None)
         print("screwcell: interrupted" + (f"; continue with: {hint}" if hint else ""), file=sys.stderr)

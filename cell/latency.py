@@ -19,6 +19,7 @@ for at least one 20 ms tick. A scenario sets its own in its ``latency:`` block,
 e.g. ``latency: {detect_base_s: 0.05, detect_s_per_mpx: 0.04}`` for a faster vision PC; all
 zeros reproduce the old "compute takes no time" model.
 """
+import math
 from dataclasses import dataclass   # no "from __future__ import annotations": yaml_load_typed reads the field types
 
 
@@ -54,8 +55,8 @@ class Latency:
 
         for f in fields(self):
             v = getattr(self, f.name)
-            if not (v >= 0.0):
-                raise InputError(source, f"latency.{f.name}", f"must be >= 0, got {v}")
+            if not (v >= 0.0 and math.isfinite(v)):
+                raise InputError(source, f"latency.{f.name}", f"must be finite and >= 0 (s), got {v}")
 
 
 def measure(repeats: int = 5) -> dict:

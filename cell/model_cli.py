@@ -35,6 +35,10 @@ def _export(args) -> int:
     if present - ours:
         raise InputError(str(out), "--out", f"holds other files ({sorted(present - ours)[0]}, ...): export into an empty folder")
     scenario = load_scenario(args.scenario, text=args.scenario_text)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(str(out), "--out", f"cannot create the folder: {e.strerror}") from None
     path = export_cell(scenario, out, true=args.true)
     print(f"wrote {path} ({'true' if args.true else 'nominal'} cell) and {', '.join(MODEL_FILES)}; view it with\n"
           f"  ROS_PACKAGE_PATH={out} python -m pydrake.visualization.model_visualizer {path}", file=sys.stderr)

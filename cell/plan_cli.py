@@ -50,7 +50,8 @@ def is_cell_scenario(spec: str) -> bool:
     return True       # a name or FILE:NAME: load_scenario says whether it exists
 
 
-def context_from_scenario(spec: str, panel, text: str | None = None, max_holes: int | None = None):
+def context_from_scenario(spec: str, panel, text: str | None = None, max_holes: int | None = None,
+                          panel_file: str | None = None):
     """The PlanContext of a simulate scenario: nominal plate pose, camera footprint at the
     working distance, FOV margin and feeding (what ``CellProgram.make_plan`` uses)."""
     from models.end_effector import WORKING_DISTANCE
@@ -60,7 +61,7 @@ def context_from_scenario(spec: str, panel, text: str | None = None, max_holes: 
     from .scenario import load_scenario
     from .station import nominal_plate_pose
 
-    sc = load_scenario(spec, text=text)
+    sc = load_scenario(spec, text=text, panel=panel_file)
     if panel is None:           # the scenario's own panel (what simulate would screw)
         from models.panel import load_panel
 
@@ -95,17 +96,25 @@ def context_from_scenario(spec: str, panel, text: str | None = None, max_holes: 
 def run(args) -> int:
     from planning.cli import run_plan
 
+    mh = getattr(args, "max_holes", None)
+    if mh is not None and mh < 1:
+        raise InputError(None, "--max-holes", f"must be >= 1, got {mh}")
     if not is_cell_scenario(args.scenario):
+        for flag, value in (("--scenario-text", getattr(args, "scenario_text", None)), ("--max-holes", mh)):
+            if value is not None:
+                raise InputError(None, flag, f"applies to a cell scenario (e.g. --scenario default); "
+                                             f"the plan-only feeding choice {args.scenario or 'blow'!r} takes none")
         return run_plan(args)
     from models.panel import load_panel
 
     from .scenario import load_scenario, panel_path
 
     text = getattr(args, "scenario_text", None)
-    if args.panel is None:
+    own = args.panel is None
+    if own:
         args.panel = str(panel_path(load_scenario(args.scenario, text=text)))
     panel = load_panel(args.panel)
-    _, ctx = context_from_scenario(args.scenario, panel, text, getattr(args, "max_holes", None))
+    _, ctx = context_from_scenario(args.scenario, panel, text, mh, panel_file=None if own else args.panel)
     if ctx.feeder.kind == "presenter":
         missing = sorted({h.size for h in panel.holes} - set(ctx.feeder.positions_mm), key=lambda s: float(s[1:]))
         if missing:

@@ -24,6 +24,7 @@ from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.sensors import CameraConfig
 
 from models import PANELS_DIR, SCENARIOS_DIR
+from models.panel import read_text_utf8
 from models.errors import InputError
 
 from .board import Board
@@ -180,7 +181,7 @@ def attitude_mode(s: "Scenario") -> str:
 
 
 def scenario_names(path: Path = SCENARIOS_FILE) -> list[str]:
-    node = _compose(path.read_text(), str(path))
+    node = _compose(read_text_utf8(path), str(path))
     if not isinstance(node, yaml.MappingNode):
         return []
     return [key.value for key, _ in node.value]
@@ -194,11 +195,13 @@ def scenario_label(spec) -> str:
     return str(spec)
 
 
-def load_scenario(spec, text: str | None = None) -> Scenario:
+def load_scenario(spec, text: str | None = None, panel: str | None = None) -> Scenario:
     """``spec`` is a scenario name from models/scenarios/scenarios.yaml, a YAML file holding one
     scenario, ``FILE:NAME`` for a named scenario inside a file of several, or an already loaded
     ``Scenario`` (returned as a copy). ``text`` is a YAML string applied over it, typed (the
-    CLI's ``--scenario-text``; its relative paths resolve against the working directory)."""
+    CLI's ``--scenario-text``; its relative paths resolve against the working directory).
+    ``panel``: the panel file this cell is used on instead of its own (``plan PANEL``), set
+    before validation, so that ``holes:`` and ``faults:`` are checked against that panel."""
     if isinstance(spec, Scenario):
         scenario, source = copy.deepcopy(spec), "scenario"
     else:
@@ -210,6 +213,8 @@ def load_scenario(spec, text: str | None = None) -> Scenario:
         scenario = _typed(scenario, "--scenario-text", node, data=text)
         _resolve_paths(scenario, node, Path.cwd(), "--scenario-text")
         source = f"{source} + --scenario-text"
+    if panel is not None:
+        scenario.panel = str(Path(panel).resolve()) if Path(panel).exists() else str(panel)
     validate_scenario(scenario, source)
     return scenario
 
@@ -243,7 +248,7 @@ def _find(spec: str, relative_to: Path | None):
     """(file, child name or None, YAML node) of a scenario spec."""
     path, child = _resolve(spec, relative_to)
     source = f"{path}" + (f":{child}" if child else "")
-    node = _compose(path.read_text(), source)
+    node = _compose(read_text_utf8(path), source)
     if child is not None:
         node = _mapping_get(node, child)
         if node is None:
@@ -301,13 +306,50 @@ def _locate(node, defaults, prefix=(), want_unknown=False) -> list:
 
 
 def _compose(text: str, source: str):
-    """The YAML node tree (compose: Drake's !tags need no constructor); one line on bad YAML."""
+    """The YAML node tree (compose: Drake's !tags need no constructor); one line on bad YAML,
+    and on a key given twice in one mapping (YAML forbids it; a loader would keep the last one
+    silently and drop the first block of settings)."""
     try:
-        return yaml.compose(text)
+        node = yaml.compose(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise InputError(source, None, f"malformed YAML{where}: {getattr(e, 'problem', None) or e}") from None
+    _no_duplicate_keys(node, source, ())
+    _holes_are_ids(node, source)
+    return node
+
+
+def _no_duplicate_keys(node, source: str, path: tuple) -> None:
+    if isinstance(node, yaml.MappingNode):
+        seen = {}
+        for k, v in node.value:
+            key = k.value if isinstance(k, yaml.ScalarNode) else None
+            if key is not None and key != "<<":
+                if key in seen:
+                    raise InputError(source, ".".join(path + (key,)),
+                                     f"given twice (lines {seen[key] + 1} and {k.start_mark.line + 1}): keep one")
+                seen[key] = k.start_mark.line
+            _no_duplicate_keys(v, source, path + ((key,) if key is not None else ()))
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            _no_duplicate_keys(v, source, path[:-1] + (f"{path[-1]}[{i}]",) if path else (f"[{i}]",))
+
+
+def _holes_are_ids(node, source: str) -> None:
+    """``holes:`` is a list of hole ids; a bare string would be read character by character and
+    a mapping by its keys, each then other holes than meant."""
+    h = _mapping_get(node, "holes")
+    if h is None or (isinstance(h, yaml.ScalarNode) and h.value in ("", "~", "null", "[]")):
+        return
+    if not isinstance(h, yaml.SequenceNode):
+        raise InputError(source, "holes", "must be a list of hole ids, e.g. holes: [P205, P204]")
+    for i, v in enumerate(h.value):
+        if not isinstance(v, yaml.ScalarNode) or v.value in ("", "~", "null"):
+            raise InputError(source, f"holes[{i}]", "must be a hole id (text)")
+        if v.tag != "tag:yaml.org,2002:str" and v.style is None and yaml.resolver.Resolver().resolve(
+                yaml.ScalarNode, v.value, (True, False)) != "tag:yaml.org,2002:str":
+            raise InputError(source, f"holes[{i}]", f"hole ids are text: write '{v.value}' in quotes")
 
 
 def _mapping_get(node, key):

@@ -16,6 +16,7 @@ CAMERA_BASE_FRAMES = ("camera_optical", "tool_flange", "laser_beam", "driver_axi
 RENDERER_CLASSES = ("", "RenderEngineVtk", "RenderEngineGl")
 CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
 CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
+MAX_PLANT_STEP_S = 0.05      # a plant step longer than this cannot resolve the arm's settle (measured to 10 ms)
 
 
 def check_scenario(s, source: str) -> None:
@@ -85,6 +86,12 @@ def check_scenario(s, source: str) -> None:
         raise InputError(source, "calibration.nine_point", f"only 'procedure' is implemented, got {s.calibration.nine_point!r}")
     if s.calibration.offset not in ("procedure", "nominal", "map", "pixel"):
         raise InputError(source, "calibration.offset", f"must be procedure, pixel, map or nominal, got {s.calibration.offset!r}")
+    s.latency.validate(source)
+    if not (s.plate.max_yaw_error_deg <= 180.0):
+        raise InputError(source, "plate.max_yaw_error_deg", f"must be <= 180 (a half turn), got {s.plate.max_yaw_error_deg}")
+    for i, f in enumerate(sd.feeders):
+        if not all(math.isfinite(float(v)) for v in f.position_mm):
+            raise InputError(source, f"screwdriver.feeders[{i}].position_mm", f"must be finite, got {list(f.position_mm)}")
     check_plant_config(s.plant_config, source)
     check_simulator_config(s.simulator_config, source)
     non_negative("fov_margin_mm", s.fov_margin_mm)
@@ -188,6 +195,9 @@ def check_camera(c, source: str) -> None:
 def check_plant_config(p, source: str) -> None:
     if not (p.time_step > 0):
         raise InputError(source, "plant_config.time_step", f"must be > 0 (the station's PD-controlled arm needs a discrete plant), got {p.time_step}")
+    if not (p.time_step <= MAX_PLANT_STEP_S):
+        raise InputError(source, "plant_config.time_step", f"must be <= {MAX_PLANT_STEP_S} s (the controller ticks every 2 ms; "
+                                                           f"the cell is measured at 2-10 ms, docs/sweep.md), got {p.time_step}")
     if p.contact_model not in CONTACT_MODELS:
         raise InputError(source, "plant_config.contact_model", f"must be one of {', '.join(CONTACT_MODELS)}, got {p.contact_model!r}")
     if p.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:

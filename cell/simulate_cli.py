@@ -20,8 +20,9 @@ def register(subparsers):
     p = subparsers.add_parser("simulate", help="Simulate a whole panel in the cell (the main job).",
                               description="Simulate a whole panel in the cell: framing, calibration, photos, "
                                           "servoing, screwing and judgement, with a durable log per hole.")
-    p.add_argument("--scenario", default="default",
-                   help="The scenario: a name in models/scenarios/scenarios.yaml, a YAML file, or FILE:NAME.")
+    p.add_argument("--scenario", default=None,
+                   help="The scenario: a name in models/scenarios/scenarios.yaml, a YAML file, or FILE:NAME "
+                        "(default: default).")
     p.add_argument("--scenario-text", metavar="YAML",
                    help="YAML applied over the scenario, typed (e.g. 'laser: {noise_sigma_mm: 0.05}').")
     p.add_argument("--out", "-o", "--output", dest="out", metavar="DIR",
@@ -109,6 +110,25 @@ def _simulate(args) -> int:
     if args.max_holes is not None and args.max_holes < 1:
         raise InputError(None, "--max-holes", f"must be >= 1, got {args.max_holes}")
     if args.resume:
+        for flag, value in (("--scenario", args.scenario), ("--scenario-text", getattr(args, "scenario_text", None)),
+                            ("--max-holes", args.max_holes)):
+            if value is not None:
+                raise InputError(None, flag, "--resume continues the run with the scenario and hole limit kept in its "
+                                             f"folder; drop {flag}")
+    spec = args.scenario or "default"
+    if not args.resume:
+        # the scenario and its panel first: a refused input must leave the records as they are
+        from models.panel import load_panel
+
+        from .scenario import load_scenario, panel_path
+
+        spec = load_scenario(spec, text=getattr(args, "scenario_text", None))
+        # what the report and run.json call it: the name given, as before
+        spec.label = f"{args.scenario or 'default'}" + (" + --scenario-text" if getattr(args, "scenario_text", None) else "")
+        panel = load_panel(panel_path(spec))
+        if not panel.holes:
+            raise InputError(str(panel_path(spec)), "holes", "the panel has no holes to screw")
+    if args.resume:
         out = Path(args.resume)
         state = remaining_holes(out)
         todo, n_plan = state or (None, None)
@@ -128,18 +148,16 @@ def _simulate(args) -> int:
                                                     f"{out}, or start afresh with --force (moves it aside to {out}.N)")
             moved = move_aside(out)
             print(f"screwcell: the old run in {out} was moved aside to {moved}", file=sys.stderr)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InputError(str(out), "--out", f"cannot create the run folder: {e.strerror}") from None
     else:
         raise InputError(None, "--out", "give a run folder with --out DIR (or --resume DIR)")
     args.resume_hint = f"screwcell simulate --resume {out}" + (" --no-playback" if args.no_playback else "") \
         + (" --no-plots" if args.no_plots else "")
     from .simulate import run_simulation
 
-    spec = args.scenario
-    if getattr(args, "scenario_text", None) and not args.resume:
-        from .scenario import load_scenario
-
-        spec = load_scenario(args.scenario, text=args.scenario_text)   # a loaded Scenario: run_simulation takes it as is
-        spec.label = f"{args.scenario} + --scenario-text"                # what the report and run.json call it
 
     kw = dict(resume=bool(args.resume), progress=not args.quiet, playback=not args.no_playback,
               plots=not args.no_plots, max_holes=args.max_holes,
