@@ -8,6 +8,7 @@ from pathlib import Path
 
 from models.arm import JOINT_NAMES
 from models.errors import InputError
+from models.screw_sizes import SCREW_SIZES
 
 from .robot_table import (FIG1_AMBIGUITY, _deg, hole_table, photo_stops, plate_pose_text,  # noqa: F401
                           reach_error, write_csv)
@@ -81,9 +82,15 @@ def _scenario(arg, panel):
         raise InputError(arg, None, f"cannot read scenario: {e}") from None
     if not isinstance(data, dict):
         raise InputError(arg, None, "the scenario must be a mapping")
+    for k in data:
+        if k not in ("feeder", "cycle_times"):
+            raise InputError(arg, str(k), "unknown key of a plan-only scenario (known: feeder, cycle_times)")
     f = data.get("feeder", {"kind": "blow"}) or {"kind": "blow"}
     if not isinstance(f, dict):
         raise InputError(arg, "feeder", "must be a mapping with kind and positions_mm")
+    for k in f:
+        if k not in ("kind", "positions_mm"):
+            raise InputError(arg, f"feeder.{k}", "unknown key (known: kind, positions_mm)")
     kind = str(f.get("kind", "blow"))
     if kind not in ("blow", "presenter"):
         raise InputError(arg, "feeder.kind", f"must be blow or presenter, not {kind!r}")
@@ -98,7 +105,12 @@ def _scenario(arg, panel):
             raise InputError(arg, f"feeder.positions_mm.{size}", "expected [x, y] in mm") from None
         if not (math.isfinite(x) and math.isfinite(y)):
             raise InputError(arg, f"feeder.positions_mm.{size}", f"must be finite, got [{x}, {y}]")
-        pos[str(size).upper()] = (x, y)
+        key = str(size).strip().upper()
+        if key not in SCREW_SIZES:
+            raise InputError(arg, f"feeder.positions_mm.{size}", f"not a screw size (known: {', '.join(SCREW_SIZES)})")
+        if key in pos:
+            raise InputError(arg, f"feeder.positions_mm.{size}", f"{key} is given twice")
+        pos[key] = (x, y)
     if kind == "presenter":
         missing = sorted({h.size for h in panel.holes} - set(pos))
         if missing:

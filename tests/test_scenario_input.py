@@ -128,3 +128,19 @@ def test_a_closed_pipe_ends_quietly(monkeypatch):
     monkeypatch.setattr(cell.plan_cli, "run", writes_to_a_closed_pipe)
     monkeypatch.setattr(sys, "stdout", open("/dev/null", "w"))
     assert main(["plan", str(ROOT / "models/panels/paper_plate.yaml")]) == 141
+
+
+@pytest.mark.parametrize("yaml_text, field", [
+    ("feeder: {kind: blow, speed: 3}\n", "feeder.speed"),                         # was accepted and ignored
+    ("feeder:\n  kind: presenter\n  positions_mm: {M3: [1, 1], m3: [400, 1]}\n", "feeder.positions_mm.m3"),  # last one won
+    ("feeder:\n  kind: presenter\n  positions_mm: {M7: [1, 1]}\n", "feeder.positions_mm.M7"),
+    ("feeder: {kind: blow}\ncycle: {a: 1}\n", "cycle"),
+])
+def test_plan_only_feeding_file(tmp_path, capsys, yaml_text, field):
+    from planning.cli import _scenario
+
+    f = tmp_path / "feeding.yaml"
+    f.write_text(yaml_text)
+    with pytest.raises(InputError) as e:
+        _scenario(str(f), load_panel(ROOT / "models/panels/paper_plate.yaml"))
+    assert e.value.field == field
