@@ -279,6 +279,11 @@ def _typed(defaults: Scenario, source: str, node, data: str | None = None, filen
     except Exception as e:  # unknown keys, wrong types, bad tags
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         if "were unknown to the schema" in msg:
+            keys = [k.value for k, _ in node.value] if isinstance(node, yaml.MappingNode) else []
+            if keys and child is None and all(isinstance(v, yaml.MappingNode) for _, v in node.value) \
+                    and not set(keys) & set(Scenario.__dataclass_fields__):
+                raise InputError(source, None, f"this file holds several scenarios ({', '.join(keys[:6])}"
+                                               f"{', ...' if len(keys) > 6 else ''}): name one as FILE:NAME") from None
             names = msg.split("[", 1)[-1].split("]", 1)[0].replace("'", "")
             where = _locate(node, defaults, want_unknown=True)
             field_name = ".".join(where + [names]) if where else names
@@ -391,7 +396,7 @@ def _resolve(spec: str, relative_to: Path | None = None):
         return p if p.is_file() else None
 
     p = Path(spec)
-    if p.suffix in (".yaml", ".yml"):
+    if p.suffix.lower() in (".yaml", ".yml"):
         f = find(spec)
         if f is not None:
             return f, None
@@ -400,8 +405,13 @@ def _resolve(spec: str, relative_to: Path | None = None):
         found = find(f) if f else None
         if found is not None:
             return found, name
-    if p.suffix in (".yaml", ".yml"):
-        raise InputError(spec, None, "no such scenario file" + (f" (looked next to {relative_to})" if relative_to else ""))
+    looks_like_file = p.suffix.lower() in (".yaml", ".yml") or "/" in spec or p.is_dir()
+    if ":" in spec and not looks_like_file:
+        f = spec.rsplit(":", 1)[0]
+        looks_like_file = Path(f).suffix.lower() in (".yaml", ".yml") or "/" in f
+    if looks_like_file:
+        what = "is a folder, not a scenario file" if p.is_dir() else "no such scenario file"
+        raise InputError(spec, None, what + (f" (looked next to {relative_to})" if relative_to and not p.is_dir() else ""))
     return SCENARIOS_FILE, spec
 
 

@@ -16,6 +16,7 @@ CAMERA_BASE_FRAMES = ("camera_optical", "tool_flange", "laser_beam", "driver_axi
 RENDERER_CLASSES = ("", "RenderEngineVtk", "RenderEngineGl")
 CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
 CONTACT_APPROXIMATIONS = ("", "tamsi", "sap", "similar", "lagged")
+MAX_CAMERA_PIXELS = 100_000_000   # 100 MP: 400 MB a frame as RGBA
 MAX_PLANT_STEP_S = 0.05      # a plant step longer than this cannot resolve the arm's settle (measured to 10 ms)
 
 
@@ -130,6 +131,9 @@ def check_camera(c, source: str) -> None:
     for name in ("width", "height"):
         if not (getattr(c, name) > 0):
             raise InputError(source, f + name, f"must be > 0, got {getattr(c, name)}")
+    if c.width * c.height > MAX_CAMERA_PIXELS:
+        raise InputError(source, f + "width", f"{c.width} x {c.height} is above the {MAX_CAMERA_PIXELS / 1e6:.0f} MP the "
+                                              "station renders (a frame is held as RGBA, 4 bytes a pixel)")
     if isinstance(c.focal, CameraConfig.FocalLength):
         for k in ("x", "y"):
             val = getattr(c.focal, k)

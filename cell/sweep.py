@@ -45,6 +45,8 @@ from .arm_error import (SCALE_REL_TOL, absolute_error_mm, base_arm_errors, calib
 from .sweep_report import _public, aggregate, config_result, format_table, wilson_interval, write_plot  # noqa: F401
 
 DEFAULT_ARM_ERRORS_MM = (0.0, 2.0, 4.0, 6.0, 8.0)
+MAX_ARM_ERROR_MM = 50.0        # --arm-error-mm above this is a typo, not an arm
+MAX_PLATE_XY_MM = 100.0        # --plate-error: a plate placed this far off is not on its fixture
 DEFAULT_PLATE_ERRORS = ("0:0", "3:1", "5:2")
 SWEEP_JSON = "sweep.json"
 SWEEP_PNG = "sweep.png"
@@ -108,8 +110,9 @@ def parse_arm_levels(values) -> list[float]:
             x = float(v)
         except (TypeError, ValueError):
             raise InputError("--arm-error-mm", str(v), "not a number") from None
-        if not (math.isfinite(x) and x >= 0):
-            raise InputError("--arm-error-mm", str(v), "must be a finite number >= 0")
+        if not (math.isfinite(x) and 0 <= x <= MAX_ARM_ERROR_MM):
+            raise InputError("--arm-error-mm", str(v), f"must be a number from 0 to {MAX_ARM_ERROR_MM:g} mm "
+                                                       "(a 6R arm's absolute error; calibrated arms are below 1 mm)")
         out.append(x)
     if len(set(out)) != len(out):
         raise InputError("--arm-error-mm", None, "levels repeat")
@@ -127,6 +130,8 @@ def parse_plate_level(text: str) -> tuple[float, float]:
         raise InputError("--plate-error", str(text), "expected two numbers XY_MM:YAW_DEG") from None
     if not (math.isfinite(xy) and math.isfinite(yaw) and xy >= 0 and yaw >= 0):
         raise InputError("--plate-error", str(text), "both bounds must be finite and >= 0")
+    if xy > MAX_PLATE_XY_MM or yaw > 180.0:
+        raise InputError("--plate-error", str(text), f"the bounds must be at most {MAX_PLATE_XY_MM:g} mm and 180 deg")
     return xy, yaw
 
 

@@ -144,3 +144,31 @@ def test_plan_only_feeding_file(tmp_path, capsys, yaml_text, field):
     with pytest.raises(InputError) as e:
         _scenario(str(f), load_panel(ROOT / "models/panels/paper_plate.yaml"))
     assert e.value.field == field
+
+
+def test_scenario_file_names(tmp_path):
+    multi = tmp_path / "cells.yaml"
+    multi.write_text("a: {random_seed: 1}\nb: {random_seed: 2}\n")
+    with pytest.raises(InputError, match="several scenarios .*FILE:NAME"):
+        load_scenario(str(multi))
+    assert load_scenario(f"{multi}:b").random_seed == 2
+    upper = tmp_path / "cell.YAML"
+    upper.write_text("base: fast\nrandom_seed: 4\n")
+    assert load_scenario(str(upper)).random_seed == 4
+    for spec, why in ((f"{tmp_path}/nosuch.yaml:fast", "no such scenario file"), (str(tmp_path), "is a folder")):
+        with pytest.raises(InputError, match=why):
+            load_scenario(spec)
+
+
+def test_a_camera_too_large_to_hold():
+    with pytest.raises(InputError, match="100 MP") as e:
+        load_scenario("fast", text="camera: {width: 100000, height: 100000}")
+    assert e.value.field == "camera.width"
+
+
+@pytest.mark.parametrize("argv, flag", [(["--arm-error-mm", "1e9"], "--arm-error-mm"),
+                                        (["--plate-error", "1e9:720"], "--plate-error")])
+def test_sweep_levels_no_cell_has(tmp_path, capsys, argv, flag):
+    assert main(["sweep", *argv, "--out", str(tmp_path / "s")]) == 2
+    assert capsys.readouterr().err.startswith(f"screwcell: error: {flag}")
+    assert not (tmp_path / "s").exists()
