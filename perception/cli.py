@@ -6,8 +6,11 @@ becomes an InputError naming the file and the field, which ``cell/cli.py`` print
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,13 +19,57 @@ from models.errors import InputError
 
 
 OUTPUT_FLAGS = ("-o", "--output", "--out")   # one output flag across verbs; every spelling works
+FORCE_HELP = ("If the output exists, move it aside to OUTPUT.1, OUTPUT.2, ... and write anew (an input of the "
+              "command is never replaced).")
+
+# Plausibility limits, from the physics of a camera looking at screw holes (docs/perception.md,
+# "Units and plausibility"): a pixel between 1 um (a microscope) and 1 mm (an M5 bore is then
+# 4 px, about the least that can be measured) at the plate; a frame at most 2 m across.
+MM_PER_PX_RANGE = (1e-3, 1.0)
+MAX_FOV_MM = 2000.0
+# Three-point probe points: they must span at least 1 mm (closer points cannot fix a frame: a
+# 0.01 mm probe error is then 0.6 deg) and at most 10 m (no robot reaches further).
+PROBE_SPAN_MM = (1.0, 10000.0)
+# ``detect``: a hole reported below this confidence, or without a measured countersink rim, is
+# marked unconfirmed (complete holes with a rim on the synthetic benches score 0.5-0.99; a dark
+# dot without a chamfer, the calibration marker, a hole measured at a wrong scale score lower).
+CONFIRM_MIN_CONFIDENCE = 0.5
+# ``detect``: a named size whose countersink/bore ratio is more than this far off the measured
+# one is flagged (measured ratios on exact renders at the right scale: within 0.1 %, 3.5 % at a
+# 12 px blur; at a scale 1.5-2x off: up to 15 %).
+SIZE_RATIO_TOLERANCE = 0.05
 
 
 def _add_result_flags(p) -> None:
     """--json and the output file, the same on every calibration method."""
     p.add_argument("--json", action="store_true", help="Print the result as JSON on stdout instead of text.")
     p.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
-                   help="Also write the JSON result to this file.")
+                   help="Also write the JSON result to this file (never over an input; an existing file only "
+                        "with --force).")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
+
+
+def _quiet_broken_pipe(func):
+    """A verb whose stdout is closed early (``| head``) ends quietly with status 141 (as a C tool
+    killed by SIGPIPE), not with a BrokenPipeError traceback."""
+    @functools.wraps(func)
+    def run(args):
+        try:
+            rc = func(args)
+            sys.stdout.flush()
+            return rc
+        except BrokenPipeError:
+            try:
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, sys.stdout.fileno())
+            except (OSError, ValueError):
+                pass
+            return 141
+    return run
+
+
+def _warn(message: str) -> None:
+    print(f"screwcell: warning: {' '.join(str(message).split())}", file=sys.stderr)
 
 
 def register(subparsers) -> None:
@@ -34,19 +81,24 @@ def register(subparsers) -> None:
     nine = cal_sub.add_parser("nine-point", help="Fit the pixel -> mm affine from a row_px,col_px,x_mm,y_mm CSV.",
                               description="Fit the pixel -> mm affine (Eqs. 5-7) from a CSV with columns "
                                           "row_px,col_px,x_mm,y_mm. Points the robust cross-check rejects are "
-                                          "left out of the fit; both fits' residuals are shown.")
+                                          "left out of the fit; both fits' residuals are shown. Outliers are "
+                                          "checked only with 6 or more points (fewer cannot tell a bad point "
+                                          "from a good one); a scale outside 0.001-1 mm/px is refused as a unit "
+                                          "mistake (world columns in metres, or pixel and world columns swapped).")
     nine.add_argument("table", metavar="TABLE.csv", help="The nine (or more) marker pixels and camera positions.")
     _add_result_flags(nine)
     nine.add_argument("--outlier-threshold-mm", type=float, default=None,
-                      help="Residual above which a point is an outlier, in mm (default: robust, at least 0.02 mm).")
-    nine.set_defaults(func=_nine_point)
+                      help="Residual above which a point is an outlier, in mm, finite and > 0 (default: robust, "
+                           "at least 0.02 mm).")
+    nine.set_defaults(func=_quiet_broken_pipe(_nine_point))
 
     three = cal_sub.add_parser("three-point", help="Fit the workpiece frame {F} in {B} from an x_mm,y_mm,z_mm CSV.",
                                description="Fit the workpiece frame {F} in {B} (Eqs. 1-4) from probe points in a "
                                            "CSV with columns x_mm,y_mm,z_mm: a and b on the X edge, c on the plane "
                                            "(more rows: least squares). Optional columns x_F_mm,y_F_mm give where "
                                            "each point was meant to be on the plate; a point off the line it is "
-                                           "meant for is refused.")
+                                           "meant for is refused. Points spanning less than 1 mm or more than "
+                                           "10 m are refused as a unit mistake.")
     three.add_argument("points", metavar="POINTS.csv", help="The probe points in the robot base frame, in mm.")
     _add_result_flags(three)
     three.add_argument("--edge-points", type=int, default=2,
@@ -57,25 +109,36 @@ def register(subparsers) -> None:
     three.add_argument("--face-normal", nargs=3, type=float, default=(0.0, 0.0, 1.0), metavar=("X", "Y", "Z"),
                        help="The direction in {B} the working face looks to (default 0 0 1, up); a frame whose Z "
                             "points away from it is refused as flipped. 0 0 0 skips the check.")
-    three.set_defaults(func=_three_point)
+    three.set_defaults(func=_quiet_broken_pipe(_three_point))
 
     det = subparsers.add_parser("detect", help="Find threaded holes in an image (paper section 2.3).",
-                                description="Find threaded holes (bore and countersink) in an image.")
+                                description="Find threaded holes (bore and countersink) in an image. The scale "
+                                            "decides not only the size names but which holes are found at all: "
+                                            "only bores of 0.96-6.3 mm at that scale are looked for. Without "
+                                            "--mm-per-px it is guessed from the image width (the station camera, "
+                                            "64 mm across). 16-bit and float images are scaled by their data's "
+                                            "bit depth (or 0..1 for float); a hole without a countersink rim or "
+                                            "with a confidence below 0.5 is marked unconfirmed.")
     det.add_argument("image", metavar="IMAGE", help="The image file (PNG, JPEG, TIFF, ...).")
     det.add_argument("--mm-per-px", type=float, default=None,
-                     help="Image scale in mm per pixel, to name each hole's size M2..M5.")
+                     help="Image scale in mm per pixel at the plate (0.001-1), to find the holes and name each "
+                          "one's size M2..M5; without it the scale is guessed and no sizes are named.")
     det.add_argument("--json", action="store_true", help="Print the holes as JSON on stdout instead of text.")
     det.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
-                     help="Also write the JSON result to this file.")
-    det.set_defaults(func=_detect)
+                     help="Also write the JSON result to this file (never over the image; an existing file only "
+                          "with --force).")
+    det.add_argument("--force", action="store_true", help=FORCE_HELP)
+    det.set_defaults(func=_quiet_broken_pipe(_detect))
 
 
-def _emit(args, payload) -> bool:
-    """Write the JSON to --output and/or stdout; True when the text form is not wanted."""
+def _emit(args, payload, inputs=()) -> bool:
+    """Write the JSON to --output and/or stdout; True when the text form is not wanted. The
+    output never replaces one of ``inputs`` and an existing file only with --force."""
     if getattr(args, "output", None):
         from models.outputs import write_text
 
-        write_text(args.output, json.dumps(payload, indent=2) + "\n")
+        write_text(args.output, json.dumps(payload, indent=2) + "\n", inputs=list(inputs),
+                   force=bool(getattr(args, "force", False)))
     if args.json:
         print(json.dumps(payload, indent=2))
         return True
@@ -84,28 +147,67 @@ def _emit(args, payload) -> bool:
 
 # --------------------------------------------------------------------------- CSV input
 
+def _not_csv_hint(path: str, first_line: str, columns) -> str | None:
+    """Why a file whose header lacks the columns is probably not a comma-separated table."""
+    want = ",".join(columns)
+    t = first_line.lstrip()
+    if t[:1] in "[{":
+        return f"looks like JSON; expected CSV with header {want}"
+    if t.startswith(("---", "- ", "%YAML")) or (":" in t and "," not in t.split(":", 1)[0]
+                                                 and not any(c in first_line for c in ",;\t")):
+        return f"looks like YAML; expected CSV with header {want}"
+    for delim, name in ((";", "semicolons"), ("\t", "tabs"), ("|", "bars")):
+        if delim in first_line and all(c in [h.strip() for h in first_line.split(delim)] for c in columns):
+            return (f"the columns are separated by {name}, not commas; expected CSV with header {want} "
+                    "(and '.' as the decimal point)")
+    return None
+
+
 def read_csv_columns(path, columns) -> np.ndarray:
     """The named columns of a CSV as an (N, len(columns)) float array, or an InputError that
-    names the file, the field and the row (rows counted from 0 after the header)."""
+    names the file, the field and the row (rows counted from 0 after the header). A column name
+    given twice, or a row with more or fewer fields than the header (an unquoted thousands
+    separator, a stray comma), is refused: which copy or which field is meant cannot be told."""
     path = str(path)
+    if os.path.isdir(path):
+        raise InputError(path, "file", "is a directory, not a CSV file")
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
-            reader = csv.DictReader(f)
-            header = [h.strip() for h in (reader.fieldnames or [])]
-            if not header:
-                raise InputError(path, "header", f"empty file; expected columns {','.join(columns)}")
+            reader = csv.reader(f)
+            raw_header = next(reader, None)
+            header = [h.strip() for h in (raw_header or [])]
+            if not any(header):
+                raise InputError(path, "header", f"empty file; expected CSV with header {','.join(columns)}")
             missing = [c for c in columns if c not in header]
             if missing:
-                raise InputError(path, "header", f"missing column(s) {','.join(missing)} "
-                                                 f"(found {','.join(header)})")
-            reader.fieldnames = header
+                hint = _not_csv_hint(path, ",".join(raw_header), columns)
+                if hint:
+                    raise InputError(path, "header", hint)
+                shown = ",".join(header)
+                if len(shown) > 120:
+                    shown = shown[:117] + "..."
+                raise InputError(path, "header", f"missing column(s) {','.join(missing)} (found {shown})")
+            dups = sorted({h for h in header if h and header.count(h) > 1})
+            if dups:
+                raise InputError(path, f"header ({dups[0]})",
+                                 f"column {dups[0]!r} appears {header.count(dups[0])} times (columns "
+                                 f"{[i for i, h in enumerate(header) if h == dups[0]]}): which one is meant "
+                                 "cannot be told")
+            index = {c: header.index(c) for c in columns}
             rows = []
-            for i, rec in enumerate(reader):
-                if all((v is None or str(v).strip() == "") for v in rec.values()):
+            i = -1
+            for rec in reader:
+                if all(str(v).strip() == "" for v in rec):
                     continue
+                i += 1
+                if len(rec) != len(header):
+                    why = ("more than the header's {n} (an unquoted thousands separator or decimal comma, or a "
+                           "stray comma?)" if len(rec) > len(header) else "fewer than the header's {n} (a missing value?)")
+                    raise InputError(path, f"row {i} (line {reader.line_num})",
+                                     f"has {len(rec)} fields, " + why.format(n=len(header)))
                 vals = []
                 for c in columns:
-                    raw = rec.get(c)
+                    raw = rec[index[c]]
                     try:
                         x = float(raw)
                     except (TypeError, ValueError):
@@ -141,15 +243,41 @@ def _fmt_matrix(M, fmt="{:>14.7g}") -> str:
     return "\n".join("  [" + " ".join(fmt.format(x) for x in row) + " ]" for row in np.asarray(M))
 
 
+def _check_threshold(value) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise InputError(None, "--outlier-threshold-mm", f"must be a finite number of mm > 0, got {value}")
+
+
+def _check_affine_scale(path, res) -> None:
+    """Refuse a pixel scale no camera at a plate has: the world columns in metres (or um), or
+    the pixel and world columns swapped."""
+    d = res.decomposition
+    lo, hi = MM_PER_PX_RANGE
+    for name, v in (("scale_x", d.scale_x), ("scale_y", d.scale_y)):
+        if not lo <= abs(v) <= hi:
+            if abs(v) < lo:
+                why = "are x_mm,y_mm in metres (or the pixels in sub-pixel units)?"
+            else:
+                why = "are the pixel and world columns swapped, or x_mm,y_mm in um?"
+            raise InputError(path, "x_mm,y_mm", f"the fit's {name} is {abs(v):.3g} mm/px, outside the plausible "
+                                                f"{lo:g}-{hi:g} mm/px of a camera at a plate: {why}")
+
+
 def _nine_point(args) -> int:
     from .calibration import nine_point_affine
 
+    _check_threshold(args.outlier_threshold_mm)
     data = read_csv_columns(args.table, ("row_px", "col_px", "x_mm", "y_mm"))
+    fields = {"pixels": "row_px,col_px", "points": "x_mm,y_mm", "outlier_threshold_mm": "--outlier-threshold-mm"}
     try:
         res = nine_point_affine(data[:, :2], data[:, 2:], outlier_threshold_mm=args.outlier_threshold_mm)
     except InputError as e:
-        raise _with_source(e, args.table, {"pixels": "row_px,col_px", "points": "x_mm,y_mm"}) from None
-    if _emit(args, res.to_json()):
+        raise _with_source(e, args.table, fields) from None
+    _check_affine_scale(args.table, res)
+    if args.json:                  # the text form prints them itself; the JSON has them too
+        for w in res.warnings:
+            _warn(f"{args.table}: {w}")
+    if _emit(args, res.to_json(), inputs=[args.table]):
         return 0
     d = res.decomposition
     used = len(data) - len(res.outliers)
@@ -170,8 +298,15 @@ def _nine_point(args) -> int:
         print(_fmt_matrix(res.all_points_matrix))
         print("  residuals (mm): " + " ".join(f"{r:.5f}" for r in res.all_points_residuals_mm))
         print(f"  rms {res.all_points_rms_mm:.5f} mm   max {res.all_points_max_mm:.5f} mm")
+    elif not res.outliers_checked:
+        from .calibration import MIN_POINTS_OUTLIER_CHECK
+
+        print(f"outliers: not checked ({len(data)} points; N < {MIN_POINTS_OUTLIER_CHECK}: a bad point cannot be told "
+              "from a good one, so every point is in the fit)")
     else:
         print("outliers: none")
+    for w in res.warnings:
+        print(f"warning: {w}")
     return 0
 
 
@@ -186,6 +321,15 @@ def _three_point(args) -> int:
     if not (math.isfinite(tol) and tol > 0):
         raise InputError(None, "--line-tolerance-mm", f"must be > 0, got {tol}")
     P = read_csv_columns(args.points, ("x_mm", "y_mm", "z_mm"))
+    if len(P) >= 2:
+        span = float(np.max(np.linalg.norm(P[:, None, :] - P[None, :, :], axis=2)))
+        lo, hi = PROBE_SPAN_MM
+        if not lo <= span <= hi:
+            why = "x_mm,y_mm,z_mm in metres?" if span < lo else "x_mm,y_mm,z_mm in um?"
+            if span == 0:
+                why = "every point is the same"
+            raise InputError(args.points, "x_mm,y_mm,z_mm", f"the points span {span:.4g} mm, outside the plausible "
+                                                            f"{lo:g}-{hi:g} mm of probe points on a plate: {why}")
     nominal = None
     if {"x_F_mm", "y_F_mm"} <= set(csv_header(args.points)):
         nominal = read_csv_columns(args.points, ("x_F_mm", "y_F_mm"))
@@ -211,7 +355,7 @@ def _three_point(args) -> int:
                "method": method, "plane_residuals_mm": plane_res.tolist(),
                "edge_line_residuals_mm": checks["edge_line_mm"], "line_tolerance_mm": tol,
                "checked_against_drawing": nominal is not None}
-    if _emit(args, payload):
+    if _emit(args, payload, inputs=[args.points]):
         return 0
     print(f"workpiece frame {{F}} in {{B}}, {method}, from {len(P)} points ({args.points}):")
     print(_fmt_matrix(M, "{:>12.6f}"))
