@@ -370,36 +370,248 @@ def _three_point(args) -> int:
 
 # --------------------------------------------------------------------------- detect
 
-def read_image(path):
-    """An image file as a numpy array, or an InputError naming the file."""
+MAX_IMAGE_PIXELS = 1 << 28      # 268 MP: larger headers are refused before decoding (a corrupt or hostile file)
+
+
+def _header_size(data: bytes):
+    """(width, height) from a PNG or JPEG header, or None."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR" and len(data) >= 24:
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if data[:2] == b"\xff\xd8":
+        i = 2
+        while i + 9 < len(data):
+            if data[i] != 0xFF:
+                return None
+            marker = data[i + 1]
+            if marker == 0xFF:
+                i += 1
+                continue
+            seg = int.from_bytes(data[i + 2:i + 4], "big")
+            if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+                return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7], "big")
+            i += 2 + seg
+    return None
+
+
+def _jpeg_truncated(data: bytes) -> bool:
+    """A JPEG without its end-of-image marker after the last scan: cut off (entropy-coded data
+    never holds 0xFFD9: a 0xFF byte there is stuffed as 0xFF00)."""
+    sos = data.rfind(b"\xff\xda")
+    return sos < 0 or data.find(b"\xff\xd9", sos) < 0
+
+
+def _imread_quiet(path: str, flags):
+    """cv2.imread with libpng's / libjpeg's messages on fd 2 caught instead of printed;
+    returns (image or None, the messages)."""
+    import tempfile
+
+    import cv2
+
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):
+        return cv2.imread(path, flags), ""
+    with tempfile.TemporaryFile() as tmp:
+        try:
+            os.dup2(tmp.fileno(), 2)
+            img = cv2.imread(path, flags)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        return img, tmp.read().decode("utf-8", "replace")
+
+
+_CORRUPT_WORDS = ("corrupt", "premature end", "truncat", "crc error", "read error", "invalid", "bad ")
+
+
+def read_image(path, notes=None):
+    """An image file as a numpy array, or an InputError naming the file. A truncated or corrupt
+    file is refused (libjpeg decodes a cut-off JPEG to a partly grey frame without an error);
+    a header claiming more than 268 MP is refused before decoding. ``notes`` (a list) collects
+    what the caller should say, e.g. that only page 1 of a multipage TIFF was read."""
     import cv2
 
     p = Path(path)
-    if not p.is_file():
+    if p.is_dir():
+        raise InputError(str(path), "image", "is a directory, not an image file")
+    if not p.exists():
         raise InputError(str(path), "image", "no such file")
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if not p.is_file():
+        raise InputError(str(path), "image", "not a regular file")
+    try:
+        with open(p, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        raise InputError(str(path), "image", e.strerror or str(e)) from None
+    if not data:
+        raise InputError(str(path), "image", "empty file")
+    size = _header_size(data[:1 << 16])
+    if size is not None and size[0] * size[1] > MAX_IMAGE_PIXELS:
+        raise InputError(str(path), "image", f"the header claims {size[0]}x{size[1]} px "
+                                             f"({size[0] * size[1] / 1e6:.0f} MP, over the {MAX_IMAGE_PIXELS / 1e6:.0f} MP "
+                                             "limit): a corrupt or hostile file")
+    if data[:2] == b"\xff\xd8" and _jpeg_truncated(data):
+        raise InputError(str(path), "image", "truncated or corrupt image (the JPEG has no end-of-image marker "
+                                             "after its last scan)")
+    try:
+        img, messages = _imread_quiet(str(p), cv2.IMREAD_UNCHANGED)
+    except (cv2.error, MemoryError, OverflowError) as e:
+        first = (str(e).strip().splitlines() or ["?"])[-1]
+        raise InputError(str(path), "image", f"not a readable image (OpenCV: {first[:160]})") from None
+    bad = [m for m in messages.splitlines() if any(w in m.lower() for w in _CORRUPT_WORDS)]
     if img is None or img.size == 0:
+        if bad:
+            raise InputError(str(path), "image", f"truncated or corrupt image ({bad[0].strip()[:120]})")
         raise InputError(str(path), "image", "not a readable image (OpenCV could not decode it)")
+    if bad and data[:2] == b"\xff\xd8":
+        raise InputError(str(path), "image", f"truncated or corrupt image ({bad[0].strip()[:120]})")
+    if notes is not None:
+        try:
+            pages = cv2.imcount(str(p)) if data[:4] in (b"II*\x00", b"MM\x00*", b"GIF8") else 1
+        except cv2.error:
+            pages = 1
+        if pages > 1:
+            notes.append(f"{pages} pages (frames) in the file: only the first was read")
     return img
 
 
-def _detect(args) -> int:
-    from .holes import detect_holes
+def normalise_image(img, source=None, notes=None):
+    """The image as detect_holes is tuned for it: intensities on a 0..255 scale. 8-bit images
+    are returned as they are (the detector's numbers on them do not change). 16-bit images are
+    scaled by their data's bit depth, found from the largest value (10-bit data, 0..1023 in a
+    16-bit PNG, is shifted left by 6 bits; full 16-bit data is left for the detector's /257).
+    Float images are taken as 0..1 when their largest value is at most 1, as 0..255 DN when at
+    most 255, else by bit depth like integers. Non-finite or negative values, integer data below 64 (6 bits) and float data below 16 of 255 are
+    refused as too dark to measure."""
+    a = np.asarray(img)
+    if a.dtype == np.uint8:
+        return a
+    if a.dtype.kind not in "uif":
+        raise InputError(source, "image", f"unsupported pixel type {a.dtype}")
+    vals = a[..., :3] if a.ndim == 3 and a.shape[2] in (3, 4) else a
+    if a.dtype.kind == "f":
+        if not np.isfinite(vals).all():
+            raise InputError(source, "image", "has NaN or infinite pixel values")
+    mn, mx = float(vals.min()), float(vals.max())
+    if mn < 0:
+        raise InputError(source, "image", f"has negative pixel values (down to {mn:.4g}): not an intensity image")
+    if a.dtype.kind == "f":
+        if mx <= 1.0:
+            scale, what = 255.0, "float 0..1"
+        elif mx <= 255.0:
+            scale, what = 1.0, "float 0..255"
+        else:
+            bits = int(math.ceil(math.log2(mx + 1.0)))
+            scale, what = 255.0 / (2 ** bits - 1), f"float {bits}-bit data"
+        if mx * scale < 16.0:
+            raise InputError(source, "image", f"image range {mn:.4g}..{mx:.4g} ({what}) too dark to measure: "
+                                              f"at most {mx * scale:.3g} of 255")
+        if notes is not None and scale != 1.0:
+            notes.append(f"{what} (values {mn:.4g}..{mx:.4g}) scaled to 0..255")
+        return (a.astype(np.float32) * np.float32(scale)) if scale != 1.0 else a.astype(np.float32)
+    full_bits = a.dtype.itemsize * 8
+    bits = max(int(mx).bit_length(), 1)
+    if mx < 64:
+        raise InputError(source, "image", f"image range {mn:.0f}..{mx:.0f} ({full_bits}-bit) too dark to measure: "
+                                          "fewer than 64 grey levels")
+    if a.dtype == np.uint16:
+        if bits < 16:
+            if notes is not None:
+                notes.append(f"16-bit image with values {mn:.0f}..{mx:.0f}: read as {bits}-bit data "
+                             f"(scaled by 2^{16 - bits})")
+            return (a << np.uint16(16 - bits)).astype(np.uint16)
+        return a
+    if notes is not None:
+        notes.append(f"{a.dtype} image with values {mn:.0f}..{mx:.0f}: read as {bits}-bit data")
+    return (a.astype(np.float64) * (255.0 / (2 ** bits - 1))).astype(np.float32)
 
-    if args.mm_per_px is not None and not (math.isfinite(args.mm_per_px) and args.mm_per_px > 0):
-        raise InputError(None, "--mm-per-px", f"must be a positive number, got {args.mm_per_px}")
-    img = read_image(args.image)
-    try:
-        holes = detect_holes(img, mm_per_px=args.mm_per_px)
-    except ValueError as e:
-        raise InputError(args.image, "image", str(e)) from None
-    if _emit(args, {"holes": [h.to_json() for h in holes]}):
+
+def _detect(args) -> int:
+    from .holes import BORE_MM_RANGE, detect_holes
+    from .pyramid import coarse_factor, scale_guess
+
+    s_arg = args.mm_per_px
+    if s_arg is not None and not (math.isfinite(s_arg) and s_arg > 0):
+        raise InputError(None, "--mm-per-px", f"must be a positive number, got {s_arg}")
+    if s_arg is not None and not MM_PER_PX_RANGE[0] <= s_arg <= MM_PER_PX_RANGE[1]:
+        unit = "um, not mm?" if s_arg > MM_PER_PX_RANGE[1] else "a unit mistake?"
+        raise InputError(None, "--mm-per-px", f"{s_arg:g} mm/px is outside the plausible {MM_PER_PX_RANGE[0]:g}-"
+                                              f"{MM_PER_PX_RANGE[1]:g} mm/px of a camera at a plate ({unit})")
+    notes: list[str] = []
+    img = normalise_image(read_image(args.image, notes), args.image, notes)
+    H, W = img.shape[:2]
+    s = scale_guess((H, W), s_arg)
+    if s_arg is not None and max(H, W) * s_arg > MAX_FOV_MM:
+        raise InputError(None, "--mm-per-px", f"at {s_arg:g} mm/px the {W}x{H} px frame would be "
+                                              f"{max(H, W) * s_arg / 1000:.3g} m across, over the {MAX_FOV_MM / 1000:g} m "
+                                              "a camera looking at screw holes sees (a unit mistake?)")
+    too_small = min(H, W) * s < BORE_MM_RANGE[0] or min(H, W) < max(2 * coarse_factor(s), 8)
+    if too_small:
+        holes = []
+        notes.append(f"the {W}x{H} px image is {W * s:.3g} x {H * s:.3g} mm at {s:.4g} mm/px"
+                     f"{'' if s_arg else ' (guessed)'}: too small to hold a hole (the smallest bore looked for is "
+                     f"{BORE_MM_RANGE[0]:g} mm); 0 holes")
+    else:
+        try:
+            holes = detect_holes(img, mm_per_px=s_arg)
+        except ValueError as e:
+            raise InputError(args.image, "image", str(e)) from None
+    rows = [_hole_row(h, s_arg) for h in holes]
+    mismatched = [r for r in rows if r.get("size_consistent") is False]
+    if mismatched:
+        notes.append(f"{len(mismatched)} of {sum(r.get('size_consistent') is not None for r in rows)} sized holes "
+                     f"have a countersink/bore ratio more than {SIZE_RATIO_TOLERANCE:.0%} off their named size's: "
+                     "is --mm-per-px right? (sizes are named from the bore at the given scale; a non-standard "
+                     "countersink also does this)")
+    if not holes and s_arg is None and not too_small:
+        notes.append(f"scale guessed ({s:.4g} mm/px, from the image width); give --mm-per-px: the scale decides "
+                     "which bores are looked for")
+    payload = {"holes": rows, "image": {"width_px": int(W), "height_px": int(H), "mm_per_px": float(s),
+                                        "mm_per_px_guessed": s_arg is None}, "notes": notes}
+    if args.json:
+        for n in notes:
+            _warn(f"{args.image}: {n}")
+    if _emit(args, payload, inputs=[args.image]):
         return 0
-    print(f"{len(holes)} hole(s) in {args.image} ({img.shape[1]}x{img.shape[0]} px)")
+    n_unc = sum(r["unconfirmed"] for r in rows)
+    print(f"{len(holes)} hole(s) in {args.image} ({W}x{H} px)" + (f", {n_unc} unconfirmed" if n_unc else ""))
     if holes:
         print(f"{'row_px':>10} {'col_px':>10} {'bore_px':>8} {'csk_px':>8} {'complete':>8} {'size':>5} {'conf':>5}")
-    for h in holes:
+    for h, r in zip(holes, rows):
         csk = "-" if h.countersink_px is None or not math.isfinite(h.countersink_px) else f"{h.countersink_px:.2f}"
         print(f"{h.row_px:10.2f} {h.col_px:10.2f} {h.bore_px:8.2f} {csk:>8} "
-              f"{str(h.complete):>8} {str(h.size or '-'):>5} {h.confidence:5.2f}")
+              f"{str(h.complete):>8} {str(h.size or '-'):>5} {h.confidence:5.2f}"
+              + (f"  unconfirmed: {'; '.join(r['unconfirmed_reasons'])}" if r["unconfirmed"] else ""))
+    for n in notes:
+        print(f"note: {n}")
     return 0
+
+
+def _hole_row(h, mm_per_px) -> dict:
+    """A hole's JSON: the detector's keys unchanged, plus ``unconfirmed`` (bool) with its
+    reasons and, when a size is named, ``size_consistent`` (its countersink/bore ratio against
+    the named size's nominal one)."""
+    from models.screw_sizes import SCREW_SIZES
+
+    d = h.to_json()
+    reasons = []
+    has_rim = h.countersink_px is not None and math.isfinite(h.countersink_px)
+    if not has_rim:
+        reasons.append("no countersink rim measured")
+    if not h.complete:
+        reasons.append("countersink cut by the frame")
+    if not h.confidence >= CONFIRM_MIN_CONFIDENCE:
+        reasons.append(f"confidence {h.confidence:.2f} below {CONFIRM_MIN_CONFIDENCE}")
+    d["size_consistent"] = None
+    if h.size and has_rim and h.bore_px > 0:
+        nominal = SCREW_SIZES[h.size].countersink_mm / SCREW_SIZES[h.size].bore_mm
+        ratio = h.countersink_px / h.bore_px
+        d["countersink_bore_ratio"] = round(ratio, 4)
+        d["size_consistent"] = bool(abs(ratio / nominal - 1.0) <= SIZE_RATIO_TOLERANCE)
+        if not d["size_consistent"]:
+            reasons.append(f"countersink/bore ratio {ratio:.2f}, {h.size} has {nominal:.2f}: size or scale wrong")
+    d["unconfirmed"] = bool(reasons)
+    d["unconfirmed_reasons"] = reasons
+    return d

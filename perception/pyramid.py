@@ -55,6 +55,8 @@ def downsample(grey: np.ndarray, f: int) -> np.ndarray:
         return grey.astype(np.float32)
     H, W = grey.shape
     h, w = H // f, W // f
+    if h == 0 or w == 0:       # cv2.resize would assert; the caller (detect) says "too small"
+        raise ValueError(f"image {W}x{H} px is smaller than the coarse search factor {f} at this scale")
     return cv2.resize(grey[:h * f, :w * f], (w, h), interpolation=cv2.INTER_AREA).astype(np.float32)
 
 
