@@ -465,8 +465,11 @@ def read_image(path, notes=None):
         if bad:
             raise InputError(str(path), "image", f"truncated or corrupt image ({bad[0].strip()[:120]})")
         raise InputError(str(path), "image", "not a readable image (OpenCV could not decode it)")
-    if bad and data[:2] == b"\xff\xd8":
-        raise InputError(str(path), "image", f"truncated or corrupt image ({bad[0].strip()[:120]})")
+    # A decoded JPEG is refused only for libjpeg's data errors, not for its harmless warnings
+    # (e.g. "Invalid SOS parameters for sequential JPEG").
+    cut = [m for m in messages.splitlines() if "premature end" in m.lower() or "corrupt jpeg data" in m.lower()]
+    if cut and data[:2] == b"\xff\xd8":
+        raise InputError(str(path), "image", f"truncated or corrupt image ({cut[0].strip()[:120]})")
     if notes is not None:
         try:
             pages = cv2.imcount(str(p)) if data[:4] in (b"II*\x00", b"MM\x00*", b"GIF8") else 1

@@ -371,3 +371,18 @@ def test_downsample_of_a_too_small_image_is_a_value_error_not_an_assertion():
     with pytest.raises(ValueError, match="smaller than the coarse search factor"):
         downsample(np.full((3, 500), 128, np.uint8), 8)
     assert downsample(np.full((16, 16), 128, np.uint8), 8).shape == (2, 2)
+
+
+def test_a_jpeg_with_corrupt_scan_data_is_refused(tmp_path, capsys):
+    """End-of-image marker intact, but restart markers where entropy data should be: libjpeg
+    says "Corrupt JPEG data" on stderr and returns a frame; that frame must not be measured."""
+    img, _ = _frame()
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])
+    d = bytearray(buf.tobytes())
+    sos = d.rfind(b"\xff\xda")
+    for i in range(sos + 400, sos + 420):
+        d[i] = 0xFF if i % 2 == 0 else 0xD3
+    p = tmp_path / "bad.jpg"
+    p.write_bytes(bytes(d))
+    assert main(["detect", str(p)]) == 2
+    _one_line_error(capsys, str(p), "truncated or corrupt image")
