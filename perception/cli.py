@@ -6,8 +6,11 @@ becomes an InputError naming the file and the field, which ``cell/cli.py`` print
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,13 +19,57 @@ from models.errors import InputError
 
 
 OUTPUT_FLAGS = ("-o", "--output", "--out")   # one output flag across verbs; every spelling works
+FORCE_HELP = ("If the output exists, move it aside to OUTPUT.1, OUTPUT.2, ... and write anew (an input of the "
+              "command is never replaced).")
+
+# Plausibility limits, from the physics of a camera looking at screw holes (docs/perception.md,
+# "Units and plausibility"): a pixel between 1 um (a microscope) and 1 mm (an M5 bore is then
+# 4 px, about the least that can be measured) at the plate; a frame at most 2 m across.
+MM_PER_PX_RANGE = (1e-3, 1.0)
+MAX_FOV_MM = 2000.0
+# Three-point probe points: they must span at least 1 mm (closer points cannot fix a frame: a
+# 0.01 mm probe error is then 0.6 deg) and at most 10 m (no robot reaches further).
+PROBE_SPAN_MM = (1.0, 10000.0)
+# ``detect``: a hole reported below this confidence, or without a measured countersink rim, is
+# marked unconfirmed (complete holes with a rim on the synthetic benches score 0.5-0.99; a dark
+# dot without a chamfer, the calibration marker, a hole measured at a wrong scale score lower).
+CONFIRM_MIN_CONFIDENCE = 0.5
+# ``detect``: a named size whose countersink/bore ratio is more than this far off the measured
+# one is flagged (measured ratios on exact renders at the right scale: within 0.1 %, 3.5 % at a
+# 12 px blur; at a scale 1.5-2x off: up to 15 %).
+SIZE_RATIO_TOLERANCE = 0.05
 
 
 def _add_result_flags(p) -> None:
     """--json and the output file, the same on every calibration method."""
     p.add_argument("--json", action="store_true", help="Print the result as JSON on stdout instead of text.")
     p.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
-                   help="Also write the JSON result to this file.")
+                   help="Also write the JSON result to this file (never over an input; an existing file only "
+                        "with --force).")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
+
+
+def _quiet_broken_pipe(func):
+    """A verb whose stdout is closed early (``| head``) ends quietly with status 141 (as a C tool
+    killed by SIGPIPE), not with a BrokenPipeError traceback."""
+    @functools.wraps(func)
+    def run(args):
+        try:
+            rc = func(args)
+            sys.stdout.flush()
+            return rc
+        except BrokenPipeError:
+            try:
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, sys.stdout.fileno())
+            except (OSError, ValueError):
+                pass
+            return 141
+    return run
+
+
+def _warn(message: str) -> None:
+    print(f"screwcell: warning: {' '.join(str(message).split())}", file=sys.stderr)
 
 
 def register(subparsers) -> None:
@@ -34,19 +81,24 @@ def register(subparsers) -> None:
     nine = cal_sub.add_parser("nine-point", help="Fit the pixel -> mm affine from a row_px,col_px,x_mm,y_mm CSV.",
                               description="Fit the pixel -> mm affine (Eqs. 5-7) from a CSV with columns "
                                           "row_px,col_px,x_mm,y_mm. Points the robust cross-check rejects are "
-                                          "left out of the fit; both fits' residuals are shown.")
+                                          "left out of the fit; both fits' residuals are shown. Outliers are "
+                                          "checked only with 6 or more points (fewer cannot tell a bad point "
+                                          "from a good one); a scale outside 0.001-1 mm/px is refused as a unit "
+                                          "mistake (world columns in metres, or pixel and world columns swapped).")
     nine.add_argument("table", metavar="TABLE.csv", help="The nine (or more) marker pixels and camera positions.")
     _add_result_flags(nine)
     nine.add_argument("--outlier-threshold-mm", type=float, default=None,
-                      help="Residual above which a point is an outlier, in mm (default: robust, at least 0.02 mm).")
-    nine.set_defaults(func=_nine_point)
+                      help="Residual above which a point is an outlier, in mm, finite and > 0 (default: robust, "
+                           "at least 0.02 mm).")
+    nine.set_defaults(func=_quiet_broken_pipe(_nine_point))
 
     three = cal_sub.add_parser("three-point", help="Fit the workpiece frame {F} in {B} from an x_mm,y_mm,z_mm CSV.",
                                description="Fit the workpiece frame {F} in {B} (Eqs. 1-4) from probe points in a "
                                            "CSV with columns x_mm,y_mm,z_mm: a and b on the X edge, c on the plane "
                                            "(more rows: least squares). Optional columns x_F_mm,y_F_mm give where "
                                            "each point was meant to be on the plate; a point off the line it is "
-                                           "meant for is refused.")
+                                           "meant for is refused. Points spanning less than 1 mm or more than "
+                                           "10 m are refused as a unit mistake.")
     three.add_argument("points", metavar="POINTS.csv", help="The probe points in the robot base frame, in mm.")
     _add_result_flags(three)
     three.add_argument("--edge-points", type=int, default=2,
@@ -57,25 +109,36 @@ def register(subparsers) -> None:
     three.add_argument("--face-normal", nargs=3, type=float, default=(0.0, 0.0, 1.0), metavar=("X", "Y", "Z"),
                        help="The direction in {B} the working face looks to (default 0 0 1, up); a frame whose Z "
                             "points away from it is refused as flipped. 0 0 0 skips the check.")
-    three.set_defaults(func=_three_point)
+    three.set_defaults(func=_quiet_broken_pipe(_three_point))
 
     det = subparsers.add_parser("detect", help="Find threaded holes in an image (paper section 2.3).",
-                                description="Find threaded holes (bore and countersink) in an image.")
+                                description="Find threaded holes (bore and countersink) in an image. The scale "
+                                            "decides not only the size names but which holes are found at all: "
+                                            "only bores of 0.96-6.3 mm at that scale are looked for. Without "
+                                            "--mm-per-px it is guessed from the image width (the station camera, "
+                                            "64 mm across). 16-bit and float images are scaled by their data's "
+                                            "bit depth (or 0..1 for float); a hole without a countersink rim or "
+                                            "with a confidence below 0.5 is marked unconfirmed.")
     det.add_argument("image", metavar="IMAGE", help="The image file (PNG, JPEG, TIFF, ...).")
     det.add_argument("--mm-per-px", type=float, default=None,
-                     help="Image scale in mm per pixel, to name each hole's size M2..M5.")
+                     help="Image scale in mm per pixel at the plate (0.001-1), to find the holes and name each "
+                          "one's size M2..M5; without it the scale is guessed and no sizes are named.")
     det.add_argument("--json", action="store_true", help="Print the holes as JSON on stdout instead of text.")
     det.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
-                     help="Also write the JSON result to this file.")
-    det.set_defaults(func=_detect)
+                     help="Also write the JSON result to this file (never over the image; an existing file only "
+                          "with --force).")
+    det.add_argument("--force", action="store_true", help=FORCE_HELP)
+    det.set_defaults(func=_quiet_broken_pipe(_detect))
 
 
-def _emit(args, payload) -> bool:
-    """Write the JSON to --output and/or stdout; True when the text form is not wanted."""
+def _emit(args, payload, inputs=()) -> bool:
+    """Write the JSON to --output and/or stdout; True when the text form is not wanted. The
+    output never replaces one of ``inputs`` and an existing file only with --force."""
     if getattr(args, "output", None):
         from models.outputs import write_text
 
-        write_text(args.output, json.dumps(payload, indent=2) + "\n")
+        write_text(args.output, json.dumps(payload, indent=2) + "\n", inputs=list(inputs),
+                   force=bool(getattr(args, "force", False)))
     if args.json:
         print(json.dumps(payload, indent=2))
         return True
@@ -84,28 +147,67 @@ def _emit(args, payload) -> bool:
 
 # --------------------------------------------------------------------------- CSV input
 
+def _not_csv_hint(path: str, first_line: str, columns) -> str | None:
+    """Why a file whose header lacks the columns is probably not a comma-separated table."""
+    want = ",".join(columns)
+    t = first_line.lstrip()
+    if t[:1] in "[{":
+        return f"looks like JSON; expected CSV with header {want}"
+    if t.startswith(("---", "- ", "%YAML")) or (":" in t and "," not in t.split(":", 1)[0]
+                                                 and not any(c in first_line for c in ",;\t")):
+        return f"looks like YAML; expected CSV with header {want}"
+    for delim, name in ((";", "semicolons"), ("\t", "tabs"), ("|", "bars")):
+        if delim in first_line and all(c in [h.strip() for h in first_line.split(delim)] for c in columns):
+            return (f"the columns are separated by {name}, not commas; expected CSV with header {want} "
+                    "(and '.' as the decimal point)")
+    return None
+
+
 def read_csv_columns(path, columns) -> np.ndarray:
     """The named columns of a CSV as an (N, len(columns)) float array, or an InputError that
-    names the file, the field and the row (rows counted from 0 after the header)."""
+    names the file, the field and the row (rows counted from 0 after the header). A column name
+    given twice, or a row with more or fewer fields than the header (an unquoted thousands
+    separator, a stray comma), is refused: which copy or which field is meant cannot be told."""
     path = str(path)
+    if os.path.isdir(path):
+        raise InputError(path, "file", "is a directory, not a CSV file")
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
-            reader = csv.DictReader(f)
-            header = [h.strip() for h in (reader.fieldnames or [])]
-            if not header:
-                raise InputError(path, "header", f"empty file; expected columns {','.join(columns)}")
+            reader = csv.reader(f)
+            raw_header = next(reader, None)
+            header = [h.strip() for h in (raw_header or [])]
+            if not any(header):
+                raise InputError(path, "header", f"empty file; expected CSV with header {','.join(columns)}")
             missing = [c for c in columns if c not in header]
             if missing:
-                raise InputError(path, "header", f"missing column(s) {','.join(missing)} "
-                                                 f"(found {','.join(header)})")
-            reader.fieldnames = header
+                hint = _not_csv_hint(path, ",".join(raw_header), columns)
+                if hint:
+                    raise InputError(path, "header", hint)
+                shown = ",".join(header)
+                if len(shown) > 120:
+                    shown = shown[:117] + "..."
+                raise InputError(path, "header", f"missing column(s) {','.join(missing)} (found {shown})")
+            dups = sorted({h for h in header if h and header.count(h) > 1})
+            if dups:
+                raise InputError(path, f"header ({dups[0]})",
+                                 f"column {dups[0]!r} appears {header.count(dups[0])} times (columns "
+                                 f"{[i for i, h in enumerate(header) if h == dups[0]]}): which one is meant "
+                                 "cannot be told")
+            index = {c: header.index(c) for c in columns}
             rows = []
-            for i, rec in enumerate(reader):
-                if all((v is None or str(v).strip() == "") for v in rec.values()):
+            i = -1
+            for rec in reader:
+                if all(str(v).strip() == "" for v in rec):
                     continue
+                i += 1
+                if len(rec) != len(header):
+                    why = ("more than the header's {n} (an unquoted thousands separator or decimal comma, or a "
+                           "stray comma?)" if len(rec) > len(header) else "fewer than the header's {n} (a missing value?)")
+                    raise InputError(path, f"row {i} (line {reader.line_num})",
+                                     f"has {len(rec)} fields, " + why.format(n=len(header)))
                 vals = []
                 for c in columns:
-                    raw = rec.get(c)
+                    raw = rec[index[c]]
                     try:
                         x = float(raw)
                     except (TypeError, ValueError):
@@ -141,15 +243,41 @@ def _fmt_matrix(M, fmt="{:>14.7g}") -> str:
     return "\n".join("  [" + " ".join(fmt.format(x) for x in row) + " ]" for row in np.asarray(M))
 
 
+def _check_threshold(value) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise InputError(None, "--outlier-threshold-mm", f"must be a finite number of mm > 0, got {value}")
+
+
+def _check_affine_scale(path, res) -> None:
+    """Refuse a pixel scale no camera at a plate has: the world columns in metres (or um), or
+    the pixel and world columns swapped."""
+    d = res.decomposition
+    lo, hi = MM_PER_PX_RANGE
+    for name, v in (("scale_x", d.scale_x), ("scale_y", d.scale_y)):
+        if not lo <= abs(v) <= hi:
+            if abs(v) < lo:
+                why = "are x_mm,y_mm in metres (or the pixels in sub-pixel units)?"
+            else:
+                why = "are the pixel and world columns swapped, or x_mm,y_mm in um?"
+            raise InputError(path, "x_mm,y_mm", f"the fit's {name} is {abs(v):.3g} mm/px, outside the plausible "
+                                                f"{lo:g}-{hi:g} mm/px of a camera at a plate: {why}")
+
+
 def _nine_point(args) -> int:
     from .calibration import nine_point_affine
 
+    _check_threshold(args.outlier_threshold_mm)
     data = read_csv_columns(args.table, ("row_px", "col_px", "x_mm", "y_mm"))
+    fields = {"pixels": "row_px,col_px", "points": "x_mm,y_mm", "outlier_threshold_mm": "--outlier-threshold-mm"}
     try:
         res = nine_point_affine(data[:, :2], data[:, 2:], outlier_threshold_mm=args.outlier_threshold_mm)
     except InputError as e:
-        raise _with_source(e, args.table, {"pixels": "row_px,col_px", "points": "x_mm,y_mm"}) from None
-    if _emit(args, res.to_json()):
+        raise _with_source(e, args.table, fields) from None
+    _check_affine_scale(args.table, res)
+    if args.json:                  # the text form prints them itself; the JSON has them too
+        for w in res.warnings:
+            _warn(f"{args.table}: {w}")
+    if _emit(args, res.to_json(), inputs=[args.table]):
         return 0
     d = res.decomposition
     used = len(data) - len(res.outliers)
@@ -170,8 +298,15 @@ def _nine_point(args) -> int:
         print(_fmt_matrix(res.all_points_matrix))
         print("  residuals (mm): " + " ".join(f"{r:.5f}" for r in res.all_points_residuals_mm))
         print(f"  rms {res.all_points_rms_mm:.5f} mm   max {res.all_points_max_mm:.5f} mm")
+    elif not res.outliers_checked:
+        from .calibration import MIN_POINTS_OUTLIER_CHECK
+
+        print(f"outliers: not checked ({len(data)} points; N < {MIN_POINTS_OUTLIER_CHECK}: a bad point cannot be told "
+              "from a good one, so every point is in the fit)")
     else:
         print("outliers: none")
+    for w in res.warnings:
+        print(f"warning: {w}")
     return 0
 
 
@@ -186,6 +321,15 @@ def _three_point(args) -> int:
     if not (math.isfinite(tol) and tol > 0):
         raise InputError(None, "--line-tolerance-mm", f"must be > 0, got {tol}")
     P = read_csv_columns(args.points, ("x_mm", "y_mm", "z_mm"))
+    if len(P) >= 2:
+        span = float(np.max(np.linalg.norm(P[:, None, :] - P[None, :, :], axis=2)))
+        lo, hi = PROBE_SPAN_MM
+        if not lo <= span <= hi:
+            why = "x_mm,y_mm,z_mm in metres?" if span < lo else "x_mm,y_mm,z_mm in um?"
+            if span == 0:
+                why = "every point is the same"
+            raise InputError(args.points, "x_mm,y_mm,z_mm", f"the points span {span:.4g} mm, outside the plausible "
+                                                            f"{lo:g}-{hi:g} mm of probe points on a plate: {why}")
     nominal = None
     if {"x_F_mm", "y_F_mm"} <= set(csv_header(args.points)):
         nominal = read_csv_columns(args.points, ("x_F_mm", "y_F_mm"))
@@ -211,7 +355,7 @@ def _three_point(args) -> int:
                "method": method, "plane_residuals_mm": plane_res.tolist(),
                "edge_line_residuals_mm": checks["edge_line_mm"], "line_tolerance_mm": tol,
                "checked_against_drawing": nominal is not None}
-    if _emit(args, payload):
+    if _emit(args, payload, inputs=[args.points]):
         return 0
     print(f"workpiece frame {{F}} in {{B}}, {method}, from {len(P)} points ({args.points}):")
     print(_fmt_matrix(M, "{:>12.6f}"))
@@ -226,36 +370,251 @@ def _three_point(args) -> int:
 
 # --------------------------------------------------------------------------- detect
 
-def read_image(path):
-    """An image file as a numpy array, or an InputError naming the file."""
+MAX_IMAGE_PIXELS = 1 << 28      # 268 MP: larger headers are refused before decoding (a corrupt or hostile file)
+
+
+def _header_size(data: bytes):
+    """(width, height) from a PNG or JPEG header, or None."""
+    if data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR" and len(data) >= 24:
+        return int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if data[:2] == b"\xff\xd8":
+        i = 2
+        while i + 9 < len(data):
+            if data[i] != 0xFF:
+                return None
+            marker = data[i + 1]
+            if marker == 0xFF:
+                i += 1
+                continue
+            seg = int.from_bytes(data[i + 2:i + 4], "big")
+            if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+                return int.from_bytes(data[i + 7:i + 9], "big"), int.from_bytes(data[i + 5:i + 7], "big")
+            i += 2 + seg
+    return None
+
+
+def _jpeg_truncated(data: bytes) -> bool:
+    """A JPEG without its end-of-image marker after the last scan: cut off (entropy-coded data
+    never holds 0xFFD9: a 0xFF byte there is stuffed as 0xFF00)."""
+    sos = data.rfind(b"\xff\xda")
+    return sos < 0 or data.find(b"\xff\xd9", sos) < 0
+
+
+def _imread_quiet(path: str, flags):
+    """cv2.imread with libpng's / libjpeg's messages on fd 2 caught instead of printed;
+    returns (image or None, the messages)."""
+    import tempfile
+
+    import cv2
+
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):
+        return cv2.imread(path, flags), ""
+    with tempfile.TemporaryFile() as tmp:
+        try:
+            os.dup2(tmp.fileno(), 2)
+            img = cv2.imread(path, flags)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        return img, tmp.read().decode("utf-8", "replace")
+
+
+_CORRUPT_WORDS = ("corrupt", "premature end", "truncat", "crc error", "read error", "invalid", "bad ")
+
+
+def read_image(path, notes=None):
+    """An image file as a numpy array, or an InputError naming the file. A truncated or corrupt
+    file is refused (libjpeg decodes a cut-off JPEG to a partly grey frame without an error);
+    a header claiming more than 268 MP is refused before decoding. ``notes`` (a list) collects
+    what the caller should say, e.g. that only page 1 of a multipage TIFF was read."""
     import cv2
 
     p = Path(path)
-    if not p.is_file():
+    if p.is_dir():
+        raise InputError(str(path), "image", "is a directory, not an image file")
+    if not p.exists():
         raise InputError(str(path), "image", "no such file")
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if not p.is_file():
+        raise InputError(str(path), "image", "not a regular file")
+    try:
+        with open(p, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        raise InputError(str(path), "image", e.strerror or str(e)) from None
+    if not data:
+        raise InputError(str(path), "image", "empty file")
+    size = _header_size(data[:1 << 16])
+    if size is not None and size[0] * size[1] > MAX_IMAGE_PIXELS:
+        raise InputError(str(path), "image", f"the header claims {size[0]}x{size[1]} px "
+                                             f"({size[0] * size[1] / 1e6:.0f} MP, over the {MAX_IMAGE_PIXELS / 1e6:.0f} MP "
+                                             "limit): a corrupt or hostile file")
+    if data[:2] == b"\xff\xd8" and _jpeg_truncated(data):
+        raise InputError(str(path), "image", "truncated or corrupt image (the JPEG has no end-of-image marker "
+                                             "after its last scan)")
+    try:
+        img, messages = _imread_quiet(str(p), cv2.IMREAD_UNCHANGED)
+    except (cv2.error, MemoryError, OverflowError) as e:
+        first = (str(e).strip().splitlines() or ["?"])[-1]
+        raise InputError(str(path), "image", f"not a readable image (OpenCV: {first[:160]})") from None
+    bad = [m for m in messages.splitlines() if any(w in m.lower() for w in _CORRUPT_WORDS)]
     if img is None or img.size == 0:
+        if bad:
+            raise InputError(str(path), "image", f"truncated or corrupt image ({bad[0].strip()[:120]})")
         raise InputError(str(path), "image", "not a readable image (OpenCV could not decode it)")
+    # A decoded JPEG is refused only for libjpeg's data errors, not for its harmless warnings
+    # (e.g. "Invalid SOS parameters for sequential JPEG").
+    cut = [m for m in messages.splitlines() if "premature end" in m.lower() or "corrupt jpeg data" in m.lower()]
+    if cut and data[:2] == b"\xff\xd8":
+        raise InputError(str(path), "image", f"truncated or corrupt image ({cut[0].strip()[:120]})")
+    if notes is not None:
+        try:
+            pages = cv2.imcount(str(p)) if data[:4] in (b"II*\x00", b"MM\x00*", b"GIF8") else 1
+        except cv2.error:
+            pages = 1
+        if pages > 1:
+            notes.append(f"{pages} pages (frames) in the file: only the first was read")
     return img
 
 
-def _detect(args) -> int:
-    from .holes import detect_holes
+def normalise_image(img, source=None, notes=None):
+    """The image as detect_holes is tuned for it: intensities on a 0..255 scale. 8-bit images
+    are returned as they are (the detector's numbers on them do not change). 16-bit images are
+    scaled by their data's bit depth, found from the largest value (10-bit data, 0..1023 in a
+    16-bit PNG, is shifted left by 6 bits; full 16-bit data is left for the detector's /257).
+    Float images are taken as 0..1 when their largest value is at most 1, as 0..255 DN when at
+    most 255, else by bit depth like integers. Non-finite or negative values, integer data below 64 (6 bits) and float data below 16 of 255 are
+    refused as too dark to measure."""
+    a = np.asarray(img)
+    if a.dtype == np.uint8:
+        return a
+    if a.dtype.kind not in "uif":
+        raise InputError(source, "image", f"unsupported pixel type {a.dtype}")
+    vals = a[..., :3] if a.ndim == 3 and a.shape[2] in (3, 4) else a
+    if a.dtype.kind == "f":
+        if not np.isfinite(vals).all():
+            raise InputError(source, "image", "has NaN or infinite pixel values")
+    mn, mx = float(vals.min()), float(vals.max())
+    if mn < 0:
+        raise InputError(source, "image", f"has negative pixel values (down to {mn:.4g}): not an intensity image")
+    if a.dtype.kind == "f":
+        if mx <= 1.0:
+            scale, what = 255.0, "float 0..1"
+        elif mx <= 255.0:
+            scale, what = 1.0, "float 0..255"
+        else:
+            bits = int(math.ceil(math.log2(mx + 1.0)))
+            scale, what = 255.0 / (2 ** bits - 1), f"float {bits}-bit data"
+        if mx * scale < 16.0:
+            raise InputError(source, "image", f"image range {mn:.4g}..{mx:.4g} ({what}) too dark to measure: "
+                                              f"at most {mx * scale:.3g} of 255")
+        if notes is not None and scale != 1.0:
+            notes.append(f"{what} (values {mn:.4g}..{mx:.4g}) scaled to 0..255")
+        return (a.astype(np.float32) * np.float32(scale)) if scale != 1.0 else a.astype(np.float32)
+    full_bits = a.dtype.itemsize * 8
+    bits = max(int(mx).bit_length(), 1)
+    if mx < 64:
+        raise InputError(source, "image", f"image range {mn:.0f}..{mx:.0f} ({full_bits}-bit) too dark to measure: "
+                                          "fewer than 64 grey levels")
+    if a.dtype == np.uint16:
+        if bits < 16:
+            if notes is not None:
+                notes.append(f"16-bit image with values {mn:.0f}..{mx:.0f}: read as {bits}-bit data "
+                             f"(scaled by 2^{16 - bits})")
+            return (a << np.uint16(16 - bits)).astype(np.uint16)
+        return a
+    if notes is not None:
+        notes.append(f"{a.dtype} image with values {mn:.0f}..{mx:.0f}: read as {bits}-bit data")
+    return (a.astype(np.float64) * (255.0 / (2 ** bits - 1))).astype(np.float32)
 
-    if args.mm_per_px is not None and not (math.isfinite(args.mm_per_px) and args.mm_per_px > 0):
-        raise InputError(None, "--mm-per-px", f"must be a positive number, got {args.mm_per_px}")
-    img = read_image(args.image)
-    try:
-        holes = detect_holes(img, mm_per_px=args.mm_per_px)
-    except ValueError as e:
-        raise InputError(args.image, "image", str(e)) from None
-    if _emit(args, {"holes": [h.to_json() for h in holes]}):
+
+def _detect(args) -> int:
+    from .holes import BORE_MM_RANGE, detect_holes
+    from .pyramid import coarse_factor, scale_guess
+
+    s_arg = args.mm_per_px
+    if s_arg is not None and not (math.isfinite(s_arg) and s_arg > 0):
+        raise InputError(None, "--mm-per-px", f"must be a positive number, got {s_arg}")
+    if s_arg is not None and not MM_PER_PX_RANGE[0] <= s_arg <= MM_PER_PX_RANGE[1]:
+        unit = "um, not mm?" if s_arg > MM_PER_PX_RANGE[1] else "a unit mistake?"
+        raise InputError(None, "--mm-per-px", f"{s_arg:g} mm/px is outside the plausible {MM_PER_PX_RANGE[0]:g}-"
+                                              f"{MM_PER_PX_RANGE[1]:g} mm/px of a camera at a plate ({unit})")
+    notes: list[str] = []
+    img = normalise_image(read_image(args.image, notes), args.image, notes)
+    H, W = img.shape[:2]
+    s = scale_guess((H, W), s_arg)
+    if s_arg is not None and max(H, W) * s_arg > MAX_FOV_MM:
+        raise InputError(None, "--mm-per-px", f"at {s_arg:g} mm/px the {W}x{H} px frame would be "
+                                              f"{max(H, W) * s_arg / 1000:.3g} m across, over the {MAX_FOV_MM / 1000:g} m "
+                                              "a camera looking at screw holes sees (a unit mistake?)")
+    too_small = min(H, W) * s < BORE_MM_RANGE[0] or min(H, W) < max(2 * coarse_factor(s), 8)
+    if too_small:
+        holes = []
+        notes.append(f"the {W}x{H} px image is {W * s:.3g} x {H * s:.3g} mm at {s:.4g} mm/px"
+                     f"{'' if s_arg else ' (guessed)'}: too small to hold a hole (the smallest bore looked for is "
+                     f"{BORE_MM_RANGE[0]:g} mm); 0 holes")
+    else:
+        try:
+            holes = detect_holes(img, mm_per_px=s_arg)
+        except ValueError as e:
+            raise InputError(args.image, "image", str(e)) from None
+    rows = [_hole_row(h, s_arg) for h in holes]
+    mismatched = [r for r in rows if r.get("size_consistent") is False]
+    if mismatched:
+        notes.append(f"{len(mismatched)} of {sum(r.get('size_consistent') is not None for r in rows)} sized holes "
+                     f"have a countersink/bore ratio more than {SIZE_RATIO_TOLERANCE:.0%} off their named size's: "
+                     "is --mm-per-px right? (sizes are named from the bore at the given scale; a non-standard "
+                     "countersink also does this)")
+    if not holes and s_arg is None and not too_small:
+        notes.append(f"scale guessed ({s:.4g} mm/px, from the image width); give --mm-per-px: the scale decides "
+                     "which bores are looked for")
+    payload = {"holes": rows, "image": {"width_px": int(W), "height_px": int(H), "mm_per_px": float(s),
+                                        "mm_per_px_guessed": s_arg is None}, "notes": notes}
+    if args.json:
+        for n in notes:
+            _warn(f"{args.image}: {n}")
+    if _emit(args, payload, inputs=[args.image]):
         return 0
-    print(f"{len(holes)} hole(s) in {args.image} ({img.shape[1]}x{img.shape[0]} px)")
+    n_unc = sum(r["unconfirmed"] for r in rows)
+    print(f"{len(holes)} hole(s) in {args.image} ({W}x{H} px)" + (f", {n_unc} unconfirmed" if n_unc else ""))
     if holes:
         print(f"{'row_px':>10} {'col_px':>10} {'bore_px':>8} {'csk_px':>8} {'complete':>8} {'size':>5} {'conf':>5}")
-    for h in holes:
+    for h, r in zip(holes, rows):
         csk = "-" if h.countersink_px is None or not math.isfinite(h.countersink_px) else f"{h.countersink_px:.2f}"
         print(f"{h.row_px:10.2f} {h.col_px:10.2f} {h.bore_px:8.2f} {csk:>8} "
-              f"{str(h.complete):>8} {str(h.size or '-'):>5} {h.confidence:5.2f}")
+              f"{str(h.complete):>8} {str(h.size or '-'):>5} {h.confidence:5.2f}"
+              + (f"  unconfirmed: {'; '.join(r['unconfirmed_reasons'])}" if r["unconfirmed"] else ""))
+    for n in notes:
+        print(f"note: {n}")
     return 0
+
+
+def _hole_row(h, mm_per_px) -> dict:
+    """A hole's JSON: the detector's keys unchanged, plus ``unconfirmed`` (bool) with its
+    reasons and, when a size is named, ``size_consistent`` (its countersink/bore ratio against
+    the named size's nominal one)."""
+    from models.screw_sizes import SCREW_SIZES
+
+    d = h.to_json()
+    reasons = []
+    has_rim = h.countersink_px is not None and math.isfinite(h.countersink_px)
+    if not has_rim:
+        reasons.append("no countersink rim measured")
+    if not h.complete:
+        reasons.append("countersink cut by the frame")
+    if not h.confidence >= CONFIRM_MIN_CONFIDENCE:
+        reasons.append(f"confidence {h.confidence:.2f} below {CONFIRM_MIN_CONFIDENCE}")
+    d["size_consistent"] = None
+    if h.size and has_rim and h.bore_px > 0:
+        nominal = SCREW_SIZES[h.size].countersink_mm / SCREW_SIZES[h.size].bore_mm
+        ratio = h.countersink_px / h.bore_px
+        d["countersink_bore_ratio"] = round(ratio, 4)
+        d["size_consistent"] = bool(abs(ratio / nominal - 1.0) <= SIZE_RATIO_TOLERANCE)
+        if not d["size_consistent"]:
+            reasons.append(f"countersink/bore ratio {ratio:.2f}, {h.size} has {nominal:.2f}: size or scale wrong")
+    d["unconfirmed"] = bool(reasons)
+    d["unconfirmed_reasons"] = reasons
+    return d
