@@ -17,6 +17,9 @@ from .screw_sizes import SCREW_SIZES, ScrewSize, screw_size
 
 # A hole's countersink must keep this much material to the plate edge (mm).
 EDGE_CLEARANCE_MM = 0.5
+# A countersink wider than this many head diameters is a counterbore or spot face (another
+# screw), not a countersink a countersunk head sits in.
+MAX_COUNTERSINK_OVER_HEAD = 1.5
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,8 @@ class Panel:
 
 
 def _number(value, source, fieldname, positive=False) -> float:
+    if isinstance(value, bool):      # YAML's true/yes/on: float(True) would be a silent 1.0 mm
+        raise InputError(source, fieldname, f"expected a number, got {str(value).lower()} (a YAML boolean)")
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -91,6 +96,11 @@ def make_hole(raw: dict, source: str, where: str) -> Hole:
     cs = size.countersink_mm if cs is None else _number(cs, source, f"{where}.countersink_mm", positive=True)
     if cs <= size.bore_mm:
         raise InputError(source, f"{where}.countersink_mm", f"{cs} mm must exceed the {size.name} bore {size.bore_mm} mm")
+    if cs > MAX_COUNTERSINK_OVER_HEAD * size.head_dk_mm:
+        raise InputError(source, f"{where}.countersink_mm",
+                         f"{cs} mm is far beyond the {size.name} countersink ({size.countersink_mm} mm; head "
+                         f"{size.head_dk_mm} mm, at most {MAX_COUNTERSINK_OVER_HEAD:g}x that): a counterbore, "
+                         "which a countersunk screw does not fit")
     return Hole(
         id=str(raw["id"]).strip(),
         x_mm=_number(raw["x_mm"], source, f"{where}.x_mm"),
@@ -171,6 +181,10 @@ def load_panel(path) -> Panel:
         raise InputError(str(path), None, "a CSV holds only holes: use load_holes_csv, or a YAML panel with holes_csv:")
     text = read_text_utf8(path)
     try:
+        dup = _duplicate_key(yaml.compose(text, Loader=yaml.SafeLoader))
+        if dup:
+            raise InputError(str(path), dup[0], f"given twice (line {dup[1]}, first on line {dup[2]}): YAML "
+                                                "would silently keep only the last value")
         data = yaml.safe_load(text)
     except RecursionError:
         raise InputError(str(path), None, "malformed YAML: nested too deeply") from None
@@ -179,6 +193,30 @@ def load_panel(path) -> Panel:
         where = f"line {mark.line + 1}" if mark else None
         raise InputError(str(path), where, f"malformed YAML: {getattr(e, 'problem', e)}") from None
     return panel_from_dict(data, str(path))
+
+
+def _duplicate_key(node, path=""):
+    """(field, line, first line) of the first key given twice in one mapping of a composed YAML
+    document (``x_mm: 60`` then ``x_mm: 90``, which plain YAML resolves silently to the last),
+    or None."""
+    stack = [(node, path)]
+    while stack:
+        n, at = stack.pop()
+        if isinstance(n, yaml.MappingNode):
+            seen = {}
+            for k, v in n.value:
+                key = k.value if isinstance(k, yaml.ScalarNode) else None
+                where = f"{at}.{key}" if at else str(key)
+                if key is not None and key != "<<":
+                    if key in seen:
+                        return where, k.start_mark.line + 1, seen[key]
+                    seen[key] = k.start_mark.line + 1
+                stack.append((v, where))
+        elif isinstance(n, yaml.SequenceNode):
+            name = at.rsplit(".", 1)[-1] if at else ""
+            for i, v in enumerate(n.value):
+                stack.append((v, f"{name}[{i}]" if name == "holes" else f"{at}[{i}]"))
+    return None
 
 
 def read_text_utf8(path) -> str:
