@@ -21,15 +21,19 @@ def register(subparsers) -> None:
                     "stderr and left out.")
     imp.add_argument("drawing", metavar="DRAWING.dxf", help="The DXF drawing of the plate (plan view).")
     imp.add_argument(*OUTPUT_FLAGS, dest="output", required=True, metavar="PANEL.yaml",
-                     help="The panel YAML to write (checked like any panel before it is written).")
+                     help="The panel YAML to write (checked like any panel before it is written; never the "
+                          "drawing, and an existing file only with --force).")
+    imp.add_argument("--force", action="store_true",
+                     help="If the output exists, move it aside to OUTPUT.1 (then .2, ...) and write anew; "
+                          "the drawing itself is never replaced.")
     imp.add_argument("--layer", action="append", default=[], metavar="L",
                      help="Read only this layer (repeat the flag or separate names by commas; default: all layers).")
     imp.add_argument("--name", default=None, help="The panel's name (default: the drawing's file name).")
     imp.add_argument("--thickness-mm", type=float, default=None, metavar="T",
                      help="Plate thickness in mm, which a plan view does not show (default 5.0, with a note).")
     imp.add_argument("--units", default=None, metavar="U",
-                     help="Drawing units for a drawing without $INSUNITS: mm, cm, m, inch, ft or um "
-                          "(refused if the drawing states other units).")
+                     help="Drawing units for a drawing without $INSUNITS: mm, cm, dm, m, inch, ft, usft (US "
+                          "survey foot) or um (refused if the drawing states other units).")
     imp.add_argument("--tolerance-mm", type=float, default=None, metavar="TOL",
                      help="How far a drawn bore may be from a tap-drill diameter and still be that size (default 0.05 mm).")
     imp.set_defaults(func=_import)
@@ -45,7 +49,10 @@ def register(subparsers) -> None:
                                       "and countersink, labelled with its id and size.")
     show.add_argument("panel", metavar="PANEL.yaml", help="The panel file to draw.")
     show.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="PNG",
-                      help="The PNG to write (default: <panel>.png beside the working directory).")
+                      help="The PNG to write (default: <panel>.png beside the working directory; never the "
+                           "panel file, and an existing file only with --force).")
+    show.add_argument("--force", action="store_true",
+                      help="If the output exists, move it aside to OUTPUT.1 (then .2, ...) and write anew.")
     show.set_defaults(func=_show)
 
 
@@ -75,7 +82,7 @@ def _import(args) -> int:
                        units=args.units, tolerance_mm=tol)
     for line in res.notes + left_out_lines(res.left_out):
         print(f"screwcell: note: {line}", file=sys.stderr)
-    write_text(args.output, panel_yaml(res, args.drawing))
+    write_text(args.output, panel_yaml(res, args.drawing), inputs=[args.drawing], force=args.force)
     panel = load_panel(args.output)          # the file as plan and simulate will read it
     print(f"{args.output}: {_summary(panel)}; {len(res.left_out)} circle(s) left out; units {res.units}")
     return 0
@@ -84,11 +91,13 @@ def _import(args) -> int:
 def _show(args) -> int:
     from pathlib import Path
 
+    from .outputs import guard_output
     from .panel import load_panel
     from .panel_plot import plot_panel
 
     panel = load_panel(args.panel)
     out = args.output or f"{Path(args.panel).stem}.png"
+    guard_output(out, [args.panel], args.force, "--output")
     plot_panel(panel, out)
     print(f"{out}: {panel.name}, {len(panel.holes)} holes")
     return 0
