@@ -18,8 +18,13 @@ from .errors import InputError
 
 # $INSUNITS code -> mm per drawing unit (AutoCAD's table; 0 = unitless).
 UNIT_MM = {1: 25.4, 2: 304.8, 3: 1609344.0, 4: 1.0, 5: 10.0, 6: 1000.0, 7: 1e6, 8: 25.4e-6, 9: 0.0254,
-           10: 914.4, 11: 1e-7, 12: 1e-6, 13: 1e-3, 14: 100.0}
-UNIT_NAMES = {"mm": 4, "cm": 5, "m": 6, "inch": 1, "in": 1, "ft": 2, "um": 13}
+           10: 914.4, 11: 1e-7, 12: 1e-6, 13: 1e-3, 14: 100.0, 15: 1e4, 16: 1e5,
+           21: 1200.0 / 3937.0 * 1000.0, 22: 100.0 / 3937.0 * 1000.0,     # US survey foot, inch,
+           23: 3600.0 / 3937.0 * 1000.0, 24: 6336000.0 / 3937.0 * 1000.0}   # yard, mile
+UNIT_NAMES = {"mm": 4, "cm": 5, "m": 6, "inch": 1, "in": 1, "ft": 2, "um": 13, "dm": 14, "usft": 21}
+ROUND_TOL_MM = 0.01     # a closed contour whose vertices lie this close to one circle is that circle ...
+ROUND_SAGITTA_MM = 0.025   # ... if its flats stray no further inside (a fine n-gon, a bulge circle)
+ROUND_MIN_VERTICES = 8
 SNAP_MM = 1e-3          # segment end points closer than this are one vertex (contour chaining)
 MAX_INSERT_DEPTH = 16   # nested blocks deeper than this are a broken drawing (or a cycle)
 FULL_ARC_DEG = 359.99   # an arc spanning at least this much is a circle
@@ -31,6 +36,7 @@ class Circle:
     y: float
     d: float              # diameter, mm
     layer: str
+    kind: str = "CIRCLE"  # or the closed contour it was found in ("LWPOLYLINE circle", ...)
 
 
 @dataclass
@@ -61,6 +67,9 @@ class Geometry:
     units: str = ""
     mm_per_unit: float = 1.0
     skipped: dict = field(default_factory=dict)   # entity type -> count (not geometry we use)
+    hidden: dict = field(default_factory=dict)    # why not shown ("layer OLD_REV is off", ...) -> count
+    not_plan: dict = field(default_factory=dict)  # entity type -> count: drawn out of the XY plane
+    layer_names: list = field(default_factory=list)   # every layer the model space uses
 
 
 def read_dxf(path, units: str | None = None):
@@ -89,6 +98,9 @@ def read_dxf(path, units: str | None = None):
             raise InputError(src, "$INSUNITS", f"the drawing says {_unit_label(code)} but --units says {key}")
         code = given
     if code not in UNIT_MM:
+        if code:
+            raise InputError(src, "$INSUNITS", f"{_unit_label(code)} (code {code}) are not supported: "
+                                               "export the drawing in mm or inches")
         raise InputError(src, "$INSUNITS", "drawing units missing (unitless drawing): "
                                            "give --units mm or --units inch")
     return doc, UNIT_MM[code], _unit_label(code)
@@ -112,21 +124,99 @@ def _layer_ok(layer: str, layers) -> bool:
     return not layers or layer.upper() in layers
 
 
-def _expand(entities, depth=0, parent_layer=None):
+def hidden_layers(doc) -> dict:
+    """Layer name (upper case) -> why CAD does not show or plot it: off, frozen, not plotted,
+    or DEFPOINTS (AutoCAD's layer for dimension points, never plotted)."""
+    out = {"DEFPOINTS": "DEFPOINTS (never plotted)"}
+    for lay in doc.layers:
+        name = clean(lay.dxf.name)
+        why = []
+        try:
+            if lay.is_frozen():
+                why.append("frozen")
+            if lay.is_off():
+                why.append("off")
+            if not int(lay.dxf.get("plot", 1) or 0):
+                why.append("not plotted")
+        except Exception:
+            continue
+        if why:
+            out[name.upper()] = " and ".join(why)
+    return out
+
+
+def _expand(entities, depth=0, parent_layer=None, hidden=None, wanted=(), tally=None):
     """Model-space entities with every INSERT replaced by its virtual entities (world
-    coordinates), recursively. Block entities on layer 0 take the insert's layer, as in CAD."""
+    coordinates), recursively. Block entities on layer 0 take the insert's layer, as in CAD.
+    Entities CAD does not show are counted in ``tally`` and left out: invisible ones, those on
+    a layer that is off, frozen or not plotted (unless ``wanted`` names that layer), and whole
+    blocks inserted on such a layer."""
+    hidden = hidden or {}
+    tally = {} if tally is None else tally
     for e in entities:
         layer = clean(e.dxf.get("layer", "0") or "0")
         if parent_layer is not None and layer == "0":
             layer = parent_layer
+        why = None
+        if int(e.dxf.get("invisible", 0) or 0):
+            why = "invisible entities"
+        elif layer.upper() in hidden and layer.upper() not in wanted:
+            why = f"layer {layer} ({hidden[layer.upper()]})"
+        if why:
+            tally[why] = tally.get(why, 0) + 1
+            continue
         if e.dxftype() == "INSERT":
             if depth >= MAX_INSERT_DEPTH:
                 raise InputError(None, "INSERT", f"blocks nested deeper than {MAX_INSERT_DEPTH} levels")
             inserts = e.multi_insert() if getattr(e, "mcount", 1) > 1 else (e,)
             for ins in inserts:
-                yield from _expand(ins.virtual_entities(), depth + 1, layer)
+                yield from _expand(ins.virtual_entities(), depth + 1, layer, hidden, wanted, tally)
         else:
             yield e, layer
+
+
+def _in_plan(e) -> bool:
+    """False for an entity drawn in a plane other than the XY plane (extrusion not +-Z): a
+    side view's circle is no hole in the plan view."""
+    try:
+        if not e.dxf.hasattr("extrusion"):
+            return True
+        x, y, z = e.dxf.extrusion
+    except Exception:
+        return True
+    n = math.sqrt(x * x + y * y + z * z)
+    return n > 0 and abs(z) / n > 1.0 - 1e-9
+
+
+def round_contour(xy):
+    """(cx, cy, d) when a closed contour is a circle within tolerance -- an AutoCAD polyline
+    circle (two bulge-1 vertices, a DONUT), two half arcs, a fine n-gon -- else None. The
+    vertices must lie within ROUND_TOL_MM of the fitted circle and no flat between two of
+    them may stray more than ROUND_SAGITTA_MM inside it."""
+    xy = np.asarray(xy, float)
+    if len(xy) < ROUND_MIN_VERTICES:
+        return None
+    m = xy.mean(axis=0)
+    u = xy - m
+    A = np.column_stack([2 * u[:, 0], 2 * u[:, 1], np.ones(len(u))])
+    try:
+        sol, *_ = np.linalg.lstsq(A, (u ** 2).sum(axis=1), rcond=None)
+    except np.linalg.LinAlgError:
+        return None
+    a, b, c = sol
+    r2 = c + a * a + b * b
+    if not (np.isfinite(r2) and r2 > 0):
+        return None
+    r = math.sqrt(r2)
+    v = u - (a, b)
+    rad = np.hypot(v[:, 0], v[:, 1])
+    if np.max(np.abs(rad - r)) > ROUND_TOL_MM:
+        return None
+    ang = np.sort(np.arctan2(v[:, 1], v[:, 0]))
+    gap = float(np.max(np.diff(np.concatenate([ang, [ang[0] + 2 * math.pi]]))))
+    if r * (1 - math.cos(gap / 2)) > ROUND_SAGITTA_MM:
+        return None
+    return float(m[0] + a), float(m[1] + b), 2 * r
 
 
 def _wcs(e, p):
@@ -145,16 +235,22 @@ def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
     g = Geometry(mm_per_unit=mm_per_unit)
     segments = []
     k = mm_per_unit
+    hidden = hidden_layers(doc)
     try:
-        items = list(_expand(doc.modelspace()))
+        items = list(_expand(doc.modelspace(), hidden=hidden, wanted=wanted, tally=g.hidden))
     except InputError as e:
         raise InputError(source, e.field, e.message) from None
     except Exception as e:
         raise InputError(source, "INSERT", f"cannot expand a block: {type(e).__name__}: {clean(e)}") from None
     for e, layer in items:
+        if layer not in g.layer_names:
+            g.layer_names.append(layer)
         if not _layer_ok(layer, wanted):
             continue
         t = e.dxftype()
+        if not _in_plan(e):
+            g.not_plan[t] = g.not_plan.get(t, 0) + 1
+            continue
         try:
             if t == "CIRCLE":
                 c = _wcs(e, e.dxf.center)
@@ -210,6 +306,14 @@ def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
         if not np.all(np.isfinite(c.xy)) or not math.isfinite(c.area):
             raise InputError(source, c.kind, f"a contour with a non-finite or huge vertex on layer {c.layer!r}")
     g.contours += chain_loops(segments)
+    contours = []
+    for c in g.contours:        # a round closed contour is a hole drawn without CIRCLE
+        rc = round_contour(c.xy)
+        if rc is None:
+            contours.append(c)
+        else:
+            g.circles.append(Circle(rc[0], rc[1], rc[2], c.layer, f"{c.kind} circle"))
+    g.contours = contours
     bad = [c for c in g.circles if not (math.isfinite(c.x) and math.isfinite(c.y) and math.isfinite(c.d))]
     if bad:
         raise InputError(source, "CIRCLE", f"circle with a non-finite centre or diameter ({bad[0].x}, {bad[0].y})")

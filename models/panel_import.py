@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .drawing import Geometry, collect, read_dxf
+from .drawing import Geometry, clean, collect, read_dxf
 from .errors import InputError
-from .panel import EDGE_CLEARANCE_MM, Hole, Panel, validate_panel
+from .panel import EDGE_CLEARANCE_MM, MAX_COUNTERSINK_OVER_HEAD, Hole, Panel, validate_panel
 from .screw_sizes import SCREW_SIZES
 
 TAP_TOLERANCE_MM = 0.05     # |drawn bore - tap-drill bore| accepted as that size
@@ -60,47 +60,112 @@ def _clusters(circles):
     return groups
 
 
+def _near(a, b, tol) -> bool:
+    """|a - b| strictly inside tol (a float hair's breadth off the edge counts as on it: a
+    2.0 mm circle is not the 2.05 mm M2.5 bore at tol 0.05)."""
+    return abs(a - b) < tol - 1e-9
+
+
 def _size_for_bore(d, tol):
-    hits = [s for s in SCREW_SIZES.values() if abs(s.bore_mm - d) <= tol]
-    return min(hits, key=lambda s: abs(s.bore_mm - d)).name if hits else None
+    """The size whose tap-drill bore ``d`` is, within ``tol`` -- unless ``d`` is nearer some
+    size's nominal (thread) diameter than that bore: then it is no bore without a callout."""
+    hits = [s for s in SCREW_SIZES.values() if _near(s.bore_mm, d, tol)]
+    if not hits:
+        return None
+    s = min(hits, key=lambda s: abs(s.bore_mm - d))
+    if any(abs(o.d_mm - d) < abs(s.bore_mm - d) - 1e-9 for o in SCREW_SIZES.values()):
+        return None
+    return s.name
+
+
+def _fits_callout(d, size, tol) -> bool:
+    """A circle called ``size`` is that size's tap-drill bore or, as ISO drawings show a
+    thread, its nominal diameter."""
+    s = SCREW_SIZES[size]
+    return _near(s.bore_mm, d, tol) or _near(s.d_mm, d, tol)
+
+
+PLAUSIBLE_UNITS = (4, 5, 6, 1, 2, 14, 13)       # mm, cm, m, inch, ft, dm, um: what a drawing is in
+
+
+def _units_that_fit(d_mm, k, fits) -> list:
+    """Names of other drawing units in which a diameter drawn as ``d_mm`` (read at ``k`` mm per
+    unit) would pass ``fits``: the sign of a drawing marked with the wrong units."""
+    from .drawing import UNIT_MM, _unit_label
+
+    return [_unit_label(c) for c in PLAUSIBLE_UNITS
+            if abs(UNIT_MM[c] - k) > 1e-9 * k and fits(d_mm / k * UNIT_MM[c])]
+
+
+LEADING_COUNT = re.compile(r"^\s*(\d+)\s*[xX\u00d7]")
+DIAMETER = re.compile(r"(?:%%[cC]|[\u00d8\u00f8\u2300\u2205]|\bDIA\.?)\s*(\d+(?:[.,]\d+)?)")
+CLEARANCE_FOR = re.compile(r"\bFOR\s*$", re.IGNORECASE)
 
 
 def _callouts(texts):
+    """(text, count, size, kind) per callout: kind "thread" (``M3``, ``4x M4``: a tapped hole)
+    or "plain" (a diameter callout without a thread, ``2x %%c3 H7``, or a clearance note
+    ``%%c3.4 THRU FOR M3``: a hole that must not be screwed; size None)."""
     out = []
     for t in texts:
-        for m in CALLOUT.finditer(t.text):
+        threads = [m for m in CALLOUT.finditer(t.text) if not CLEARANCE_FOR.search(t.text[:m.start()])]
+        for m in threads:
             size = f"M{float(m.group(2).replace(',', '.')):g}"
-            out.append((t, int(m.group(1)) if m.group(1) else 1, size))
+            out.append((t, int(m.group(1)) if m.group(1) else 1, size, "thread"))
+        if not threads and (DIAMETER.search(t.text) or CALLOUT.search(t.text)):
+            lead = LEADING_COUNT.match(t.text)
+            out.append((t, int(lead.group(1)) if lead else 1, None, "plain"))
     return out
 
 
 def _assign_callouts(groups, texts, notes):
-    """Callout size per cluster index: the nearest cluster within reach of the text, and for
-    ``Nx`` the other clusters of the same smallest diameter too."""
-    sizes = {}
+    """Callouts per cluster index: {i: (size, text)} for thread callouts and {i: text} for
+    plain ones (dowels, clearance holes). A callout takes the nearest cluster within reach of
+    its text; ``Nx`` the N nearest clusters of that cluster's diameter not taken by another
+    callout. Circles of an ``Nx``-called diameter that no callout takes are returned as
+    ``extra`` {i: text}: refused by the caller unless they are tap-drill bores, since which of
+    them are the tapped holes the drawing does not say."""
+    sizes, plain, extra = {}, {}, {}
     if not groups:
-        return sizes
+        return sizes, plain, extra
     centres = np.array([[g[0].x, g[0].y] for g in groups])
     outer = np.array([g[-1].d for g in groups])
     inner = np.array([g[0].d for g in groups])
-    for t, count, size in _callouts(texts):
+    calls = sorted(_callouts(texts), key=lambda c: c[3] != "plain")    # plain ones claim first
+    per_d = {}
+    for t, count, size, kind in calls:
+        label = " ".join(t.text.split())
         dist = np.hypot(centres[:, 0] - t.x, centres[:, 1] - t.y)
         reach = np.maximum(5.0 * outer, 10.0)
         near = np.flatnonzero(dist <= reach)
         if not len(near):
-            notes.append(f"callout {t.text.strip()!r} at ({t.x:.2f}, {t.y:.2f}) mm is beside no circle: ignored")
+            notes.append(f"callout {label!r} at ({t.x:.2f}, {t.y:.2f}) mm is beside no circle: ignored")
             continue
-        g0 = near[np.argmin(dist[near])]
-        same = [g0] if count == 1 else [int(i) for i in np.flatnonzero(np.abs(inner - inner[g0]) < 1e-6)]
-        if count > 1 and len(same) != count:
-            notes.append(f"callout {t.text.strip()!r} names {count} holes; the drawing has {len(same)} "
-                         f"circles of {inner[g0]:.3f} mm: applied to all {len(same)}")
-        for i in same:
-            if i in sizes and sizes[i] != size:
-                raise InputError(None, f"callout {t.text.strip()!r}",
-                                 f"circle at ({centres[i, 0]:.2f}, {centres[i, 1]:.2f}) mm already called {sizes[i]}")
-            sizes[i] = size
-    return sizes
+        g0 = int(near[np.argmin(dist[near])])
+        if kind == "thread" and g0 in plain:
+            raise InputError(None, f"callout {label!r}", f"the circle nearest it, at ({centres[g0, 0]:.2f}, "
+                                                         f"{centres[g0, 1]:.2f}) mm, is also called {plain[g0]!r}")
+        same = [int(i) for i in np.flatnonzero(np.abs(inner - inner[g0]) < 1e-6)]
+        free = sorted((i for i in same if i not in plain and i not in sizes or i == g0), key=lambda i: dist[i])
+        take = free[:count]
+        if count > 1 and len(take) < count:
+            notes.append(f"callout {label!r} names {count} holes; the drawing has {len(take)} "
+                         f"circles of {inner[g0]:.3f} mm for it: applied to those {len(take)}")
+        for i in take:
+            if kind == "plain":
+                plain.setdefault(i, label)
+                continue
+            if i in sizes and sizes[i][0] != size:
+                raise InputError(None, f"callout {label!r}",
+                                 f"circle at ({centres[i, 0]:.2f}, {centres[i, 1]:.2f}) mm already called {sizes[i][0]}")
+            sizes[i] = (size, label)
+        if kind == "thread" and count > 1:
+            per_d.setdefault(round(float(inner[g0]), 6), []).append(label)
+    for i in range(len(groups)):
+        labels = per_d.get(round(float(inner[i]), 6))
+        if labels and i not in sizes and i not in plain:
+            extra[i] = labels[0]
+    return sizes, plain, extra
 
 
 def _min_area_frame(xy):
@@ -109,14 +174,16 @@ def _min_area_frame(xy):
     hull = _convex_hull(xy)
     best = None
     for a, b in zip(hull, np.roll(hull, -1, axis=0)):
-        if np.allclose(a, b):
-            continue
+        if math.hypot(b[0] - a[0], b[1] - a[1]) <= 1e-6:
+            continue                 # a repeated hull point (absolute: allclose's rtol is metres at 1e9 mm)
         ang = math.atan2(b[1] - a[1], b[0] - a[0]) % (math.pi / 2)
         R = _rot(-ang)
         p = hull @ R.T
         w, h = np.ptp(p[:, 0]), np.ptp(p[:, 1])
         if best is None or w * h < best[1] * best[2] * (1 - 1e-9):
             best = (ang, w, h)
+    if best is None:
+        raise InputError(None, "outline", "the outline has no area (all its points coincide)")
     ang, w, h = best
     if h > w * (1 + 1e-9):
         ang, w, h = ang + math.pi / 2, h, w
@@ -166,6 +233,28 @@ def _edge_distance(poly, p) -> float:
     return float(np.min(np.hypot(*(a + ab * t[:, None] - p).T)))
 
 
+def _contour_label(c) -> str:
+    lo, hi = c.xy.min(axis=0), c.xy.max(axis=0)
+    return (f"the {c.kind} on layer {c.layer!r} spanning ({lo[0]:.2f}, {lo[1]:.2f}) to ({hi[0]:.2f}, {hi[1]:.2f}) "
+            "mm in the drawing")
+
+
+def _units_fix(W, H, k, units) -> str:
+    """How to fix a drawing marked with the wrong units: in which units its outline would be a
+    plate, and that --units does not override a drawing's own $INSUNITS."""
+    from .drawing import UNIT_MM, _unit_label
+
+    hint = ""
+    if W is not None:
+        fits = [c for c in PLAUSIBLE_UNITS if abs(UNIT_MM[c] - k) > 1e-9 * k
+                and W / k * UNIT_MM[c] <= MAX_PLATE_MM and H / k * UNIT_MM[c] >= MIN_PLATE_MM]
+        if fits:
+            c = fits[0]
+            hint = f"; in {_unit_label(c)} it would be {W / k * UNIT_MM[c]:.6g} x {H / k * UNIT_MM[c]:.6g} mm"
+    return (f"{hint}; --units only sets the units of a drawing without them: set the drawing's units in CAD "
+            "(INSUNITS) and export again")
+
+
 def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
                  tolerance_mm=TAP_TOLERANCE_MM) -> ImportResult:
     """Read a DXF drawing into a validated Panel (see the module docstring)."""
@@ -178,17 +267,40 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
     doc, k, unit_label = read_dxf(path, units)
     g: Geometry = collect(doc, k, layers, src)
     where = f" on layer(s) {', '.join(layers)}" if layers else ""
-    if not g.contours:
-        raise InputError(src, "outline", f"no closed contour{where} (closed LWPOLYLINE or POLYLINE, or LINEs and "
-                                         "ARCs that close): the plate outline is missing")
-    outline = max(g.contours, key=lambda c: c.area)
-    if outline.area <= 0:
-        raise InputError(src, "outline", "the largest closed contour has no area")
+    known = {clean(l.dxf.name).upper(): clean(l.dxf.name) for l in doc.layers}
+    known.update({n.upper(): n for n in g.layer_names})
+    missing = [n for n in layers if n.upper() not in known]
+    if missing:
+        raise InputError(src, "--layer", f"the drawing has no layer {missing[0]!r} (its layers: "
+                                         f"{', '.join(sorted(known.values(), key=str.upper))})")
     notes = []
+    for why, n in g.hidden.items():
+        notes.append(f"{n} entit{'y' if n == 1 else 'ies'} left out: {why}, not shown or plotted in CAD"
+                     + ("" if why.startswith("invisible") else " (name the layer with --layer to read it anyway)"))
+    for t, n in g.not_plan.items():
+        notes.append(f"{n} {t}(s) left out: drawn in a plane other than the plan view (extrusion not +-Z)")
+    if g.skipped.get("SPLINE"):
+        notes.append(f"{g.skipped['SPLINE']} SPLINE(s) left out: a spline is not read (a hole drawn as a closed "
+                     "spline is not imported: draw it as a CIRCLE)")
     if g.skipped.get("ELLIPSE"):
         notes.append(f"{g.skipped['ELLIPSE']} ellipse(s) or partial ellipse(s) left out (a circle in a block scaled "
                      "unevenly is an ellipse, not a drilled hole)")
-    ang, W, H = _min_area_frame(outline.xy)
+    biggest = max(g.circles, key=lambda c: c.d, default=None)
+    round_plate = (f": the largest shape is a circle of {biggest.d:.6g} mm at ({biggest.x:.2f}, {biggest.y:.2f}) "
+                   "mm, and a round plate (a circle outline) is not supported") if biggest and biggest.d >= MIN_PLATE_MM else ""
+    if not g.contours:
+        raise InputError(src, "outline", f"no closed contour{where} (closed LWPOLYLINE or POLYLINE, or LINEs and "
+                                         f"ARCs that close): the plate outline is missing{round_plate}")
+    outline = max(g.contours, key=lambda c: c.area)
+    if outline.area <= 0:
+        raise InputError(src, "outline", "the largest closed contour has no area")
+    if round_plate and math.pi * biggest.d ** 2 / 4 > outline.area and \
+            math.hypot(*(outline.xy.mean(axis=0) - (biggest.x, biggest.y))) < biggest.d / 2:
+        raise InputError(src, "outline", f"the largest closed contour lies inside a larger circle{round_plate}")
+    try:
+        ang, W, H = _min_area_frame(outline.xy)
+    except InputError as e:
+        raise InputError(src, e.field, e.message) from None
     R = _rot(-ang)
     rot_xy = outline.xy @ R.T
     lo = rot_xy.min(axis=0)
@@ -202,20 +314,26 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
     if W > MAX_PLATE_MM or H < MIN_PLATE_MM:
         raise InputError(src, "outline", f"the outline is {W:.6g} x {H:.6g} mm, not a plate an arm works on "
                                          f"({MIN_PLATE_MM:g} mm to {MAX_PLATE_MM / 1000:g} m): are the drawing units "
-                                         f"right? ($INSUNITS says {unit_label}; --units sets them for a unitless drawing)")
+                                         f"right? ($INSUNITS says {unit_label}{_units_fix(W, H, k, units)})")
     fill = outline.area / (W * H)
     if fill < RECT_FILL:
         notes.append(f"the outline is not a rectangle (it fills {100 * fill:.1f} % of its {W:.2f} x {H:.2f} mm "
                      "bounding rectangle): the panel is that rectangle, holes are checked against the outline itself")
     poly = to_F(outline.xy)
-    cutouts = [to_F(c.xy) for c in g.contours if c is not outline]
+    cutouts = [(to_F(c.xy), c) for c in g.contours if c is not outline]
+
+    def wrong_units(what, d, fits):
+        other = _units_that_fit(d, k, fits)
+        if other:
+            raise InputError(src, "$INSUNITS", f"{what} would fit it in {other[0]}, not in {unit_label}: are the drawing "
+                                               f"units right? ($INSUNITS says {unit_label}{_units_fix(None, None, k, units)})")
 
     groups = _clusters(g.circles)
     try:
-        called = _assign_callouts(groups, g.texts, notes)
+        called, plain, extra = _assign_callouts(groups, g.texts, notes)
     except InputError as e:
         raise InputError(src, e.field, e.message) from None
-    holes, left_out = [], []
+    holes, left_out, kept, plain_at, misfit = [], [], set(), {}, []
     for gi, grp in enumerate(groups):
         size = None
         bore = None
@@ -224,38 +342,93 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
             if size:
                 bore = c
                 break
+        at = f"({grp[0].x:.2f}, {grp[0].y:.2f}) mm"
+        if gi in plain:
+            plain_at.setdefault(plain[gi], []).append(at)
+            left_out += [(c.x, c.y, c.d) for c in grp]
+            continue
+        if gi in extra and not size:
+            raise InputError(src, f"callout {extra[gi]!r}",
+                             f"the drawing has more {grp[0].d:.3f} mm circles than the callouts of that diameter name "
+                             f"(one is at {at}): which are tapped it does not say (dowels?); call the others out "
+                             f"(e.g. '2x %%c{grp[0].d:g} H7') or leave their layer out with --layer")
         if gi in called:
-            if size and size != called[gi]:
-                raise InputError(src, f"circle at ({grp[0].x:.3f}, {grp[0].y:.3f}) mm",
-                                 f"{bore.d:.3f} mm is the {size} tap-drill bore but its callout says {called[gi]}")
-            if called[gi] not in SCREW_SIZES:
-                notes.append(f"callout {called[gi]} at ({grp[0].x:.2f}, {grp[0].y:.2f}) mm: not a screwcell size "
-                             f"({', '.join(SCREW_SIZES)}): left out")
-                left_out.append((grp[0].x, grp[0].y, grp[0].d))
+            csize, label = called[gi]
+            if csize not in SCREW_SIZES:
+                notes.append(f"callout {csize} at {at}: not a screwcell size ({', '.join(SCREW_SIZES)}): left out")
+                left_out += [(c.x, c.y, c.d) for c in grp]
                 continue
-            size, bore = called[gi], bore or grp[0]
+            s = SCREW_SIZES[csize]
+            fit = next((c for c in grp if _fits_callout(c.d, csize, tolerance_mm)), None)
+            if fit is None and size:
+                raise InputError(src, f"circle at ({grp[0].x:.3f}, {grp[0].y:.3f}) mm",
+                                 f"{bore.d:.3f} mm is the {size} tap-drill bore ({SCREW_SIZES[size].bore_mm} mm) "
+                                 f"but its callout says {csize}")
+            if fit is None:
+                wrong_units(f"the {grp[0].d:.4g} mm circle at {at} is {grp[0].d / s.bore_mm:.3g}x the {csize} tap-drill bore "
+                            f"and {grp[0].d / s.d_mm:.3g}x its thread; its callout {label!r}", grp[0].d,
+                            lambda d: _fits_callout(d, csize, tolerance_mm))
+                misfit.append(f"callout {label!r} beside the {grp[0].d:.3f} mm circle at {at}: that is neither the "
+                              f"{csize} tap-drill bore ({s.bore_mm} mm) nor its thread ({s.d_mm:g} mm) "
+                              "(a clearance hole?): left out")
+                left_out += [(c.x, c.y, c.d) for c in grp]
+                continue
+            if size and size != csize:
+                notes.append(f"the {fit.d:.3f} mm circle at {at} is both the {size} tap-drill bore and the {csize} "
+                             f"thread: taken as {csize}, as its callout {label!r} says")
+            size, bore = csize, fit
         if not size:
             left_out += [(c.x, c.y, c.d) for c in grp]
             continue
+        kept.add(gi)
         s = SCREW_SIZES[size]
         larger = [c.d for c in grp if c.d > s.d_mm + tolerance_mm and c.d > bore.d]
         csk = max(larger) if larger else s.countersink_mm
+        if csk > MAX_COUNTERSINK_OVER_HEAD * s.head_dk_mm:
+            raise InputError(src, f"{size} hole at drawing ({bore.x:.3f}, {bore.y:.3f}) mm",
+                             f"the {csk:.3f} mm circle concentric with it is far beyond the {size} countersink "
+                             f"({s.countersink_mm} mm; head {s.head_dk_mm} mm): a counterbore or spot face, which a "
+                             "countersunk screw does not fit (if that circle is no part of the hole, leave its "
+                             "layer out with --layer)")
         p = to_F((bore.x, bore.y))
         off = None
+        reach = 0.5 * csk + EDGE_CLEARANCE_MM
+        inside = next((c for cu, c in cutouts if _inside(cu, p)), None)
+        crossed = next((c for cu, c in cutouts if _edge_distance(cu, p) < reach), None)
         if not _inside(poly, p):
             off = "lies off the plate outline (another view or the title block? choose the plate's layers with --layer)"
-        elif any(_inside(cu, p) for cu in cutouts):
-            off = ("lies inside an inner closed contour, a cut-out of the plate (if that contour is not a cut-out, "
-                   "leave its layer out with --layer)")
-        elif _edge_distance(poly, p) < 0.5 * csk + EDGE_CLEARANCE_MM:
+        elif inside is not None:
+            off = (f"lies inside an inner closed contour, {_contour_label(inside)}, a cut-out of the plate (if that "
+                   "contour is not a cut-out, leave its layer out with --layer)")
+        elif _edge_distance(poly, p) < reach:
             off = f"its {csk:.2f} mm countersink crosses the outline (or leaves less than {EDGE_CLEARANCE_MM} mm)"
+        elif crossed is not None:
+            off = (f"its {csk:.2f} mm countersink crosses an inner closed contour, {_contour_label(crossed)} (or "
+                   f"leaves less than {EDGE_CLEARANCE_MM} mm to it)")
         if off:
             raise InputError(src, f"{size} hole at drawing ({bore.x:.3f}, {bore.y:.3f}) mm", off)
-        holes.append((round(float(p[0]), 4), round(float(p[1]), 4), size, round(csk, 4), (bore.x, bore.y)))
+        holes.append((round(float(p[0]), 4), round(float(p[1]), 4), size, round(csk, 4), (bore.x, bore.y), gi, csk))
+    for x, y, size, _, dxy, gi, csk in holes:     # a countersink into a bore, cut-out or dowel left out
+        for gj, grp in enumerate(groups):
+            if gj in kept:
+                continue
+            o = grp[-1]
+            gap = math.hypot(o.x - dxy[0], o.y - dxy[1]) - 0.5 * o.d - 0.5 * csk
+            if gap < EDGE_CLEARANCE_MM:
+                raise InputError(src, f"{size} hole at drawing ({dxy[0]:.3f}, {dxy[1]:.3f}) mm",
+                                 f"its {csk:.2f} mm countersink crosses the {o.d:.3f} mm circle at ({o.x:.3f}, "
+                                 f"{o.y:.3f}) mm, a hole or cut-out that is not tapped (or leaves less than "
+                                 f"{EDGE_CLEARANCE_MM} mm to it)")
+    holes = [h[:5] for h in holes]
+    for label, ats in plain_at.items():
+        notes.append(f"callout {label!r} marks {len(ats)} plain hole(s) (a dowel or clearance hole, not tapped) at "
+                     f"{', '.join(ats[:6])}{', ...' if len(ats) > 6 else ''}: left out")
+    notes += misfit
     if not holes:
         raise InputError(src, "holes", f"no tapped holes{where}: {len(g.circles)} circle(s), none is a tap-drill bore "
                                        f"({', '.join(f'{s.name} {s.bore_mm}' for s in SCREW_SIZES.values())} mm "
-                                       f"+-{tolerance_mm}) or has a thread callout")
+                                       f"+-{tolerance_mm}) or has a thread callout"
+                                       + (f"; {misfit[0]}" if misfit else ""))
     holes.sort(key=lambda h: (round(h[1], 2), h[0]))
     where_in_drawing = {}
     hole_objs = []
