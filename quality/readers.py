@@ -22,10 +22,14 @@ from .curve import Curve
 # Encoder jitter when the spindle stops: CS351 cumulative angles step back by up to ~1 deg.
 # A larger backwards step means the file is not a cumulative tightening angle.
 ANGLE_BACKSTEP_TOL_DEG = 5.0
-CURVE_SUFFIXES = (".json", ".csv", ".txt")
+CURVE_SUFFIXES = (".json", ".csv", ".txt", ".tsv")
 CS351_VERDICT_FIELDS = ("result", "quality code", "last cmd")          # top level
 CS351_STEP_VERDICT_FIELDS = ("result", "quality code", "last cmd", "tightening functions")
-_CS351_LABELS = {"OK": "ok", "NOK": "nok"}
+# a CS351 / Nexo ``result`` as a label: OK / IO (German "in Ordnung") and true are good runs,
+# NOK / NIO and false failures; any other value leaves the run unlabelled (meta "result" keeps
+# it, and ``fit --good`` skips such a run with a note instead of teaching it as good)
+_CS351_LABELS = {"OK": "ok", "IO": "ok", "TRUE": "ok", "PASS": "ok", "GOOD": "ok",
+                 "NOK": "nok", "NIO": "nok", "NOT OK": "nok", "FALSE": "nok", "FAIL": "nok", "BAD": "nok", "NG": "nok"}
 
 
 def _floats(values, src: str, fld: str) -> np.ndarray:
@@ -39,51 +43,140 @@ def _floats(values, src: str, fld: str) -> np.ndarray:
     return a
 
 
-def _check_angle(angle: np.ndarray, src: str, fld: str, tol: float) -> None:
+def _check_angle(angle: np.ndarray, src: str, fld: str, tol: float, where=None) -> None:
     """A cumulative angle runs one way (either sign: left-hand threads, loosening, signed
-    controllers); a step back against the run's own direction larger than tol is refused."""
+    controllers). The same rule with or without a time column: (1) no single step against the
+    run's direction larger than tol (a reset, a second run in the file, a thousands separator read
+    as a decimal mark: 1,776 as 1.776, a jump back mid-run); (2) after the run's largest angle the
+    tool may come back (it reverses at the trace's end) but not turn forward again by more than
+    tol from where it came back to (a second run). ``where(i)`` names sample i (a line number)."""
     if angle.size < 2:
         return
-    sign = 1.0 if angle[-1] >= angle[0] else -1.0
+    dev = angle - angle[0]
+    k = int(np.argmax(np.abs(dev)))
+    sign = 1.0 if dev[k] >= 0 else -1.0
+    at = where or (lambda i: f"sample {i}")
     d = sign * np.diff(angle)
     if d.min() < -tol:
         i = int(np.argmin(d))
-        raise InputError(src, fld, f"angle steps back by {-d[i]:.3g} deg at sample {i + 1} against the run's "
-                                   f"direction; expected a cumulative tightening angle")
+        raise InputError(src, fld, f"angle steps back by {-d[i]:.3g} deg at {at(i + 1)} against the run's direction "
+                                   f"(from {angle[i]:.5g} to {angle[i + 1]:.5g} deg): expected one cumulative "
+                                   f"tightening angle (a second run in the file, or a thousands separator?)")
+    tail = sign * angle[k:]
+    rebound = tail - np.minimum.accumulate(tail)
+    if rebound.max() > tol:
+        i = k + int(np.argmax(rebound > tol))
+        raise InputError(src, fld, f"angle turns forward again by more than {tol:g} deg at {at(i)}, after the run's "
+                                   f"largest angle ({angle[k]:.5g} deg) and a step back: expected one cumulative "
+                                   f"tightening angle (a reversal only at the trace's end; a second run in the file?)")
 
 
 # ------------------------------------------------------------------------- delimited text
 # Column names and units a controller export may use. Units are read from the header
 # (``angle_deg``, ``Angle [deg]``, ``Torque (Nm)``, ``time(ms)``); anything else is refused.
-_ANGLE_UNITS = {"deg": 1.0, "°": 1.0, "degree": 1.0, "degrees": 1.0, "grad": 1.0, "rad": 180.0 / np.pi}
+_ANGLE_UNITS = {"deg": 1.0, "°": 1.0, "degree": 1.0, "degrees": 1.0, "rad": 180.0 / np.pi}
 _TORQUE_UNITS = {"nm": 1.0, "n·m": 1.0, "n.m": 1.0, "n*m": 1.0, "ncm": 0.01, "mnm": 0.001}
 _TIME_UNITS = {"s": 1.0, "sec": 1.0, "ms": 1e-3}
+# units refused with a reason of their own: 'grad' is gradians (400 a turn) in English and
+# degrees (Grad) in German -- which one an export means cannot be read from the file
+_AMBIGUOUS_UNITS = {"grad": "'grad' is ambiguous: gradians (400 a turn) in English, degrees in German; "
+                            "name the unit deg (or convert gradians to deg)"}
 _STEP_NAMES = ("step", "stage", "phase", "step nr", "step_nr")
 _HEADER = re.compile(r"^\s*(?P<name>[A-Za-z][A-Za-z ._]*?)\s*(?:[\[(](?P<u1>[^\])]*)[\])]|_(?P<u2>[A-Za-z°·.*]+))?\s*$")
+# Words next to 'angle' / 'torque' / 'time' in a column name. A measured column is the bare
+# quantity or the quantity with one of MEASURED_WORDS ('Torque', 'Torque actual', 'Actual torque',
+# 'Total angle'); a column with one of SETPOINT_WORDS is a program value or a limit
+# ('Target torque', 'Torque max', 'Angle threshold', 'Torque reference', 'Torque red.' -- the
+# redundant transducer), never read as the curve.
+MEASURED_WORDS = {"actual", "act", "measured", "meas", "value", "val", "ist", "total", "cumulative", "cum",
+                  "tightening", "current"}
+SETPOINT_WORDS = {"target", "setpoint", "set", "nominal", "nom", "reference", "ref", "threshold", "thr", "min",
+                  "minimum", "max", "maximum", "limit", "lim", "low", "high", "upper", "lower", "red", "redundant",
+                  "redundancy", "final", "peak", "start", "end", "mean", "avg", "average", "tolerance", "tol",
+                  "window", "command", "cmd", "demand", "desired", "offset", "soll", "speed", "rate", "gradient",
+                  "delta", "snug", "seating", "trigger", "shutoff", "prevailing"}
 
 
 def _column(cell: str):
     """(quantity, unit) of a header cell: ('angle', 'deg'), ('torque', 'nm'), ('time', 'ms'),
     ('step', ''), or (None, None) for a column we do not read."""
+    q, unit, _ = _column_role(cell)
+    return q, unit
+
+
+def _column_role(cell: str):
+    """(quantity, unit, role) of a header cell; role is 'measured' (the bare quantity or with a
+    MEASURED_WORDS qualifier), 'setpoint' (a SETPOINT_WORDS qualifier) or 'other'."""
     m = _HEADER.match(cell.replace("\ufeff", ""))
     if not m:
-        return None, None
+        return None, None, None
     name = m.group("name").strip().lower()
     unit = (m.group("u1") or m.group("u2") or "").strip().lower().replace(" ", "")
     if name in _STEP_NAMES:
-        return "step", ""
+        return "step", "", "measured"
+    words = [w for w in re.split(r"[ ._]+", name) if w]
     for q in ("angle", "torque", "time"):
-        if name == q or name.startswith(q + " ") or name.endswith(" " + q):
-            return q, unit
-    return None, None
+        if words and q in (words[0], words[-1]):
+            rest = set(words) - {q}
+            if rest & SETPOINT_WORDS:
+                return q, unit, "setpoint"
+            return q, unit, "measured" if rest <= MEASURED_WORDS else "other"
+    return None, None, None
+
+
+def _pick_columns(cells: list[str], src: str) -> dict:
+    """{quantity: header index} of the measured angle, torque (and time, step) columns. A
+    quantity named by one column is read from it unless that column is a setpoint, limit or
+    reference; with two or more candidates exactly one must be the measured one, else refused
+    (one line naming them): a wrong column read silently is a false verdict."""
+    cand: dict[str, list[tuple[int, str]]] = {}
+    for j, cell in enumerate(cells):
+        q, _, role = _column_role(cell)
+        if q is not None:
+            cand.setdefault(q, []).append((j, role))
+    out = {}
+    for q, cs in cand.items():
+        if q == "step":
+            out[q] = cs[0][0]
+            continue
+        measured = [j for j, r in cs if r == "measured"]
+        usable = [j for j, r in cs if r != "setpoint"]
+        if len(measured) == 1:
+            out[q] = measured[0]
+        elif not measured and len(usable) == 1 and len(cs) == 1:
+            out[q] = usable[0]
+        elif q == "time" and not measured:
+            continue        # a time column is optional: none clearly measured, none read
+        else:
+            names = ", ".join(repr(cells[j]) for j, _ in cs)
+            if len(measured) > 1:
+                why = f"{len(measured)} columns look like the measured {q} ({names})"
+            elif len(cs) == 1:
+                why = f"the only {q} column {names} is a setpoint, limit or reference, not the measured {q}"
+            else:
+                why = f"{len(cs)} columns could be the {q} ({names}) and none is clearly the measured one"
+            raise InputError(src, "header", f"{why}: name the measured column '{q.capitalize()}' "
+                                            f"(or '{q.capitalize()} actual') with its unit")
+    return out
 
 
 def _decode(path: Path) -> str:
-    """Text of an export: UTF-8 (with or without BOM), else Windows-1252 (Atlas Copco ToolsTalk)."""
+    """Text of an export: UTF-8 (with or without BOM), UTF-16 with its BOM, else Windows-1252
+    (Atlas Copco ToolsTalk); UTF-16 without a BOM and binary files are refused."""
     try:
         raw = path.read_bytes()
     except OSError as e:
         raise InputError(str(path), "file", f"cannot read: {e}") from None
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):       # UTF-16 with its byte-order mark (Excel "Unicode text")
+        try:
+            return _nonempty(raw.decode("utf-16"), path)
+        except UnicodeDecodeError:
+            raise InputError(str(path), "encoding", "starts with a UTF-16 byte-order mark but is not UTF-16 "
+                                                    "text: save it as UTF-8") from None
+    if b"\x00" in raw[:4096]:
+        utf16 = raw[:4096].count(b"\x00") * 4 >= min(len(raw), 4096)
+        raise InputError(str(path), "encoding", "UTF-16 text without a byte-order mark: save it as UTF-8"
+                         if utf16 else "binary data (NUL bytes), not a text export")
     for enc in ("utf-8-sig", "cp1252"):
         try:
             text = raw.decode(enc)
@@ -92,6 +185,10 @@ def _decode(path: Path) -> str:
             continue
     else:  # pragma: no cover - cp1252 decodes almost anything
         raise InputError(str(path), "file", "neither UTF-8 nor Windows-1252 text")
+    return _nonempty(text, path)
+
+
+def _nonempty(text: str, path: Path) -> str:
     if not text.strip():
         raise InputError(str(path), "file", "empty file")
     return text
@@ -121,8 +218,15 @@ def _find_header(lines: list[str], src: str):
 
 def _unit_factor(src, cell, quantity, unit):
     table = {"angle": _ANGLE_UNITS, "torque": _TORQUE_UNITS, "time": _TIME_UNITS}[quantity]
+    want = {"angle": "deg", "torque": "Nm", "time": "s or ms"}[quantity]
+    if unit in _AMBIGUOUS_UNITS:
+        raise InputError(src, "header", f"{cell!r}: {_AMBIGUOUS_UNITS[unit]}")
+    if not unit:
+        ex = {"angle": "deg", "torque": "Nm", "time": "s"}[quantity]
+        raise InputError(src, "header", f"no unit in {cell!r}: name the {quantity} column with its unit, e.g. "
+                                        f"{quantity}_{ex} or '{quantity.capitalize()} [{ex}]' "
+                                        "(the plain CSV is angle_deg,torque_Nm)")
     if unit not in table:
-        want = {"angle": "deg", "torque": "Nm", "time": "s or ms"}[quantity]
         raise InputError(src, "header", f"wrong units {cell!r}: expected {quantity} in {want}")
     return table[unit]
 
@@ -136,12 +240,11 @@ def read_delimited_curve(path, label: str | None = None) -> Curve:
     lines = _decode(path).splitlines()
     h, delim, cells = _find_header(lines, src)
     cols = {}
-    for j, cell in enumerate(cells):
-        q, unit = _column(cell)
-        if q is None or q in cols:
-            continue
-        cols[q] = (j, 1.0 if q == "step" else _unit_factor(src, cell, q, unit), cell)
+    for q, j in _pick_columns(cells, src).items():
+        cell = cells[j]
+        cols[q] = (j, 1.0 if q == "step" else _unit_factor(src, cell, q, _column(cell)[1]), cell)
     comma_decimal = delim != ","
+    marks = {}          # with ';' / tab: the first line with a decimal comma, the first with a point
     data = {q: [] for q in cols}
     lineno = []
     for n, ln in enumerate(lines[h + 1:], start=h + 2):
@@ -153,7 +256,20 @@ def read_delimited_curve(path, label: str | None = None) -> Curve:
         for q, (j, _, cell) in cols.items():
             if j >= len(parts):
                 raise InputError(src, f"line {n}", f"fewer columns than the header (no {cell!r})")
-            v = parts[j].replace(",", ".") if comma_decimal else parts[j]
+            v = parts[j]
+            if comma_decimal:
+                if "," in v and "." in v:
+                    raise InputError(src, f"line {n}", f"{cell!r} = {v!r} has a thousands separator: export "
+                                                       "numbers without one")
+                for mk in ",.":
+                    if mk in v:
+                        marks.setdefault(mk, (n, cell, v))
+                if len(marks) == 2:
+                    (n1, c1, v1), (n2, c2, v2) = sorted(marks.values())
+                    raise InputError(src, f"line {n2}", f"{c2!r} = {v2!r} but {c1!r} = {v1!r} on line {n1}: "
+                                                        "decimal commas and points mixed (a thousands separator?); "
+                                                        "export numbers with one decimal mark and no separator")
+                v = v.replace(",", ".")
             try:
                 data[q].append(float(v))
             except ValueError:
@@ -177,11 +293,19 @@ def read_delimited_curve(path, label: str | None = None) -> Curve:
             k = int(np.argmax(d < 0)) + 1
             raise InputError(src, f"line {lineno[k]}", f"time stamp {data['time'][k]:g} goes backwards")
     angle, torque = arr["angle"], arr["torque"]
-    if tm is None:  # cumulative angle expected; a trace with time may reverse at its end
-        _check_angle(angle, src, cols["angle"][2], ANGLE_BACKSTEP_TOL_DEG)
+    # one cumulative angle, with or without time: a reversal only at the trace's end
+    _check_angle(angle, src, cols["angle"][2], ANGLE_BACKSTEP_TOL_DEG, where=lambda i: f"line {lineno[i]}")
     st = arr.get("step")
+    meta = {"format": "csv", "delimiter": delim}
+    if st is not None:
+        if np.any(st != np.round(st)) or st.min() < 0:
+            k = int(np.argmax((st != np.round(st)) | (st < 0)))
+            raise InputError(src, f"line {lineno[k]}", f"{cols['step'][2]!r} = {data['step'][k]:g}: a step number "
+                                                       "is a whole number from 0 (or from 1)")
+        if st.min() > 0:        # no step 0: numbered from 1, or a run that skipped its first step
+            meta["first_step"] = int(st.min())  # (a rehit): cannot be told, so kept and said in the verdict
     return Curve(angle, torque, tm, None if st is None else st.astype(np.int64), label=label, source=src,
-                 meta={"format": "csv", "delimiter": delim})
+                 meta=meta)
 
 
 def read_csv_curve(path, label: str | None = None) -> Curve:
@@ -260,6 +384,10 @@ def cs351_curve(doc: dict, src: str = "cs351") -> Curve:
     label = _CS351_LABELS.get(str(res).strip().upper()) if res is not None else None
     meta = {"format": "cs351", "prg name": doc.get("prg name"), "cycle": doc.get("cycle"),
             "id code": doc.get("id code")}
+    if res is not None:
+        meta["result"] = res
+        if label is None:
+            meta["result_unknown"] = True
     return Curve(angle, torque, tm, np.concatenate(S), tuple(names), label, src, meta)
 
 
@@ -288,40 +416,7 @@ def read_curve(path, label: str | None = None) -> Curve:
     return read_delimited_curve(path, label)
 
 
-def collect_curve_files(inputs) -> list[tuple[Path, str | None]]:
-    """Expand files and folders into (file, folder_label). A file inside a sub-folder of a given
-    folder takes that sub-folder's name as its label (``ok/``, ``cross_thread/``...); files lying
-    directly in a given folder, and files given by name, carry no folder label (the file's own
-    label, e.g. CS351 ``result``, is used)."""
-    out = []
-    for item in inputs:
-        p = Path(item)
-        if p.is_dir():
-            for f in sorted(p.rglob("*")):
-                if f.is_file() and f.suffix.lower() in CURVE_SUFFIXES and f.name != "SOURCE.md":
-                    rel = f.relative_to(p)
-                    lab = rel.parts[0].lower() if len(rel.parts) > 1 else None
-                    out.append((f, lab))
-        elif p.is_file():
-            out.append((p, None))
-        else:
-            raise InputError(str(p), "input", "no such file or folder")
-    if not out:
-        raise InputError(", ".join(map(str, inputs)) or "-", "input", "no curve files found")
-    return out
-
-
-def load_curves(inputs, need_label: bool = False) -> list[Curve]:
-    curves = []
-    for f, lab in collect_curve_files(inputs):
-        c = read_curve(f, lab)
-        if lab is not None:
-            c.label = lab
-        if need_label and not c.label:
-            raise InputError(str(f), "label", "no label: put the file in a sub-folder named after its class "
-                                              "(ok/, cross_thread/, ...) or use a format that carries one")
-        curves.append(c)
-    return curves
+from .labels import collect_curve_files, load_curves, walk_curve_files  # noqa: E402,F401  (moved; kept here)
 
 
 def write_csv_curve(path, curve: Curve) -> None:

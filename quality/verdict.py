@@ -127,6 +127,9 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
         shape_ok = near.label == ts.ok_label and rival is None
     if not same:
         label, reason, failed = UNKNOWN, f"stopped after {nph} phases, no template did", "phases"
+        if curve.meta.get("first_step") and oc.step is not None:
+            reason += (f" (its step column starts at {curve.meta['first_step']}, not 0: steps are counted from 0, "
+                       "so an export that numbers them from 1 reads as one phase more; subtract 1)")
     elif inside and shape_ok:
         label, reason = ts.ok_label, (f"nearest template {near.label!r} at {dt[k]:.3g}"
                                       + (f", nearest taught run good ({e_ok:.3g})" if runs else "") +
