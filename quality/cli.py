@@ -5,23 +5,71 @@ conformal acceptance at alpha 0.01 with the taught shut-off windows in the test;
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
+import os
 import sys
 
 from models.errors import InputError
+from models.outputs import guard_output
 
 from .conformal import DEFAULT_ALPHA, n_tests
 from .edges import side_exact
 from .expected_rejects import sentence
-from .readers import load_curves
+from .labels import label_kind, load_curves
 from .templates import TemplateSet, calibrate_acceptance, fit_templates
 from .verdict import classify_curve, evaluate, teaching_label
 
 
 def _out_flag(p, required: bool, what: str) -> None:
     p.add_argument("-o", "--out", "--output", dest="output", required=required, metavar="FILE",
-                   help=f"Write {what} to FILE (-o, --out and --output are the same flag).")
+                   help=f"Write {what} to FILE (-o, --out and --output are the same flag); never over one of "
+                        "the command's inputs, and over an existing file only with --force.")
+    p.add_argument("--force", action="store_true",
+                   help="If the output exists, move it aside to OUTPUT.1 (or the next free OUTPUT.N) and write anew.")
+
+
+def _quiet_pipe(fn):
+    """A verb whose stdout is closed early (``quality fit ... | head -1``) ends quietly."""
+    @functools.wraps(fn)
+    def run(args):
+        try:
+            rc = fn(args)
+            sys.stdout.flush()
+            return rc
+        except BrokenPipeError:
+            try:
+                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            except OSError:
+                pass
+            return 0
+    return run
+
+
+def _check_output(path, inputs, force: bool) -> None:
+    """Fail before the work: the output is one of the inputs, or exists without --force (the
+    file is moved aside only when the new one is written, by ``guard_output``)."""
+    for src in inputs:
+        if os.path.exists(path) and os.path.exists(src) and os.path.samefile(path, src):
+            raise InputError(path, "--output", "is an input of this command: write the output to another file")
+    if os.path.isdir(path):
+        raise InputError(path, "--output", "is a directory: name a file")
+    if os.path.lexists(path) and not force:
+        raise InputError(path, "--output", "exists: name another file, or give --force to move it aside")
+
+
+def _input_files(*groups) -> list[str]:
+    """Every path the command reads: the names given and the curve files inside given folders."""
+    from .labels import walk_curve_files
+
+    out = []
+    for g in groups:
+        for item in g or ():
+            out.append(str(item))
+            if os.path.isdir(item):
+                out.extend(str(f) for f, _ in walk_curve_files([item], notes=[]))
+    return out
 
 
 def _alpha(text: str) -> float:
@@ -59,7 +107,7 @@ def register(subparsers) -> None:
     p.add_argument("--calibrate", nargs="+", metavar="GOOD", default=None,
                    help="Calibrate the accept region on these further good runs (files or folders, not used for "
                         "the template shapes) instead of leave-one-out on the teaching runs.")
-    p.set_defaults(func=_fit)
+    p.set_defaults(func=_quiet_pipe(_fit))
 
     for name, fn, hlp in (("classify", _classify, "Label each curve and say why (nearest template, distance, p-value, "
                                                   "which window failed)."),
@@ -75,7 +123,7 @@ def register(subparsers) -> None:
                        help="Keep the taught shut-off windows in the test (the default; kept for old scripts).")
         p.add_argument("--no-guard", dest="guard", action="store_false",
                        help="Judge the curve shape alone, without the taught shut-off windows (not recommended).")
-        p.set_defaults(func=fn)
+        p.set_defaults(func=_quiet_pipe(fn))
 
     p = sub.add_parser("plot", help="Plot curves in Nm and degrees with step names, taught windows and verdicts.",
                        description="Plot curves in Nm and degrees with step names, the taught window, the target "
@@ -84,31 +132,37 @@ def register(subparsers) -> None:
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="Curve files or folders of curve files.")
     _out_flag(p, True, "the figure (PNG)")
     p.add_argument("--alpha", type=_alpha, default=None, help="Override the significance stored in the templates file.")
-    p.set_defaults(func=_plot)
+    p.set_defaults(func=_quiet_pipe(_plot))
 
 
 # Labels that name a failed run (an export's own verdict such as CS351 'NOK', or a failure class
-# folder): `fit --good` never teaches those as good. Other folder names (a station, a date) are kept.
+# folder): `fit --good` never teaches those as good. Kept for old callers; the rule that reads
+# folder names (spellings such as cross-thread, NIO, failures) is quality.labels.
 FAILURE_LABELS = {"nok", "not_ok", "notok", "bad", "fail", "failed", "reject", "rejected", "cross_thread",
-                  "free_spin", "rehit", "stripped"}
+                  "free_spin", "rehit", "stripped", "nio", "failure", "failures", "rejects", "ng"}
 
 
 def _fit(args) -> int:
-    curves = load_curves(args.inputs, need_label=not args.good)
+    inputs = _input_files(args.inputs, getattr(args, "calibrate", None))
+    _check_output(args.output, inputs, getattr(args, "force", False))
+    curves = load_curves(args.inputs, need_label=not args.good, good=args.good)
     if args.good:
-        # a run its own export (or folder) calls a failure is never taught as good: skipped, said
-        bad = [c for c in curves if c.label and c.label.lower() in FAILURE_LABELS]
+        # a run its own export (or any of its folders) calls a failure is never taught as good: skipped, said
+        bad = [c for c in curves if label_kind(c.label) == "failure" or c.meta.get("skip_reason")]
         if bad:
-            print(f"note: --good skips {len(bad)} run(s) labelled as failures by their export or folder "
-                  f"(e.g. {bad[0].source}: {bad[0].label!r})", file=sys.stderr)
-            curves = [c for c in curves if not any(c is b for b in bad)]
+            b = bad[0]
+            why = b.meta.get("skip_reason") or f"labelled {b.label!r}"
+            print(f"note: --good skips {len(bad)} run(s) labelled as failures by their export or folder, or "
+                  f"with an unknown export result (e.g. {b.source}: {why})", file=sys.stderr)
+            curves = [c for c in curves if not any(c is x for x in bad)]
             if not curves:
                 raise InputError(str(args.inputs[0]), "label", "every run is labelled as a failure; --good needs good runs")
         for c in curves:
             c.label = "ok"
     ts = fit_templates(curves, degree=args.degree, shape=args.shape, max_per_class=args.max_per_class, alpha=args.alpha)
     if getattr(args, "calibrate", None):
-        calibrate_acceptance(ts, load_curves(args.calibrate), args.alpha, failures=curves)
+        calibrate_acceptance(ts, load_curves(args.calibrate, good=True), args.alpha, failures=curves)
+    guard_output(args.output, inputs, getattr(args, "force", False), "--output")
     ts.save(args.output)
     n = ts.acceptance["n"]
     print(f"{len(ts.templates)} templates for labels {ts.labels} from {len(curves)} curves -> {args.output}"
@@ -124,9 +178,9 @@ def _fit(args) -> int:
     return 0
 
 
-def _rows(args):
+def _rows(args, need_label: bool = False):
     ts = TemplateSet.load(args.templates)
-    curves = load_curves(args.inputs)
+    curves = load_curves(args.inputs, need_label=need_label, known_labels=ts.labels)
     guard = getattr(args, "guard", True)
     return ts, curves, [classify_curve(c, ts, guard=guard, alpha=args.alpha) for c in curves]
 
@@ -145,23 +199,36 @@ def _classify(args) -> int:
     return 0
 
 
+def _rate(x) -> str:
+    return "n/a" if x is None else f"{x:.4f}"
+
+
 def _evaluate(args) -> int:
-    ts, curves, verdicts = _rows(args)
+    ts, curves, verdicts = _rows(args, need_label=True)
     missing = [c.source for c in curves if not c.label]
-    if missing:
+    if missing:   # load_curves(need_label=True) refuses these already; kept as a last line
         raise InputError(missing[0], "label", "evaluate needs labelled curves (sub-folder name or file label)")
     truth = [c.label for c in curves]
     r = evaluate(truth, [v.label for v in verdicts], ts.ok_label, ts.labels)
     tb = evaluate(truth, [teaching_label(c, ts) for c in curves], ts.ok_label, ts.labels)
+    # a rate over no runs is no rate: false accepts need failures among the truth, false rejects good runs
+    n_bad = sum(t != ts.ok_label for t in truth)
+    r["n_not_ok"], r["n_ok"] = n_bad, len(truth) - n_bad
+    for d in (r, tb):
+        if n_bad == 0:
+            d["false_accept_rate"] = None
+        if n_bad == len(truth):
+            d["false_reject_rate"] = None
     r["teaching_baseline"] = {k: tb[k] for k in ("accuracy", "macro_f1", "false_accept_rate")}
     if args.json:
         json.dump(r, sys.stdout, indent=1)
         print()
     else:
         print(f"n={r['n']}  accuracy={r['accuracy']:.4f}  macro_f1={r['macro_f1']:.4f}  "
-              f"false_accept_rate={r['false_accept_rate']:.4f}  false_reject_rate={r['false_reject_rate']:.4f}")
+              f"false_accept_rate={_rate(r['false_accept_rate'])}  false_reject_rate={_rate(r['false_reject_rate'])}"
+              + (f"  (no failures among the {r['n']} runs: no false-accept rate)" if n_bad == 0 else ""))
         print(f"teaching baseline: accuracy={tb['accuracy']:.4f}  macro_f1={tb['macro_f1']:.4f}  "
-              f"false_accept_rate={tb['false_accept_rate']:.4f}")
+              f"false_accept_rate={_rate(tb['false_accept_rate'])}")
         preds = sorted({p for row in r["confusion"].values() for p in row})
         print("true \\ pred".ljust(14) + "".join(p.rjust(12) for p in preds))
         for t, row in r["confusion"].items():
@@ -172,8 +239,11 @@ def _evaluate(args) -> int:
 def _plot(args) -> int:
     from .plots import write_curves_png
 
+    inputs = _input_files([args.templates], args.inputs)
+    _check_output(args.output, inputs, getattr(args, "force", False))
     ts, curves, verdicts = _rows(args)
-    write_curves_png(args.output, curves, verdicts, ts)
+    guard_output(args.output, inputs, getattr(args, "force", False), "--output")
+    write_curves_png(args.output, curves, verdicts, ts, alpha=args.alpha)
     print(f"plot -> {args.output}")
     return 0
 

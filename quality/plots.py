@@ -34,13 +34,25 @@ def _p_of(v):
     return getattr(v, "p_value", None)
 
 
+def _judged_windows(verdicts):
+    """(shut-off torque window, angle window) the verdicts were judged against (their own record:
+    the alpha and the edges of that call), or None when no verdict carries them."""
+    for v in verdicts or ():
+        ex = v if isinstance(v, dict) else getattr(v, "extra", None) or {}
+        tw, aw = ex.get("taught_peak_window_Nm"), ex.get("taught_angle_window_deg")
+        if tw is not None and aw is not None:
+            return tuple(tw), tuple(aw)
+    return None
+
+
 def plot_curves(ax, curves, verdicts=None, ts=None, labels=None, target_Nm: float | None = None,
-                title: str | None = None) -> None:
+                title: str | None = None, alpha: float | None = None) -> None:
     """Curves (along their own direction) in degrees and Nm, coloured by verdict (green ok,
     orange unknown, red a failure class), each labelled with its file name (or ``labels``);
     controller steps (or detected phases) marked and named; the taught window of the
-    templates (shut-off torque x angle to shut-off) as a box; the target as a line
-    (``target_Nm``, else the taught median shut-off torque)."""
+    templates (shut-off torque x angle to shut-off) as a box -- the window the verdicts were
+    judged against (at their alpha), else the one at ``alpha`` (default the file's); the target as
+    a line (``target_Nm``, else the taught median shut-off torque)."""
     verdicts = list(verdicts) if verdicts is not None else [None] * len(curves)
     named = set()
     for i, (c, v) in enumerate(zip(curves, verdicts)):
@@ -65,18 +77,22 @@ def plot_curves(ax, curves, verdicts=None, ts=None, labels=None, target_Nm: floa
     if ts is not None and ts.acceptance:
         from .conformal import radius
         acc = ts.acceptance
+        a_sig = float(acc["alpha"] if alpha is None else alpha)
         cols = acc["component_scores"]
         from .conformal import tail_weights
-        r = [radius([x for x in col if x is not None], acc["alpha"] / len(cols), w)[0]
+        r = [radius([x for x in col if x is not None], a_sig / len(cols), w)[0]
              for col, w in zip(cols, tail_weights(acc.get("margin", 0.0), len(cols)))]
         from .conformal import feature_window
         tw = feature_window(acc, 0, r[1]) if len(r) > 1 else None
         aw = feature_window(acc, 1, r[2]) if len(r) > 2 else None
         from .edges import edges_for
-        E = edges_for(acc, acc["alpha"], r, len(cols))      # per-side edges, as the verdict judges
+        E = edges_for(acc, a_sig, r, len(cols))      # per-side edges, as the verdict judges
         if E is not None and len(E) > 2:
             tw = (feature_window(acc, 0, E[1][0])[0], feature_window(acc, 0, E[1][1])[1])
             aw = (feature_window(acc, 1, E[2][0])[0], feature_window(acc, 1, E[2][1])[1])
+        judged = _judged_windows(verdicts)
+        if judged is not None:
+            tw, aw = judged
         if tw and aw and all(np.isfinite(tw)) and all(np.isfinite(aw)):
             from matplotlib.patches import Rectangle
             thr = acc.get("angle_threshold_Nm")
@@ -102,20 +118,22 @@ def plot_curves(ax, curves, verdicts=None, ts=None, labels=None, target_Nm: floa
     ax.legend(fontsize=6, loc="upper left")
 
 
-def write_curves_png(path, curves, verdicts, ts, target_Nm: float | None = None) -> None:
-    """The ``quality plot`` figure: curves with windows (left), p-value per curve (right)."""
+def write_curves_png(path, curves, verdicts, ts, target_Nm: float | None = None, alpha: float | None = None) -> None:
+    """The ``quality plot`` figure: curves with windows (left), p-value per curve (right);
+    ``alpha``: the significance the verdicts were judged at (default the templates file's)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(13, 4.8), gridspec_kw={"width_ratios": [2.2, 1]})
-    plot_curves(ax, curves, verdicts, ts, target_Nm=target_Nm, title=f"{ts.screw_type}: curves, taught window, verdicts")
+    plot_curves(ax, curves, verdicts, ts, target_Nm=target_Nm, title=f"{ts.screw_type}: curves, taught window, verdicts",
+                alpha=alpha)
     names = [Path(c.source).name if c.source else str(i) for i, c in enumerate(curves)]
     ps = [(_p_of(v) if _p_of(v) is not None else np.nan) for v in verdicts]
     cols = [VERDICT_COLOURS.get(_label_of(v), "tab:red") for v in verdicts]
     y = np.arange(len(curves))
     bx.barh(y, ps, color=cols)
-    alpha = (ts.acceptance or {}).get("alpha")
+    alpha = alpha if alpha is not None else (ts.acceptance or {}).get("alpha")
     if alpha:
         bx.axvline(alpha, color="k", lw=0.8, ls="--", label=f"alpha {alpha:g}")
         bx.legend(fontsize=7)

@@ -116,7 +116,7 @@ def test_cli_defaults_one_class_csv_and_flags(tmp_path, capsys):
         write_csv_curve(bad / f"{cls}.csv", _plain(_vdi(cls, 1, 21)[0]))
     tj = tmp_path / "t.json"
     for flag in ("-o", "--out", "--output"):
-        assert main(["quality", "fit", str(good), "--good", flag, str(tj)]) == 0
+        assert main(["quality", "fit", str(good), "--good", flag, str(tj), "--force"]) == 0
     capsys.readouterr()
     assert main(["quality", "classify", str(tj), str(bad), "--json"]) == 0  # no flag needed to be safe
     rows = json.loads(capsys.readouterr().out)
@@ -132,8 +132,8 @@ def test_cli_defaults_one_class_csv_and_flags(tmp_path, capsys):
         main(["quality", "classify", str(tj), str(bad), "--alpha", "2"])
     assert e.value.code == 2
     capsys.readouterr()
-    assert main(["quality", "fit", str(good), "-o", str(tj)]) == 2  # plain CSV carries no label
-    assert "screwcell: error:" in capsys.readouterr().err
+    assert main(["quality", "fit", str(good), "-o", str(tj), "--force"]) == 2  # plain CSV carries no label
+    assert "no label" in capsys.readouterr().err
 
 
 def test_every_quality_flag_has_a_sentence_of_help():
@@ -188,8 +188,8 @@ def test_fit_calibrate_on_separate_good_runs(tmp_path, capsys):
         rows += json.loads(capsys.readouterr().out)
     assert all(r["label"] != "ok" for r in rows)
     (cal / "bad.json").write_text("{}")
-    assert main(["quality", "fit", str(good), "--good", "--calibrate", str(cal), "-o", str(tj)]) == 2
-    assert "screwcell: error:" in capsys.readouterr().err
+    assert main(["quality", "fit", str(good), "--good", "--calibrate", str(cal), "-o", str(tj), "--force"]) == 2
+    assert "bad.json" in capsys.readouterr().err
 
 
 def test_taught_failure_bounds_the_gap_beyond_the_good_runs():

@@ -187,5 +187,5 @@ def test_fit_good_skips_runs_their_export_calls_failures(tmp_path, capsys):
     only = tmp_path / "only"
     (only / "free_spin").mkdir(parents=True)
     write_csv_curve(only / "free_spin" / "f0.csv", Curve(fs.angle_deg, fs.torque_Nm))
-    assert main(["quality", "fit", str(only), "--good", "-o", str(out)]) == 2
-    assert "screwcell: error:" in capsys.readouterr().err
+    assert main(["quality", "fit", str(only), "--good", "-o", str(out), "--force"]) == 2
+    assert "every run is labelled as a failure" in capsys.readouterr().err
