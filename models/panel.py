@@ -128,18 +128,23 @@ def validate_panel(panel: Panel, source: str) -> Panel:
                 f"{panel.width_mm} x {panel.height_mm} mm plate",
             )
     if len(panel.holes) > 1:
+        # the overlapping pair with the deepest overlap, found among the pairs closer than the
+        # two largest countersinks (a KD-tree: memory linear in the holes, not n x n)
+        from scipy.spatial import cKDTree
+
         xy = panel.xy()
         rad = np.array([0.5 * h.countersink_mm for h in panel.holes])
-        d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
-        gap = d - rad[:, None] - rad[None, :]
-        np.fill_diagonal(gap, np.inf)
-        i, j = np.unravel_index(np.argmin(gap), gap.shape)
-        if gap[i, j] < 0:
-            a, b = sorted((i, j))
-            raise InputError(
-                source, f"holes[{b}] ({panel.holes[b].id})",
-                f"countersink overlaps hole {panel.holes[a].id!r} (centres {d[i, j]:.2f} mm apart)",
-            )
+        pairs = cKDTree(xy).query_pairs(2.0 * float(rad.max()), output_type="ndarray")
+        if len(pairs):
+            d = np.hypot(*(xy[pairs[:, 0]] - xy[pairs[:, 1]]).T)
+            gap = d - rad[pairs[:, 0]] - rad[pairs[:, 1]]
+            k = int(np.lexsort((pairs[:, 1], pairs[:, 0], gap))[0])     # deepest, then lowest indices
+            if gap[k] < 0:
+                a, b = sorted(int(v) for v in pairs[k])
+                raise InputError(
+                    source, f"holes[{b}] ({panel.holes[b].id})",
+                    f"countersink overlaps hole {panel.holes[a].id!r} (centres {d[k]:.2f} mm apart)",
+                )
     return panel
 
 
@@ -234,6 +239,9 @@ def read_text_utf8(path) -> str:
                                                        "save the file as UTF-8") from None
 
 
+CSV_COLUMNS = ("id", "x_mm", "y_mm", "size", "countersink_mm")
+
+
 def load_holes_csv(path) -> tuple[Hole, ...]:
     """Read ``id,x_mm,y_mm,size[,countersink_mm]`` rows."""
     path = Path(path)
@@ -257,13 +265,23 @@ def _holes_from_csv(f, src) -> tuple[Hole, ...]:
     missing = [c for c in ("id", "x_mm", "y_mm", "size") if c not in header]
     if missing:
         raise InputError(src, "header", f"missing column(s) {', '.join(missing)}; need id,x_mm,y_mm,size")
+    for c in header:
+        if header.count(c) > 1:
+            raise InputError(src, "header", f"column {c!r} appears twice")
+        if c not in CSV_COLUMNS:
+            raise InputError(src, "header", f"unknown column {c!r} (known: {', '.join(CSV_COLUMNS)})")
     holes = []
     for n, row in enumerate(reader, start=2):
+        if None in row:           # DictReader keeps the fields beyond the header under None
+            raise InputError(src, f"line {n}", f"more fields than the header's {len(header)}")
         row = {k.strip(): (v.strip() if isinstance(v, str) else v) for k, v in row.items() if k is not None}
         if None in row.values() and any(row.values()):
             raise InputError(src, f"line {n}", "too few fields")
         if not any(row.values()):
             continue
+        if str(row.get("id") or "").startswith("#"):
+            raise InputError(src, f"line {n}", "a row starting with '#': delete the row (CSV has no comments), "
+                                               "or name the hole without '#'")
         raw = {k: row[k] for k in ("id", "x_mm", "y_mm", "size")}
         if row.get("countersink_mm"):
             raw["countersink_mm"] = row["countersink_mm"]

@@ -2,6 +2,7 @@
 with ezdxf in tmp_path) or a panel file that an earlier version read silently wrong, checked
 against what the drawing says by hand (its coordinates, its callouts, the ISO sizes)."""
 import ezdxf
+import numpy as np
 import pytest
 
 from cell.cli import main
@@ -239,3 +240,40 @@ def test_messages_name_the_layer_the_contour_the_units_and_the_round_plate(tmp_p
     msp.add_circle((20, 0), 1.25)
     with pytest.raises(InputError, match="circle outline\\) is not supported"):
         import_panel(_save(doc, tmp_path, "round.dxf"))
+
+
+@pytest.mark.parametrize("rows, field, why", [
+    ("id,x_mm,y_mm,size\nC1,30,20,M3\n#C2,90,20,M3\n", "line 3", "starting with '#'"),      # was screwed as hole '#C2'
+    ("id,x_mm,y_mm,size,countersnk_mm\nC1,30,20,M3,6.3\n", "header", "unknown column 'countersnk_mm'"),  # was ignored
+    ("id,x_mm,y_mm,size\nC1,30,20,M3,extra,more\n", "line 2", "more fields"),                 # were dropped
+    ("id,x_mm,y_mm,size,x_mm\nC1,30,20,M3,150\n", "header", "appears twice"),                 # the last one won
+])
+def test_hole_csv_rows_and_columns(tmp_path, rows, field, why):
+    from models.panel import panel_from_csv
+
+    f = tmp_path / "holes.csv"
+    f.write_text(rows)
+    with pytest.raises(InputError, match=why) as e:
+        panel_from_csv(f, 200, 100, 5)
+    assert e.value.field == field
+
+
+def test_overlap_check_finds_the_deepest_pair_on_a_large_panel():
+    # the KD-tree check against the plain pairwise minimum on a random panel (independent: numpy n x n)
+    from models.panel import Hole, Panel, validate_panel
+
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(10, 390, (400, 2))
+    holes = tuple(Hole(f"H{i}", float(x), float(y), "M2", 4.4) for i, (x, y) in enumerate(xy))
+    rad = np.array([0.5 * h.countersink_mm for h in holes])
+    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    gap = d - rad[:, None] - rad[None, :]
+    np.fill_diagonal(gap, np.inf)
+    i, j = np.unravel_index(np.argmin(gap), gap.shape)
+    assert gap[i, j] < 0                       # this draw has overlaps
+    with pytest.raises(InputError) as e:
+        validate_panel(Panel("r", 400, 400, 5, holes), "r")
+    assert e.value.field == f"holes[{max(i, j)}] (H{max(i, j)})"
+    assert f"'H{min(i, j)}'" in str(e.value)
+    far = tuple(Hole(f"G{k}", 10.0 + 12 * (k % 30), 10.0 + 12 * (k // 30), "M2", 4.4) for k in range(900))
+    assert validate_panel(Panel("g", 400, 400, 5, far), "g").holes == far
