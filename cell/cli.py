@@ -52,7 +52,9 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        sys.stdout.flush()          # a closed pipe shows here, not as an error at exit
+        return rc
     except InputError as e:
         print(f"screwcell: error: {e}", file=sys.stderr)
         return 2

@@ -5,10 +5,8 @@ becomes an InputError naming the file and the field, which ``cell/cli.py`` print
 """
 from __future__ import annotations
 
-import functools
 import json
 import math
-import os
 import sys
 
 import numpy as np
@@ -50,25 +48,6 @@ def _add_result_flags(p) -> None:
     p.add_argument("--force", action="store_true", help=FORCE_HELP)
 
 
-def _quiet_broken_pipe(func):
-    """A verb whose stdout is closed early (``| head``) ends quietly with status 141 (as a C tool
-    killed by SIGPIPE), not with a BrokenPipeError traceback."""
-    @functools.wraps(func)
-    def run(args):
-        try:
-            rc = func(args)
-            sys.stdout.flush()
-            return rc
-        except BrokenPipeError:
-            try:
-                devnull = os.open(os.devnull, os.O_WRONLY)
-                os.dup2(devnull, sys.stdout.fileno())
-            except (OSError, ValueError):
-                pass
-            return 141
-    return run
-
-
 def _warn(message: str) -> None:
     print(f"screwcell: warning: {' '.join(str(message).split())}", file=sys.stderr)
 
@@ -91,7 +70,7 @@ def register(subparsers) -> None:
     nine.add_argument("--outlier-threshold-mm", type=float, default=None,
                       help="Residual above which a point is an outlier, in mm, finite and > 0 (default: robust, "
                            "at least 0.02 mm).")
-    nine.set_defaults(func=_quiet_broken_pipe(_nine_point))
+    nine.set_defaults(func=_nine_point)
 
     three = cal_sub.add_parser("three-point", help="Fit the workpiece frame {F} in {B} from an x_mm,y_mm,z_mm CSV.",
                                description="Fit the workpiece frame {F} in {B} (Eqs. 1-4) from probe points in a "
@@ -110,7 +89,7 @@ def register(subparsers) -> None:
     three.add_argument("--face-normal", nargs=3, type=float, default=(0.0, 0.0, 1.0), metavar=("X", "Y", "Z"),
                        help="The direction in {B} the working face looks to (default 0 0 1, up); a frame whose Z "
                             "points away from it is refused as flipped. 0 0 0 skips the check.")
-    three.set_defaults(func=_quiet_broken_pipe(_three_point))
+    three.set_defaults(func=_three_point)
 
     det = subparsers.add_parser("detect", help="Find threaded holes in an image (paper section 2.3).",
                                 description="Find threaded holes (bore and countersink) in an image. The scale "
@@ -129,7 +108,7 @@ def register(subparsers) -> None:
                      help="Also write the JSON result to this file (never over the image; an existing file only "
                           "with --force).")
     det.add_argument("--force", action="store_true", help=FORCE_HELP)
-    det.set_defaults(func=_quiet_broken_pipe(_detect))
+    det.set_defaults(func=_detect)
 
 
 def _emit(args, payload, inputs=()) -> bool:

@@ -5,7 +5,6 @@ conformal acceptance at alpha 0.01 with the taught shut-off windows in the test;
 """
 from __future__ import annotations
 
-import functools
 import json
 import math
 import os
@@ -28,23 +27,6 @@ def _out_flag(p, required: bool, what: str) -> None:
                         "the command's inputs, and over an existing file only with --force.")
     p.add_argument("--force", action="store_true",
                    help="If the output exists, move it aside to OUTPUT.1 (or the next free OUTPUT.N) and write anew.")
-
-
-def _quiet_pipe(fn):
-    """A verb whose stdout is closed early (``quality fit ... | head -1``) ends quietly."""
-    @functools.wraps(fn)
-    def run(args):
-        try:
-            rc = fn(args)
-            sys.stdout.flush()
-            return rc
-        except BrokenPipeError:
-            try:
-                os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-            except OSError:
-                pass
-            return 0
-    return run
 
 
 def _check_output(path, inputs, force: bool) -> None:
@@ -107,7 +89,7 @@ def register(subparsers) -> None:
     p.add_argument("--calibrate", nargs="+", metavar="GOOD", default=None,
                    help="Calibrate the accept region on these further good runs (files or folders, not used for "
                         "the template shapes) instead of leave-one-out on the teaching runs.")
-    p.set_defaults(func=_quiet_pipe(_fit))
+    p.set_defaults(func=_fit)
 
     for name, fn, hlp in (("classify", _classify, "Label each curve and say why (nearest template, distance, p-value, "
                                                   "which window failed)."),
@@ -123,7 +105,7 @@ def register(subparsers) -> None:
                        help="Keep the taught shut-off windows in the test (the default; kept for old scripts).")
         p.add_argument("--no-guard", dest="guard", action="store_false",
                        help="Judge the curve shape alone, without the taught shut-off windows (not recommended).")
-        p.set_defaults(func=_quiet_pipe(fn))
+        p.set_defaults(func=fn)
 
     p = sub.add_parser("plot", help="Plot curves in Nm and degrees with step names, taught windows and verdicts.",
                        description="Plot curves in Nm and degrees with step names, the taught window, the target "
@@ -132,7 +114,7 @@ def register(subparsers) -> None:
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="Curve files or folders of curve files.")
     _out_flag(p, True, "the figure (PNG)")
     p.add_argument("--alpha", type=_alpha, default=None, help="Override the significance stored in the templates file.")
-    p.set_defaults(func=_quiet_pipe(_plot))
+    p.set_defaults(func=_plot)
 
 
 # Labels that name a failed run (an export's own verdict such as CS351 'NOK', or a failure class

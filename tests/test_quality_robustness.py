@@ -216,4 +216,4 @@ def test_closed_stdout_ends_quietly(tmp_path):
     code = ("import sys, os; from cell.cli import main; r, w = os.pipe(); os.close(r); os.dup2(w, 1); "
             f"sys.exit(main(['quality', 'fit', {str(tmp_path / 'g')!r}, '--good', '-o', {str(tmp_path / 't.json')!r}]))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert "Traceback" not in p.stderr and p.returncode == 0
+    assert "Traceback" not in p.stderr and p.returncode == 141      # 128 + SIGPIPE, as Unix tools end
