@@ -63,6 +63,26 @@ def guard_output(path, inputs=(), force=False, flag="--output"):
     return path
 
 
+def precheck_output(path, inputs=(), force=False, flag="--output"):
+    """What ``guard_output`` would refuse, said before a long computation instead of after it,
+    and a folder that does not exist; moves nothing (the old file is moved aside only when the
+    new one is written)."""
+    path = os.fspath(path)
+    for src in inputs:
+        if os.path.exists(path) and _same_file(path, src):
+            raise InputError(path, flag, "is an input of this command: write the output to another file")
+    if os.path.isdir(path):
+        raise InputError(path, flag, "is a directory: name a file")
+    if os.path.lexists(path) and not force:
+        raise InputError(path, flag, "exists: name another file, or give --force to move it aside")
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise InputError(path, flag, f"the folder {d} does not exist")
+    if not os.access(d, os.W_OK):
+        raise InputError(path, flag, f"cannot write into {d}")
+    return path
+
+
 def atomic_output(path, write, suffix=".tmp", flag="--output", inputs=None, force=False):
     """Create ``path`` through ``write(tmp_path)``; errors name the file and the flag. With
     ``inputs`` (the command's input paths) the output is first checked by ``guard_output``:

@@ -47,6 +47,9 @@ def add_plan_arguments(p) -> None:
     p.add_argument("--json", action="store_true", help="Print the plan as JSON on stdout instead of text.")
     p.add_argument(*OUTPUT_FLAGS, dest="output", default=None, metavar="FILE",
                    help="Write the plan JSON to this file (mode 0644 under the umask).")
+    p.add_argument("--force", action="store_true",
+                   help="If an output (-o, --csv, --plot) exists, move it aside to FILE.1, FILE.2, ... and write anew "
+                        "(an input is never replaced).")
     p.add_argument("--csv", default=None, metavar="FILE",
                    help="Write the per-hole robot table (order, hole, size, x/y in {F}, photo, camera and driver "
                         "joint values in degrees) as CSV.")
@@ -132,10 +135,10 @@ def _scenario(arg, panel):
     return Feeder(kind, pos), CycleTimes(**{**times.__dict__, **kw})
 
 
-def _write_json(path, payload):
+def _write_json(path, payload, inputs=None, force=False):
     from models.outputs import write_text
 
-    write_text(path, json.dumps(payload, indent=1) + "\n")
+    write_text(path, json.dumps(payload, indent=1) + "\n", inputs=inputs, force=force)
 
 
 def _finite(x):
@@ -184,6 +187,18 @@ def run_plan(args, context: PlanContext | None = None) -> int:
     plot_path = None
     if args.plot is not None:
         plot_path = args.plot or f"{Path(args.panel).stem}_plan.png"
+    from models.outputs import precheck_output
+
+    inputs = [args.panel] + ([args.scenario] if args.scenario and Path(args.scenario).is_file() else [])
+    force = bool(getattr(args, "force", False))
+    outs = [("--output", args.output), ("--csv", getattr(args, "csv", None)), ("--plot", plot_path)]
+    named = [p for _, p in outs if p]
+    if len({str(Path(p).resolve()) for p in named}) < len(named):
+        raise InputError(None, "--output", "two outputs name the same file")
+    for flag, path in outs:         # said now, not after the plan's seconds of work
+        if path:
+            precheck_output(path, inputs, force, flag)
+    args._out_guard = {"inputs": inputs, "force": force}
 
     if args.order_only:
         try:
@@ -258,11 +273,11 @@ def run_plan(args, context: PlanContext | None = None) -> int:
                   title=f"{panel.name}: {len(plan.photos)} photos, {plan.cycle_time_s:.1f} s "
                         f"(row-by-row grid {plan.baseline_cycle_time_s:.1f} s)",
                   feeders=feeder.positions_mm if feeder.kind == "presenter" else None,
-                  risky=payload["fig1_risk_photos"])
+                  risky=payload["fig1_risk_photos"], **args._out_guard)
     if args.output:
-        _write_json(args.output, payload)
+        _write_json(args.output, payload, **args._out_guard)
     if getattr(args, "csv", None):
-        write_csv(args.csv, table)
+        write_csv(args.csv, table, **args._out_guard)
     if args.json:
         print(json.dumps(payload))
         return 0
@@ -316,9 +331,10 @@ def _order_only(args, panel, plot_path) -> int:
     if plot_path:
         from .plot import plot_plan
 
-        plot_plan(panel, plot_path, sequence=ids + ids[:1], title=f"{panel.name}: order only ({args.cost})")
+        plot_plan(panel, plot_path, sequence=ids + ids[:1], title=f"{panel.name}: order only ({args.cost})",
+                  **args._out_guard)
     if args.output:
-        _write_json(args.output, payload)
+        _write_json(args.output, payload, **args._out_guard)
     if args.json:
         print(json.dumps(payload))
     else:

@@ -8,7 +8,7 @@ from models.outputs import atomic_output
 
 
 def plot_plan(panel, path, photos=(), photo_order=(), sequence=(), fov_mm=None, title=None,
-              feeders=None, risky=(), flag="--plot"):
+              feeders=None, risky=(), flag="--plot", inputs=None, force=False):
     """Draw the plate outline, holes (countersink, labelled with their id), photo footprints
     with their order number (photos flagged as paper Fig. 1 risks hatched), presenter feeders
     (``{size: (x, y)}`` in {F} mm) and the screw route; write the PNG atomically to ``path``."""
@@ -82,6 +82,7 @@ def plot_plan(panel, path, photos=(), photo_order=(), sequence=(), fov_mm=None, 
     ax.set_title(title or panel.name)
     fig.tight_layout()
     try:
-        return atomic_output(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"), suffix=".png", flag=flag)
+        return atomic_output(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"), suffix=".png", flag=flag,
+                             inputs=inputs, force=force)
     finally:
         plt.close(fig)

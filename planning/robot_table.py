@@ -93,7 +93,7 @@ CSV_COLUMNS = (["order", "hole_id", "size", "x_F_mm", "y_F_mm", "photo"]
                + [f"camera_q{i}_deg" for i in range(1, 7)] + [f"driver_q{i}_deg" for i in range(1, 7)])
 
 
-def write_csv(path, rows):
+def write_csv(path, rows, inputs=None, force=False):
     import csv
     import io
 
@@ -105,4 +105,4 @@ def write_csv(path, rows):
     for r in rows:
         w.writerow([r["order"], r["hole_id"], r["size"], r["x_F_mm"], r["y_F_mm"], r["photo"]]
                    + r["camera_q_deg"] + r["driver_q_deg"])
-    write_text(path, buf.getvalue(), flag="--csv")
+    write_text(path, buf.getvalue(), flag="--csv", inputs=inputs, force=force)

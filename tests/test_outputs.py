@@ -46,3 +46,23 @@ def test_new_output_and_legacy_callers(tmp_path):
 def test_directory_refused(tmp_path):
     with pytest.raises(InputError, match="directory"):
         guard_output(tmp_path, inputs=[])
+
+
+def test_plan_outputs_are_guarded_before_planning(tmp_path, capsys):
+    from pathlib import Path
+
+    from cell.cli import main
+
+    panel = tmp_path / "plate.yaml"
+    panel.write_text(Path(__file__).resolve().parents[1].joinpath("models/panels/paper_plate.yaml").read_text())
+    before = panel.read_text()
+    assert main(["plan", str(panel), "--order-only", "-o", str(panel), "--force"]) == 2     # never over the input
+    assert "is an input" in capsys.readouterr().err and panel.read_text() == before
+    out = tmp_path / "plan.json"
+    out.write_text("an earlier plan")
+    assert main(["plan", str(panel), "--order-only", "-o", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err and out.read_text() == "an earlier plan"
+    assert main(["plan", str(panel), "--order-only", "-o", str(tmp_path / "no" / "such" / "plan.json")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["plan", str(panel), "--order-only", "-o", str(out), "--force"]) == 0
+    assert (tmp_path / "plan.json.1").read_text() == "an earlier plan" and out.read_text().startswith("{")
