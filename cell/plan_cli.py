@@ -84,9 +84,16 @@ def context_from_scenario(spec: str, panel, text: str | None = None, max_holes: 
     from .cycle_inputs import cell_timing, fixed_phases, predict, scale_to_arm, view_counts
     from .diagram import controller_config
 
+    from planning.ik import IkError
+
     X = nominal_plate_pose(sc)
     cfg = controller_config(sc)
-    fixed = fixed_phases(sc, cfg, panel, X)        # framing and calibration: in the plan's cycle too
+    try:
+        fixed = fixed_phases(sc, cfg, panel, X)    # framing and calibration: in the plan's cycle too
+    except IkError as e:
+        raise InputError(spec, "plate.nominal_xyz_m", f"reach: the cell's own stops (home, framing, calibration) "
+                                                      f"are out of the arm's reach with the plate here: "
+                                                      f"{str(e).splitlines()[0][:160]}") from None
     cycle = scale_to_arm(cell_timing(cfg, panel, fixed[0]), sc)
     view_counts(cycle, cfg, panel, [])
     return sc, PlanContext(label=f"scenario {spec}", X_WF=X, fov_mm=fov, margin_mm=sc.fov_margin_mm, feeder=feeder,

@@ -118,7 +118,22 @@ def check_scenario(s, source: str) -> None:
                 raise InputError(source, f"faults[{i}].index", f"{fault.kind} needs the frame/reading number (index >= 0)")
         elif fault.hole_id not in ids:
             raise InputError(source, f"faults[{i}].hole_id", f"no hole {fault.hole_id!r} on the panel")
-    panel_path(s)
+    _plate_above_table(s, source, panel_path(s))
+
+
+def _plate_above_table(s, source, path) -> None:
+    """The plate's working face ({F}, ``plate.nominal_xyz_m``) stands on its fixture, which stands
+    on the table (z = 0): a face lower than thickness + fixture puts them into the table, and the
+    plan's driver stops would drive the bit into it (a pose written in mm, or for another plate)."""
+    from models.panel import load_panel
+    from models.robot import FIXTURE_HEIGHT
+
+    z = float(s.plate.nominal_xyz_m[2])
+    low = load_panel(path).thickness_mm * 1e-3 + FIXTURE_HEIGHT
+    if z < low - 1e-3:
+        raise InputError(source, "plate.nominal_xyz_m", f"the working face at z = {z:.4f} m puts the plate and its "
+                                                         f"{FIXTURE_HEIGHT * 1e3:.0f} mm fixture into the table (z = 0): "
+                                                         f"it must be at least {low:.4f} m (plate thickness + fixture)")
 
 
 def check_camera(c, source: str) -> None:

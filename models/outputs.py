@@ -33,6 +33,17 @@ def _same_file(a: str, b) -> bool:
         return os.path.abspath(a) == os.path.abspath(os.fspath(b))
 
 
+def _special(path: str) -> bool:
+    """An existing target that is not a regular file or a folder (a pipe, a character device)."""
+    import stat
+
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
+
+
 def moved_aside(path: str) -> str:
     """``path`` renamed to the first free ``path.1``, ``path.2``, ... (the run folders' rule);
     returns the new name."""
@@ -48,6 +59,8 @@ def guard_output(path, inputs=(), force=False, flag="--output"):
     curve, a measured table: --force or not), and an existing file only with ``force``, which
     moves it aside (``path.1``, ...) instead of overwriting it. Errors name the file and the flag."""
     path = os.fspath(path)
+    if _special(path):
+        return path
     for src in inputs:
         if os.path.exists(path) and _same_file(path, src):
             raise InputError(path, flag, "is an input of this command: write the output to another file")
@@ -68,6 +81,10 @@ def precheck_output(path, inputs=(), force=False, flag="--output"):
     and a folder that does not exist; moves nothing (the old file is moved aside only when the
     new one is written)."""
     path = os.fspath(path)
+    if not path:
+        raise InputError(path, flag, "an empty file name")
+    if _special(path):
+        return path
     for src in inputs:
         if os.path.exists(path) and _same_file(path, src):
             raise InputError(path, flag, "is an input of this command: write the output to another file")
@@ -88,6 +105,14 @@ def atomic_output(path, write, suffix=".tmp", flag="--output", inputs=None, forc
     ``inputs`` (the command's input paths) the output is first checked by ``guard_output``:
     never over an input, over an existing file only with ``force`` (moved aside)."""
     path = os.fspath(path)
+    if not path:
+        raise InputError(path, flag, "an empty file name")
+    if _special(path):           # a FIFO, /dev/stdout, /dev/null: written through, never replaced by a file
+        try:
+            write(path)
+        except OSError as e:
+            raise InputError(path, flag, f"cannot write: {e.strerror}") from None
+        return path
     if inputs is not None:
         guard_output(path, inputs, force, flag)
     d = os.path.dirname(os.path.abspath(path))
@@ -113,5 +138,9 @@ def write_text(path, text: str, flag="--output", inputs=None, force=False):
         with open(tmp, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
-            os.fsync(f.fileno())
+            try:
+                os.fsync(f.fileno())
+            except OSError:
+                if not _special(tmp):      # a pipe or a device cannot be synced; a file must be
+                    raise
     return atomic_output(path, w, flag=flag, inputs=inputs, force=force)

@@ -195,6 +195,11 @@ def run_plan(args, context: PlanContext | None = None) -> int:
     named = [p for _, p in outs if p]
     if len({str(Path(p).resolve()) for p in named}) < len(named):
         raise InputError(None, "--output", "two outputs name the same file")
+    for flag, path in outs[:2]:
+        if path is not None and not str(path).strip():
+            raise InputError(None, flag, "an empty file name")
+    if args.order_only and getattr(args, "csv", None):
+        raise InputError(None, "--csv", "the robot table needs the plan's joint values: drop --order-only")
     for flag, path in outs:         # said now, not after the plan's seconds of work
         if path:
             precheck_output(path, inputs, force, flag)

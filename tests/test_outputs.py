@@ -66,3 +66,33 @@ def test_plan_outputs_are_guarded_before_planning(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert main(["plan", str(panel), "--order-only", "-o", str(out), "--force"]) == 0
     assert (tmp_path / "plan.json.1").read_text() == "an earlier plan" and out.read_text().startswith("{")
+
+
+def test_a_pipe_or_device_is_written_through_not_replaced(tmp_path):
+    import stat
+    import threading
+
+    fifo = tmp_path / "plan.json"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(open(fifo).read()))
+    reader.start()
+    write_text(fifo, "through the pipe", inputs=[], force=False)
+    reader.join(10)
+    assert got == ["through the pipe"] and stat.S_ISFIFO(os.stat(fifo).st_mode)   # still a pipe
+    write_text("/dev/null", "x", inputs=[])
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    with pytest.raises(InputError, match="empty file name"):
+        write_text("", "x", inputs=[])
+
+
+def test_plan_flags_that_would_write_nothing(tmp_path, capsys):
+    from pathlib import Path
+
+    from cell.cli import main
+
+    panel = str(Path(__file__).resolve().parents[1] / "models/panels/paper_plate.yaml")
+    assert main(["plan", panel, "--order-only", "-o", ""]) == 2                       # was ignored, rc 0
+    assert "empty file name" in capsys.readouterr().err
+    assert main(["plan", panel, "--order-only", "--csv", str(tmp_path / "t.csv")]) == 2   # wrote no CSV, rc 0
+    assert "drop --order-only" in capsys.readouterr().err

@@ -172,3 +172,19 @@ def test_sweep_levels_no_cell_has(tmp_path, capsys, argv, flag):
     assert main(["sweep", *argv, "--out", str(tmp_path / "s")]) == 2
     assert capsys.readouterr().err.startswith(f"screwcell: error: {flag}")
     assert not (tmp_path / "s").exists()
+
+
+def test_a_plate_below_the_table_top():
+    # the face's z below thickness + fixture: the plan's driver stops put the bit into the table
+    with pytest.raises(InputError, match="into the table") as e:
+        load_scenario("fast", text="plate: {nominal_xyz_m: [-0.62, 0.16, -0.05]}")
+    assert e.value.field == "plate.nominal_xyz_m"
+    assert load_scenario("fast", text="plate: {nominal_xyz_m: [-0.55, 0.25, 0.028]}").plate.nominal_xyz_m[2] == 0.028
+
+
+def test_plan_with_the_cell_out_of_reach_is_one_line(tmp_path, capsys):
+    far = tmp_path / "far_cell.yaml"
+    far.write_text("base: fast\nplate: {nominal_xyz_m: [-0.95, 0.16, 0.028]}\n")
+    assert main(["plan", str(ROOT / "models/panels/paper_plate.yaml"), "--scenario", str(far)]) == 2
+    err = capsys.readouterr().err
+    assert "plate.nominal_xyz_m: reach:" in err and "Traceback" not in err
