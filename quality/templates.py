@@ -24,6 +24,7 @@ from .curve import Curve
 from .edges import FAILURE_EDGES
 from .json_strict import first_non_finite, read_strict_json
 from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
+from .template_check import validate_templates
 from .polyfit import MAX_DEGREE, _fit, _fit_free, _fit_monotone, _vander, choose_degree  # noqa: F401
 
 FORMAT = "screwcell.quality.templates/1"
@@ -121,6 +122,9 @@ class TemplateSet:
     # the teaching runs themselves, normalised (label, points per phase): a curve nearer to a taught
     # failure run than to every taught good run is not ok (``verdict.NEAREST = "runs"``)
     exemplars: list | None = None
+    # how far the taught good runs fall after their peak (``teaching_notes.release_record``);
+    # None (files written before it): no release test
+    release: dict | None = None
 
     @property
     def labels(self) -> list[str]:
@@ -132,7 +136,8 @@ class TemplateSet:
                 "templates": [t.to_json() for t in self.templates], "teaching": self.teaching, "meta": self.meta,
                 "window_guard": self.window_guard, "acceptance": self.acceptance,
                 "exemplars": None if self.exemplars is None else
-                [{"label": lab, "phases": [p.round(6).tolist() for p in P]} for lab, P in self.exemplars]}
+                [{"label": lab, "phases": [p.round(6).tolist() for p in P]} for lab, P in self.exemplars],
+                **({} if self.release is None else {"release": self.release})}
 
     @staticmethod
     def from_json(d: dict, source: str = "templates") -> "TemplateSet":
@@ -141,15 +146,7 @@ class TemplateSet:
         bad = first_non_finite(d)
         if bad is not None:
             raise InputError(source, bad, "not a finite number (NaN or infinite): the templates file is damaged")
-        comb = (d.get("acceptance") or {}).get("combine", "bonferroni") if isinstance(d.get("acceptance"), dict) else None
-        if comb is not None and comb not in COMBINES:
-            raise InputError(source, "acceptance.combine", f"{comb!r} is not one of {', '.join(COMBINES)}")
-        if isinstance(d.get("acceptance"), dict):
-            sides, fe = d["acceptance"].get("sides", "pooled"), d["acceptance"].get("failure_edges")
-            if sides not in ("pooled", "mondrian"):
-                raise InputError(source, "acceptance.sides", f"{sides!r} is not one of pooled, mondrian")
-            if fe not in (None, False) and fe not in FAILURE_EDGES:
-                raise InputError(source, "acceptance.failure_edges", f"{fe!r} is not one of {', '.join(FAILURE_EDGES)}")
+        validate_templates(d, source)
         try:
             return TemplateSet(Normaliser.from_json(d["normaliser"]), [Template.from_json(t) for t in d["templates"]],
                                str(d.get("screw_type", "default")), str(d.get("ok_label", "ok")),
@@ -157,7 +154,7 @@ class TemplateSet:
                                bool(d.get("window_guard", False)), d.get("acceptance"),
                                None if d.get("exemplars") is None else
                                [(str(e["label"]), [np.asarray(p, dtype=float).reshape(-1, 2) for p in e["phases"]])
-                                for e in d["exemplars"]])
+                                for e in d["exemplars"]], d.get("release"))
         except (KeyError, TypeError, ValueError) as e:
             raise InputError(source, "templates", f"malformed templates file ({e})") from None
 
@@ -238,6 +235,7 @@ def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", m
     alone are enough): every curve is taken along its own direction; the ok class gets a
     leave-one-out conformal acceptance (``quality.conformal``) at significance ``alpha``."""
     from .teaching import fit_teaching
+    from .teaching_notes import release_record
 
     if not curves:
         raise InputError("fit", "input", "no reference curves")
@@ -296,6 +294,7 @@ def fit_templates(curves: list[Curve], degree="auto", shape: str = "monotone", m
     ts.window_guard = any(not t.shape_separable for t in templates)
     ts.exemplars = [(c.label, X[i]) for i, c in enumerate(curves)]
     ts.teaching = fit_teaching([c for c in curves if c.label == ok_label], norm)
+    ts.release = release_record([c for c in curves if c.label == ok_label])
     ts.acceptance = _ok_acceptance(curves, X, templates, members, ok_label, degree, shape, points_per_phase,
                                    alpha, use_peak)
     ts.meta = {"n_train": len(curves), "labels": {lab: sum(c.label == lab for c in curves) for lab in labels},
