@@ -110,8 +110,6 @@ def _normaliser(c: _Check, n) -> None:
     if mode not in NORMALISER_MODES:
         c.fail("normaliser.mode", f"{mode!r} is not one of {', '.join(NORMALISER_MODES)}")
     c.number(n.get("global_angle_scale_deg", 1.0), "normaliser.global_angle_scale_deg", 0.0, low_open=True)
-    if mode == "global" or not n["phase_angle_scale_deg"]:
-        pass                    # the global scale is the one used: checked above
     c.integer(n.get("points_per_phase", 64), "normaliser.points_per_phase", 2)
     c.boolean(n.get("trim_release", True), "normaliser.trim_release")
 
