@@ -75,6 +75,35 @@ def _check_angle(angle: np.ndarray, src: str, fld: str, tol: float, where=None) 
 # ------------------------------------------------------------------------- delimited text
 # Column names and units a controller export may use. Units are read from the header
 # (``angle_deg``, ``Angle [deg]``, ``Torque (Nm)``, ``time(ms)``); anything else is refused.
+def repeated_samples(tm, angle, torque, error) -> np.ndarray:
+    """Which samples to keep, one rule for every reader with a time column: a sample that repeats
+    the one before exactly (same time, angle and torque: every CS351 run has one, in a late step)
+    is dropped (across a step boundary too: the shared boundary sample, kept in the earlier step as
+    the CS351 reader does); a repeated time stamp with another angle or torque is refused (``error(k)`` for
+    sample k), except for the trace's first two samples, which a CS351 controller stamps alike
+    (289 of the 1,000 development runs: the clock starts after them)."""
+    same_t = np.diff(tm) == 0
+    exact = same_t & (np.diff(angle) == 0) & (np.diff(torque) == 0)
+    other = same_t & ~exact
+    other[:1] = False
+    if other.any():
+        raise error(int(np.argmax(other)) + 1)
+    keep = np.ones(tm.size, dtype=bool)
+    keep[1:] = ~exact
+    return keep
+
+
+def _refuse_toolstalk2(lines: list[str], src: str) -> None:
+    """An Atlas Copco ToolsTalk 2 trace export (sections Task, TraceConversion with its conversion
+    factors, measurement points, Trace Points in raw counts) is not read: said as such, not as a
+    header without units."""
+    head = [ln.strip().strip('"').lower() for ln in lines[:200]]
+    if "traceconversion" in head or any("conversion factor" in ln for ln in head):
+        raise InputError(src, "layout", "an Atlas Copco ToolsTalk 2 trace layout (Task, TraceConversion, conversion "
+                                        "factor rows): this layout is not read; export the trace as a table with "
+                                        "angle and torque columns and their units (e.g. angle_deg,torque_Nm)")
+
+
 def _decode(path: Path) -> str:
     """Text of an export: UTF-8 (with or without BOM), UTF-16 with its BOM, else Windows-1252
     (Atlas Copco ToolsTalk); UTF-16 without a BOM and binary files are refused."""
@@ -116,6 +145,7 @@ def read_delimited_curve(path, label: str | None = None) -> Curve:
     path = Path(path)
     src = str(path)
     lines = _decode(path).splitlines()
+    _refuse_toolstalk2(lines, src)
     h, delim, cells = _find_header(lines, src)
     cols = {}
     for q, j in _pick_columns(cells, src).items():
@@ -162,11 +192,16 @@ def read_delimited_curve(path, label: str | None = None) -> Curve:
             raise InputError(src, f"line {lineno[k]}", f"non-finite {cols[q][2]!r}")
     tm = arr.get("time")
     if tm is not None and tm.size > 1:
+        keep = repeated_samples(tm, arr["angle"], arr["torque"],
+                                lambda k: InputError(src, f"line {lineno[k]}", f"duplicate time stamp {cols['time'][2]!r} = "
+                                                     f"{data['time'][k]:g} (also on line {lineno[k - 1]}) with another "
+                                                     "angle or torque"))
+        if not keep.all():
+            arr = {q: v[keep] for q, v in arr.items()}
+            data = {q: [x for x, kp in zip(v, keep) if kp] for q, v in data.items()}
+            lineno = [x for x, kp in zip(lineno, keep) if kp]
+            tm = arr["time"]
         d = np.diff(tm)
-        if (d == 0).any():
-            k = int(np.argmax(d == 0)) + 1
-            raise InputError(src, f"line {lineno[k]}", f"duplicate time stamp {cols['time'][2]!r} = {data['time'][k]:g} "
-                                                       f"(also on line {lineno[k - 1]})")
         if (d < 0).any():
             k = int(np.argmax(d < 0)) + 1
             raise InputError(src, f"line {lineno[k]}", f"time stamp {data['time'][k]:g} goes backwards")
@@ -255,6 +290,12 @@ def cs351_curve(doc: dict, src: str = "cs351") -> Curve:
     torque = np.concatenate(T)
     tm = np.concatenate(TM)
     tm = None if np.isnan(tm).any() else tm
+    step = np.concatenate(S)
+    if tm is not None and tm.size > 1:
+        keep = repeated_samples(tm, angle, torque,
+                                lambda k: InputError(src, "time values", f"duplicate time stamp {tm[k]:g} at sample {k} "
+                                                                         "(also the one before) with another angle or torque"))
+        angle, torque, tm, step = angle[keep], torque[keep], tm[keep], step[keep]
     _check_angle(angle, src, "angle values", ANGLE_BACKSTEP_TOL_DEG)
     if tm is not None and tm.size > 1 and np.diff(tm).min() < 0:
         raise InputError(src, "time values", "time decreases")
@@ -266,7 +307,7 @@ def cs351_curve(doc: dict, src: str = "cs351") -> Curve:
         meta["result"] = res
         if label is None:
             meta["result_unknown"] = True
-    return Curve(angle, torque, tm, np.concatenate(S), tuple(names), label, src, meta)
+    return Curve(angle, torque, tm, step, tuple(names), label, src, meta)
 
 
 def read_cs351_json(path, label: str | None = None) -> Curve:
