@@ -141,9 +141,11 @@ def _fit(args) -> int:
                 raise InputError(str(args.inputs[0]), "label", "every run is labelled as a failure; --good needs good runs")
         for c in curves:
             c.label = "ok"
+    curves = _teaching_notes(curves, str(args.inputs[0]))
     ts = fit_templates(curves, degree=args.degree, shape=args.shape, max_per_class=args.max_per_class, alpha=args.alpha)
     if getattr(args, "calibrate", None):
-        calibrate_acceptance(ts, load_curves(args.calibrate, good=True), args.alpha, failures=curves)
+        calibrate_acceptance(ts, _calibration_runs(load_curves(args.calibrate, good=True), curves), args.alpha,
+                             failures=curves)
     guard_output(args.output, inputs, getattr(args, "force", False), "--output")
     ts.save(args.output)
     n = ts.acceptance["n"]
@@ -158,6 +160,42 @@ def _fit(args) -> int:
               f"the limits are the largest taught deviations and their fitted tail")
     print(sentence(ts.acceptance))
     return 0
+
+
+def _teaching_notes(curves, source: str):
+    """Each distinct teaching curve once (exact copies said, too few distinct good runs refused),
+    and a note when the good runs' shut-off torques fall in two groups far apart
+    (``quality.teaching_notes``)."""
+    from .conformal import orient
+    from .teaching_notes import check_distinct_good, distinct_curves, torque_clusters
+
+    n_ok = sum(c.label == "ok" for c in curves)
+    curves, notes = distinct_curves(curves)
+    good = [c for c in curves if c.label == "ok"]
+    check_distinct_good(n_ok, len(good), source)
+    mix = torque_clusters([orient(c)[0] for c in good])
+    for note in notes + ([mix] if mix else []):
+        print(note, file=sys.stderr)
+    return curves
+
+
+def _calibration_runs(cal, teaching):
+    """The --calibrate runs, each distinct curve once and none that is also a teaching run (split
+    conformal needs runs the templates never saw)."""
+    from .teaching_notes import _key, distinct_curves
+
+    cal, notes = distinct_curves(cal, "calibration")
+    taught = {_key(c) for c in teaching}
+    same = [c for c in cal if _key(c) in taught]
+    if same:
+        notes.append(f"note: {len(same)} calibration run(s) are exact copies of teaching runs (e.g. {same[0].source}); "
+                     "left out of the calibration, which needs runs the templates never saw")
+        cal = [c for c in cal if _key(c) not in taught]
+    for note in notes:
+        print(note, file=sys.stderr)
+    if not cal:
+        raise InputError("--calibrate", "input", "every calibration run is a copy of a teaching run")
+    return cal
 
 
 def _rows(args, need_label: bool = False):

@@ -21,6 +21,7 @@ import numpy as np
 from . import conformal, edges
 from .curve import Curve
 from .teaching import guard_ok, teaching_ok
+from .teaching_notes import RELEASE_REASON, end_fraction, released
 from .templates import TemplateSet
 
 UNKNOWN = "unknown"
@@ -191,6 +192,8 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
     if not exact:
         reason += (f" [{acc['n']} good runs are too few for alpha {a:g}: limits from the largest taught deviations"
                    f" and their tail]")
+    if not released(oc, ts.release):
+        label, failed, reason = UNKNOWN, "release", _release_reason(oc, ts.release, label, reason)
     tok = teaching_ok(oc, ts.teaching) if ts.teaching else None
     shape_lim = radii[0] if placed is None else placed[0][1]
     extra = {"component_scores": dict(zip(names, map(float, comps))), "radii": [float(x) for x in radii],
@@ -205,6 +208,12 @@ def classify_curve(curve: Curve, ts: TemplateSet, guard: bool = True, alpha: flo
         extra["edges"] = [[float(x) for x in e] for e in placed]
     return Verdict(label, distances, near.label, float(dt[k]), tok, reason, extra, float(p), direction,
                    float(shape_lim * acc["scale_shape"]), failed)
+
+
+def _release_reason(curve: Curve, release: dict, label: str, reason: str) -> str:
+    return (f"{RELEASE_REASON}: its lowest torque after the peak is {100 * end_fraction(curve):.0f} % of the peak, "
+            f"every one of the {release['n']} taught good runs fell to {100 * release['largest_end_frac']:.0f} % "
+            f"or less (a truncated export?); without that test: {label}, {reason}")
 
 
 def classify_radius(curve: Curve, ts: TemplateSet, guard: bool = True) -> Verdict:
@@ -231,6 +240,8 @@ def classify_radius(curve: Curve, ts: TemplateSet, guard: bool = True) -> Verdic
         fails = [lab for lab in ts.labels if lab != ts.ok_label]
         label = fails[0] if len(fails) == 1 else UNKNOWN
         reason = "shut-off torque outside the guard window"
+    if not released(curve, ts.release):
+        label, reason = UNKNOWN, _release_reason(curve, ts.release, label, reason)
     return Verdict(label, distances, near.label, float(dt[k]), tok, reason, direction=direction)
 
 
