@@ -218,12 +218,13 @@ def test_live_view_binds_the_requested_loopback_port():
 
 
 def test_steps_import_only_the_base_and_nothing_reads_the_wall_clock():
-    """No circle can form: a step imports the base and never another step; and nothing the
+    """No circle can form: a step imports the base (and its data, config) and never another step; and nothing the
     simulation runs (program, steps, controller, scorer) imports a clock."""
     import ast
 
     root = Path(__file__).resolve().parents[1] / "cell"
-    steps = {p.stem for p in (root / "steps").glob("*.py")} - {"__init__", "base"}
+    # the base and its plain data (config: the controller's config and knowledge, re-exported by base)
+    steps = {p.stem for p in (root / "steps").glob("*.py")} - {"__init__", "base", "config"}
     for path in [root / "program.py", root / "controller.py", root / "scorer.py", root / "diagram.py"] + sorted((root / "steps").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom):
