@@ -271,6 +271,12 @@ def run_plan(args, context: PlanContext | None = None) -> int:
     prediction = ctx.predict(plan) if ctx.predict is not None else None
     if prediction is not None:
         payload["predicted_run"] = prediction.to_json()
+        gap = prediction.total_s - plan.cycle_time_s
+        if abs(gap) > 0.5:
+            # cycle_time_s is the model the hole order was optimised on; the whole-run prediction
+            # also counts what that model leaves out (the attitude probe's readings at each hole)
+            payload["cycle_time_note"] = (f"cycle_time_s is the planner's order model; the whole run is predicted at "
+                                          f"{prediction.total_s:.1f} s (predicted_run.total_s), {gap:+.1f} s")
     if plot_path:
         from .plot import plot_plan
 
@@ -305,6 +311,8 @@ def run_plan(args, context: PlanContext | None = None) -> int:
         print(f"predicted cycle time {plan.cycle_time_s:.1f} s vs baseline (grid, row by row) "
               f"{plan.baseline_cycle_time_s:.1f} s: {100 * plan.reduction:.1f} % less ({feeder.kind} feeding)")
     if prediction is not None:
+        if "cycle_time_note" in payload:
+            print(f"note: {payload['cycle_time_note']}")
         print_prediction(prediction)
     if plot_path:
         print(f"plot: {plot_path}")
