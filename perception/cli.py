@@ -37,6 +37,13 @@ CONFIRM_MIN_CONFIDENCE = 0.5
 # one is flagged (measured ratios on exact renders at the right scale: within 0.1 %, 3.5 % at a
 # 12 px blur; at a scale 1.5-2x off: up to 15 %).
 SIZE_RATIO_TOLERANCE = 0.05
+# ``calibrate nine-point``: the sign of det(A_lin), the 2x2 part of the fit, that a correctly
+# set-up station gives. Eq. 5 composes A_lin = R(alpha) . Shear(theta) . S(Sx, Sy) from positive
+# scales, so det = Sx Sy cos(theta) > 0; Table 1 of the paper (u = Row, v = Column) fits to
+# det = +3.04e-4 mm^2/px^2 (a22 > 0, see docs/perception.md) and the simulated station camera
+# to about +4.9e-3. A fit of the other sign is a mirror image of the plate: usually the row_px
+# and col_px columns swapped or one axis mirrored; servoing on it moves the wrong way.
+NOMINAL_DET_SIGN = +1.0
 
 
 def _add_result_flags(p) -> None:
@@ -162,10 +169,14 @@ def _nine_point(args) -> int:
     except InputError as e:
         raise _with_source(e, args.table, fields) from None
     _check_affine_scale(args.table, res)
+    warnings = list(res.warnings) + _mirror_warnings(res.matrix)
+    payload = res.to_json()
+    payload["warnings"] = warnings
+    payload["mirrored"] = bool(np.linalg.det(np.asarray(res.matrix)[:, :2]) * NOMINAL_DET_SIGN < 0)
     if args.json:                  # the text form prints them itself; the JSON has them too
-        for w in res.warnings:
+        for w in warnings:
             _warn(f"{args.table}: {w}")
-    if _emit(args, res.to_json(), inputs=[args.table]):
+    if _emit(args, payload, inputs=[args.table]):
         return 0
     d = res.decomposition
     used = len(data) - len(res.outliers)
@@ -193,9 +204,20 @@ def _nine_point(args) -> int:
               "from a good one, so every point is in the fit)")
     else:
         print("outliers: none")
-    for w in res.warnings:
+    for w in warnings:
         print(f"warning: {w}")
     return 0
+
+
+def _mirror_warnings(matrix) -> list[str]:
+    """A warning when the fit's 2x2 part has the other determinant sign than the station's
+    camera (``NOMINAL_DET_SIGN``): the pixel -> mm map is then a mirror image."""
+    det = float(np.linalg.det(np.asarray(matrix, dtype=float)[:, :2]))
+    if det * NOMINAL_DET_SIGN >= 0:
+        return []
+    return [f"the fit is a mirror image: the determinant of its 2x2 part is {det:.4g} mm^2/px^2, negative, "
+            "whereas the station camera (and the paper's Table 1) give a positive one; usually the row_px and "
+            "col_px columns are swapped or one axis is mirrored. Servoing on this matrix moves the wrong way"]
 
 
 def _three_point(args) -> int:
