@@ -341,6 +341,16 @@ def _detect(args) -> int:
     return 0
 
 
+def _below(value: float, threshold: float) -> str:
+    """``value`` with enough digits (2 to 8 decimals) that the number shown is below
+    ``threshold``: 0.4996 is not "0.50 below 0.5"."""
+    for nd in range(2, 9):
+        text = f"{value:.{nd}f}"
+        if float(text) < threshold:
+            return text
+    return repr(float(value))
+
+
 def _hole_row(h, mm_per_px) -> dict:
     """A hole's JSON: the detector's keys unchanged, plus ``unconfirmed`` (bool) with its
     reasons and, when a size is named, ``size_consistent`` (its countersink/bore ratio against
@@ -355,7 +365,7 @@ def _hole_row(h, mm_per_px) -> dict:
     if not h.complete:
         reasons.append("countersink cut by the frame")
     if not h.confidence >= CONFIRM_MIN_CONFIDENCE:
-        reasons.append(f"confidence {h.confidence:.2f} below {CONFIRM_MIN_CONFIDENCE}")
+        reasons.append(f"confidence {_below(h.confidence, CONFIRM_MIN_CONFIDENCE)} below {CONFIRM_MIN_CONFIDENCE}")
     d["size_consistent"] = None
     if h.size and has_rim and h.bore_px > 0:
         nominal = SCREW_SIZES[h.size].countersink_mm / SCREW_SIZES[h.size].bore_mm
