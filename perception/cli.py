@@ -37,6 +37,15 @@ CONFIRM_MIN_CONFIDENCE = 0.5
 # one is flagged (measured ratios on exact renders at the right scale: within 0.1 %, 3.5 % at a
 # 12 px blur; at a scale 1.5-2x off: up to 15 %).
 SIZE_RATIO_TOLERANCE = 0.05
+# ``detect`` with --mm-per-px: a hole whose measured bore is more than this far off its named
+# size's tap drill (``bore_mm``) is marked unconfirmed. Sizes are named from the nearest tap drill,
+# so a bore between two (2.7 mm: 6.9 % off M3.5's 2.9, 8 % off M3's 2.5) would otherwise pass as
+# the nearer one. Measured |bore / tap drill - 1| of correctly found complete holes at the right
+# scale: the bench frames (perception/synthetic.py, 6 conditions x 2 scales x seeds 101-102, 426
+# holes) at most 2.1 % (blur 2 px, 916x687), 99 % within 1.3 %; the fuzz frames with truth files
+# in /work/fuzz/perception/det and /work/fuzz/round2/det (501 holes) at most 3.5 % (12 px blur,
+# M2), all others within 1.2 %. 4 % keeps every one of them and flags bores 5 % or more off.
+BORE_TOLERANCE = 0.04
 # ``calibrate nine-point``: the sign of det(A_lin), the 2x2 part of the fit, that a correctly
 # set-up station gives. Eq. 5 composes A_lin = R(alpha) . Shear(theta) . S(Sx, Sy) from positive
 # scales, so det = Sx Sy cos(theta) > 0; Table 1 of the paper (u = Row, v = Column) fits to
@@ -317,6 +326,11 @@ def _detect(args) -> int:
                      f"have a countersink/bore ratio more than {SIZE_RATIO_TOLERANCE:.0%} off their named size's: "
                      "is --mm-per-px right? (sizes are named from the bore at the given scale; a non-standard "
                      "countersink also does this)")
+    off_bore = [r for r in rows if r.get("bore_consistent") is False]
+    if off_bore:
+        notes.append(f"{len(off_bore)} of {sum(r.get('bore_consistent') is not None for r in rows)} sized holes "
+                     f"have a bore more than {BORE_TOLERANCE:.0%} off their named size's tap drill: a bore between "
+                     "two sizes, a non-standard drill, or --mm-per-px wrong".replace("%", " %"))
     if not holes and s_arg is None and not too_small:
         notes.append(f"scale guessed ({s:.4g} mm/px, from the image width); give --mm-per-px: the scale decides "
                      "which bores are looked for")
@@ -366,6 +380,17 @@ def _hole_row(h, mm_per_px) -> dict:
         reasons.append("countersink cut by the frame")
     if not h.confidence >= CONFIRM_MIN_CONFIDENCE:
         reasons.append(f"confidence {_below(h.confidence, CONFIRM_MIN_CONFIDENCE)} below {CONFIRM_MIN_CONFIDENCE}")
+    d["bore_consistent"] = None
+    if h.size and mm_per_px and h.bore_px > 0:
+        bore_mm = h.bore_px * mm_per_px
+        tap = SCREW_SIZES[h.size].bore_mm
+        off = bore_mm / tap - 1.0
+        d["bore_mm"] = round(bore_mm, 4)
+        d["bore_off_tap_drill"] = round(off, 4)
+        d["bore_consistent"] = bool(abs(off) <= BORE_TOLERANCE)
+        if not d["bore_consistent"]:
+            reasons.append(f"bore {bore_mm:.3f} mm is {abs(off):.1%} off the {h.size} tap drill ({tap:g} mm; "
+                           f"tolerance {BORE_TOLERANCE:.0%})".replace("%", " %"))
     d["size_consistent"] = None
     if h.size and has_rim and h.bore_px > 0:
         nominal = SCREW_SIZES[h.size].countersink_mm / SCREW_SIZES[h.size].bore_mm
