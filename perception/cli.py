@@ -80,7 +80,8 @@ def register(subparsers) -> None:
                                           "left out of the fit; both fits' residuals are shown. Outliers are "
                                           "checked only with 6 or more points (fewer cannot tell a bad point "
                                           "from a good one); a scale outside 0.001-1 mm/px is refused as a unit "
-                                          "mistake (world columns in metres, or pixel and world columns swapped).")
+                                          "mistake (world columns in metres, or pixel and world columns swapped); a mirror-image "
+                                          "fit (negative determinant: row_px and col_px swapped?) is warned about.")
     nine.add_argument("table", metavar="TABLE.csv", help="The nine (or more) marker pixels and camera positions.")
     _add_result_flags(nine)
     nine.add_argument("--outlier-threshold-mm", type=float, default=None,
@@ -114,7 +115,8 @@ def register(subparsers) -> None:
                                             "--mm-per-px it is guessed from the image width (the station camera, "
                                             "64 mm across). 16-bit and float images are scaled by their data's "
                                             "bit depth (or 0..1 for float); a hole without a countersink rim or "
-                                            "with a confidence below 0.5 is marked unconfirmed.")
+                                            "with a confidence below 0.5 is marked unconfirmed, and so, with --mm-per-px, is one "
+                                            "whose bore is more than 4 % off its size's tap drill.")
     det.add_argument("image", metavar="IMAGE", help="The image file (PNG, JPEG, TIFF, ...).")
     det.add_argument("--mm-per-px", type=float, default=None,
                      help="Image scale in mm per pixel at the plate (0.001-1), to find the holes and name each "
