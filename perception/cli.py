@@ -37,6 +37,22 @@ CONFIRM_MIN_CONFIDENCE = 0.5
 # one is flagged (measured ratios on exact renders at the right scale: within 0.1 %, 3.5 % at a
 # 12 px blur; at a scale 1.5-2x off: up to 15 %).
 SIZE_RATIO_TOLERANCE = 0.05
+# ``detect`` with --mm-per-px: a hole whose measured bore is more than this far off its named
+# size's tap drill (``bore_mm``) is marked unconfirmed. Sizes are named from the nearest tap drill,
+# so a bore between two (2.7 mm: 6.9 % off M3.5's 2.9, 8 % off M3's 2.5) would otherwise pass as
+# the nearer one. Measured |bore / tap drill - 1| of correctly found complete holes at the right
+# scale: the bench frames (perception/synthetic.py, 6 conditions x 2 scales x seeds 101-102, 426
+# holes) at most 2.1 % (blur 2 px, 916x687), 99 % within 1.3 %; the fuzz frames with truth files
+# in /work/fuzz/perception/det and /work/fuzz/round2/det (501 holes) at most 3.5 % (12 px blur,
+# M2), all others within 1.2 %. 4 % keeps every one of them and flags bores 5 % or more off.
+BORE_TOLERANCE = 0.04
+# ``calibrate nine-point``: the sign of det(A_lin), the 2x2 part of the fit, that a correctly
+# set-up station gives. Eq. 5 composes A_lin = R(alpha) . Shear(theta) . S(Sx, Sy) from positive
+# scales, so det = Sx Sy cos(theta) > 0; Table 1 of the paper (u = Row, v = Column) fits to
+# det = +3.04e-4 mm^2/px^2 (a22 > 0, see docs/perception.md) and the simulated station camera
+# to about +4.9e-3. A fit of the other sign is a mirror image of the plate: usually the row_px
+# and col_px columns swapped or one axis mirrored; servoing on it moves the wrong way.
+NOMINAL_DET_SIGN = +1.0
 
 
 def _add_result_flags(p) -> None:
@@ -64,7 +80,8 @@ def register(subparsers) -> None:
                                           "left out of the fit; both fits' residuals are shown. Outliers are "
                                           "checked only with 6 or more points (fewer cannot tell a bad point "
                                           "from a good one); a scale outside 0.001-1 mm/px is refused as a unit "
-                                          "mistake (world columns in metres, or pixel and world columns swapped).")
+                                          "mistake (world columns in metres, or pixel and world columns swapped); a mirror-image "
+                                          "fit (negative determinant: row_px and col_px swapped?) is warned about.")
     nine.add_argument("table", metavar="TABLE.csv", help="The nine (or more) marker pixels and camera positions.")
     _add_result_flags(nine)
     nine.add_argument("--outlier-threshold-mm", type=float, default=None,
@@ -98,7 +115,8 @@ def register(subparsers) -> None:
                                             "--mm-per-px it is guessed from the image width (the station camera, "
                                             "64 mm across). 16-bit and float images are scaled by their data's "
                                             "bit depth (or 0..1 for float); a hole without a countersink rim or "
-                                            "with a confidence below 0.5 is marked unconfirmed.")
+                                            "with a confidence below 0.5 is marked unconfirmed, and so, with --mm-per-px, is one "
+                                            "whose bore is more than 4 % off its size's tap drill.")
     det.add_argument("image", metavar="IMAGE", help="The image file (PNG, JPEG, TIFF, ...).")
     det.add_argument("--mm-per-px", type=float, default=None,
                      help="Image scale in mm per pixel at the plate (0.001-1), to find the holes and name each "
@@ -162,10 +180,14 @@ def _nine_point(args) -> int:
     except InputError as e:
         raise _with_source(e, args.table, fields) from None
     _check_affine_scale(args.table, res)
+    warnings = list(res.warnings) + _mirror_warnings(res.matrix)
+    payload = res.to_json()
+    payload["warnings"] = warnings
+    payload["mirrored"] = bool(np.linalg.det(np.asarray(res.matrix)[:, :2]) * NOMINAL_DET_SIGN < 0)
     if args.json:                  # the text form prints them itself; the JSON has them too
-        for w in res.warnings:
+        for w in warnings:
             _warn(f"{args.table}: {w}")
-    if _emit(args, res.to_json(), inputs=[args.table]):
+    if _emit(args, payload, inputs=[args.table]):
         return 0
     d = res.decomposition
     used = len(data) - len(res.outliers)
@@ -193,9 +215,20 @@ def _nine_point(args) -> int:
               "from a good one, so every point is in the fit)")
     else:
         print("outliers: none")
-    for w in res.warnings:
+    for w in warnings:
         print(f"warning: {w}")
     return 0
+
+
+def _mirror_warnings(matrix) -> list[str]:
+    """A warning when the fit's 2x2 part has the other determinant sign than the station's
+    camera (``NOMINAL_DET_SIGN``): the pixel -> mm map is then a mirror image."""
+    det = float(np.linalg.det(np.asarray(matrix, dtype=float)[:, :2]))
+    if det * NOMINAL_DET_SIGN >= 0:
+        return []
+    return [f"the fit is a mirror image: the determinant of its 2x2 part is {det:.4g} mm^2/px^2, negative, "
+            "whereas the station camera (and the paper's Table 1) give a positive one; usually the row_px and "
+            "col_px columns are swapped or one axis is mirrored. Servoing on this matrix moves the wrong way"]
 
 
 def _three_point(args) -> int:
@@ -295,6 +328,11 @@ def _detect(args) -> int:
                      f"have a countersink/bore ratio more than {SIZE_RATIO_TOLERANCE:.0%} off their named size's: "
                      "is --mm-per-px right? (sizes are named from the bore at the given scale; a non-standard "
                      "countersink also does this)")
+    off_bore = [r for r in rows if r.get("bore_consistent") is False]
+    if off_bore:
+        notes.append(f"{len(off_bore)} of {sum(r.get('bore_consistent') is not None for r in rows)} sized holes "
+                     f"have a bore more than {BORE_TOLERANCE:.0%} off their named size's tap drill: a bore between "
+                     "two sizes, a non-standard drill, or --mm-per-px wrong".replace("%", " %"))
     if not holes and s_arg is None and not too_small:
         notes.append(f"scale guessed ({s:.4g} mm/px, from the image width); give --mm-per-px: the scale decides "
                      "which bores are looked for")
@@ -319,6 +357,16 @@ def _detect(args) -> int:
     return 0
 
 
+def _below(value: float, threshold: float) -> str:
+    """``value`` with enough digits (2 to 8 decimals) that the number shown is below
+    ``threshold``: 0.4996 is not "0.50 below 0.5"."""
+    for nd in range(2, 9):
+        text = f"{value:.{nd}f}"
+        if float(text) < threshold:
+            return text
+    return repr(float(value))
+
+
 def _hole_row(h, mm_per_px) -> dict:
     """A hole's JSON: the detector's keys unchanged, plus ``unconfirmed`` (bool) with its
     reasons and, when a size is named, ``size_consistent`` (its countersink/bore ratio against
@@ -333,7 +381,18 @@ def _hole_row(h, mm_per_px) -> dict:
     if not h.complete:
         reasons.append("countersink cut by the frame")
     if not h.confidence >= CONFIRM_MIN_CONFIDENCE:
-        reasons.append(f"confidence {h.confidence:.2f} below {CONFIRM_MIN_CONFIDENCE}")
+        reasons.append(f"confidence {_below(h.confidence, CONFIRM_MIN_CONFIDENCE)} below {CONFIRM_MIN_CONFIDENCE}")
+    d["bore_consistent"] = None
+    if h.size and mm_per_px and h.bore_px > 0:
+        bore_mm = h.bore_px * mm_per_px
+        tap = SCREW_SIZES[h.size].bore_mm
+        off = bore_mm / tap - 1.0
+        d["bore_mm"] = round(bore_mm, 4)
+        d["bore_off_tap_drill"] = round(off, 4)
+        d["bore_consistent"] = bool(abs(off) <= BORE_TOLERANCE)
+        if not d["bore_consistent"]:
+            reasons.append(f"bore {bore_mm:.3f} mm is {abs(off):.1%} off the {h.size} tap drill ({tap:g} mm; "
+                           f"tolerance {BORE_TOLERANCE:.0%})".replace("%", " %"))
     d["size_consistent"] = None
     if h.size and has_rim and h.bore_px > 0:
         nominal = SCREW_SIZES[h.size].countersink_mm / SCREW_SIZES[h.size].bore_mm
