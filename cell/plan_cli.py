@@ -97,7 +97,8 @@ def context_from_scenario(spec: str, panel, text: str | None = None, max_holes: 
     cycle = scale_to_arm(cell_timing(cfg, panel, fixed[0]), sc)
     view_counts(cycle, cfg, panel, [])
     return sc, PlanContext(label=f"scenario {spec}", X_WF=X, fov_mm=fov, margin_mm=sc.fov_margin_mm, feeder=feeder,
-                           sequence=sc.sequence, photos_on_holes=cfg.proc.photos_on_holes, cycle=cycle, predict=lambda plan: predict(sc, cfg, panel, plan, X, fixed=fixed))
+                           sequence=sc.sequence, photos_on_holes=cfg.proc.photos_on_holes, cycle=cycle,
+                           holes=tuple(sc.holes), max_holes=int(sc.max_holes or 0), predict=lambda plan: predict(sc, cfg, panel, plan, X, fixed=fixed))
 
 
 def run(args) -> int:

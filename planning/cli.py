@@ -159,6 +159,8 @@ class PlanContext:
     photos_on_holes: bool = False  # each photo centred on one of its holes (process fast)
     cycle: object = None          # planning.cycle_time.CellTiming: order on the predicted cycle
     predict: object = None        # plan -> planning.cycle_time.Prediction of the whole run (a cell scenario)
+    holes: tuple = ()             # the scenario screws only these ids (empty: all) ...
+    max_holes: int = 0            # ... and at most this many, in plan order (0: no limit)
 
 
 def run_plan(args, context: PlanContext | None = None) -> int:
@@ -268,6 +270,13 @@ def run_plan(args, context: PlanContext | None = None) -> int:
                     for s, q in feeder_q.items()},
         "fig1_risk_photos": [s["photo"] for s in stops if s["fig1_risk"]],
     }
+    if ctx.holes or ctx.max_holes:
+        # what the scenario screws (holes:, max_holes: in plan order, as the cell's program takes them)
+        chosen = [h for h in plan.sequence if not ctx.holes or h in set(ctx.holes)]
+        chosen = set(chosen[:ctx.max_holes] if ctx.max_holes else chosen)
+        for row in table:
+            row["screw"] = row["hole_id"] in chosen
+        payload["holes_screwed"] = len(chosen)
     prediction = ctx.predict(plan) if ctx.predict is not None else None
     if prediction is not None:
         payload["predicted_run"] = prediction.to_json()
@@ -310,6 +319,9 @@ def run_plan(args, context: PlanContext | None = None) -> int:
     else:
         print(f"predicted cycle time {plan.cycle_time_s:.1f} s vs baseline (grid, row by row) "
               f"{plan.baseline_cycle_time_s:.1f} s: {100 * plan.reduction:.1f} % less ({feeder.kind} feeding)")
+    if "holes_screwed" in payload:
+        print(f"the scenario screws {payload['holes_screwed']} of the {len(table)} holes (holes: / max_holes); "
+              "the table lists all, its 'screw' key marks them (the --csv table lists all)")
     if prediction is not None:
         if "cycle_time_note" in payload:
             print(f"note: {payload['cycle_time_note']}")

@@ -96,3 +96,16 @@ def test_plan_flags_that_would_write_nothing(tmp_path, capsys):
     assert "empty file name" in capsys.readouterr().err
     assert main(["plan", panel, "--order-only", "--csv", str(tmp_path / "t.csv")]) == 2   # wrote no CSV, rc 0
     assert "drop --order-only" in capsys.readouterr().err
+
+
+def test_plan_marks_the_holes_the_scenario_screws(capsys):
+    import json
+
+    from cell.cli import main
+
+    assert main(["plan", "--scenario", "fast", "--max-holes", "2", "--json"]) == 0
+    plan = json.loads(capsys.readouterr().out)
+    screwed = [r["hole_id"] for r in plan["holes"] if r["screw"]]
+    assert plan["holes_screwed"] == 2 == plan["predicted_run"]["holes"]
+    assert screwed == plan["sequence"][:2]          # the first two in plan order, as simulate takes them
+    assert len(plan["holes"]) == 30                 # the table still lists every hole
