@@ -9,6 +9,7 @@ Dimensions are not expanded: their arrows and texts are annotation, not geometry
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,6 +46,9 @@ class Text:
     y: float
     text: str
     layer: str
+    height: float = 0.0           # character height, mm (0: not known)
+    arrow: tuple | None = None    # where a leader or dimension points (mm): the callout's anchor
+    kind: str = "TEXT"            # TEXT, MTEXT, MULTILEADER, LEADER+MTEXT, DIMENSION, ATTRIB
 
 
 @dataclass
@@ -171,6 +175,7 @@ def _expand(entities, depth=0, parent_layer=None, hidden=None, wanted=(), tally=
             inserts = e.multi_insert() if getattr(e, "mcount", 1) > 1 else (e,)
             for ins in inserts:
                 yield from _expand(ins.virtual_entities(), depth + 1, layer, hidden, wanted, tally)
+                yield from _expand(list(getattr(ins, "attribs", ()) or ()), depth + 1, layer, hidden, wanted, tally)
         else:
             yield e, layer
 
@@ -227,6 +232,49 @@ def _wcs(e, p):
         return p
 
 
+UNICODE_ESCAPE = re.compile(r"\\[Uu]\+([0-9A-Fa-f]{4})")
+DIAMETER_DIM, RADIUS_DIM = 3, 4
+
+
+def decode_text(s: str) -> str:
+    """AutoCAD's text escapes made plain: ``\\U+2205`` (a Unicode code point, as AutoCAD writes
+    the diameter sign), ``%%c`` / ``%%d`` / ``%%p`` (diameter, degree, plus-minus)."""
+    def uni(m):
+        cp = int(m.group(1), 16)
+        return chr(cp) if cp <= 0x10FFFF and not 0xD800 <= cp <= 0xDFFF else m.group(0)
+    s = UNICODE_ESCAPE.sub(uni, str(s))
+    return re.sub(r"%%([cCdDpP])", lambda m: {"c": "\u00d8", "d": "\u00b0", "p": "\u00b1"}[m.group(1).lower()], s)
+
+
+def _mtext_plain(s: str) -> str:
+    from ezdxf.tools.text import plain_mtext
+
+    return decode_text(plain_mtext(decode_text(s), split=False))
+
+
+def _dimension_text(e):
+    """(text, arrow) of a diameter or radius DIMENSION -- its text override with ``<>`` the
+    measured value (``2x <> H7`` on a 2.5 mm diameter reads ``2x \u00d82.5 H7``), the measured
+    value alone when there is no override -- and the centre of the circle it measures; None for
+    other dimensions (a linear dimension's number is no callout) or a suppressed text."""
+    kind = int(e.dxf.get("dimtype", 0) or 0) & 0x0F
+    if kind not in (DIAMETER_DIM, RADIUS_DIM):
+        return None
+    raw = e.dxf.get("text", "") or ""
+    if raw.strip() == "" and raw != "":
+        return None                       # " " suppresses the text
+    m = float(e.get_measurement())
+    value = ("\u00d8" if kind == DIAMETER_DIM else "R") + f"{m:.6g}"
+    text = raw.replace("<>", value) if raw else value
+    p = e.dxf.defpoint
+    if kind == DIAMETER_DIM:
+        q = e.dxf.get("defpoint4", p)
+        centre = ((p.x + q.x) / 2, (p.y + q.y) / 2)
+    else:
+        centre = (p.x, p.y)
+    return _mtext_plain(text), centre
+
+
 def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
     """Closed contours, circles (and full arcs) and texts of the model space, in mm."""
     from ezdxf import path as ezpath
@@ -236,6 +284,7 @@ def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
     segments = []
     k = mm_per_unit
     hidden = hidden_layers(doc)
+    mtexts, leaders = {}, []          # MTEXT by handle, (arrow, tail, annotation handle) per LEADER
     try:
         items = list(_expand(doc.modelspace(), hidden=hidden, wanted=wanted, tally=g.hidden))
     except InputError as e:
@@ -286,12 +335,41 @@ def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
                     g.contours.append(Contour(np.array(pts, float), layer, t))
                 elif len(pts) >= 2:
                     segments.append((pts, layer))
-            elif t in ("TEXT", "MTEXT"):
-                if t == "TEXT":
-                    p, s = _wcs(e, e.dxf.insert), e.dxf.text
-                else:
-                    p, s = e.dxf.insert, e.plain_text()
-                g.texts.append(Text(p.x * k, p.y * k, clean(s), layer))
+            elif t in ("TEXT", "ATTRIB"):
+                if t == "ATTRIB" and int(e.dxf.get("flags", 0) or 0) & 1:
+                    g.hidden["invisible attributes"] = g.hidden.get("invisible attributes", 0) + 1
+                    continue
+                p = _wcs(e, e.dxf.insert)
+                g.texts.append(Text(p.x * k, p.y * k, clean(decode_text(e.plain_text())), layer,
+                                    float(e.dxf.get("height", 0) or 0) * k, kind=t))
+            elif t == "MTEXT":
+                p = e.dxf.insert
+                g.texts.append(Text(p.x * k, p.y * k, clean(decode_text(e.plain_text())), layer,
+                                    float(e.dxf.get("char_height", 0) or 0) * k, kind=t))
+                mtexts[clean(e.dxf.get("handle", ""))] = g.texts[-1]
+            elif t in ("MULTILEADER", "MLEADER"):
+                ctx = e.context
+                if ctx.mtext is None or not ctx.mtext.default_content:
+                    g.skipped[t + " (block content)"] = g.skipped.get(t + " (block content)", 0) + 1
+                    continue
+                p = ctx.mtext.insert
+                arrow = next(((v[0].x * k, v[0].y * k) for ld in ctx.leaders for ln in ld.lines
+                              for v in (ln.vertices,) if len(v)), None)
+                g.texts.append(Text(p.x * k, p.y * k, clean(_mtext_plain(ctx.mtext.default_content)), layer,
+                                    float(ctx.char_height or 0) * k, arrow, "MULTILEADER"))
+            elif t == "LEADER":
+                v = list(e.vertices)
+                if len(v) >= 2:
+                    leaders.append(((v[0][0] * k, v[0][1] * k), (v[-1][0] * k, v[-1][1] * k),
+                                    clean(e.dxf.get("annotation_handle", "") or "")))
+            elif t == "DIMENSION":
+                dt = _dimension_text(e)
+                if dt is None:
+                    g.skipped[t] = g.skipped.get(t, 0) + 1
+                    continue
+                mp = e.dxf.get("text_midpoint", None) or e.dxf.defpoint
+                g.texts.append(Text(mp.x * k, mp.y * k, clean(dt[0]), layer, 0.0,
+                                    (dt[1][0] * k, dt[1][1] * k), "DIMENSION"))
             else:
                 g.skipped[t] = g.skipped.get(t, 0) + 1
         except InputError:
@@ -299,6 +377,7 @@ def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
         except Exception as err:  # a malformed entity in an otherwise readable file
             raise InputError(source, f"{t} {clean(e.dxf.get('handle', '?'))}",
                              f"cannot read entity: {type(err).__name__}: {clean(err)}") from None
+    _attach_leaders(leaders, mtexts, g.texts)
     for pts, _ in segments:
         if not np.all(np.isfinite(np.asarray(pts, float))):
             raise InputError(source, "LINE/ARC", f"a line or arc with a non-finite point ({pts[0]} ...)")
@@ -318,6 +397,26 @@ def collect(doc, mm_per_unit: float, layers=(), source: str = "") -> Geometry:
     if bad:
         raise InputError(source, "CIRCLE", f"circle with a non-finite centre or diameter ({bad[0].x}, {bad[0].y})")
     return g
+
+
+LEADER_TEXT_HEIGHTS = 3.0    # a text this many character heights (or 3 mm) from a leader's tail is its text
+
+
+def _attach_leaders(leaders, mtexts, texts):
+    """A classic LEADER's text points where its arrow is: the MTEXT it names (its annotation
+    handle) or else the TEXT/MTEXT nearest its tail, within a few character heights, gets the
+    arrow point as its anchor."""
+    for arrow, tail, handle in leaders:
+        t = mtexts.get(handle) if handle else None
+        if t is None:
+            free = [t for t in texts if t.arrow is None and t.kind in ("TEXT", "MTEXT")]
+            dist = [math.dist(tail, (t.x, t.y)) for t in free]
+            best = min(range(len(free)), key=dist.__getitem__, default=None)
+            if best is None or dist[best] > max(LEADER_TEXT_HEIGHTS * free[best].height, 3.0):
+                continue
+            t = free[best]
+        if t.arrow is None:
+            t.arrow, t.kind = arrow, "LEADER+" + t.kind
 
 
 def chain_loops(segments) -> list[Contour]:
