@@ -17,8 +17,8 @@ import numpy as np
 from .drawing import Geometry, clean, collect, read_dxf
 from .errors import InputError
 from .panel import EDGE_CLEARANCE_MM, MAX_COUNTERSINK_OVER_HEAD, Hole, Panel, validate_panel
-from .callouts import (CALLOUT, CLEARANCE_FOR, DIAMETER, LEADING_COUNT, PLAUSIBLE_UNITS, _assign_callouts,  # noqa: F401
-                       _callouts, _fits_callout, _near, _size_for_bore, _units_that_fit)
+from .callouts import (CALLOUT, CLEARANCE_FOR, DIAMETER, INCH, LEADING_COUNT, PLAUSIBLE_UNITS,  # noqa: F401
+                       _assign_callouts, _callouts, _fits_callout, _near, _size_for_bore, _units_that_fit)
 from .screw_sizes import SCREW_SIZES
 
 TAP_TOLERANCE_MM = 0.05     # |drawn bore - tap-drill bore| accepted as that size
@@ -222,7 +222,8 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
 
     groups = _clusters(g.circles)
     try:
-        called, plain, extra = _assign_callouts(groups, g.texts, notes)
+        doubt = {}
+        called, plain, extra = _assign_callouts(groups, g.texts, notes, tolerance_mm, doubt)
     except InputError as e:
         raise InputError(src, e.field, e.message) from None
     holes, left_out, kept, plain_at, misfit = [], [], set(), {}, []
@@ -239,6 +240,12 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
             plain_at.setdefault(plain[gi], []).append(at)
             left_out += [(c.x, c.y, c.d) for c in grp]
             continue
+        if gi in doubt and size and gi not in called:
+            raise InputError(src, f"callout {doubt[gi]!r}",
+                             f"it marks one {grp[0].d:.3f} mm circle as a plain hole (a dowel or fit), and the "
+                             f"{grp[0].d:.3f} mm circle at {at} has no callout: the {size} tap-drill bore or "
+                             f"another plain hole, the drawing does not say (give the count, e.g. "
+                             f"'2x {doubt[gi]}', or call the tapped holes out)")
         if gi in extra and not size:
             raise InputError(src, f"callout {extra[gi]!r}",
                              f"the drawing has more {grp[0].d:.3f} mm circles than the callouts of that diameter name "
@@ -246,6 +253,13 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
                              f"(e.g. '2x %%c{grp[0].d:g} H7') or leave their layer out with --layer")
         if gi in called:
             csize, label = called[gi]
+            if csize not in SCREW_SIZES and csize.split("x")[0] in SCREW_SIZES:
+                coarse = SCREW_SIZES[csize.split("x")[0]]
+                misfit.append(f"callout {label!r} at {at}: a fine thread ({csize}, pitch {csize.split('x')[1]} mm); "
+                              f"the {coarse.name} screw has the coarse {coarse.pitch_mm} mm pitch and would "
+                              "cross-thread it: left out")
+                left_out += [(c.x, c.y, c.d) for c in grp]
+                continue
             if csize not in SCREW_SIZES:
                 notes.append(f"callout {csize} at {at}: not a screwcell size ({', '.join(SCREW_SIZES)}): left out")
                 left_out += [(c.x, c.y, c.d) for c in grp]
@@ -313,8 +327,13 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
                                  f"{EDGE_CLEARANCE_MM} mm to it)")
     holes = [h[:5] for h in holes]
     for label, ats in plain_at.items():
-        notes.append(f"callout {label!r} marks {len(ats)} plain hole(s) (a dowel or clearance hole, not tapped) at "
-                     f"{', '.join(ats[:6])}{', ...' if len(ats) > 6 else ''}: left out")
+        at = f"{', '.join(ats[:6])}{', ...' if len(ats) > 6 else ''}"
+        if INCH.search(label) and not DIAMETER.search(label):
+            misfit.insert(0, f"callout {label!r} is an inch (unified) thread, not a metric screwcell size: its "
+                             f"{len(ats)} hole(s) at {at} are left out (no metric screw fits them)")
+        else:
+            notes.append(f"callout {label!r} marks {len(ats)} plain hole(s) (a dowel or clearance hole, not tapped) "
+                         f"at {at}: left out")
     notes += misfit
     if not holes:
         raise InputError(src, "holes", f"no tapped holes{where}: {len(g.circles)} circle(s), none is a tap-drill bore "
