@@ -213,6 +213,7 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
                      "bounding rectangle): the panel is that rectangle, holes are checked against the outline itself")
     poly = to_F(outline.xy)
     cutouts = [(to_F(c.xy), c) for c in g.contours if c is not outline]
+    box = np.array([[*cu.min(axis=0), *cu.max(axis=0)] for cu, _ in cutouts]).reshape(-1, 4)   # only those near a hole are checked
 
     def wrong_units(what, d, fits):
         other = _units_that_fit(d, k, fits)
@@ -299,8 +300,10 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
         p = to_F((bore.x, bore.y))
         off = None
         reach = 0.5 * csk + EDGE_CLEARANCE_MM
-        inside = next((c for cu, c in cutouts if _inside(cu, p)), None)
-        crossed = next((c for cu, c in cutouts if _edge_distance(cu, p) < reach), None)
+        close = [cutouts[j] for j in np.flatnonzero((box[:, 0] - reach <= p[0]) & (p[0] <= box[:, 2] + reach)
+                                                    & (box[:, 1] - reach <= p[1]) & (p[1] <= box[:, 3] + reach))]
+        inside = next((c for cu, c in close if _inside(cu, p)), None)
+        crossed = next((c for cu, c in close if _edge_distance(cu, p) < reach), None)
         if not _inside(poly, p):
             off = "lies off the plate outline (another view or the title block? choose the plate's layers with --layer)"
         elif inside is not None:
@@ -314,17 +317,16 @@ def import_panel(path, layers=(), name=None, thickness_mm=None, units=None,
         if off:
             raise InputError(src, f"{size} hole at drawing ({bore.x:.3f}, {bore.y:.3f}) mm", off)
         holes.append((round(float(p[0]), 4), round(float(p[1]), 4), size, round(csk, 4), (bore.x, bore.y), gi, csk))
+    rest = [grp[-1] for gj, grp in enumerate(groups) if gj not in kept]
+    rest_xyd = np.array([(o.x, o.y, o.d) for o in rest], float).reshape(-1, 3)
     for x, y, size, _, dxy, gi, csk in holes:     # a countersink into a bore, cut-out or dowel left out
-        for gj, grp in enumerate(groups):
-            if gj in kept:
-                continue
-            o = grp[-1]
-            gap = math.hypot(o.x - dxy[0], o.y - dxy[1]) - 0.5 * o.d - 0.5 * csk
-            if gap < EDGE_CLEARANCE_MM:
-                raise InputError(src, f"{size} hole at drawing ({dxy[0]:.3f}, {dxy[1]:.3f}) mm",
-                                 f"its {csk:.2f} mm countersink crosses the {o.d:.3f} mm circle at ({o.x:.3f}, "
-                                 f"{o.y:.3f}) mm, a hole or cut-out that is not tapped (or leaves less than "
-                                 f"{EDGE_CLEARANCE_MM} mm to it)")
+        gaps = np.hypot(rest_xyd[:, 0] - dxy[0], rest_xyd[:, 1] - dxy[1]) - 0.5 * rest_xyd[:, 2] - 0.5 * csk
+        for j in np.flatnonzero(gaps < EDGE_CLEARANCE_MM)[:1]:
+            o = rest[j]
+            raise InputError(src, f"{size} hole at drawing ({dxy[0]:.3f}, {dxy[1]:.3f}) mm",
+                             f"its {csk:.2f} mm countersink crosses the {o.d:.3f} mm circle at ({o.x:.3f}, "
+                             f"{o.y:.3f}) mm, a hole or cut-out that is not tapped (or leaves less than "
+                             f"{EDGE_CLEARANCE_MM} mm to it)")
     holes = [h[:5] for h in holes]
     for label, ats in plain_at.items():
         at = f"{', '.join(ats[:6])}{', ...' if len(ats) > 6 else ''}"

@@ -2,6 +2,8 @@
 /work/fuzz/round2/dw, rebuilt here in tmp_path). Each drawing's expectation is what it says by
 hand: a dowel or fit callout marks a plain hole, an inch or fine thread is no screwcell size,
 and the ISO table of ``models/screw_sizes.py`` (M3 bore 2.5 mm = M2.5 thread)."""
+import time
+
 import ezdxf
 import pytest
 from ezdxf.math import Vec2
@@ -196,3 +198,22 @@ def test_mtext_detail_lines_do_not_become_plain_callouts(tmp_path):
     msp.add_circle((20, 20), 3.15)
     msp.add_mtext("M3\\P%%c6.3 x 90%%d CSK", dxfattribs={"char_height": 2.5, "insert": (24, 24)})
     assert _holes(import_panel(_save(doc, tmp_path))) == [(20.0, 20.0, "M3")]
+
+
+# 10. many holes against many cut-outs
+def test_many_holes_and_cutouts_are_checked_quickly(tmp_path):
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 4
+    msp = doc.modelspace()
+    msp.add_lwpolyline([(0, 0), (760, 0), (760, 610), (0, 610)], close=True)
+    for i in range(50):
+        for j in range(40):
+            x, y = 10 + 15 * i, 10 + 15 * j
+            msp.add_circle((x, y), 1.25)
+            if j % 4 == 0 and i % 2 == 0:         # 250 small cut-outs between the holes
+                msp.add_lwpolyline([(x + 5, y + 5), (x + 10, y + 5), (x + 10, y + 10), (x + 5, y + 10)], close=True)
+    path = _save(doc, tmp_path)
+    t = time.process_time()
+    res = import_panel(path)
+    assert len(res.panel.holes) == 2000
+    assert time.process_time() - t < 8.0          # old: ~22 s (every hole against every cut-out in Python)
