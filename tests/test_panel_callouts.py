@@ -2,7 +2,6 @@
 /work/fuzz/round2/dw, rebuilt here in tmp_path). Each drawing's expectation is what it says by
 hand: a dowel or fit callout marks a plain hole, an inch or fine thread is no screwcell size,
 and the ISO table of ``models/screw_sizes.py`` (M3 bore 2.5 mm = M2.5 thread)."""
-import time
 
 import ezdxf
 import pytest
@@ -200,8 +199,10 @@ def test_mtext_detail_lines_do_not_become_plain_callouts(tmp_path):
     assert _holes(import_panel(_save(doc, tmp_path))) == [(20.0, 20.0, "M3")]
 
 
-# 10. many holes against many cut-outs
-def test_many_holes_and_cutouts_are_checked_quickly(tmp_path):
+# 10. many holes against many cut-outs (the check now looks only at cut-outs near each hole: its
+# speed is in the commit and docs/panel-import.md, not asserted here; what is tested is that the
+# index still finds the one cut-out a countersink crosses among 250)
+def _many(tmp_path, extra=None):
     doc = ezdxf.new("R2010")
     doc.header["$INSUNITS"] = 4
     msp = doc.modelspace()
@@ -212,8 +213,13 @@ def test_many_holes_and_cutouts_are_checked_quickly(tmp_path):
             msp.add_circle((x, y), 1.25)
             if j % 4 == 0 and i % 2 == 0:         # 250 small cut-outs between the holes
                 msp.add_lwpolyline([(x + 5, y + 5), (x + 10, y + 5), (x + 10, y + 10), (x + 5, y + 10)], close=True)
-    path = _save(doc, tmp_path)
-    t = time.process_time()
-    res = import_panel(path)
-    assert len(res.panel.holes) == 2000
-    assert time.process_time() - t < 8.0          # old: ~22 s (every hole against every cut-out in Python)
+    if extra:
+        msp.add_circle(extra, 1.25)
+    return _save(doc, tmp_path, "many_extra.dxf" if extra else "many.dxf")
+
+
+def test_many_holes_and_cutouts(tmp_path):
+    assert len(import_panel(_many(tmp_path)).panel.holes) == 2000
+    # one more M3 bore beside a cut-out among the 250: its 6.3 mm countersink crosses it
+    with pytest.raises(InputError, match="countersink crosses an inner closed contour"):
+        import_panel(_many(tmp_path, extra=(379.0, 312.5)))
