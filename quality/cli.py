@@ -167,14 +167,15 @@ def _teaching_notes(curves, source: str):
     and a note when the good runs' shut-off torques fall in two groups far apart
     (``quality.teaching_notes``)."""
     from .conformal import orient
-    from .teaching_notes import check_distinct_good, distinct_curves, torque_clusters
+    from .teaching_notes import check_distinct_good, distinct_curves, stepless_note, torque_clusters
 
     n_ok = sum(c.label == "ok" for c in curves)
     curves, notes = distinct_curves(curves)
     good = [c for c in curves if c.label == "ok"]
     check_distinct_good(n_ok, len(good), source)
     mix = torque_clusters([orient(c)[0] for c in good])
-    for note in notes + ([mix] if mix else []):
+    stepless = stepless_note(good)
+    for note in notes + [n for n in (mix, stepless) if n]:
         print(note, file=sys.stderr)
     return curves
 

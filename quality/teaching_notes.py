@@ -114,3 +114,19 @@ def torque_clusters(good: list[Curve]) -> str | None:
             f"{pk[0]:.3g}-{pk[i]:.3g} Nm, {pk.size - i - 1} at {pk[i + 1]:.3g}-{pk[-1]:.3g} Nm): a mix of screw "
             f"types or programs teaches one window over both and lets a wrong torque through; teach one "
             f"templates file per screw type")
+
+
+STEPLESS_NOTE = ("note: the good runs have no step column: a failure the controller judges by its steps (a stop "
+                 "in its pre-tightening step, seen on real CS351 runs) looks like a whole tightening and cannot "
+                 "be told from a good run by the curve alone (measured: 0-16 of 182 real NOK runs judged ok on "
+                 "five draws of 40 good runs taught this way, 0 as JSON with steps); export the step column, or "
+                 "teach from many more good runs")
+
+
+def stepless_note(good) -> str | None:
+    """The note above when no good teaching run carries a step column (a plain angle,torque
+    export), else None."""
+    if good and all(c.step is None for c in good):
+        return STEPLESS_NOTE
+    return None
+

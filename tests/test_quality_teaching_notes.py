@@ -168,3 +168,18 @@ def test_a_toolstalk2_trace_layout_is_said_to_be_unread(tmp_path):
     with pytest.raises(InputError) as e:
         read_curve(p)
     assert ": layout:" in str(e.value) and "ToolsTalk 2" in str(e.value) and "not read" in str(e.value)
+
+
+def test_fit_says_when_the_good_runs_have_no_step_column(tmp_path, capsys):
+    # plain angle,torque exports: step-judged failures (a stop in pre-tightening) are invisible
+    # to the curve alone (measured on the real CS351 runs, README "Tightening templates")
+    from cell.cli import main
+    from quality.teaching_notes import STEPLESS_NOTE
+
+    g = tmp_path / "good"
+    g.mkdir()
+    for i in range(5):
+        rows = "\n".join(f"{a},{min(1.45 + 0.01 * i, 0.001 * a):.4f}" for a in range(0, 1600, 10))
+        (g / f"ok{i}.csv").write_text("angle_deg,torque_Nm\n" + rows + "\n1600,0.05\n")
+    assert main(["quality", "fit", str(g), "--good", "-o", str(tmp_path / "t.json")]) == 0
+    assert STEPLESS_NOTE in capsys.readouterr().err
