@@ -346,11 +346,11 @@ def _detect(args) -> int:
     n_unc = sum(r["unconfirmed"] for r in rows)
     print(f"{len(holes)} hole(s) in {args.image} ({W}x{H} px)" + (f", {n_unc} unconfirmed" if n_unc else ""))
     if holes:
-        print(f"{'row_px':>10} {'col_px':>10} {'bore_px':>8} {'csk_px':>8} {'complete':>8} {'size':>5} {'conf':>5}")
+        print(f"{'row_px':>10} {'col_px':>10} {'bore_px':>8} {'csk_px':>8} {'complete':>8} {'size':>5} {'conf':>6}")
     for h, r in zip(holes, rows):
         csk = "-" if h.countersink_px is None or not math.isfinite(h.countersink_px) else f"{h.countersink_px:.2f}"
         print(f"{h.row_px:10.2f} {h.col_px:10.2f} {h.bore_px:8.2f} {csk:>8} "
-              f"{str(h.complete):>8} {str(h.size or '-'):>5} {h.confidence:5.2f}"
+              f"{str(h.complete):>8} {str(h.size or '-'):>5} {h.confidence:6.3f}"
               + (f"  unconfirmed: {'; '.join(r['unconfirmed_reasons'])}" if r["unconfirmed"] else ""))
     for n in notes:
         print(f"note: {n}")
