@@ -239,7 +239,9 @@ def run_plan(args, context: PlanContext | None = None) -> int:
             feeder_q = {s: _deg(solver.driver(feeder.positions_mm[s], plan.home_q).q)
                         for s in sorted({h.size for h in panel.holes})}
     except IkError as e:
-        raise reach_error(args.panel, panel, ctx.X_WF, e, ctx.label) from None
+        feed_src = args.scenario if args.scenario and Path(args.scenario).is_file() else (ctx.label or None)
+        raise reach_error(args.panel, panel, ctx.X_WF, e, ctx.label,
+                          feeder.positions_mm if feeder.kind == "presenter" else None, feed_src) from None
     stops = photo_stops(plan)
     table = hole_table(plan, panel)
     payload = {

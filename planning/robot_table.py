@@ -47,7 +47,9 @@ def unreachable(panel, X_WF):
     return holes
 
 
-def reach_error(source, panel, X_WF, err, label):
+def reach_error(source, panel, X_WF, err, label, feeders=None, feeder_source=None):
+    """One line for an unreachable stop: the holes out of reach, or the presenter feeder whose
+    stop it is (``feeders``: {size: (x, y) mm in {F}}), or the stop's position."""
     holes = unreachable(panel, X_WF)
     where = plate_pose_text(X_WF, panel) + (f" ({label})" if label else "")
     if holes:
@@ -60,6 +62,10 @@ def reach_error(source, panel, X_WF, err, label):
     if m:
         x, y = float(m.group(1)), float(m.group(2))
         at = [h.id for h in panel.holes if abs(h.x_mm - x) < 0.006 and abs(h.y_mm - y) < 0.006]
+        fed = [s for s, (fx, fy) in (feeders or {}).items() if abs(fx - x) < 0.006 and abs(fy - y) < 0.006]
+        if fed and not at:
+            return InputError(feeder_source or source, f"feeder.positions_mm.{fed[0]}", f"the presenter feeder at ({x:.2f}, {y:.2f}) mm "
+                                                                        f"in {{F}} is out of the arm's reach; {where}")
         what = f"hole {', '.join(at)}" if at else f"the stop over ({x:.2f}, {y:.2f}) mm in {{F}}"
         return InputError(source, "reach", f"the arm cannot reach {what} on the branch of its neighbouring stops "
                                            f"(each hole alone is reachable; move the plate closer); {where}")

@@ -109,3 +109,17 @@ def test_plan_marks_the_holes_the_scenario_screws(capsys):
     assert plan["holes_screwed"] == 2 == plan["predicted_run"]["holes"]
     assert screwed == plan["sequence"][:2]          # the first two in plan order, as simulate takes them
     assert len(plan["holes"]) == 30                 # the table still lists every hole
+
+
+def test_an_unreachable_presenter_feeder_is_named(tmp_path, capsys):
+    # was "the arm cannot reach the stop over (20.00, -900.00) mm ... move the plate closer"
+    from pathlib import Path
+
+    from cell.cli import main
+
+    f = tmp_path / "farfeed.yaml"
+    f.write_text("feeder:\n  kind: presenter\n  positions_mm: {M2: [20, -900], M2.5: [60, -40], M3: [100, -40], "
+                 "M3.5: [140, -40], M4: [180, -40], M5: [220, -40]}\n")
+    panel = str(Path(__file__).resolve().parents[1] / "models/panels/paper_plate.yaml")
+    assert main(["plan", panel, "--scenario", str(f)]) == 2
+    assert f"{f}: feeder.positions_mm.M2: the presenter feeder at (20.00, -900.00) mm" in capsys.readouterr().err
