@@ -54,6 +54,18 @@ def moved_aside(path: str) -> str:
     return f"{path}.{k}"
 
 
+def _refusals(path: str, inputs, force: bool, flag: str) -> None:
+    """What no output may do, whether checked early or when written: replace an input, be a
+    folder, or replace an existing file without ``force``."""
+    for src in inputs:
+        if os.path.exists(path) and _same_file(path, src):
+            raise InputError(path, flag, "is an input of this command: write the output to another file")
+    if os.path.isdir(path):
+        raise InputError(path, flag, "is a directory: name a file")
+    if os.path.lexists(path) and not force:
+        raise InputError(path, flag, "exists: name another file, or give --force to move it aside")
+
+
 def guard_output(path, inputs=(), force=False, flag="--output"):
     """What a user's output may replace: never one of the command's ``inputs`` (a drawing, a
     curve, a measured table: --force or not), and an existing file only with ``force``, which
@@ -61,14 +73,8 @@ def guard_output(path, inputs=(), force=False, flag="--output"):
     path = os.fspath(path)
     if _special(path):
         return path
-    for src in inputs:
-        if os.path.exists(path) and _same_file(path, src):
-            raise InputError(path, flag, "is an input of this command: write the output to another file")
-    if os.path.isdir(path):
-        raise InputError(path, flag, "is a directory: name a file")
+    _refusals(path, inputs, force, flag)
     if os.path.lexists(path):
-        if not force:
-            raise InputError(path, flag, "exists: name another file, or give --force to move it aside")
         try:
             moved_aside(path)
         except OSError as e:
@@ -85,13 +91,7 @@ def precheck_output(path, inputs=(), force=False, flag="--output"):
         raise InputError(path, flag, "an empty file name")
     if _special(path):
         return path
-    for src in inputs:
-        if os.path.exists(path) and _same_file(path, src):
-            raise InputError(path, flag, "is an input of this command: write the output to another file")
-    if os.path.isdir(path):
-        raise InputError(path, flag, "is a directory: name a file")
-    if os.path.lexists(path) and not force:
-        raise InputError(path, flag, "exists: name another file, or give --force to move it aside")
+    _refusals(path, inputs, force, flag)
     d = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(d):
         raise InputError(path, flag, f"the folder {d} does not exist")

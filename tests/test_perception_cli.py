@@ -18,17 +18,7 @@ from perception.synthetic import FAST_MM_PER_PX, FAST_SHAPE, render_holes
 ROOT = Path(__file__).resolve().parent.parent
 
 # Paper Table 1: Row (px), Column (px), X (mm), Y (mm).
-TABLE1 = np.array([
-    [79.02, 66.95, 374.757, -19.774],
-    [49.91, 1816.61, 374.823, 10.873],
-    [80.22, 3592.19, 375.929, 41.958],
-    [1333.11, 68.42, 396.523, -20.117],
-    [1358.83, 1891.15, 397.565, 11.794],
-    [1292.22, 3589.96, 396.963, 41.563],
-    [2671.97, 41.37, 419.751, -20.984],
-    [2702.25, 1842.53, 420.865, 10.548],
-    [2687.39, 3578.81, 421.174, 40.957],
-])
+from paper_table1 import TABLE1  # noqa: E402 (the paper's Table 1, one copy)
 HEADER = "row_px,col_px,x_mm,y_mm"
 LAYOUT = [(150.0, 200.0, "M3"), (400.0, 600.0, "M5"), (300.0, 350.0, "M2"), (520.0, 250.0, "M4")]
 
