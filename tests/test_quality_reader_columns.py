@@ -11,27 +11,7 @@ from models.errors import InputError
 from quality.readers import read_curve
 
 # a small good-looking run: rundown then a final rise to 1.4 Nm (hand-made, not a fixture)
-ANG = np.linspace(0.0, 1800.0, 121)
-TQ = np.where(ANG < 1500, 0.05, 0.05 + (ANG - 1500) / 300 * 1.35)
-
-
-def _csv(path, angle=ANG, torque=TQ, header="angle_deg,torque_Nm", extra=None):
-    rows = [header]
-    for i, (a, t) in enumerate(zip(angle, torque)):
-        rows.append(f"{a:g},{t:g}" + ("" if extra is None else f",{extra[i]:g}"))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(rows) + "\n")
-    return path
-
-
-def _cs351(path, result="OK", peak=1.4):
-    a = ANG.tolist()
-    t = (TQ * peak / 1.4).tolist()
-    doc = {"format": "channel", "result": result, "torque unit": "Nm",
-           "tightening steps": [{"name": "run", "graph": {"angle values": a, "torque values": t}}]}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(doc))
-    return path
+from tightening_files import ANG, TQ, _cs351, _csv  # noqa: E402,F401 (shared with the other quality tests)
 
 
 # ------------------------------------------------------------------ 2. which column is the torque
