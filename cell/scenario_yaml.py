@@ -6,6 +6,7 @@ from __future__ import annotations
 import yaml
 
 from models.errors import InputError
+from models.panel import duplicate_key
 
 
 def _compose(text: str, source: str):
@@ -18,25 +19,15 @@ def _compose(text: str, source: str):
         mark = getattr(e, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise InputError(source, None, f"malformed YAML{where}: {getattr(e, 'problem', None) or e}") from None
-    _no_duplicate_keys(node, source, ())
+    _no_duplicate_keys(node, source)
     _holes_are_ids(node, source)
     return node
 
 
-def _no_duplicate_keys(node, source: str, path: tuple) -> None:
-    if isinstance(node, yaml.MappingNode):
-        seen = {}
-        for k, v in node.value:
-            key = k.value if isinstance(k, yaml.ScalarNode) else None
-            if key is not None and key != "<<":
-                if key in seen:
-                    raise InputError(source, ".".join(path + (key,)),
-                                     f"given twice (lines {seen[key] + 1} and {k.start_mark.line + 1}): keep one")
-                seen[key] = k.start_mark.line
-            _no_duplicate_keys(v, source, path + ((key,) if key is not None else ()))
-    elif isinstance(node, yaml.SequenceNode):
-        for i, v in enumerate(node.value):
-            _no_duplicate_keys(v, source, path[:-1] + (f"{path[-1]}[{i}]",) if path else (f"[{i}]",))
+def _no_duplicate_keys(node, source: str) -> None:
+    dup = duplicate_key(node)
+    if dup:
+        raise InputError(source, dup[0], f"given twice (lines {dup[2]} and {dup[1]}): keep one")
 
 
 def _holes_are_ids(node, source: str) -> None:

@@ -186,11 +186,13 @@ def load_panel(path) -> Panel:
         raise InputError(str(path), None, "a CSV holds only holes: use load_holes_csv, or a YAML panel with holes_csv:")
     text = read_text_utf8(path)
     try:
-        dup = _duplicate_key(yaml.compose(text, Loader=yaml.SafeLoader))
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        dup = duplicate_key(node)
         if dup:
-            raise InputError(str(path), dup[0], f"given twice (line {dup[1]}, first on line {dup[2]}): YAML "
-                                                "would silently keep only the last value")
-        data = yaml.safe_load(text)
+            field = dup[0][dup[0].find("holes["):] if "holes[" in dup[0] else dup[0]   # as make_hole names a hole
+            raise InputError(str(path), field, f"given twice (line {dup[1]}, first on line {dup[2]}): YAML "
+                                               "would silently keep only the last value")
+        data = None if node is None else yaml.SafeLoader("").construct_document(node)   # parsed once
     except RecursionError:
         raise InputError(str(path), None, "malformed YAML: nested too deeply") from None
     except yaml.YAMLError as e:
@@ -200,15 +202,16 @@ def load_panel(path) -> Panel:
     return panel_from_dict(data, str(path))
 
 
-def _duplicate_key(node, path=""):
-    """(field, line, first line) of the first key given twice in one mapping of a composed YAML
-    document (``x_mm: 60`` then ``x_mm: 90``, which plain YAML resolves silently to the last),
-    or None."""
-    stack = [(node, path)]
+def duplicate_key(node):
+    """(field, line, first line) of the first key, in document order, given twice in one mapping
+    of a composed YAML document (``x_mm: 60`` then ``x_mm: 90``, which plain YAML resolves
+    silently to the last), or None. The field is dotted with list indices (``panel.holes[1].x_mm``).
+    One check for every YAML the project reads: panel files here, scenarios in ``cell.scenario_yaml``."""
+    stack = [(node, "")]
     while stack:
         n, at = stack.pop()
         if isinstance(n, yaml.MappingNode):
-            seen = {}
+            seen, children = {}, []
             for k, v in n.value:
                 key = k.value if isinstance(k, yaml.ScalarNode) else None
                 where = f"{at}.{key}" if at else str(key)
@@ -216,11 +219,10 @@ def _duplicate_key(node, path=""):
                     if key in seen:
                         return where, k.start_mark.line + 1, seen[key]
                     seen[key] = k.start_mark.line + 1
-                stack.append((v, where))
+                children.append((v, where))
+            stack.extend(reversed(children))
         elif isinstance(n, yaml.SequenceNode):
-            name = at.rsplit(".", 1)[-1] if at else ""
-            for i, v in enumerate(n.value):
-                stack.append((v, f"{name}[{i}]" if name == "holes" else f"{at}[{i}]"))
+            stack.extend(reversed([(v, f"{at}[{i}]") for i, v in enumerate(n.value)]))
     return None
 
 
