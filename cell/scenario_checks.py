@@ -102,11 +102,10 @@ def check_scenario(s, source: str) -> None:
     if s.sequence not in ("optimised", "row"):
         raise InputError(source, "sequence", f"must be optimised or row, got {s.sequence!r}")
     non_negative("random_seed", s.random_seed)
-    ids = None
-    if s.holes or any(f.hole_id for f in s.faults):
-        from models.panel import load_panel
+    from models.panel import load_panel
 
-        ids = set(load_panel(panel_path(s)).hole_ids)
+    panel = load_panel(panel_path(s))      # read once: the hole ids and the plate's thickness
+    ids = set(panel.hole_ids)
     for i, h in enumerate(s.holes):
         if h not in ids:
             raise InputError(source, f"holes[{i}]", f"no hole {h!r} on the panel")
@@ -118,18 +117,17 @@ def check_scenario(s, source: str) -> None:
                 raise InputError(source, f"faults[{i}].index", f"{fault.kind} needs the frame/reading number (index >= 0)")
         elif fault.hole_id not in ids:
             raise InputError(source, f"faults[{i}].hole_id", f"no hole {fault.hole_id!r} on the panel")
-    _plate_above_table(s, source, panel_path(s))
+    _plate_above_table(s, source, panel)
 
 
-def _plate_above_table(s, source, path) -> None:
+def _plate_above_table(s, source, panel) -> None:
     """The plate's working face ({F}, ``plate.nominal_xyz_m``) stands on its fixture, which stands
     on the table (z = 0): a face lower than thickness + fixture puts them into the table, and the
     plan's driver stops would drive the bit into it (a pose written in mm, or for another plate)."""
-    from models.panel import load_panel
     from models.robot import FIXTURE_HEIGHT
 
     z = float(s.plate.nominal_xyz_m[2])
-    low = load_panel(path).thickness_mm * 1e-3 + FIXTURE_HEIGHT
+    low = panel.thickness_mm * 1e-3 + FIXTURE_HEIGHT
     if z < low - 1e-3:
         raise InputError(source, "plate.nominal_xyz_m", f"the working face at z = {z:.4f} m puts the plate and its "
                                                          f"{FIXTURE_HEIGHT * 1e3:.0f} mm fixture into the table (z = 0): "
