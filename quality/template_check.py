@@ -60,9 +60,13 @@ class _Check:
             self.fail(fld, f"{len(v)} entries, expected {length}{' (' + what + ')' if what else ''}")
         return v
 
-    def dict_(self, v, fld: str) -> dict:
+    def dict_(self, v, fld: str, keys=()) -> dict:
+        """An object holding every one of ``keys``."""
         if not isinstance(v, dict):
             self.fail(fld, f"expected an object, got {type(v).__name__}")
+        for key in keys:
+            if key not in v:
+                self.fail(f"{fld}.{key}", "missing")
         return v
 
     def points(self, v, fld: str) -> None:
@@ -121,10 +125,7 @@ def _templates(c: _Check, ts) -> set[str]:
     labels = set()
     for i, t in enumerate(ts):
         f = f"templates[{i}]"
-        c.dict_(t, f)
-        for key in ("label", "n_phases", "phases", "degrees", "coeffs", "extents", "monotone", "n_train"):
-            if key not in t:
-                c.fail(f"{f}.{key}", "missing")
+        c.dict_(t, f, ("label", "n_phases", "phases", "degrees", "coeffs", "extents", "monotone", "n_train"))
         labels.add(c.string(t["label"], f"{f}.label"))
         nph = c.integer(t["n_phases"], f"{f}.n_phases", 1)
         for key in ("phases", "degrees", "coeffs", "extents", "monotone"):
@@ -173,10 +174,7 @@ def _window(c: _Check, w, fld: str) -> None:
 def _teaching(c: _Check, t) -> None:
     if t is None:
         return
-    c.dict_(t, "teaching")
-    for key in ("threshold_Nm", "torque_window_Nm", "angle_window_deg"):
-        if key not in t:
-            c.fail(f"teaching.{key}", "missing")
+    c.dict_(t, "teaching", ("threshold_Nm", "torque_window_Nm", "angle_window_deg"))
     c.number(t["threshold_Nm"], "teaching.threshold_Nm", 0.0, low_open=True)
     _window(c, t["torque_window_Nm"], "teaching.torque_window_Nm")
     _window(c, t["angle_window_deg"], "teaching.angle_window_deg")
@@ -188,10 +186,7 @@ def _release(c: _Check, r) -> None:
     """The taught good runs' release after their peak (``teaching_notes.release_record``)."""
     if r is None:
         return
-    c.dict_(r, "release")
-    for key in ("largest_end_frac", "limit_frac", "n"):
-        if key not in r:
-            c.fail(f"release.{key}", "missing")
+    c.dict_(r, "release", ("largest_end_frac", "limit_frac", "n"))
     c.number(r["largest_end_frac"], "release.largest_end_frac", 0.0, 1.0)
     c.number(r["limit_frac"], "release.limit_frac", 0.0, 1.0, low_open=True, high_open=True)
     c.integer(r["n"], "release.n", 1)
@@ -201,9 +196,7 @@ def _acceptance(c: _Check, a: dict, meta: dict) -> None:
     from .conformal import COMBINES
     from .edges import FAILURE_EDGES
 
-    for key in ("alpha", "n", "scale_shape", "feature_median", "scale_low", "scale_high", "component_scores"):
-        if key not in a:
-            c.fail(f"acceptance.{key}", "missing")
+    c.dict_(a, "acceptance", ("alpha", "n", "scale_shape", "feature_median", "scale_low", "scale_high", "component_scores"))
     if "method" in a:
         c.string(a["method"], "acceptance.method")
     comb = a.get("combine", "bonferroni")
