@@ -20,14 +20,7 @@ def _doc(version="R2010", units=4):
     return doc, msp
 
 
-def _save(doc, tmp_path, name="d.dxf"):
-    p = tmp_path / name
-    doc.saveas(p)
-    return str(p)
-
-
-def _holes(res):
-    return sorted((round(h.x_mm, 3), round(h.y_mm, 3), h.size) for h in res.panel.holes)
+from drawing_files import _holes, _save  # noqa: E402 (shared with the other drawing tests)
 
 
 def _dowels_and_m4(msp):

@@ -21,14 +21,7 @@ def _rect(msp, x0, y0, w, h, **kw):
     msp.add_lwpolyline([(x0, y0), (x0 + w, y0), (x0 + w, y0 + h), (x0, y0 + h)], close=True, dxfattribs=kw)
 
 
-def _save(doc, tmp_path, name="d.dxf"):
-    p = tmp_path / name
-    doc.saveas(p)
-    return str(p)
-
-
-def _holes(res):
-    return sorted((round(h.x_mm, 3), round(h.y_mm, 3), h.size) for h in res.panel.holes)
+from drawing_files import _holes, _save  # noqa: E402 (shared with the other drawing tests)
 
 
 # 1. a callout does not make a circle of any diameter a tapped hole
