@@ -3,7 +3,6 @@ M3``) and the circles they name: which circle is which size's tapped hole, which
 (a dowel, a clearance hole) that must never be screwed, and the sign of wrong drawing units."""
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass
 

@@ -19,9 +19,8 @@ import numpy as np
 
 from models.errors import InputError
 
-from .conformal import COMBINE, COMBINES, DEFAULT_ALPHA, angle_threshold, calibrate, features, orient, snug_torque
+from .conformal import COMBINE, DEFAULT_ALPHA, angle_threshold, calibrate, features, orient, snug_torque
 from .curve import Curve
-from .edges import FAILURE_EDGES
 from .json_strict import first_non_finite, read_strict_json
 from .normalise import Normaliser, _resample, fit_normaliser, phase_frechet
 from .template_check import validate_templates
